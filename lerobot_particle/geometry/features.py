@@ -1,0 +1,205 @@
+"""Candidate scoring (thesis 4.4): features of eq. 4.9, Mahalanobis selection (eq. 4.8, 4.10)
+and the rotation correction over the final 25 % of a trajectory.
+
+Tracks are in a z-up frame (world, or the cup-centred frame of 4.3.1); angles in radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _checks
+from .errors import GeometryError
+from .rigid import axis_angle_matrix, kabsch_umeyama, principal_axes, rotation_angle
+
+FEATURE_NAMES = ("d_inter_m", "theta_rot_rad", "theta_rel_rad")
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def _signed_up(axis: np.ndarray, up: np.ndarray) -> np.ndarray:
+    return axis if axis @ up >= 0 else -axis
+
+
+def moving_axis(points, up=UP) -> np.ndarray:
+    """First principal axis (largest variance) of a cloud, signed to point along ``up``."""
+    _, axes = principal_axes(points)
+    return _signed_up(axes[:, 0], np.asarray(up, dtype=np.float64))
+
+
+def target_axis(points, up=UP) -> np.ndarray:
+    """The target's principal axis closest to ``up``, signed along ``up``.
+
+    A cup can be wider than tall, so its first principal axis may lie flat; its most
+    vertical principal axis is its symmetry axis either way.
+    """
+    up = np.asarray(up, dtype=np.float64)
+    _, axes = principal_axes(points)
+    best = int(np.argmax(np.abs(axes.T @ up)))
+    return _signed_up(axes[:, best], up)
+
+
+def trajectory_features(moving_track, target_points, *, up=UP) -> np.ndarray:
+    """Feature vector f = (d_inter, θ_rot, θ_rel) of eq. 4.9, shape (3,), metres and radians.
+
+    - ``d_inter``: mean over all timesteps of the distance between the moving object's
+      centroid and the target's centroid (Table 4.1: pour ≈ 0.21 m).
+    - ``θ_rot``: angle of the net rotation from the first to the last frame, from
+      Kabsch-Umeyama between the two clouds (pour ≈ 135°, pick ≈ 3°).
+    - ``θ_rel``: at the last frame, the angle between the moving object's first principal
+      axis and the target's vertical principal axis. The moving axis is taken at t = 0,
+      signed to point along ``up``, and carried by the rigid rotation of ``θ_rot``, so it
+      never flips sign mid-trajectory (pour ≈ 132°). The thesis' sign rule ("first element
+      positive") is undefined for upright axes; that is the cause of its ±75° spread for
+      *place*. Here *place*, which starts tilted and ends upright, reads near 180°.
+
+    ``moving_track`` is (T, N, 3) with a non-collinear first frame; ``target_points``
+    (N_t, 3) is the static target (cup) at t = 0.
+    """
+    trk = _checks.track(moving_track, "moving_track", min_points=3)
+    tgt = _checks.points(target_points, "target_points", min_points=3)
+    up = np.asarray(up, dtype=np.float64)
+    target_centroid = tgt.mean(axis=0)
+    d_inter = float(np.linalg.norm(trk.mean(axis=1) - target_centroid, axis=-1).mean())
+    R, _ = kabsch_umeyama(trk[0], trk[-1])
+    theta_rot = float(rotation_angle(R))
+    a_end = R @ moving_axis(trk[0], up)
+    c = target_axis(tgt, up)
+    theta_rel = float(np.arccos(np.clip(a_end @ c, -1.0, 1.0)))
+    return np.array([d_inter, theta_rot, theta_rel])
+
+
+def batch_trajectory_features(candidates, target_points, *, up=UP) -> np.ndarray:
+    """:func:`trajectory_features` of M candidate tracks (M, T, N, 3) -> (M, 3)."""
+    cand = np.asarray(candidates, dtype=np.float64)
+    if cand.ndim != 4 or cand.shape[-1] != 3 or cand.shape[0] == 0:
+        raise GeometryError(f"candidates: expected shape (M, T, N, 3), got {cand.shape}")
+    return np.stack([trajectory_features(c, target_points, up=up) for c in cand])
+
+
+@dataclass(frozen=True)
+class FeatureStats:
+    """Per-action feature distribution: mean μ_a (3,), covariance Σ_a (3, 3), sample count."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+    count: int
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "cov": self.cov.tolist(), "count": int(self.count)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> FeatureStats:
+        try:
+            mean = np.asarray(d["mean"], dtype=np.float64)
+            cov = np.asarray(d["cov"], dtype=np.float64)
+            count = int(d["count"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise GeometryError(f"FeatureStats: expected keys mean, cov, count; got {d!r} ({exc})") from None
+        _check_stats(mean, cov)
+        return cls(mean=mean, cov=cov, count=count)
+
+
+def fit_feature_stats(features_by_action: dict) -> dict[str, FeatureStats]:
+    """μ_a and Σ_a per action from {action: (K, 3) features} (eq. 4.8; Table 4.1).
+
+    Needs K >= 2 samples per action; Σ_a is the unbiased sample covariance.
+    """
+    if not isinstance(features_by_action, dict) or not features_by_action:
+        raise GeometryError("features_by_action: expected a non-empty dict {action: (K, 3) array}")
+    stats = {}
+    for action, feats in features_by_action.items():
+        f = _checks.as_array(feats, f"features_by_action[{action!r}]", ndim=2)
+        if len(f) < 2:
+            raise GeometryError(f"features_by_action[{action!r}]: need at least 2 samples for a covariance, got {len(f)}")
+        stats[str(action)] = FeatureStats(mean=f.mean(axis=0), cov=np.cov(f, rowvar=False), count=len(f))
+    return stats
+
+
+def _check_stats(mu: np.ndarray, sigma: np.ndarray) -> None:
+    d = mu.shape[0] if mu.ndim == 1 else -1
+    if mu.ndim != 1 or sigma.shape != (d, d):
+        raise GeometryError(f"stats: mean must be (D,) and cov (D, D); got {mu.shape} and {sigma.shape}")
+    if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(sigma))):
+        raise GeometryError("stats: mean and cov must be finite")
+    if not np.allclose(sigma, sigma.T, atol=1e-12 + 1e-9 * np.abs(sigma).max()):
+        raise GeometryError("stats: cov must be symmetric")
+
+
+def regularized_inverse(sigma, rcond: float = 1e-6) -> np.ndarray:
+    """Inverse of a covariance whose eigenvalues are floored at ``rcond`` x the largest.
+
+    A singular or near-singular Σ (too few samples, a constant feature) is thus
+    regularised rather than inverted blindly. A clearly indefinite Σ is an error.
+    """
+    sigma = np.asarray(sigma, dtype=np.float64)
+    w, V = np.linalg.eigh(sigma)
+    top = float(w.max()) if w.size else 0.0
+    if w.min() < -1e-8 * max(top, 1e-300):
+        raise GeometryError(f"cov: not positive semi-definite (eigenvalues {w}); is it a covariance?")
+    floor = max(top * rcond, 1e-12)
+    w = np.maximum(w, floor)
+    return (V / w) @ V.T
+
+
+def mahalanobis_sq(features, mu, sigma) -> np.ndarray:
+    """Squared Mahalanobis distance D_M² (eq. 4.8) of each row of ``features`` (M, D)."""
+    f = _checks.as_array(features, "candidate_features", ndim=2, last=None)
+    mu = np.asarray(mu, dtype=np.float64)
+    sigma = np.asarray(sigma, dtype=np.float64)
+    _check_stats(mu, sigma)
+    if f.shape[1] != mu.shape[0]:
+        raise GeometryError(f"candidate_features: expected {mu.shape[0]} features per row, got shape {f.shape}")
+    diff = f - mu
+    return np.einsum("md,de,me->m", diff, regularized_inverse(sigma), diff)
+
+
+def mahalanobis_select(candidate_features, mu, sigma) -> tuple[int, np.ndarray]:
+    """Index of the candidate with the smallest D_M² (eq. 4.10) and all scores (M,)."""
+    scores = mahalanobis_sq(candidate_features, mu, sigma)
+    return int(np.argmin(scores)), scores
+
+
+def relative_angle(moving_track, target_points, *, up=UP) -> float:
+    """θ_rel of :func:`trajectory_features` alone (radians)."""
+    return float(trajectory_features(moving_track, target_points, up=up)[2])
+
+
+def correct_rotation(traj, target_points, mean_relative_angle: float, fraction: float = 0.25, *, up=UP) -> np.ndarray:
+    """Blend the relative-orientation error out over the final ``fraction`` of timesteps (4.4).
+
+    δ = ``mean_relative_angle`` − θ_rel(traj). Over the last ceil(fraction·T) frames the
+    moving cloud is rotated about its own centroid by w(t)·δ, w rising linearly to 1 at the
+    final frame, about the axis normal to the moving and target axes (so the rotation
+    changes θ_rel and nothing else). Earlier frames are untouched; at the final frame
+    θ_rel equals ``mean_relative_angle`` (radians).
+    """
+    trk = _checks.track(traj, "traj", min_points=3)
+    tgt = _checks.points(target_points, "target_points", min_points=3)
+    if not (0.0 < fraction <= 1.0):
+        raise GeometryError(f"fraction: expected a value in (0, 1], got {fraction}")
+    if not np.isfinite(mean_relative_angle) or not (0.0 <= mean_relative_angle <= math.pi):
+        raise GeometryError(f"mean_relative_angle: expected radians in [0, pi], got {mean_relative_angle}")
+    up = np.asarray(up, dtype=np.float64)
+    R, _ = kabsch_umeyama(trk[0], trk[-1])
+    a = R @ moving_axis(trk[0], up)
+    c = target_axis(tgt, up)
+    theta = float(np.arccos(np.clip(a @ c, -1.0, 1.0)))
+    delta = mean_relative_angle - theta
+    out = trk.copy()
+    if abs(delta) < 1e-12:
+        return out
+    normal = np.cross(c, a)  # rotating a about c x a by +φ increases the angle to c
+    if np.linalg.norm(normal) < 1e-9:  # (anti-)parallel axes: any axis normal to c works
+        helper = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        normal = np.cross(c, helper)
+    n_frames = trk.shape[0]
+    n_corr = max(1, math.ceil(fraction * n_frames))
+    start = n_frames - n_corr
+    for i, t in enumerate(range(start, n_frames), start=1):
+        Rt = axis_angle_matrix(normal, delta * i / n_corr)
+        centroid = trk[t].mean(axis=0)
+        out[t] = (trk[t] - centroid) @ Rt.T + centroid
+    return out

@@ -1,0 +1,276 @@
+"""Track preprocessing of thesis 4.2.1 and 4.3.1: clean -> smooth -> resample -> order -> frame.
+
+All tracks are (T, N, 3) arrays in metres: T timesteps, N particles, x/y/z.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.signal import savgol_filter
+
+from . import _checks
+from .errors import GeometryError
+
+#: Thesis 4.3.1: points farther than this from the cloud mean are outliers (metres).
+MAX_DISTANCE_FROM_MEAN_M = 0.20
+#: Thesis 4.2.1: median-distance outliers beyond this many standard deviations.
+OUTLIER_SIGMA = 3.0
+
+
+@dataclass(frozen=True)
+class CleanedTracks:
+    """Result of :func:`clean_tracks`.
+
+    ``tracks`` keeps the particles listed in ``kept`` (indices into the input's N axis);
+    ``dropped`` says, per reason, which input particles were removed.
+    """
+
+    tracks: np.ndarray
+    kept: np.ndarray
+    dropped: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def num_dropped(self) -> int:
+        return sum(len(v) for v in self.dropped.values())
+
+
+def clean_tracks(
+    tracks,
+    valid=None,
+    *,
+    depth=None,
+    sigma: float = OUTLIER_SIGMA,
+    max_distance_m: float = MAX_DISTANCE_FROM_MEAN_M,
+    min_points: int = 3,
+) -> CleanedTracks:
+    """Drop whole particle trajectories that are invalid or outliers (thesis 4.2.1, 4.3.1).
+
+    A particle (one column of the N axis) is dropped, in this order, when:
+
+    1. ``invalid_depth``: any frame is NaN/inf, is marked False in ``valid`` (T, N), or has
+       ``depth`` (T, N) equal to 0, NaN or inf (the thesis discards such trajectories);
+    2. ``median_outlier``: its median-over-time distance to the per-frame median of the
+       cloud exceeds the mean of those distances by more than ``sigma`` standard deviations;
+    3. ``far_from_mean``: in any frame it lies more than ``max_distance_m`` (20 cm) from the
+       mean of the remaining cloud.
+
+    Whole trajectories are dropped, never single frames, so the result is still a
+    consistent (T, N_kept, 3) track. Raises :class:`GeometryError` if fewer than
+    ``min_points`` particles survive.
+    """
+    try:
+        arr = np.asarray(tracks, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise GeometryError(f"tracks: expected a numeric (T, N, 3) array ({exc})") from None
+    if arr.ndim != 3 or arr.shape[-1] != 3 or 0 in arr.shape:
+        raise GeometryError(f"tracks: expected a non-empty (T, N, 3) array, got shape {arr.shape}")
+    n_frames, n_points, _ = arr.shape
+
+    bad = ~np.all(np.isfinite(arr), axis=-1)  # (T, N)
+    if valid is not None:
+        valid = np.asarray(valid)
+        if valid.shape != (n_frames, n_points):
+            raise GeometryError(f"valid: expected shape {(n_frames, n_points)} to match tracks, got {valid.shape}")
+        bad |= ~valid.astype(bool)
+    if depth is not None:
+        depth = np.asarray(depth, dtype=np.float64)
+        if depth.shape != (n_frames, n_points):
+            raise GeometryError(f"depth: expected shape {(n_frames, n_points)} to match tracks, got {depth.shape}")
+        bad |= ~np.isfinite(depth) | (depth == 0.0)
+
+    dropped: dict[str, np.ndarray] = {}
+    keep = ~bad.any(axis=0)
+    dropped["invalid_depth"] = np.flatnonzero(~keep)
+
+    def _require(count: int, stage: str) -> None:
+        if count < min_points:
+            raise GeometryError(
+                f"tracks: only {count} of {n_points} particles survive {stage} (need >= {min_points}); "
+                "the object is barely visible or the validity mask is wrong"
+            )
+
+    _require(int(keep.sum()), "the invalid-depth filter")
+
+    idx = np.flatnonzero(keep)
+    sub = arr[:, idx]
+    median = np.median(sub, axis=1, keepdims=True)  # (T, 1, 3)
+    r = np.median(np.linalg.norm(sub - median, axis=-1), axis=0)  # (N_kept,)
+    std = float(r.std())
+    outlier = r > r.mean() + sigma * std if std > 0 else np.zeros_like(r, dtype=bool)
+    dropped["median_outlier"] = idx[outlier]
+    idx = idx[~outlier]
+    _require(len(idx), "the median-distance outlier filter")
+
+    sub = arr[:, idx]
+    dist = np.linalg.norm(sub - sub.mean(axis=1, keepdims=True), axis=-1)  # (T, N)
+    far = (dist > max_distance_m).any(axis=0)
+    dropped["far_from_mean"] = idx[far]
+    idx = idx[~far]
+    _require(len(idx), "the 20 cm distance-from-mean filter")
+
+    return CleanedTracks(tracks=arr[:, idx].copy(), kept=idx, dropped=dropped)
+
+
+def savgol_smooth(tracks, window: int = 5, order: int = 2) -> np.ndarray:
+    """Savitzky-Golay filter along time, per particle and coordinate (thesis 4.3.1: 5, 2)."""
+    arr = _checks.track(tracks, "tracks")
+    window = _checks.positive_int(window, "window")
+    if window % 2 == 0 or order >= window:
+        raise GeometryError(f"savgol: window must be odd and > order; got window={window}, order={order}")
+    if arr.shape[0] < window:
+        raise GeometryError(
+            f"tracks: {arr.shape[0]} timesteps is shorter than the smoothing window {window}; "
+            "use a shorter window or a longer recording"
+        )
+    return savgol_filter(arr, window_length=window, polyorder=order, axis=0, mode="interp")
+
+
+def resample_time(tracks, T: int) -> np.ndarray:
+    """Resample to ``T`` timesteps (thesis 4.3.1).
+
+    Longer sequences: linear interpolation at ``T`` evenly spaced frames (first and last frame
+    kept exactly). Shorter: the final frame is repeated until the length is ``T``.
+    """
+    arr = _checks.track(tracks, "tracks")
+    T = _checks.positive_int(T, "T")
+    if T < 2:
+        raise GeometryError(f"T: a resampled trajectory needs at least 2 timesteps (first and last), got {T}")
+    n = arr.shape[0]
+    if n == T:
+        return arr.copy()
+    if n < T:
+        return np.concatenate([arr, np.repeat(arr[-1:], T - n, axis=0)], axis=0)
+    s = np.linspace(0.0, n - 1, T)
+    lo = np.floor(s).astype(int)
+    hi = np.minimum(lo + 1, n - 1)
+    w = (s - lo)[:, None, None]
+    out = (1.0 - w) * arr[lo] + w * arr[hi]
+    out[-1] = arr[-1]
+    return out
+
+
+def resample_points(tracks, N: int, rng) -> np.ndarray:
+    """Resample to ``N`` particles (thesis 4.3.1).
+
+    More than ``N``: keep ``N`` indices evenly spaced over the whole particle array (the
+    thesis' "uniformly sampling indices over the full range"). Fewer: append synthetic
+    particles, each the mean of 3 distinct randomly chosen particles, computed at every
+    timestep (the same 3 particles throughout, so a synthetic particle moves rigidly
+    with the object; inside the hull for convex objects). Needs at least 3 particles.
+    """
+    arr = _checks.track(tracks, "tracks")
+    N = _checks.positive_int(N, "N")
+    n = arr.shape[1]
+    if n == N:
+        return arr.copy()
+    if n > N:
+        idx = np.round(np.linspace(0, n - 1, N)).astype(int)
+        return arr[:, idx].copy()
+    if n < 3:
+        raise GeometryError(f"tracks: {n} particles; synthesising points needs at least 3")
+    rng = _checks.generator(rng)
+    triples = np.stack([rng.choice(n, size=3, replace=False) for _ in range(N - n)])  # (N-n, 3)
+    synthetic = arr[:, triples].mean(axis=2)  # (T, N-n, 3)
+    return np.concatenate([arr, synthetic], axis=1)
+
+
+def grid_order(points, *, axes: tuple[int, int] = (0, 1), y_down: bool = True) -> np.ndarray:
+    """Grid ordering of thesis 4.3.1: a permutation of the N indices, row-major over xy cells.
+
+    The bounding box of the cloud's x/y coordinates is split into a ceil(sqrt N) x ceil(sqrt N)
+    grid. Cells are visited row by row, top to bottom, and left to right inside a row; each
+    visited cell names its point. "Top" is the smallest y when ``y_down`` (camera frame: x
+    right, y down, as in the thesis, where the tracks are in the camera frame) and the
+    largest y otherwise.
+
+    The thesis picks, per cell, "a point closest to its centre" and is silent on empty cells,
+    crowded cells and ties. Here every point gets exactly one cell through the optimal
+    assignment (Hungarian method) of points to cell centres that minimises the total squared
+    distance, measured in cell units so tall and wide clouds get the same grid. Points are
+    then listed in the visiting order of their cells; cells without a point are skipped.
+    The result is always a permutation of ``range(N)``; it does not depend on the input
+    order (points are sorted lexicographically before the assignment, which settles ties).
+
+    ``axes`` picks the coordinates that play image x (right) and y: (0, 1) for the camera
+    frame; (0, 2) with ``y_down=False`` for a z-up world frame seen from the front.
+    Apply it to the first frame and carry it through the track: ``track[:, order]``.
+    """
+    pts = _checks.points(points, "points")
+    n = len(pts)
+    g = math.ceil(math.sqrt(n))
+    if len(axes) != 2 or len(set(axes)) != 2 or not all(a in (0, 1, 2) for a in axes):
+        raise GeometryError(f"axes: expected two different coordinates out of 0, 1, 2; got {axes!r}")
+    xy = pts[:, list(axes)].copy()
+    if not y_down:
+        xy[:, 1] = -xy[:, 1]
+    lo = xy.min(axis=0)
+    span = xy.max(axis=0) - lo
+    span[span <= 1e-12] = 1.0  # a flat extent: all points share one column or row
+    uv = (xy - lo) / span * g  # cell units, in [0, g]
+    # Sort first so ties resolve the same way whatever the input order.
+    presort = np.lexsort((pts[:, 2], pts[:, 1], pts[:, 0], xy[:, 0], xy[:, 1]))
+    rows, cols = np.meshgrid(np.arange(g), np.arange(g), indexing="ij")
+    centres = np.stack([cols.ravel() + 0.5, rows.ravel() + 0.5], axis=1)  # (g*g, 2), row-major
+    cost = ((uv[presort, None, :] - centres[None, :, :]) ** 2).sum(-1)  # (n, g*g)
+    point_rows, cell_cols = linear_sum_assignment(cost)
+    order = presort[point_rows[np.argsort(cell_cols)]]
+    return order.astype(np.int64)
+
+
+def to_cup_frame(points, cup_points) -> tuple[np.ndarray, np.ndarray]:
+    """Translate into the cup-centred frame of thesis 4.3.1: origin at the cup cloud's mean.
+
+    ``points`` may be a cloud (N, 3) or a track (T, N, 3); ``cup_points`` is the cup's
+    cloud (N_c, 3) at t = 0. Returns ``(points - centre, centre)``; add ``centre`` back
+    to return to the original frame.
+    """
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim not in (2, 3):
+        raise GeometryError(f"points: expected (N, 3) or (T, N, 3), got shape {arr.shape}")
+    arr = _checks.as_array(arr, "points", ndim=arr.ndim)
+    centre = _checks.points(cup_points, "cup_points").mean(axis=0)
+    return arr - centre, centre
+
+
+@dataclass(frozen=True)
+class NormalizationBounds:
+    """Per-coordinate bounds (metres) mapped to [-1, 1] by :func:`normalize`."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    @classmethod
+    def fit(cls, *arrays, margin: float = 0.0) -> NormalizationBounds:
+        """Bounds covering every (..., 3) array given, widened by ``margin`` of the span per side."""
+        if not arrays:
+            raise GeometryError("NormalizationBounds.fit: give at least one array")
+        flat = np.concatenate([_checks.as_array(a, "array", ndim=np.ndim(a)).reshape(-1, 3) for a in arrays])
+        low, high = flat.min(axis=0), flat.max(axis=0)
+        span = np.maximum(high - low, 1e-6)
+        return cls(low=low - margin * span, high=high + margin * span)
+
+    def __post_init__(self):
+        low = np.asarray(self.low, dtype=np.float64)
+        high = np.asarray(self.high, dtype=np.float64)
+        if low.shape != (3,) or high.shape != (3,):
+            raise GeometryError(f"bounds: low and high must have shape (3,), got {low.shape} and {high.shape}")
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
+            raise GeometryError(f"bounds: need finite low < high per axis, got low={low}, high={high}")
+        object.__setattr__(self, "low", low)
+        object.__setattr__(self, "high", high)
+
+
+def normalize(x, bounds: NormalizationBounds) -> np.ndarray:
+    """Map metres to [-1, 1] per coordinate: 2 (x - low) / (high - low) - 1 (thesis 4.3.1)."""
+    arr = _checks.as_array(x, "x", ndim=np.ndim(x))
+    return 2.0 * (arr - bounds.low) / (bounds.high - bounds.low) - 1.0
+
+
+def denormalize(x, bounds: NormalizationBounds) -> np.ndarray:
+    """Exact inverse of :func:`normalize`."""
+    arr = _checks.as_array(x, "x", ndim=np.ndim(x))
+    return (arr + 1.0) * 0.5 * (bounds.high - bounds.low) + bounds.low

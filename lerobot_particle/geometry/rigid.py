@@ -1,0 +1,153 @@
+"""Rigid poses from particle tracks (thesis 4.3.2): PCA initial pose + Kabsch-Umeyama steps.
+
+Poses are 4x4 homogeneous transforms ``T_world_object`` (metres); rotations are 3x3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _checks
+from .errors import GeometryError
+
+
+def rotation_angle(R) -> float | np.ndarray:
+    """Geodesic angle (radians, in [0, pi]) of a rotation matrix (3, 3) or a stack (..., 3, 3)."""
+    R = np.asarray(R, dtype=np.float64)
+    cos = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def axis_angle_matrix(axis, angle: float) -> np.ndarray:
+    """Rotation matrix (3, 3) about unit ``axis`` by ``angle`` radians (Rodrigues)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    norm = np.linalg.norm(axis)
+    if not np.isfinite(norm) or norm < 1e-12:
+        raise GeometryError(f"axis: expected a non-zero finite 3-vector, got {axis}")
+    x, y, z = axis / norm
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def principal_axes(points) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid (3,) and principal axes (3, 3) as columns, by decreasing variance, unsigned."""
+    pts = _checks.points(points, "points", min_points=3)
+    centroid = pts.mean(axis=0)
+    if _checks.spread_rank(pts) < 2:
+        raise GeometryError(
+            "points: coincident or collinear cloud; its principal axes (and so its orientation) "
+            "are undefined; give at least 3 non-collinear points"
+        )
+    _, _, vt = np.linalg.svd(pts - centroid, full_matrices=False)
+    return centroid, vt.T
+
+
+def pca_pose(points) -> np.ndarray:
+    """Initial object pose (4, 4) from PCA (thesis 4.3.2).
+
+    Position: the centroid. Orientation: columns are the principal axes by decreasing
+    variance. Sign rule of the thesis: the first element of the first and second axes is
+    made positive; the third axis is their cross product, so the frame is right-handed
+    (a proper rotation). Raises :class:`GeometryError` for fewer than 3 points or a
+    collinear/coincident cloud.
+    """
+    centroid, axes = principal_axes(points)
+    e1, e2 = axes[:, 0].copy(), axes[:, 1].copy()
+    if e1[0] < 0:
+        e1 = -e1
+    if e2[0] < 0:
+        e2 = -e2
+    e3 = np.cross(e1, e2)
+    pose = np.eye(4)
+    pose[:3, :3] = np.stack([e1, e2, e3], axis=1)
+    pose[:3, 3] = centroid
+    return pose
+
+
+def kabsch_umeyama(src, dst, *, with_scale: bool = False):
+    """Least-squares rigid transform with ``dst ≈ R @ src + t`` (Kabsch-Umeyama, thesis [55]).
+
+    ``src`` and ``dst`` are corresponding (N, 3) clouds. Returns ``(R, t)``, or
+    ``(R, t, s)`` with ``dst ≈ s R src + t`` when ``with_scale``. A reflection guard keeps
+    det(R) = +1 even for mirrored inputs. Raises :class:`GeometryError` for mismatched
+    shapes, fewer than 3 points, or a collinear/coincident ``src`` (rotation undefined).
+    """
+    a = _checks.points(src, "src", min_points=3)
+    b = _checks.points(dst, "dst", min_points=3)
+    if a.shape != b.shape:
+        raise GeometryError(f"src and dst must correspond point for point; got shapes {a.shape} and {b.shape}")
+    if _checks.spread_rank(a) < 2:
+        raise GeometryError("src: coincident or collinear points; the rotation about them is undefined")
+    mu_a, mu_b = a.mean(axis=0), b.mean(axis=0)
+    A, B = a - mu_a, b - mu_b
+    H = B.T @ A / len(a)  # cross-covariance, dst x src
+    U, S, Vt = np.linalg.svd(H)
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt)) or 1.0
+    R = U @ D @ Vt
+    if with_scale:
+        var_a = (A**2).sum() / len(a)
+        s = float(np.trace(np.diag(S) @ D) / var_a)
+        return R, mu_b - s * R @ mu_a, s
+    return R, mu_b - R @ mu_a
+
+
+def kabsch_batch(src, dst) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kabsch_umeyama` for B pairs at once: (B, N, 3) each -> R (B, 3, 3), t (B, 3).
+
+    Same guards: every source cloud must have at least 3 non-collinear points.
+    """
+    a = np.asarray(src, dtype=np.float64)
+    b = np.asarray(dst, dtype=np.float64)
+    if a.ndim != 3 or a.shape != b.shape or a.shape[-1] != 3 or a.shape[1] < 3 or a.shape[0] == 0:
+        raise GeometryError(f"src, dst: expected matching (B, N >= 3, 3) arrays, got {a.shape} and {b.shape}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise GeometryError("src, dst: non-finite values (NaN or inf)")
+    mu_a, mu_b = a.mean(axis=1, keepdims=True), b.mean(axis=1, keepdims=True)
+    A, B = a - mu_a, b - mu_b
+    spread = np.linalg.eigvalsh(np.einsum("bni,bnj->bij", A, A))  # ascending
+    scale = np.maximum(np.abs(a).max(axis=(1, 2)), 1.0) ** 2
+    if np.any(spread[:, 1] <= 1e-18 * scale * a.shape[1]):
+        bad = int(np.flatnonzero(spread[:, 1] <= 1e-18 * scale * a.shape[1])[0])
+        raise GeometryError(f"src[{bad}]: coincident or collinear points; the rotation about them is undefined")
+    H = np.einsum("bni,bnj->bij", B, A)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.ones((len(a), 3))
+    D[:, 2] = np.where(np.linalg.det(U @ Vt) < 0, -1.0, 1.0)
+    R = (U * D[:, None, :]) @ Vt
+    t = mu_b[:, 0] - np.einsum("bij,bj->bi", R, mu_a[:, 0])
+    return R, t
+
+
+def poses_from_track(track) -> np.ndarray:
+    """Object poses (T, 4, 4) along a particle track (T, N, 3) (thesis 4.3.2).
+
+    Frame 0 from :func:`pca_pose`; each later pose is the previous one composed with the
+    Kabsch-Umeyama transform between consecutive clouds: ``T_t = D_t @ T_{t-1}`` with
+    ``x_t ≈ D_t x_{t-1}``. The translation thus follows the centroid displacement.
+    """
+    trk = _checks.track(track, "track", min_points=3)
+    poses = np.empty((trk.shape[0], 4, 4))
+    poses[0] = pca_pose(trk[0])
+    if trk.shape[0] > 1:
+        R, d = kabsch_batch(trk[:-1], trk[1:])
+        steps = np.zeros((len(R), 4, 4))
+        steps[:, :3, :3], steps[:, :3, 3], steps[:, 3, 3] = R, d, 1.0
+        for t in range(1, trk.shape[0]):
+            poses[t] = steps[t - 1] @ poses[t - 1]
+    return poses
+
+
+def apply_poses(points, poses) -> np.ndarray:
+    """Move a cloud (N, 3), given at ``poses[0]``, through every pose: (T, N, 3).
+
+    ``x_t = T_t T_0^{-1} x_0``; the inverse of :func:`poses_from_track` for rigid tracks.
+    """
+    pts = _checks.points(points, "points")
+    P = np.asarray(poses, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (4, 4) or P.shape[0] == 0:
+        raise GeometryError(f"poses: expected shape (T, 4, 4), got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise GeometryError("poses: non-finite values")
+    rel = P @ np.linalg.inv(P[0])  # (T, 4, 4)
+    return np.einsum("tij,nj->tni", rel[:, :3, :3], pts) + rel[:, None, :3, 3]

@@ -1,0 +1,64 @@
+"""From candidate particle trajectories to the rigid object poses a robot executes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geometry import (
+    FeatureStats,
+    GeometryError,
+    batch_trajectory_features,
+    correct_rotation,
+    mahalanobis_select,
+    poses_from_track,
+)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A chosen trajectory and its poses.
+
+    ``track`` (T, N, 3) is the selected (and corrected) candidate; ``poses`` (T, 4, 4) the
+    object poses along it (same frame as the candidates, metres); ``features`` (M, 3) and
+    ``scores`` (M,) are every candidate's eq. 4.9 features and D_M² (eq. 4.8).
+    """
+
+    index: int
+    track: np.ndarray
+    poses: np.ndarray
+    features: np.ndarray
+    scores: np.ndarray
+
+
+def plan_from_candidates(
+    candidates,
+    target_points,
+    stats: FeatureStats,
+    *,
+    select: bool = True,
+    correct: bool = True,
+    correction_fraction: float = 0.25,
+) -> Plan:
+    """Thesis 4.4 then 4.3.2 on M candidate tracks (M, T, N, 3) of the moving object.
+
+    ``select``: pick the candidate of smallest Mahalanobis distance to ``stats`` (eq. 4.10);
+    otherwise candidate 0 (single inference). ``correct``: blend the relative-orientation
+    deviation from ``stats.mean[2]`` in over the final ``correction_fraction`` of steps.
+    """
+    cand = np.asarray(candidates, dtype=np.float64)
+    if cand.ndim != 4 or cand.shape[-1] != 3 or cand.shape[0] == 0:
+        raise GeometryError(f"candidates: expected shape (M, T, N, 3), got {cand.shape}")
+    if not isinstance(stats, FeatureStats):
+        raise GeometryError(f"stats: expected a FeatureStats, got {type(stats).__name__}")
+    features = batch_trajectory_features(cand, target_points)
+    if select:
+        index, scores = mahalanobis_select(features, stats.mean, stats.cov)
+    else:
+        index, scores = 0, np.full(len(cand), np.nan)
+    track = cand[index]
+    if correct:
+        mean_rel = float(np.clip(stats.mean[2], 0.0, np.pi))
+        track = correct_rotation(track, target_points, mean_rel, correction_fraction)
+    return Plan(index=index, track=track, poses=poses_from_track(track), features=features, scores=scores)

@@ -1,0 +1,143 @@
+import math
+
+import numpy as np
+import pytest
+
+from lerobot_particle.geometry import (
+    FeatureStats,
+    GeometryError,
+    batch_trajectory_features,
+    correct_rotation,
+    cylinder_surface_points,
+    fit_feature_stats,
+    kabsch_umeyama,
+    mahalanobis_select,
+    mahalanobis_sq,
+    pour_track,
+    regularized_inverse,
+    relative_angle,
+    rotation_angle,
+    synthetic_pour,
+    trajectory_features,
+)
+
+
+@pytest.fixture
+def scene():
+    rng = np.random.default_rng(1)
+    cup = cylinder_surface_points(100, rng, radius_m=0.05, height_m=0.09)
+    bottle = cylinder_surface_points(100, rng, radius_m=0.035, height_m=0.2, base=(0.3, 0.0, 0.0))
+    return bottle, cup
+
+
+def test_features_of_a_known_pour(scene):
+    bottle, cup = scene
+    track = pour_track(bottle, cup.mean(0), T=100, tilt_rad=math.radians(135))
+    d, rot, rel = trajectory_features(track, cup)
+    assert math.degrees(rot) == pytest.approx(135.0, abs=1e-6)
+    assert math.degrees(rel) == pytest.approx(135.0, abs=2.0)  # cup and bottle both upright at t=0
+    centroids = track.mean(axis=1)
+    assert d == pytest.approx(np.linalg.norm(centroids - cup.mean(0), axis=1).mean())
+    assert 0.1 < d < 0.4  # the Table 4.1 pour magnitude is 0.21 m
+
+
+def test_features_of_a_pick_are_small(scene):
+    bottle, cup = scene
+    lift = np.linspace(0, 0.1, 50)[:, None, None] * np.array([0, 0, 1.0])
+    d, rot, rel = trajectory_features(bottle[None] + lift, cup)
+    assert rot < 1e-9
+    assert math.degrees(rel) < 10.0  # noise of a sampled cup's axis (thesis pick: 5.95 ± 6.57°)
+
+
+def test_features_are_invariant_to_a_rigid_motion_about_the_vertical(scene):
+    bottle, cup = scene
+    track = pour_track(bottle, cup.mean(0))
+    c, s = math.cos(0.7), math.sin(0.7)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    shift = np.array([0.4, -0.2, 0.0])
+    np.testing.assert_allclose(
+        trajectory_features(track @ Rz.T + shift, cup @ Rz.T + shift), trajectory_features(track, cup), atol=1e-9
+    )
+
+
+def test_fit_stats_and_select_a_planted_best_candidate():
+    rng = np.random.default_rng(0)
+    feats = rng.normal(size=(200, 3)) * [0.036, 0.22, 0.28] + [0.208, 2.36, 2.30]
+    stats = fit_feature_stats({"pour": feats})["pour"]
+    np.testing.assert_allclose(stats.mean, feats.mean(0))
+    candidates = stats.mean + rng.normal(size=(20, 3)) * [0.2, 1.0, 1.0]
+    candidates[13] = stats.mean + [0.001, -0.002, 0.001]
+    best, scores = mahalanobis_select(candidates, stats.mean, stats.cov)
+    assert best == 13 and scores.shape == (20,)
+    assert scores[13] == pytest.approx(mahalanobis_sq(candidates[13:14], stats.mean, stats.cov)[0])
+
+
+def test_mahalanobis_accounts_for_variance():
+    mu, cov = np.zeros(2), np.diag([1.0, 100.0])
+    # 5 units along the wide axis is closer than 2 units along the narrow one
+    best, scores = mahalanobis_select(np.array([[2.0, 0.0], [0.0, 5.0]]), mu, cov)
+    assert best == 1
+    np.testing.assert_allclose(scores, [4.0, 0.25])
+
+
+def test_singular_covariance_is_regularised_not_inverted_blindly():
+    cov = np.diag([1.0, 1.0, 0.0])  # a constant feature
+    inv = regularized_inverse(cov)
+    assert np.all(np.isfinite(inv))
+    _, scores = mahalanobis_select(np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1e-2]]), np.zeros(3), cov)
+    assert np.all(np.isfinite(scores))
+    assert scores[1] > scores[0]  # leaving a zero-variance feature is penalised heavily
+
+
+def test_indefinite_covariance_is_an_error():
+    with pytest.raises(GeometryError, match="positive semi-definite"):
+        regularized_inverse(np.diag([1.0, -1.0, 1.0]))
+
+
+def test_fit_stats_needs_two_samples():
+    with pytest.raises(GeometryError, match="at least 2"):
+        fit_feature_stats({"pick": np.zeros((1, 3))})
+
+
+def test_feature_stats_round_trip_through_a_dict():
+    stats = fit_feature_stats({"pour": np.random.default_rng(0).normal(size=(5, 3))})["pour"]
+    back = FeatureStats.from_dict(stats.to_dict())
+    np.testing.assert_array_equal(back.mean, stats.mean)
+    np.testing.assert_array_equal(back.cov, stats.cov)
+
+
+def test_batch_features_match_single(scene):
+    track, cup = synthetic_pour(np.random.default_rng(3), T=30, n_bottle=25)
+    batch = np.stack([track, track + 0.01])
+    np.testing.assert_allclose(batch_trajectory_features(batch, cup)[0], trajectory_features(track, cup))
+
+
+@pytest.mark.parametrize("target_deg", [100.0, 132.0, 150.0])
+def test_correct_rotation_hits_the_mean_and_leaves_the_start_alone(scene, target_deg):
+    bottle, cup = scene
+    track = pour_track(bottle, cup.mean(0), T=100, tilt_rad=math.radians(120))
+    out = correct_rotation(track, cup, math.radians(target_deg))
+    assert math.degrees(relative_angle(out, cup)) == pytest.approx(target_deg, abs=1e-6)
+    np.testing.assert_array_equal(out[:75], track[:75])
+    # each frame is moved rigidly about its centroid
+    np.testing.assert_allclose(out.mean(axis=1), track.mean(axis=1), atol=1e-12)
+    d_in = np.linalg.norm(track[-1, :, None] - track[-1, None], axis=-1)
+    d_out = np.linalg.norm(out[-1, :, None] - out[-1, None], axis=-1)
+    np.testing.assert_allclose(d_out, d_in, atol=1e-12)
+    # the correction ramps in linearly over the final 25 frames
+    applied = [math.degrees(rotation_angle(kabsch_umeyama(track[t], out[t])[0])) for t in range(75, 100)]
+    delta = abs(target_deg - math.degrees(relative_angle(track, cup)))
+    np.testing.assert_allclose(applied, delta * np.arange(1, 26) / 25, atol=1e-6)
+
+
+def test_correct_rotation_from_parallel_axes(scene):
+    bottle, cup = scene
+    track = bottle[None] + np.linspace(0, 0.1, 20)[:, None, None] * np.array([0, 0, 1.0])
+    out = correct_rotation(track, cup, math.radians(30.0))
+    assert math.degrees(relative_angle(out, cup)) == pytest.approx(30.0, abs=1e-6)
+
+
+def test_correct_rotation_rejects_degrees(scene):
+    bottle, cup = scene
+    with pytest.raises(GeometryError, match="radians"):
+        correct_rotation(bottle[None].repeat(5, 0), cup, 132.0)

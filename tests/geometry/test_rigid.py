@@ -1,0 +1,115 @@
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from lerobot_particle.geometry import (
+    GeometryError,
+    apply_poses,
+    kabsch_umeyama,
+    pca_pose,
+    poses_from_track,
+    rotation_angle,
+    synthetic_pour,
+)
+
+
+def random_rigid(rng):
+    return Rotation.random(random_state=rng.integers(1 << 31)).as_matrix(), rng.normal(size=3)
+
+
+def test_kabsch_recovers_a_random_rigid_transform_exactly(rng):
+    for _ in range(20):
+        src = rng.normal(size=(30, 3))
+        R, t = random_rigid(rng)
+        R_est, t_est = kabsch_umeyama(src, src @ R.T + t)
+        np.testing.assert_allclose(R_est, R, atol=1e-10)
+        np.testing.assert_allclose(t_est, t, atol=1e-10)
+
+
+def test_kabsch_is_close_under_noise(rng):
+    src = rng.normal(size=(200, 3)) * 0.1
+    R, t = random_rigid(rng)
+    dst = src @ R.T + t + rng.normal(scale=1e-3, size=src.shape)
+    R_est, t_est = kabsch_umeyama(src, dst)
+    assert math.degrees(rotation_angle(R_est.T @ R)) < 0.5
+    assert np.linalg.norm(t_est - t) < 2e-3
+
+
+def test_kabsch_never_returns_a_reflection(rng):
+    src = rng.normal(size=(20, 3))
+    mirrored = src * np.array([-1.0, 1.0, 1.0])
+    R, _ = kabsch_umeyama(src, mirrored)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+def test_kabsch_with_scale(rng):
+    src = rng.normal(size=(20, 3))
+    R, t = random_rigid(rng)
+    R_est, t_est, s = kabsch_umeyama(src, 1.7 * src @ R.T + t, with_scale=True)
+    assert s == pytest.approx(1.7)
+    np.testing.assert_allclose(R_est, R, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "src, match",
+    [
+        (np.zeros((5, 3)), "collinear"),
+        (np.outer(np.arange(5.0), [1.0, 2.0, 3.0]), "collinear"),
+        (np.ones((2, 3)), "at least 3"),
+    ],
+)
+def test_kabsch_rejects_degenerate_sources(src, match):
+    with pytest.raises(GeometryError, match=match):
+        kabsch_umeyama(src, src)
+
+
+def test_kabsch_rejects_mismatched_shapes(rng):
+    with pytest.raises(GeometryError, match="correspond"):
+        kabsch_umeyama(rng.normal(size=(5, 3)), rng.normal(size=(6, 3)))
+
+
+def test_pca_pose_is_a_proper_rotation_with_the_sign_rule(rng):
+    pts = rng.normal(size=(100, 3)) * np.array([0.1, 0.03, 0.01])
+    pose = pca_pose(pts @ random_rigid(rng)[0].T)
+    R = pose[:3, :3]
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert R[0, 0] > 0 and R[0, 1] > 0  # first element of the first two axes is positive
+
+
+def test_pca_pose_first_axis_is_the_elongation(rng):
+    pts = rng.normal(size=(200, 3)) * np.array([0.01, 0.01, 0.2])
+    pose = pca_pose(pts + np.array([1.0, 2.0, 3.0]))
+    assert abs(pose[2, 0]) > 0.99
+    np.testing.assert_allclose(pose[:3, 3], pts.mean(axis=0) + [1.0, 2.0, 3.0])
+
+
+def test_pca_pose_is_equivariant_to_translation(rng):
+    pts = rng.normal(size=(50, 3)) * np.array([0.1, 0.05, 0.02])
+    a, b = pca_pose(pts), pca_pose(pts + 5.0)
+    np.testing.assert_allclose(a[:3, :3], b[:3, :3], atol=1e-10)
+    np.testing.assert_allclose(b[:3, 3] - a[:3, 3], 5.0)
+
+
+def test_pca_pose_rejects_collinear_points():
+    with pytest.raises(GeometryError, match="collinear"):
+        pca_pose(np.outer(np.linspace(0, 1, 10), [0.0, 0.0, 1.0]))
+
+
+def test_poses_from_track_round_trips_through_apply_poses():
+    track, _ = synthetic_pour(np.random.default_rng(4), T=50, n_bottle=40)
+    poses = poses_from_track(track)
+    assert poses.shape == (50, 4, 4)
+    np.testing.assert_allclose(apply_poses(track[0], poses), track, atol=1e-10)
+    # translation follows the centroid, rotation ends at the pour's tilt
+    np.testing.assert_allclose(poses[:, :3, 3], track.mean(axis=1), atol=1e-10)
+    tilt = math.degrees(rotation_angle(poses[-1, :3, :3] @ poses[0, :3, :3].T))
+    assert 115.0 < tilt < 150.0
+
+
+def test_apply_poses_rejects_bad_poses(rng):
+    with pytest.raises(GeometryError, match=r"\(T, 4, 4\)"):
+        apply_poses(rng.normal(size=(5, 3)), np.eye(4))
