@@ -1,0 +1,128 @@
+"""Raw particle-track dataset -> prepared training dataset (thesis 4.3.1).
+
+Per demonstration and phase: clean (invalid depth, 3σ median outliers, 20 cm rule) ->
+Savitzky-Golay (5, 2) -> resample to T frames and N particles -> grid order at t = 0 ->
+cup-centred frame. The per-action feature statistics (μ_a, Σ_a of eq. 4.8) are fitted on
+the training split only and stored in the prepared dataset's ``meta/particle.json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import geometry as g
+from .errors import ParticleDataError
+from .prepared import ACTIONS, PreparedSample, feature_stats_table, write_prepared_dataset
+from .raw import RawEpisode, load_raw_episodes
+
+#: Grid order in a front view of the z-up world: x to the right, z up (see docs/data.md).
+ORDER_AXES = (0, 2)
+ORDER_Y_DOWN = False
+
+
+def order_cloud(points: np.ndarray) -> np.ndarray:
+    """Indices that grid-order a cloud (N, 3) the way every prepared sample is ordered."""
+    return g.grid_order(points, axes=ORDER_AXES, y_down=ORDER_Y_DOWN)
+
+
+def prepare_target_cloud(cup_track: np.ndarray, valid: np.ndarray | None, N: int, rng) -> np.ndarray:
+    """The static target's cloud (N, 3): cleaned, per-particle temporal median, resampled to N,
+    grid-ordered (world frame)."""
+    cleaned = g.clean_tracks(cup_track, valid)
+    cloud = np.median(cleaned.tracks, axis=0)
+    cloud = g.resample_points(cloud[None], N, rng)[0]
+    return cloud[order_cloud(cloud)]
+
+
+def prepare_moving_track(track: np.ndarray, valid: np.ndarray | None, N: int, T: int, rng) -> np.ndarray:
+    """The moving object's phase track -> (T, N, 3), grid-ordered at t = 0 (world frame)."""
+    cleaned = g.clean_tracks(track, valid)
+    smooth = g.savgol_smooth(cleaned.tracks)
+    sample = g.resample_points(g.resample_time(smooth, T), N, rng)
+    return sample[:, order_cloud(sample[0])]
+
+
+def phase_ranges(phases: list[str]) -> dict[str, tuple[int, int]]:
+    """Frame ranges [start, end) of each phase; phases must be contiguous and in order."""
+    ranges: dict[str, tuple[int, int]] = {}
+    start = 0
+    for t in range(1, len(phases) + 1):
+        if t == len(phases) or phases[t] != phases[start]:
+            label = phases[start]
+            if label in ranges:
+                raise ParticleDataError(f"phase {label!r} occurs twice (frames {ranges[label]} and {start}-{t}); phases must be contiguous")
+            ranges[label] = (start, t)
+            start = t
+    return ranges
+
+
+def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, moving: str = "bottle",
+                    target: str = "cup", episode_index: int = -1, min_phase_frames: int = 5) -> list[PreparedSample]:
+    """One raw demonstration -> one :class:`PreparedSample` per phase (cup frame)."""
+    where = f"episode {episode_index}"
+    for obj in (moving, target):
+        if obj not in episode.tracks:
+            raise ParticleDataError(f"{where}: no particles for object {obj!r}; it has {sorted(episode.tracks)}")
+    samples = []
+    for action, (start, end) in phase_ranges(episode.phases).items():
+        if end - start < min_phase_frames:
+            raise ParticleDataError(f"{where}: phase {action!r} has {end - start} frames; at least {min_phase_frames} are needed")
+        sl = slice(start, end)
+        try:
+            cup = prepare_target_cloud(episode.tracks[target][sl], episode.valid[target][sl], N, rng)
+            track = prepare_moving_track(episode.tracks[moving][sl], episode.valid[moving][sl], N, T, rng)
+        except g.GeometryError as exc:
+            raise ParticleDataError(f"{where}, phase {action!r}: {exc}") from None
+        centre = cup.mean(axis=0)
+        samples.append(PreparedSample(track=track - centre, target=cup - centre, action=action, source_episode=episode_index))
+    return samples
+
+
+@dataclass
+class PrepareReport:
+    samples: int
+    train_demos: list[int]
+    val_demos: list[int]
+    table: str
+
+
+def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[int], list[int]]:
+    """Seeded split of demonstration indices into (train, validation)."""
+    if not (0 <= num_val < num_demos):
+        raise ParticleDataError(f"validation split: {num_val} held-out demonstrations of {num_demos}; need 0 <= val < total")
+    perm = np.random.default_rng(seed).permutation(num_demos)
+    return sorted(perm[num_val:].tolist()), sorted(perm[:num_val].tolist())
+
+
+def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int = 100, val_demos: int = 9,
+                    seed: int = 0, moving: str = "bottle", target: str = "cup", overwrite: bool = False):
+    """Prepare every demonstration of a raw dataset; returns ``(dataset, report)``."""
+    meta, episodes = load_raw_episodes(raw_root)
+    if meta.frame != "world":
+        raise ParticleDataError(f"{raw_root}: particles are in frame {meta.frame!r}; prepare needs the z-up 'world' frame")
+    rng = np.random.default_rng(seed)
+    train, val = split_demonstrations(len(episodes), min(val_demos, max(len(episodes) - 1, 0)), seed)
+    samples, sample_demo = [], []
+    for i, ep in enumerate(episodes):
+        for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i):
+            samples.append(s)
+            sample_demo.append(i)
+    train_set = set(train)
+    split = {"train": [k for k, d in enumerate(sample_demo) if d in train_set],
+             "validation": [k for k, d in enumerate(sample_demo) if d not in train_set]}
+    by_action: dict[str, list[np.ndarray]] = {}
+    for k in split["train"]:
+        s = samples[k]
+        by_action.setdefault(s.action, []).append(g.trajectory_features(s.track, s.target))
+    missing = [a for a in ACTIONS if len(by_action.get(a, [])) < 2]
+    if missing:
+        raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
+    stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()})
+    source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
+              "order": {"axes": list(ORDER_AXES), "y_down": ORDER_Y_DOWN}}
+    ds = write_prepared_dataset(samples, output_root, repo_id, feature_stats=stats, splits=split, source=source,
+                                moving=moving, target=target, overwrite=overwrite)
+    return ds, PrepareReport(samples=len(samples), train_demos=train, val_demos=val, table=feature_stats_table(stats))

@@ -1,0 +1,209 @@
+"""The *prepared* particle dataset: what the policy trains on (thesis 4.3.1).
+
+One LeRobot episode per sample (one phase of one demonstration), ``T`` frames each. Frame
+``t`` holds, in the cup frame (origin at the cup cloud's mean at t = 0, world axes, z up,
+metres), grid-ordered at t = 0 and carried through the track:
+
+- ``observation.particles.<moving>`` float32 (N, 3): the moving object's cloud at frame t
+  (frame 0 is the condition P_moving of eq. 4.2);
+- ``observation.particles.<target>`` float32 (N, 3): the static target's cloud at t = 0;
+- ``action`` float32 (N, 3): the moving object's cloud at frame t — the trajectory X of
+  eq. 4.3 is ``action`` over frames 0..T-1;
+- ``task``: the action label (``pick``, ``pour`` or ``place``).
+
+``meta/particle.json`` beside LeRobot's own metadata holds what the policy and the
+planner need: N, T, object names, per-action feature statistics (μ_a, Σ_a of eq. 4.8 over
+the training split), the training/validation split, and where the data came from.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import FeatureStats
+from .errors import ParticleDataError
+
+ACTIONS = ("pick", "pour", "place")
+PARTICLE_META_FILE = "meta/particle.json"
+FORMAT_VERSION = 1
+
+
+def particle_key(obj: str) -> str:
+    """The LeRobot feature key of an object's cloud: ``observation.particles.<obj>``."""
+    return f"observation.particles.{obj}"
+
+
+def prepared_features(N: int, moving: str = "bottle", target: str = "cup") -> dict:
+    """LeRobot ``features`` of a prepared dataset with ``N`` particles per object."""
+    spec = {"dtype": "float32", "shape": (N, 3), "names": ["particle", "xyz"]}
+    return {particle_key(moving): dict(spec), particle_key(target): dict(spec), "action": dict(spec)}
+
+
+@dataclass(frozen=True)
+class PreparedSample:
+    """One training sample: the moving object's track (T, N, 3), the target cloud (N, 3),
+    the action label; cup-frame metres, grid-ordered."""
+
+    track: np.ndarray
+    target: np.ndarray
+    action: str
+    source_episode: int = -1
+
+    def __post_init__(self):
+        tr = np.asarray(self.track)
+        tg = np.asarray(self.target)
+        if tr.ndim != 3 or tr.shape[-1] != 3 or tg.shape != tr.shape[1:]:
+            raise ParticleDataError(
+                f"PreparedSample: track must be (T, N, 3) and target (N, 3) with the same N; got {tr.shape} and {tg.shape}"
+            )
+        if not (np.all(np.isfinite(tr)) and np.all(np.isfinite(tg))):
+            raise ParticleDataError("PreparedSample: non-finite values in track or target")
+        if self.action not in ACTIONS:
+            raise ParticleDataError(f"PreparedSample: unknown action {self.action!r}; expected one of {ACTIONS}")
+
+
+@dataclass
+class ParticleMeta:
+    """Contents of ``meta/particle.json``."""
+
+    N: int
+    T: int
+    moving: str = "bottle"
+    target: str = "cup"
+    feature_stats: dict[str, FeatureStats] = field(default_factory=dict)
+    splits: dict[str, list[int]] = field(default_factory=dict)
+    source: dict = field(default_factory=dict)
+    format_version: int = FORMAT_VERSION
+
+    def to_json(self) -> dict:
+        return {
+            "format_version": self.format_version,
+            "N": self.N,
+            "T": self.T,
+            "moving": self.moving,
+            "target": self.target,
+            "feature_names": ["d_inter_m", "theta_rot_rad", "theta_rel_rad"],
+            "feature_stats": {a: s.to_dict() for a, s in self.feature_stats.items()},
+            "splits": self.splits,
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict, where: str = "meta/particle.json") -> ParticleMeta:
+        try:
+            return cls(
+                N=int(d["N"]),
+                T=int(d["T"]),
+                moving=str(d["moving"]),
+                target=str(d["target"]),
+                feature_stats={a: FeatureStats.from_dict(s) for a, s in d["feature_stats"].items()},
+                splits={k: [int(i) for i in v] for k, v in d.get("splits", {}).items()},
+                source=dict(d.get("source", {})),
+                format_version=int(d.get("format_version", FORMAT_VERSION)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParticleDataError(f"{where}: malformed particle metadata ({exc!r}); re-run `lerobot-particle prepare`") from None
+
+
+def load_particle_meta(root) -> ParticleMeta:
+    """Read ``meta/particle.json`` of a prepared dataset at ``root``."""
+    path = Path(root) / PARTICLE_META_FILE
+    if not path.is_file():
+        raise ParticleDataError(
+            f"{path}: not found; {root} is not a prepared particle dataset (make one with `lerobot-particle prepare`)"
+        )
+    try:
+        return ParticleMeta.from_json(json.loads(path.read_text()), str(path))
+    except json.JSONDecodeError as exc:
+        raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
+
+
+def _discard(ds, partial: Path) -> None:
+    """Close a half-written LeRobotDataset (its parquet writer still holds files) and delete it."""
+    if ds is not None:
+        try:
+            ds.finalize()
+        except Exception:  # noqa: BLE001 - the dataset is being thrown away
+            pass
+    shutil.rmtree(partial, ignore_errors=True)
+
+
+def write_prepared_dataset(
+    samples: Iterable[PreparedSample],
+    root,
+    repo_id: str,
+    *,
+    feature_stats: dict[str, FeatureStats],
+    splits: dict[str, list[int]] | None = None,
+    source: dict | None = None,
+    moving: str = "bottle",
+    target: str = "cup",
+    fps: int = 10,
+    overwrite: bool = False,
+):
+    """Write samples as a LeRobotDataset at ``root`` plus ``meta/particle.json``.
+
+    The dataset is built in ``<root>.partial`` and moved into place only when complete, so
+    an interrupted run never leaves a dataset that loads as if whole. Returns the
+    :class:`~lerobot.datasets.lerobot_dataset.LeRobotDataset`.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = Path(root)
+    if root.exists():
+        if not overwrite:
+            raise ParticleDataError(f"{root}: already exists; choose another --output or pass overwrite")
+        shutil.rmtree(root)
+    partial = root.with_name(root.name + ".partial")
+    if partial.exists():
+        shutil.rmtree(partial)
+    samples = list(samples)
+    if not samples:
+        raise ParticleDataError("write_prepared_dataset: no samples to write")
+    T, N = samples[0].track.shape[:2]
+    for i, s in enumerate(samples):
+        if s.track.shape != (T, N, 3):
+            raise ParticleDataError(f"sample {i}: track shape {s.track.shape}, expected {(T, N, 3)} like sample 0")
+    ds = None
+    try:
+        ds = LeRobotDataset.create(repo_id, fps=fps, features=prepared_features(N, moving, target), root=partial,
+                                   use_videos=False)
+        key_m, key_t = particle_key(moving), particle_key(target)
+        for s in samples:
+            tg = s.target.astype(np.float32)
+            for t in range(T):
+                frame = s.track[t].astype(np.float32)
+                ds.add_frame({key_m: frame, key_t: tg, "action": frame, "task": s.action})
+            ds.save_episode()
+        ds.finalize()
+        meta = ParticleMeta(N=N, T=T, moving=moving, target=target, feature_stats=feature_stats,
+                            splits=splits or {"train": list(range(len(samples)))}, source=source or {})
+        meta_json = meta.to_json()
+        meta_json["source_episodes"] = [int(s.source_episode) for s in samples]
+        (partial / PARTICLE_META_FILE).write_text(json.dumps(meta_json, indent=2))
+    except BaseException:
+        _discard(ds, partial)
+        raise
+    partial.rename(root)
+    return LeRobotDataset(repo_id, root=root)
+
+
+def feature_stats_table(stats: dict[str, FeatureStats]) -> str:
+    """Table 4.1 analogue: mean and standard deviation of each feature per action."""
+    rows = ["action   d_inter (m)        θ_rot (deg)          θ_rel (deg)          samples"]
+    for action in [a for a in ACTIONS if a in stats] + [a for a in stats if a not in ACTIONS]:
+        s = stats[action]
+        sd = np.sqrt(np.maximum(np.diag(s.cov), 0.0))
+        rows.append(
+            f"{action:8s} {s.mean[0]:.3f} ± {sd[0]:.3f}    "
+            f"{math.degrees(s.mean[1]):7.2f} ± {math.degrees(sd[1]):6.2f}    "
+            f"{math.degrees(s.mean[2]):7.2f} ± {math.degrees(sd[2]):6.2f}    {s.count}"
+        )
+    return "\n".join(rows)

@@ -1,0 +1,232 @@
+"""The *raw* particle-track dataset: tracked object particles from a demonstration video.
+
+One LeRobot episode per demonstration. Per frame:
+
+- ``observation.particles.<object>`` float32 (N_raw, 3): the object's tracked particles in
+  the frame named by the metadata (``world``: z up, metres);
+- ``observation.particles.<object>.valid`` bool (N_raw,): False where the tracker lost the
+  particle or depth was invalid (the coordinates are then NaN);
+- optional ``observation.images.<camera>`` (H, W, 3) uint8 and ``observation.depth.<camera>``
+  float32 (H, W) metres;
+- ``task``: the phase label of the frame (``pick``, ``pour``, ``place``).
+
+``meta/particle_raw.json`` holds the object names, the coordinate frame, the camera
+(intrinsics, distortion, extrinsics = hand-eye calibration), and the source (simulation
+with its noise model, or a named tracker).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .camera import CameraModel
+from .errors import ParticleDataError
+from .prepared import ACTIONS, _discard, particle_key
+
+RAW_META_FILE = "meta/particle_raw.json"
+RAW_FORMAT_VERSION = 1
+
+
+def valid_key(obj: str) -> str:
+    return f"{particle_key(obj)}.valid"
+
+
+def raw_features(objects: dict[str, int], *, camera_name: str = "front", image_hw: tuple[int, int] | None = None,
+                 with_depth: bool = False) -> dict:
+    """LeRobot ``features`` of a raw dataset: ``objects`` maps object name -> particle count."""
+    if not objects:
+        raise ParticleDataError("raw_features: give at least one object, e.g. {'bottle': 200, 'cup': 200}")
+    feats: dict = {}
+    for name, n in objects.items():
+        if int(n) < 3:
+            raise ParticleDataError(f"raw_features: object {name!r} has {n} particles; at least 3 are needed")
+        feats[particle_key(name)] = {"dtype": "float32", "shape": (int(n), 3), "names": ["particle", "xyz"]}
+        feats[valid_key(name)] = {"dtype": "bool", "shape": (int(n),), "names": ["particle"]}
+    if image_hw is not None:
+        h, w = image_hw
+        feats[f"observation.images.{camera_name}"] = {"dtype": "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]}
+        if with_depth:
+            feats[f"observation.depth.{camera_name}"] = {"dtype": "float32", "shape": (h, w), "names": ["height", "width"]}
+    return feats
+
+
+@dataclass
+class RawEpisode:
+    """One demonstration: per object a track (T, N, 3) and validity (T, N); a phase per frame."""
+
+    tracks: dict[str, np.ndarray]
+    valid: dict[str, np.ndarray]
+    phases: list[str]
+    rgb: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.phases)
+
+    def check(self, where: str = "episode") -> None:
+        """Raise :class:`ParticleDataError` naming the first inconsistency."""
+        T = len(self.phases)
+        if T < 2:
+            raise ParticleDataError(f"{where}: needs at least 2 frames, got {T}")
+        bad = sorted({p for p in self.phases if p not in ACTIONS})
+        if bad:
+            raise ParticleDataError(f"{where}: unknown phase labels {bad}; expected {ACTIONS}")
+        if set(self.tracks) != set(self.valid):
+            raise ParticleDataError(f"{where}: tracks for {sorted(self.tracks)} but validity for {sorted(self.valid)}")
+        for name, trk in self.tracks.items():
+            trk = np.asarray(trk)
+            if trk.ndim != 3 or trk.shape[0] != T or trk.shape[2] != 3:
+                raise ParticleDataError(f"{where}: object {name!r} track has shape {trk.shape}, expected ({T}, N, 3)")
+            v = np.asarray(self.valid[name])
+            if v.shape != trk.shape[:2]:
+                raise ParticleDataError(f"{where}: object {name!r} validity has shape {v.shape}, expected {trk.shape[:2]}")
+            if np.any(~np.isfinite(trk[v.astype(bool)])):
+                raise ParticleDataError(f"{where}: object {name!r} has non-finite coordinates marked valid")
+        for key, arr, nd in (("rgb", self.rgb, 4), ("depth", self.depth, 3)):
+            if arr is not None and (np.ndim(arr) != nd or len(arr) != T):
+                raise ParticleDataError(f"{where}: {key} has shape {np.shape(arr)}, expected {T} frames")
+
+
+@dataclass
+class RawMeta:
+    objects: list[str]
+    frame: str
+    camera: CameraModel | None
+    source: dict
+    fps: int
+    format_version: int = RAW_FORMAT_VERSION
+
+    def to_json(self) -> dict:
+        return {"format_version": self.format_version, "objects": self.objects, "frame": self.frame,
+                "camera": self.camera.to_dict() if self.camera else None, "source": self.source, "fps": self.fps}
+
+    @classmethod
+    def from_json(cls, d: dict, where: str) -> RawMeta:
+        try:
+            return cls(objects=list(d["objects"]), frame=str(d["frame"]),
+                       camera=CameraModel.from_dict(d["camera"], where) if d.get("camera") else None,
+                       source=dict(d.get("source", {})), fps=int(d["fps"]),
+                       format_version=int(d.get("format_version", RAW_FORMAT_VERSION)))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ParticleDataError):
+                raise
+            raise ParticleDataError(f"{where}: malformed raw particle metadata ({exc!r})") from None
+
+
+def write_raw_dataset(
+    episodes: Iterable[RawEpisode],
+    root,
+    repo_id: str,
+    *,
+    objects: dict[str, int],
+    camera: CameraModel | None,
+    source: dict,
+    fps: int,
+    frame: str = "world",
+    camera_name: str = "front",
+    image_hw: tuple[int, int] | None = None,
+    with_depth: bool = False,
+    overwrite: bool = False,
+    on_episode: Callable[[int], None] | None = None,
+):
+    """Write demonstrations as a raw particle-track LeRobotDataset at ``root``.
+
+    ``episodes`` may be a generator (e.g. a running collection). The dataset is built in
+    ``<root>.partial`` and renamed only once every episode and the metadata are written: an
+    interrupted or failed run leaves no dataset that loads as if whole.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = Path(root)
+    if root.exists():
+        if not overwrite:
+            raise ParticleDataError(f"{root}: already exists; choose another output or overwrite it")
+        shutil.rmtree(root)
+    partial = root.with_name(root.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    features = raw_features(objects, camera_name=camera_name, image_hw=image_hw, with_depth=with_depth)
+    count = 0
+    ds = None
+    try:
+        ds = LeRobotDataset.create(repo_id, fps=fps, features=features, root=partial, use_videos=False)
+        for i, ep in enumerate(episodes):
+            ep.check(f"episode {i}")
+            if set(ep.tracks) != set(objects):
+                raise ParticleDataError(f"episode {i}: objects {sorted(ep.tracks)}, expected {sorted(objects)}")
+            for name, n in objects.items():
+                if ep.tracks[name].shape[1] != n:
+                    raise ParticleDataError(f"episode {i}: object {name!r} has {ep.tracks[name].shape[1]} particles, expected {n}")
+            for t in range(ep.num_frames):
+                frame_dict = {"task": ep.phases[t]}
+                for name in objects:
+                    v = np.asarray(ep.valid[name][t], dtype=bool)
+                    pts = np.where(v[:, None], ep.tracks[name][t], np.nan).astype(np.float32)
+                    frame_dict[particle_key(name)] = pts
+                    frame_dict[valid_key(name)] = v
+                if image_hw is not None:
+                    if ep.rgb is None:
+                        raise ParticleDataError(f"episode {i}: the dataset has images but the episode has no rgb")
+                    frame_dict[f"observation.images.{camera_name}"] = ep.rgb[t]
+                    if with_depth:
+                        frame_dict[f"observation.depth.{camera_name}"] = np.asarray(ep.depth[t], dtype=np.float32)
+                ds.add_frame(frame_dict)
+            ds.save_episode()
+            count += 1
+            if on_episode is not None:
+                on_episode(count)
+        if count == 0:
+            raise ParticleDataError("write_raw_dataset: no episodes were given")
+        ds.finalize()
+        meta = RawMeta(objects=list(objects), frame=frame, camera=camera, source=source, fps=fps)
+        (partial / RAW_META_FILE).write_text(json.dumps(meta.to_json(), indent=2))
+    except BaseException:
+        _discard(ds, partial)
+        raise
+    partial.rename(root)
+    return LeRobotDataset(repo_id, root=root)
+
+
+def load_raw_meta(root) -> RawMeta:
+    path = Path(root) / RAW_META_FILE
+    if not path.is_file():
+        raise ParticleDataError(f"{path}: not found; {root} is not a raw particle-track dataset "
+                                "(make one with `lerobot-particle collect` or `lerobot-particle ingest`)")
+    try:
+        return RawMeta.from_json(json.loads(path.read_text()), str(path))
+    except json.JSONDecodeError as exc:
+        raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
+
+
+def load_raw_episodes(root, repo_id: str = "local/raw") -> tuple[RawMeta, list[RawEpisode]]:
+    """Read every episode of a raw dataset (particles, validity and phases; no images)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    meta = load_raw_meta(root)
+    ds = LeRobotDataset(repo_id, root=root)
+    missing = [k for o in meta.objects for k in (particle_key(o), valid_key(o)) if k not in ds.features]
+    if missing:
+        raise ParticleDataError(f"{root}: raw dataset lacks features {missing}; it was not written by write_raw_dataset")
+    tasks = {int(row.task_index): str(name) for name, row in ds.meta.tasks.iterrows()}
+    hf = ds.hf_dataset.with_format("numpy")
+    cols = [particle_key(o) for o in meta.objects] + [valid_key(o) for o in meta.objects]
+    ep_index = np.asarray(hf["episode_index"])
+    task_index = np.asarray(hf["task_index"])
+    data = {c: np.stack(hf[c]) if not isinstance(hf[c], np.ndarray) else hf[c] for c in cols}
+    episodes = []
+    for e in np.unique(ep_index):
+        rows = np.flatnonzero(ep_index == e)
+        episodes.append(RawEpisode(
+            tracks={o: data[particle_key(o)][rows].astype(np.float64) for o in meta.objects},
+            valid={o: data[valid_key(o)][rows].astype(bool) for o in meta.objects},
+            phases=[tasks[int(i)] for i in task_index[rows]],
+            info={"episode_index": int(e)},
+        ))
+    return meta, episodes

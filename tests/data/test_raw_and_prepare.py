@@ -1,0 +1,125 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from conftest import synthetic_demo
+
+from lerobot_particle import geometry as g
+from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key
+from lerobot_particle.data.phases import load_phase_file, phases_from_boundaries, segment_phases
+from lerobot_particle.data.prepare import phase_ranges, prepare_dataset, prepare_episode
+from lerobot_particle.data.raw import load_raw_episodes, load_raw_meta, write_raw_dataset
+
+OBJECTS = {"bottle": 60, "cup": 40}
+
+
+def write_demos(root, camera, n, seed=0):
+    rng = np.random.default_rng(seed)
+    eps = [synthetic_demo(rng)[0] for _ in range(n)]
+    write_raw_dataset(eps, root, "local/raw", objects=OBJECTS, camera=camera, source={"kind": "synthetic"}, fps=20)
+    return eps
+
+
+def test_raw_dataset_round_trips(tmp_path, camera):
+    eps = write_demos(tmp_path / "raw", camera, 2)
+    meta, back = load_raw_episodes(tmp_path / "raw")
+    assert meta.objects == ["bottle", "cup"] and meta.fps == 20 and meta.camera is not None
+    np.testing.assert_array_equal(meta.camera.K, camera.K)
+    assert len(back) == 2
+    for a, b in zip(eps, back):
+        assert a.phases == b.phases
+        np.testing.assert_array_equal(a.valid["bottle"], b.valid["bottle"])
+        v = a.valid["bottle"]
+        np.testing.assert_allclose(b.tracks["bottle"][v], a.tracks["bottle"][v], atol=1e-6)
+        assert np.isnan(b.tracks["bottle"][~v]).all()
+
+
+def test_failed_collection_leaves_no_dataset(tmp_path, camera):
+    rng = np.random.default_rng(0)
+
+    def episodes():
+        yield synthetic_demo(rng)[0]
+        raise RuntimeError("simulator crashed")
+
+    with pytest.raises(RuntimeError, match="crashed"):
+        write_raw_dataset(episodes(), tmp_path / "raw", "local/raw", objects=OBJECTS, camera=camera, source={}, fps=20)
+    assert not (tmp_path / "raw").exists() and not (tmp_path / "raw.partial").exists()
+    with pytest.raises(ParticleDataError, match="not a raw particle-track dataset"):
+        load_raw_meta(tmp_path / "raw")
+
+
+def test_bad_episode_is_rejected_before_writing(tmp_path, camera):
+    ep, _ = synthetic_demo(np.random.default_rng(0))
+    ep.phases[3] = "stir"
+    with pytest.raises(ParticleDataError, match="unknown phase"):
+        write_raw_dataset([ep], tmp_path / "raw", "local/raw", objects=OBJECTS, camera=camera, source={}, fps=20)
+    assert not (tmp_path / "raw").exists()
+
+
+def test_segment_phases_finds_the_true_boundaries(rng):
+    for _ in range(5):
+        ep, (pour_start, place_start) = synthetic_demo(rng)
+        seg = segment_phases(ep.tracks["bottle"], ep.valid["bottle"])
+        assert abs(seg.pour_start - pour_start) <= 12, (seg, pour_start)
+        assert abs(seg.place_start - place_start) <= 8, (seg, place_start)  # the turn-back is flat
+        assert seg.lift_off is not None and seg.lift_off < seg.pour_start
+        assert math.degrees(seg.max_tilt_rad) == pytest.approx(130, abs=6)
+
+
+def test_segment_phases_rejects_a_demo_without_pour(rng):
+    ep, _ = synthetic_demo(rng)
+    with pytest.raises(ParticleDataError, match="no pour"):
+        segment_phases(ep.tracks["bottle"][:30], ep.valid["bottle"][:30])
+
+
+def test_phase_file_json_and_csv(tmp_path):
+    (tmp_path / "p.json").write_text(json.dumps({"pick": [0, 10], "pour": [10, 25], "place": [25, 40]}))
+    assert load_phase_file(tmp_path / "p.json", 40) == phases_from_boundaries(40, 10, 25)
+    (tmp_path / "p.csv").write_text("pick,0,10\npour,10,25\nplace,25,40\n")
+    assert load_phase_file(tmp_path / "p.csv", 40) == phases_from_boundaries(40, 10, 25)
+    (tmp_path / "gap.json").write_text(json.dumps({"pick": [0, 10], "pour": [11, 25], "place": [25, 40]}))
+    with pytest.raises(ParticleDataError, match="tile"):
+        load_phase_file(tmp_path / "gap.json", 40)
+
+
+def test_phase_ranges_must_be_contiguous():
+    with pytest.raises(ParticleDataError, match="twice"):
+        phase_ranges(["pick", "pour", "pick", "place"])
+
+
+def test_prepare_episode_gives_three_ordered_cup_frame_samples(rng):
+    ep, _ = synthetic_demo(rng)
+    samples = prepare_episode(ep, rng, episode_index=0)
+    assert [s.action for s in samples] == ["pick", "pour", "place"]
+    for s in samples:
+        assert s.track.shape == (100, 25, 3) and s.target.shape == (25, 3)
+        np.testing.assert_allclose(s.target.mean(axis=0), 0.0, atol=1e-12)  # cup frame
+        order = g.grid_order(s.track[0], axes=(0, 2), y_down=False)
+        np.testing.assert_array_equal(order, np.arange(25))  # already grid-ordered
+    f = g.trajectory_features(samples[1].track, samples[1].target)
+    assert math.degrees(f[1]) == pytest.approx(130, abs=8)
+
+
+def test_prepare_episode_with_a_vanishing_object(rng):
+    ep, _ = synthetic_demo(rng)
+    ep.valid["cup"][:, :] = False
+    ep.valid["cup"][:, :2] = True
+    with pytest.raises(ParticleDataError, match="cup|phase"):
+        prepare_episode(ep, rng, episode_index=7)
+
+
+def test_prepare_dataset_end_to_end(tmp_path, camera):
+    write_demos(tmp_path / "raw", camera, 6)
+    ds, report = prepare_dataset(tmp_path / "raw", tmp_path / "prepared", "local/prepared", val_demos=2, seed=1)
+    assert report.samples == 18 and len(report.val_demos) == 2
+    assert ds.meta.total_episodes == 18 and len(ds) == 1800
+    meta = load_particle_meta(tmp_path / "prepared")
+    assert sorted(meta.splits["train"] + meta.splits["validation"]) == list(range(18))
+    assert len(meta.splits["validation"]) == 6
+    assert set(meta.feature_stats) == {"pick", "pour", "place"}
+    pour = meta.feature_stats["pour"]
+    assert pour.count == 4 and 110 < math.degrees(pour.mean[1]) < 150
+    item = ds[0]
+    assert item[particle_key("bottle")].shape == (25, 3) and item["task"] == "pick"
+    assert "pour" in report.table and "±" in report.table
