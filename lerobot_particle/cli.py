@@ -31,6 +31,22 @@ def _demo(args) -> int:
     return 0
 
 
+def _validate(args) -> int:
+    from .data import ParticleDataError
+    from .policy.errors import ParticlePolicyError
+    from .policy.validation import run_validation
+
+    try:
+        report = run_validation(args.policy_path, args.dataset_root, output=args.output, num_candidates=args.candidates,
+                                split=args.split, seed=args.seed, n_plots=args.plots, actions=args.actions)
+    except (ParticlePolicyError, ParticleDataError) as exc:
+        print(f"lerobot-particle validate: error: {exc}", file=sys.stderr)
+        return 2
+    print(report["table"])
+    print(f"Wrote {report['output']}/validation.json, validation.md and {len(report['plots'])} plot(s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lerobot-particle", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -40,12 +56,32 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--candidates", type=int, default=20, help="M, candidates per plan")
     demo.add_argument("--json", action="store_true", help="print the report as JSON")
     demo.set_defaults(func=_demo)
+    val = sub.add_parser("validate", help="Table 5.1 / 5.2 metrics of a trained policy on a prepared dataset's validation split")
+    val.add_argument("--policy.path", dest="policy_path", required=True, help="checkpoint folder (.../pretrained_model)")
+    val.add_argument("--dataset.root", dest="dataset_root", required=True, help="prepared particle dataset")
+    val.add_argument("--candidates", type=int, default=20, help="M, candidates per sample (1 = single sample only)")
+    val.add_argument("--output", default=None, help="output folder (default: <policy.path>/validation)")
+    val.add_argument("--split", default="validation")
+    val.add_argument("--actions", default="all", help="comma-separated action labels to evaluate, or 'all'")
+    val.add_argument("--plots", type=int, default=3, help="number of generated-vs-truth PNGs")
+    val.add_argument("--seed", type=int, default=0)
+    val.set_defaults(func=_validate)
+    from .cli_data import register as register_data_commands
+
+    register_data_commands(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    from .data.errors import ParticleDataError
+    from .geometry import GeometryError
+
+    try:
+        return args.func(args)
+    except (ParticleDataError, GeometryError) as exc:
+        print(f"lerobot-particle {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

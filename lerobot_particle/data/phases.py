@@ -3,8 +3,9 @@
 The thesis segmented by hand; here a phase file does the same, and
 :func:`segment_phases` finds the phases from the bottle's own motion:
 
-- *pick* runs from the start through lift-off until the lift turns into transport (the
-  bottle's horizontal speed first exceeds its vertical speed), or until the tilt begins;
+- *pick* runs from the start through lift-off until the lift stroke ends: the first dip of
+  the bottle's speed after lift-off (or, in one continuous stroke, where the motion turns
+  horizontal), and at the latest where the tilt begins;
 - *pour* runs from there — carrying the bottle to the cup and tilting it — until the
   bottle starts turning back from its largest tilt (the hold while grains run out belongs
   to *pour*);
@@ -91,10 +92,10 @@ def segment_phases(
 
     The tilt θ(t) is the Kabsch-Umeyama rotation angle from frame 0 (Savitzky-Golay
     smoothed). Lift-off and set-down are the first and last frames with the centroid
-    ``lift_m`` above its start. Pour starts at the first frame after lift-off where the
-    centroid moves more horizontally than vertically, and at the latest where the tilt
-    exceeds ``tilt_onset_rad``; it ends after the last frame within ``hold_margin_rad`` of
-    the largest tilt.
+    ``lift_m`` above its start. Pour starts after the first local minimum of the centroid
+    speed (below half the stroke's peak) after lift-off — else where the motion first turns
+    horizontal — and at the latest where the tilt exceeds ``tilt_onset_rad``; it ends after
+    the last frame within ``hold_margin_rad`` of the largest tilt.
     Raises :class:`ParticleDataError` when the bottle never tilts past ``min_pour_tilt_rad``.
     """
     try:
@@ -122,11 +123,18 @@ def segment_phases(
     pour_start = tilt_onset
     if lifted.size and lifted[0] < tilt_onset:
         v = np.diff(centroid, axis=0)  # v[t] = motion from frame t to t + 1
-        speed_xy, speed_z = np.linalg.norm(v[:, :2], axis=1), np.abs(v[:, 2])
-        moving = speed_xy > max(1e-4, 0.2 * float(np.median(speed_xy[speed_xy > 0])) if np.any(speed_xy > 0) else 1e-4)
-        transport = np.flatnonzero((speed_xy > speed_z) & moving & (np.arange(len(v)) >= lifted[0]))
-        if transport.size and transport[0] < tilt_onset:
-            pour_start = int(transport[0])
+        speed = np.convolve(np.linalg.norm(v, axis=1), np.ones(3) / 3.0, mode="same")
+        # a lift and a carry are separate strokes: the first speed dip after lift-off ends the pick
+        for t in range(int(lifted[0]), min(tilt_onset, len(speed) - 1)):
+            peak_so_far = float(speed[lifted[0] - 1 if lifted[0] > 0 else 0: t + 1].max())
+            if speed[t] <= speed[t - 1] and speed[t] <= speed[t + 1] and speed[t] < 0.5 * peak_so_far:
+                pour_start = t + 1
+                break
+        else:  # one continuous stroke: the pick ends where the motion turns horizontal
+            speed_xy, speed_z = np.linalg.norm(v[:, :2], axis=1), np.abs(v[:, 2])
+            transport = np.flatnonzero((speed_xy > speed_z) & (np.arange(len(v)) >= lifted[0]))
+            if transport.size and transport[0] < tilt_onset:
+                pour_start = int(transport[0])
     pour_start = max(pour_start, 1)
     place_start = min(max(place_start, pour_start + 1), T - 1)
     return PhaseSegmentation(

@@ -92,7 +92,9 @@ class PrepareReport:
 def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[int], list[int]]:
     """Seeded split of demonstration indices into (train, validation)."""
     if not (0 <= num_val < num_demos):
-        raise ParticleDataError(f"validation split: {num_val} held-out demonstrations of {num_demos}; need 0 <= val < total")
+        raise ParticleDataError(
+            f"validation split: {num_val} held-out demonstrations of {num_demos}; pass --val-demos between 0 and {num_demos - 1}"
+        )
     perm = np.random.default_rng(seed).permutation(num_demos)
     return sorted(perm[num_val:].tolist()), sorted(perm[:num_val].tolist())
 
@@ -100,11 +102,13 @@ def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[
 def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int = 100, val_demos: int = 9,
                     seed: int = 0, moving: str = "bottle", target: str = "cup", overwrite: bool = False):
     """Prepare every demonstration of a raw dataset; returns ``(dataset, report)``."""
+    if Path(output_root).exists() and not overwrite:
+        raise ParticleDataError(f"{output_root}: already exists; choose another output or pass --overwrite")
     meta, episodes = load_raw_episodes(raw_root)
     if meta.frame != "world":
         raise ParticleDataError(f"{raw_root}: particles are in frame {meta.frame!r}; prepare needs the z-up 'world' frame")
     rng = np.random.default_rng(seed)
-    train, val = split_demonstrations(len(episodes), min(val_demos, max(len(episodes) - 1, 0)), seed)
+    train, val = split_demonstrations(len(episodes), val_demos, seed)
     samples, sample_demo = [], []
     for i, ep in enumerate(episodes):
         for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i):

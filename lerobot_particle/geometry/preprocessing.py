@@ -56,7 +56,8 @@ def clean_tracks(
     2. ``median_outlier``: its median-over-time distance to the per-frame median of the
        cloud exceeds the mean of those distances by more than ``sigma`` standard deviations;
     3. ``far_from_mean``: in any frame it lies more than ``max_distance_m`` (20 cm) from the
-       mean of the remaining cloud.
+       mean of the remaining cloud; applied farthest first (particles beyond half the worst
+       distance go, the mean is recomputed) so a few far outliers cannot drag the mean away.
 
     Whole trajectories are dropped, never single frames, so the result is still a
     consistent (T, N_kept, 3) track. Raises :class:`GeometryError` if fewer than
@@ -105,11 +106,18 @@ def clean_tracks(
     idx = idx[~outlier]
     _require(len(idx), "the median-distance outlier filter")
 
-    sub = arr[:, idx]
-    dist = np.linalg.norm(sub - sub.mean(axis=1, keepdims=True), axis=-1)  # (T, N)
-    far = (dist > max_distance_m).any(axis=0)
-    dropped["far_from_mean"] = idx[far]
-    idx = idx[~far]
+    # Farthest first: a few far outliers must not drag the mean and condemn the whole cloud.
+    far_ids = []
+    while len(idx) >= min_points:
+        sub = arr[:, idx]
+        worst = np.linalg.norm(sub - sub.mean(axis=1, keepdims=True), axis=-1).max(axis=0)  # (N,)
+        top = float(worst.max())
+        if top <= max_distance_m:
+            break
+        far = worst > max(max_distance_m, 0.5 * top)
+        far_ids.extend(idx[far].tolist())
+        idx = idx[~far]
+    dropped["far_from_mean"] = np.array(sorted(far_ids), dtype=np.int64)
     _require(len(idx), "the 20 cm distance-from-mean filter")
 
     return CleanedTracks(tracks=arr[:, idx].copy(), kept=idx, dropped=dropped)

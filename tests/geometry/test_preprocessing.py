@@ -216,3 +216,12 @@ def test_normalize_inverts_exactly(rng):
 def test_bounds_reject_empty_interval():
     with pytest.raises(GeometryError, match="low < high"):
         NormalizationBounds(low=np.zeros(3), high=np.array([1.0, 0.0, 1.0]))
+
+
+def test_clean_far_outliers_do_not_condemn_the_cloud(pour):
+    track, _ = pour
+    track = track.copy()
+    track[:, :8] += np.array([2.0, 0.0, 0.0])  # 10 % of the particles two metres away
+    out = clean_tracks(track)
+    assert set(range(8)) <= set(out.dropped["median_outlier"].tolist()) | set(out.dropped["far_from_mean"].tolist())
+    assert out.tracks.shape[1] >= track.shape[1] - 10

@@ -1,0 +1,124 @@
+"""``lerobot-particle collect``: human demonstrations in ``PourHuman-v0`` -> raw dataset.
+
+Each demonstration: a random configuration of the 24-cell grid; the first frame's
+segmentation gives the object masks; particles are seeded on a grid inside each mask and
+lifted with noisy depth; the :class:`~lerobot_particle.sim.tracker.SimulatedTracker`
+follows them; each frame carries the demonstrator's phase label.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..data.camera import CameraModel
+from ..data.errors import ParticleDataError
+from ..data.perception import LabelSegmenter, seed_particles
+from ..data.raw import RawEpisode, write_raw_dataset
+from .tracker import SimulatedTracker, TrackerNoise
+
+OBJECTS = ("bottle", "cup")
+
+
+@dataclass
+class CollectConfig:
+    num_demos: int = 50
+    seed: int = 0
+    particles: dict = field(default_factory=lambda: {"bottle": 160, "cup": 120})
+    image_hw: tuple = (120, 160)
+    n_grains: int = 60
+    cup: str = "original"
+    bottle: str = "original"
+    configurations: list | None = None  # names or indices; None: all 24
+    noise: TrackerNoise = field(default_factory=TrackerNoise)
+
+
+def camera_model(env) -> CameraModel:
+    info = env.unwrapped.camera_info()
+    return CameraModel(K=info["K"], dist=info["distortion"], T_world_cam=info["T_world_cam"],
+                       width=info["width"], height=info["height"])
+
+
+def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, configuration) -> RawEpisode:
+    """Run one human demonstration and track its objects."""
+    import gym_pour
+    from gym_pour.perception import noisy_depth
+
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed, options={"configuration": configuration, "n_grains": cfg.n_grains,
+                                              "cup": cfg.cup, "bottle": cfg.bottle})
+    camera = camera_model(env)
+    label_of = {name: gym_pour.scene.LABELS[name] for name in OBJECTS}
+    segmenter = LabelSegmenter(label_of)
+    rgb, depth, labels = base.render_views()
+    masks = segmenter.set_labels(labels).segment(rgb, depth)
+    for name, mask in masks.items():
+        if not mask.any():
+            raise ParticleDataError(f"demo seed {seed}: the {name} is not visible in the first frame ({configuration})")
+    depth_seen = noisy_depth(depth, rng, cfg.noise.depth_std_at_1m_m)
+    seeds = seed_particles(masks, depth_seen, camera, cfg.particles)
+    poses = lambda inf: {"bottle": inf["T_world_bottle"], "cup": inf["T_world_cup"]}
+    tracker = SimulatedTracker(camera, cfg.noise, rng)
+    tracker.start(seeds, poses(info), num_frames_hint=env.spec.max_episode_steps if env.spec else 150)
+    frames = [tracker.observe(poses(info), depth, labels, label_of)]
+    phases = [info["phase"]]
+    action = base.bottle_pose()  # ignored by the human demonstrator
+    while True:
+        obs, _, terminated, truncated, info = env.step(action)
+        if info.get("sim_fault"):
+            raise ParticleDataError(f"demo seed {seed}: simulation fault {info['sim_fault']!r} ({configuration})")
+        rgb, depth, labels = base.render_views()
+        frames.append(tracker.observe(poses(info), depth, labels, label_of))
+        phases.append(info["phase"])
+        if terminated or truncated:
+            break
+    tracks = {n: np.stack([f[n][0] for f in frames]) for n in OBJECTS}
+    valid = {n: np.stack([f[n][1] for f in frames]) for n in OBJECTS}
+    return RawEpisode(tracks=tracks, valid=valid, phases=phases,
+                      info={"seed": seed, "configuration": info["configuration"] if "configuration" in info else str(configuration),
+                            "outcome": info.get("outcome"), "grains": info.get("grains")})
+
+
+def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pour_human_raw", overwrite: bool = False,
+                        progress: bool = True):
+    """Collect ``cfg.num_demos`` demonstrations into a raw particle-track dataset at ``output``."""
+    import gymnasium as gym
+
+    import gym_pour
+
+    if cfg.num_demos < 1:
+        raise ParticleDataError(f"num_demos: expected at least 1, got {cfg.num_demos}")
+    configs = cfg.configurations or gym_pour.configuration_names()
+    env = gym.make("gym_pour/PourHuman-v0", image_size=tuple(cfg.image_hw), obs_every=0)
+    rng = np.random.default_rng(cfg.seed)
+    camera = camera_model(env)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.num_demos, desc="human demos", unit="demo")
+    stats = {"outcomes": {}, "seconds": 0.0}
+    t0 = time.perf_counter()
+
+    def episodes():
+        for i in range(cfg.num_demos):
+            configuration = configs[int(rng.integers(len(configs)))]
+            ep = record_demo(env, rng, cfg, cfg.seed * 100_003 + i, configuration)
+            stats["outcomes"][ep.info["outcome"]] = stats["outcomes"].get(ep.info["outcome"], 0) + 1
+            yield ep
+
+    source = {"kind": "simulation", "env": "gym_pour/PourHuman-v0", "tracker": "SimulatedTracker",
+              "noise": cfg.noise.to_dict(), "seed": cfg.seed, "n_grains": cfg.n_grains, "cup": cfg.cup,
+              "bottle": cfg.bottle, "segmenter": "LabelSegmenter (simulator segmentation)"}
+    try:
+        ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
+                               fps=int(env.metadata["render_fps"]), overwrite=overwrite,
+                               on_episode=(lambda k: bar.update(1)) if bar else None)
+    finally:
+        if bar:
+            bar.close()
+        env.close()
+    stats["seconds"] = time.perf_counter() - t0
+    return ds, stats
