@@ -14,17 +14,17 @@ import time
 import numpy as np
 
 from . import geometry as g
+from .data.prepare import prepare_moving_track
 from .planning import plan_from_candidates
 
 
 def prepare_track(raw, valid, cup_points, rng, *, N: int = 25, T: int = 100):
     """Thesis 4.3.1 on one raw (T_raw, N_raw, 3) z-up track: returns the (T, N, 3) sample in
-    the cup frame, grid-ordered as the camera in front (-y, looking +y) sees it."""
-    cleaned = g.clean_tracks(raw, valid)
-    smooth = g.savgol_smooth(cleaned.tracks)
-    sample = g.resample_points(g.resample_time(smooth, T), N, rng)
-    order = g.grid_order(sample[0], axes=(0, 2), y_down=False)
-    sample, _ = g.to_cup_frame(sample[:, order], cup_points)
+    the cup frame, grid-ordered like every prepared sample (``data.prepare.order_cloud``),
+    and the cleaning result."""
+    cleaned = g.clean_tracks(raw, valid)  # for the report; prepare_moving_track cleans the same way
+    sample = prepare_moving_track(raw, valid, N, T, rng)
+    sample, _ = g.to_cup_frame(sample, cup_points)
     return sample, cleaned
 
 

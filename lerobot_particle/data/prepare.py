@@ -18,8 +18,8 @@ from .errors import ParticleDataError
 from .prepared import ACTIONS, PreparedSample, feature_stats_table, write_prepared_dataset
 from .raw import RawEpisode, load_raw_episodes
 
-#: Grid order in a front view of the z-up world: x to the right, z up (see docs/data.md).
-ORDER_AXES = (0, 2)
+#: Grid order in the image plane of a camera that faces the robot: world y right, z up (docs/geometry.md).
+ORDER_AXES = (1, 2)
 ORDER_Y_DOWN = False
 
 

@@ -8,7 +8,7 @@ from conftest import synthetic_demo
 from lerobot_particle import geometry as g
 from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key
 from lerobot_particle.data.phases import load_phase_file, phases_from_boundaries, segment_phases
-from lerobot_particle.data.prepare import phase_ranges, prepare_dataset, prepare_episode
+from lerobot_particle.data.prepare import order_cloud, phase_ranges, prepare_dataset, prepare_episode
 from lerobot_particle.data.raw import load_raw_episodes, load_raw_meta, write_raw_dataset
 
 OBJECTS = {"bottle": 60, "cup": 40}
@@ -95,8 +95,8 @@ def test_prepare_episode_gives_three_ordered_cup_frame_samples(rng):
     for s in samples:
         assert s.track.shape == (100, 25, 3) and s.target.shape == (25, 3)
         np.testing.assert_allclose(s.target.mean(axis=0), 0.0, atol=1e-12)  # cup frame
-        order = g.grid_order(s.track[0], axes=(0, 2), y_down=False)
-        np.testing.assert_array_equal(order, np.arange(25))  # already grid-ordered
+        np.testing.assert_array_equal(order_cloud(s.track[0]), np.arange(25))  # already grid-ordered
+        np.testing.assert_array_equal(order_cloud(s.target), np.arange(25))
     f = g.trajectory_features(samples[1].track, samples[1].target)
     assert math.degrees(f[1]) == pytest.approx(130, abs=8)
 
