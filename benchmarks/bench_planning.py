@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
-import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _meta import provenance  # noqa: E402
 
 from lerobot_particle import geometry as g
 from lerobot_particle.planning import plan_from_candidates
@@ -52,14 +55,9 @@ def main() -> None:
             fn()
             times.append(time.perf_counter() - t0)
         result[name] = {"median_ms": 1e3 * statistics.median(times), "p90_ms": 1e3 * sorted(times)[int(0.9 * len(times))]}
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        commit = "unknown"
-    meta = {"M": args.candidates, "N": 25, "T": 100, "seed": args.seed, "repeats": args.repeats,
-            "machine": f"{platform.machine()} {platform.processor() or ''} {__import__('os').cpu_count()} cpus".strip(),
-            "numpy": np.__version__, "commit": commit}
-    print(f"Planning cost, M={args.candidates} N=25 T=100 ({meta['machine']}, commit {commit})")
+    meta = {"M": args.candidates, "N": 25, "T": 100, "repeats": args.repeats, "numpy": np.__version__,
+            **provenance(args.seed)}
+    print(f"Planning cost, M={args.candidates} N=25 T=100 ({meta['machine']}, commit {meta['commit']})")
     for name, r in result.items():
         print(f"  {name:12s} median {r['median_ms']:7.2f} ms   p90 {r['p90_ms']:7.2f} ms")
     if args.json:

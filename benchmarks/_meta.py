@@ -1,0 +1,26 @@
+"""Provenance stamped on every benchmark result: machine, commit, time."""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import subprocess
+
+
+def provenance(seed: int | None = None) -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                                    text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = "unknown", False
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"commit": commit + ("+dirty" if dirty else ""), "machine": f"{cpu}, {os.cpu_count()} cores",
+            "python": platform.python_version(), "utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
+            **({"seed": seed} if seed is not None else {})}
