@@ -1,0 +1,1 @@
+"""Evaluation on the gym_pour environments: grid evaluation and its reports."""

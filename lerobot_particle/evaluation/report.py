@@ -1,0 +1,115 @@
+"""Grid-evaluation reports: the Table 5.3 analogue, success rates, a JSON report, a heat map.
+
+A trial is a dict with at least ``configuration`` ("A1->C1"), ``seed``, ``outcome`` (one of
+perfect / near / fail / none, or ``infeasible`` / ``sim_fault`` when it was not graded).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+OUTCOMES = ("perfect", "near", "fail", "none")
+NOT_EXECUTED = ("infeasible", "sim_fault")
+POSITIONS = ("A1", "B1", "C1", "A2", "B2", "C2")
+
+
+def split_configuration(name: str) -> tuple[str, str]:
+    bottle, cup = name.split("->")
+    return bottle.strip(), cup.strip()
+
+
+def summarize(trials: list[dict]) -> dict:
+    """Success rate over the executed (valid) trials, thesis 5.3: success = perfect or near."""
+    counts = Counter(t["outcome"] for t in trials)
+    valid = sum(counts[o] for o in OUTCOMES)
+    success = counts["perfect"] + counts["near"]
+    return {
+        "trials": len(trials),
+        "valid_trials": valid,
+        "infeasible": counts["infeasible"],
+        "sim_faults": counts["sim_fault"],
+        "success": success,
+        "success_rate": success / valid if valid else float("nan"),
+        "perfect_rate": counts["perfect"] / valid if valid else float("nan"),
+        "near_rate": counts["near"] / valid if valid else float("nan"),
+        "counts": {o: counts[o] for o in OUTCOMES + NOT_EXECUTED},
+    }
+
+
+def per_configuration(trials: list[dict]) -> dict[str, dict]:
+    by: dict[str, list[dict]] = {}
+    for t in trials:
+        by.setdefault(t["configuration"], []).append(t)
+    return {name: summarize(ts) for name, ts in sorted(by.items())}
+
+
+def table_5_3(trials: list[dict]) -> str:
+    """Rows: bottle position; columns: cup position; each cell the share of
+    perfect / near / fail / none over its trials, '*' where a trial was not executed."""
+    cells = per_configuration(trials)
+    head = "bottle\\cup " + "".join(f"{p:^22s}" for p in POSITIONS)
+    lines = [head, " " * 11 + "".join(f"{'P   N   F   0':^22s}" for _ in POSITIONS)]
+    for b in POSITIONS:
+        row = f"{b:11s}"
+        for c in POSITIONS:
+            s = cells.get(f"{b}->{c}")
+            if s is None:
+                row += f"{'':22s}"
+                continue
+            n = max(s["trials"], 1)
+            shares = " ".join(f"{100 * s['counts'][o] / n:3.0f}" for o in OUTCOMES)
+            star = "*" if s["infeasible"] or s["sim_faults"] else " "
+            row += f"{shares + star:^22s}"
+        lines.append(row)
+    total = summarize(trials)
+    lines.append(
+        f"success {total['success']}/{total['valid_trials']} valid trials = {100 * total['success_rate']:.1f} % "
+        f"(perfect {100 * total['perfect_rate']:.1f} %, near {100 * total['near_rate']:.1f} %); "
+        f"{total['infeasible']} infeasible, {total['sim_faults']} simulation faults (marked *)"
+    )
+    return "\n".join(lines)
+
+
+def write_report(trials: list[dict], output_dir, meta: dict) -> dict:
+    """``report.json`` (trials, per-configuration and total summaries, provenance) and
+    ``heatmap.png`` (success rate per cell) in ``output_dir``; returns the report."""
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    report = {"meta": meta, "summary": summarize(trials), "per_configuration": per_configuration(trials), "trials": trials}
+    (output_dir / "report.json").write_text(json.dumps(report, indent=2, default=float))
+    heatmap(trials, output_dir / "heatmap.png", title=meta.get("title", "success rate"))
+    return report
+
+
+def heatmap(trials: list[dict], path, title: str = "success rate") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cells = per_configuration(trials)
+    grid = np.full((len(POSITIONS), len(POSITIONS)), np.nan)
+    for name, s in cells.items():
+        b, c = split_configuration(name)
+        if s["valid_trials"]:
+            grid[POSITIONS.index(b), POSITIONS.index(c)] = s["success_rate"]
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn")
+    ax.set_xticks(range(len(POSITIONS)), POSITIONS)
+    ax.set_yticks(range(len(POSITIONS)), POSITIONS)
+    ax.set_xlabel("cup position")
+    ax.set_ylabel("bottle position")
+    for name, s in cells.items():
+        b, c = split_configuration(name)
+        txt = "–" if not s["valid_trials"] else f"{100 * s['success_rate']:.0f}%"
+        if s["infeasible"] or s["sim_faults"]:
+            txt += "*"
+        ax.text(POSITIONS.index(c), POSITIONS.index(b), txt, ha="center", va="center", fontsize=8)
+    ax.set_title(title)
+    fig.colorbar(im, ax=ax, fraction=0.046)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
