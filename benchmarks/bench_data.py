@@ -17,8 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _meta import provenance  # noqa: E402
+from lerobot_particle.provenance import provenance
 
 
 def bench_collect(n: int, seed: int, tmp: Path) -> dict:

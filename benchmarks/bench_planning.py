@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _meta import provenance  # noqa: E402
+from lerobot_particle.provenance import provenance
 
 from lerobot_particle import geometry as g
 from lerobot_particle.planning import plan_from_candidates

@@ -33,3 +33,21 @@ def test_write_report(tmp_path):
     back = json.loads((tmp_path / "report.json").read_text())
     assert back["summary"] == report["summary"] and back["per_configuration"]["A1->C1"]["infeasible"] == 1
     assert (tmp_path / "heatmap.png").stat().st_size > 1000
+
+
+def test_results_page_is_generated_from_reports(tmp_path):
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    write_report(trials(), tmp_path / "runs" / "franka_grid", {"seed": 3, "commit": "abc123", "machine": "x", "utc": "now"})
+    page = build_results_page(tmp_path / "runs")
+    assert "| Franka, 24 configurations x 4 trials | 71.4 % (5/7)" in page
+    assert "66.2 %" in page and "`abc123`" in page and "| 3 |" in page
+
+
+def test_results_page_without_reports_is_an_error(tmp_path):
+    import pytest
+
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    with pytest.raises(FileNotFoundError, match="no <experiment>/report.json"):
+        build_results_page(tmp_path)

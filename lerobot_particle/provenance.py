@@ -1,4 +1,4 @@
-"""Provenance stamped on every benchmark result: machine, commit, time."""
+"""Provenance stamped on every measured result (benchmarks, evaluations): machine, commit, time, seed."""
 
 from __future__ import annotations
 
@@ -10,9 +10,11 @@ import subprocess
 
 def provenance(seed: int | None = None) -> dict:
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10).stdout.strip()
+        here = os.path.dirname(os.path.abspath(__file__))
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10,
+                                cwd=here).stdout.strip() or "unknown"
         dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                                    text=True, timeout=10).stdout.strip())
+                                    text=True, timeout=10, cwd=here).stdout.strip())
     except (OSError, subprocess.SubprocessError):
         commit, dirty = "unknown", False
     cpu = platform.processor() or platform.machine()

@@ -1,0 +1,58 @@
+"""Evaluation subcommand of ``lerobot-particle``: grid-eval (thesis 5.2-5.6 in gym_pour)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _grid_eval(args) -> int:
+    from .evaluation.grid import GridEvalConfig, grid_eval
+
+    overrides = {}
+    if args.no_rotation_correction:
+        overrides["use_rotation_correction"] = False
+    if args.single_inference:
+        overrides.update(use_selection=False, num_candidates=1)
+    if args.candidates is not None:
+        overrides["num_candidates"] = args.candidates
+    if args.random_point_order:
+        overrides["random_point_order"] = True
+    cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, configurations=args.configurations,
+                         trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
+                         episode_length=args.episode_length, policy_overrides=overrides)
+    report = grid_eval(cfg, args.output)
+    print(report["table"])
+    print(f"report: {args.output}/report.json, heat map: {args.output}/heatmap.png")
+    return 0
+
+
+def _results(args) -> int:
+    from .evaluation.results_page import write_results_page
+
+    path = write_results_page(args.runs, args.output)
+    print(f"wrote {path}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("results", help="write the results page from grid-eval reports (<runs>/<experiment>/report.json)")
+    p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")
+    p.add_argument("--output", default="docs/results.md")
+    p.set_defaults(func=_results)
+
+    p = sub.add_parser("grid-eval", help="evaluate a checkpoint on the 24-configuration pouring grid (Table 5.3)")
+    p.add_argument("--policy.path", dest="policy_path", required=True, help="checkpoint folder (.../pretrained_model)")
+    p.add_argument("--robot", choices=["franka", "kinova"], default="franka")
+    p.add_argument("--configurations", nargs="*", default=None, help="e.g. A1->C1 A2->C2 (default: all 24)")
+    p.add_argument("--trials", type=int, default=4, help="seeded trials per configuration (thesis: 4)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cup", default="original", help="original | white | green | yellow")
+    p.add_argument("--bottle", default="original", help="original | tall")
+    p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--episode-length", type=int, default=150)
+    p.add_argument("--candidates", type=int, default=None, help="M, candidates per plan (default: the checkpoint's)")
+    p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")
+    p.add_argument("--single-inference", action="store_true", help="one sample, no selection (Table 5.4)")
+    p.add_argument("--random-point-order", action="store_true", help="ablation of thesis 5.3.1")
+    p.add_argument("--output", required=True, help="folder for report.json, heatmap.png, table.txt")
+    p.set_defaults(func=_grid_eval)
