@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_data import register as register_data_commands
 
     register_data_commands(sub)
+    from .cli_eval import register as register_eval_commands
+
+    register_eval_commands(sub)
     return parser
 
 
