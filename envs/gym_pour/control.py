@@ -1,0 +1,150 @@
+"""Operational-space control at the physics rate (500 Hz) and waypoint splines.
+
+OSC (Khatib): Lambda = (J M^-1 J^T)^-1, tau = J^T Lambda (a_ff + Kp e + Kd (v_des - v)) + bias
++ N^T tau_posture, with the dynamically consistent null-space projector N^T = I - J^T Lambda J M^-1.
+Gains Kp = 400 (position) / 300 (orientation) 1/s^2, critical damping (DESIGN.md part 2).
+The thesis executes on a Cartesian impedance controller (section 4.9); this is the simulated
+counterpart.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import mujoco
+from scipy.spatial.transform import Rotation, Slerp
+
+
+class OperationalSpaceController:
+    """Tracks a site pose with torques on the first `n_arm` dofs (the arm comes first)."""
+
+    def __init__(self, model: mujoco.MjModel, site_name: str, n_arm: int, torque_limits_nm,
+                 kp_pos: float = 400.0, kp_rot: float = 300.0, kp_null: float = 20.0):
+        self.m = model
+        self.site = model.site(site_name).id
+        self.n = n_arm
+        self.kp = np.array([kp_pos] * 3 + [kp_rot] * 3)
+        self.kd = 2.0 * np.sqrt(self.kp)
+        self.kp_null = kp_null
+        self.kd_null = 2.0 * np.sqrt(kp_null)
+        self.tau_max = np.asarray(torque_limits_nm, dtype=float)
+        nv = model.nv
+        self._jac = np.zeros((6, nv))
+        self._minv_jt = np.zeros((6, nv))
+        self._quat = np.zeros(4)
+        self._quat_t = np.zeros(4)
+        self._err_rot = np.zeros(3)
+        self._vec = np.zeros(nv)
+        self._res = np.zeros(nv)
+
+    def site_pose(self, d: mujoco.MjData):
+        return d.site_xpos[self.site].copy(), d.site_xmat[self.site].reshape(3, 3).copy()
+
+    def torque(self, d: mujoco.MjData, p_target, R_target, v_target=None, w_target=None,
+               q_posture=None, a_target=None, alpha_target=None) -> np.ndarray:
+        """Joint torques (Nm, clipped to the limits). Call after mj_step1 (kinematics,
+        factorised inertia and bias forces are current)."""
+        m, n = self.m, self.n
+        mujoco.mj_jacSite(m, d, self._jac[:3], self._jac[3:], self.site)
+        mujoco.mj_solveM(m, d, self._minv_jt, self._jac)
+        J = self._jac[:, :n]
+        JMinv = self._minv_jt[:, :n]  # = (M^-1 J^T)^T on the arm block (M is block diagonal)
+        lam_inv = J @ JMinv.T
+        lam = np.linalg.inv(lam_inv + 1e-6 * np.eye(6))
+        p = d.site_xpos[self.site]
+        mujoco.mju_mat2Quat(self._quat, d.site_xmat[self.site])
+        mujoco.mju_mat2Quat(self._quat_t, np.ascontiguousarray(R_target).reshape(9))
+        mujoco.mju_subQuat(self._err_rot, self._quat_t, self._quat)  # in the site frame
+        R = d.site_xmat[self.site].reshape(3, 3)
+        err = np.concatenate([np.asarray(p_target) - p, R @ self._err_rot])
+        qd = d.qvel[:n]
+        v = J @ qd
+        v_des = np.zeros(6)
+        if v_target is not None:
+            v_des[:3] = v_target
+        if w_target is not None:
+            v_des[3:] = w_target
+        a_ff = np.zeros(6)
+        if a_target is not None:
+            a_ff[:3] = a_target
+        if alpha_target is not None:
+            a_ff[3:] = alpha_target
+        F = lam @ (a_ff + self.kp * err + self.kd * (v_des - v))
+        tau = J.T @ F + d.qfrc_bias[:n]
+        if q_posture is not None:
+            self._vec[:] = 0.0
+            self._vec[:n] = self.kp_null * (np.asarray(q_posture) - d.qpos[:n]) - self.kd_null * qd
+            mujoco.mj_mulM(m, d, self._res, self._vec)
+            tau_null = self._res[:n]
+            tau += tau_null - J.T @ (lam @ (JMinv @ tau_null))
+        return np.clip(tau, -self.tau_max, self.tau_max)
+
+
+# --------------------------------------------------------------------------- splines
+def hermite(p0, v0, p1, v1, T: float, t, with_acceleration: bool = False):
+    """Cubic Hermite position and velocity (and acceleration) at time t in [0, T]."""
+    s = np.clip(t / T, 0.0, 1.0)
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    p = h00 * p0 + h10 * T * v0 + h01 * p1 + h11 * T * v1
+    v = (d00 * p0 + d10 * T * v0 + d01 * p1 + d11 * T * v1) / T
+    if not with_acceleration:
+        return p, v
+    a00, a10, a01, a11 = 12 * s - 6, 6 * s - 4, -12 * s + 6, 6 * s - 2
+    a = (a00 * p0 + a10 * T * v0 + a01 * p1 + a11 * T * v1) / (T * T)
+    return p, v, a
+
+
+class SegmentInterpolator:
+    """Between two consecutive action targets (one control period apart) the reference is a
+    C1 cubic Hermite, in position and in the rotation vector relative to the previous
+    target: the end velocity is the finite difference of the last two targets and the start
+    velocity the previous end velocity, so the splined path has no velocity jumps. Velocity
+    and acceleration of the spline are fed forward to the controller."""
+
+    def __init__(self, p0, R0):
+        self.p_new = np.asarray(p0, dtype=float).copy()
+        self.R_new = np.asarray(R0, dtype=float).copy()
+        self.v_new = np.zeros(3)
+        self.w_new = np.zeros(3)
+        self._p = self.p_new[None]
+        self._v = self._a = self._w = self._alpha = np.zeros((1, 3))
+        self._R = self.R_new[None]
+        self._dt = 1.0
+
+    def set_target(self, p_new, R_new, T: float, n_samples: int):
+        """New target reached T seconds from now; the reference is precomputed at
+        n_samples + 1 evenly spaced times (the physics steps of one control period)."""
+        p_prev, v_prev, R_prev, w_prev = self.p_new, self.v_new, self.R_new, self.w_new
+        self.p_new = np.asarray(p_new, dtype=float).copy()
+        self.R_new = np.asarray(R_new, dtype=float).copy()
+        self.v_new = (self.p_new - p_prev) / T
+        rv = Rotation.from_matrix(self.R_new @ R_prev.T).as_rotvec()
+        self.w_new = rv / T
+        ts = np.linspace(0.0, T, n_samples + 1)[:, None]
+        self._dt = T / n_samples
+        self._p, self._v, self._a = hermite(p_prev, v_prev, self.p_new, self.v_new, T, ts, True)
+        r, self._w, self._alpha = hermite(np.zeros(3), w_prev, rv, self.w_new, T, ts, True)
+        self._R = (Rotation.from_rotvec(r) * Rotation.from_matrix(R_prev)).as_matrix()
+
+    def at(self, t: float):
+        """(p, v, a, R, w, alpha) at time t since set_target (held after the end)."""
+        i = int(round(t / self._dt))
+        if i >= len(self._p) - 1:
+            z = np.zeros(3)
+            return self._p[-1], self._v[-1], z, self._R[-1], self._w[-1], z
+        return self._p[i], self._v[i], self._a[i], self._R[i], self._w[i], self._alpha[i]
+
+
+def min_jerk_pose_path(key_poses, durations_s, dt_s: float):
+    """Robot-style waypoint path: straight segments between key poses (position + slerp)
+    with minimum-jerk timing (zero velocity at every key pose). key_poses: list of (p, R).
+    Returns (T, 3) positions and (T, 3, 3) rotations sampled every dt_s."""
+    ps, Rs = [key_poses[0][0][None]], [key_poses[0][1][None]]
+    for (p0, R0), (p1, R1), dur in zip(key_poses[:-1], key_poses[1:], durations_s):
+        n = max(int(round(dur / dt_s)), 1)
+        tau = np.arange(1, n + 1) / n
+        s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        ps.append(p0[None] + s[:, None] * (p1 - p0)[None])
+        sl = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([R0, R1])))
+        Rs.append(sl(s).as_matrix())
+    return np.concatenate(ps), np.concatenate(Rs)

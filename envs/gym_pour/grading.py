@@ -1,0 +1,133 @@
+"""Grading a pour by counting grains (thesis 5.2) and detecting simulation faults.
+
+Classes (thesis 5.2, table 5.3): a trial is successful when the majority of the bottle's
+contents reaches the cup with < 10 % spilled.
+  none    -- no grain in the cup
+  fail    -- >= 10 % of the grains spilled, or at most half of them reached the cup
+  near    -- < 10 % spilled (but some)
+  perfect -- none spilled
+"in cup": inside the cup's inner volume (radius + 1 mm, up to the rim + 1 cm); "in bottle":
+inside the bottle's cavity; everything else is spilled (table, floor, in flight).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .scene import BottleSpec, CupSpec, GRAIN_RADIUS_M
+from .transforms import inv_T, transform_points
+
+OUTCOMES = ("perfect", "near", "fail", "none")
+SPILL_FRACTION_NEAR = 0.10
+MIN_CUP_FRACTION = 0.5
+
+
+def in_cup_mask(points_world, T_world_cup, cup: CupSpec, radius_margin_m: float = 0.001,
+                rim_margin_m: float = 0.01) -> np.ndarray:
+    """Boolean (N,): grain centres inside the cup's inner volume."""
+    p = transform_points(inv_T(T_world_cup), points_world)
+    r = np.hypot(p[:, 0], p[:, 1])
+    return ((p[:, 2] > cup.wall_m - 0.002) & (p[:, 2] < cup.height_m + rim_margin_m)
+            & (r <= cup.inner_radius_at(p[:, 2]) + radius_margin_m))
+
+
+def in_bottle_mask(points_world, T_world_bottle, bottle: BottleSpec, radius_margin_m: float = 0.001) -> np.ndarray:
+    """Boolean (N,): grain centres inside the bottle's cavity (up to the opening)."""
+    p = transform_points(inv_T(T_world_bottle), points_world)
+    r = np.hypot(p[:, 0], p[:, 1])
+    return ((p[:, 2] > bottle.wall_m - 0.002) & (p[:, 2] < bottle.height_m)
+            & (r <= bottle.inner_radius_at(p[:, 2]) + radius_margin_m))
+
+
+def count_grains(points_world, T_world_cup, cup: CupSpec, T_world_bottle, bottle: BottleSpec,
+                 velocities=None, moving_speed_m_s: float = 0.05) -> dict:
+    """dict(in_cup, in_bottle, spilled, total, moving) for grain centres (N, 3) in metres."""
+    cup_m = in_cup_mask(points_world, T_world_cup, cup)
+    bottle_m = in_bottle_mask(points_world, T_world_bottle, bottle) & ~cup_m
+    n = len(points_world)
+    out = {"in_cup": int(cup_m.sum()), "in_bottle": int(bottle_m.sum()),
+           "spilled": int(n - cup_m.sum() - bottle_m.sum()), "total": int(n)}
+    if velocities is not None:  # grains below the table top are spilled for good: ignored here
+        above = np.asarray(points_world)[:, 2] > -0.01
+        out["moving"] = int(((np.linalg.norm(velocities, axis=1) > moving_speed_m_s) & above).sum())
+    return out
+
+
+def outcome(grains: dict, spill_fraction_near: float = SPILL_FRACTION_NEAR,
+            min_cup_fraction: float = MIN_CUP_FRACTION) -> str:
+    """perfect / near / fail / none from a count_grains() dict (see module docstring)."""
+    total = max(grains["total"], 1)
+    if grains["in_cup"] == 0:
+        return "none"
+    if grains["spilled"] >= spill_fraction_near * total or grains["in_cup"] <= min_cup_fraction * total:
+        return "fail"
+    return "perfect" if grains["spilled"] == 0 else "near"
+
+
+def is_success(outcome_name: str) -> bool:
+    return outcome_name in ("perfect", "near")
+
+
+class FaultMonitor:
+    """Detects simulation faults that must not be graded: NaN state, grains that leave a
+    container through its wall (deep inside at one check, outside the outer wall below the
+    rim at the next), grains through the table or out of the world.
+
+    Call `check()` every few physics steps (>= every 4 ms) with grain centres in metres.
+    """
+
+    def __init__(self, cup: CupSpec, bottle: BottleSpec, table_half_extent, table_center_xy,
+                 floor_z: float, radius_m: float = GRAIN_RADIUS_M):
+        self.cup, self.bottle, self.r = cup, bottle, radius_m
+        self.table_half = np.asarray(table_half_extent)
+        self.table_c = np.asarray(table_center_xy)
+        self.floor_z = floor_z
+        self.prev_deep_cup = None
+        self.prev_deep_bottle = None
+        self.fault = ""
+
+    def reset(self):
+        self.prev_deep_cup = self.prev_deep_bottle = None
+        self.fault = ""
+
+    def _deep_and_outside(self, p, r_inner_fn, z_lo, z_hi, r_outer):
+        r = np.hypot(p[:, 0], p[:, 1])
+        deep = (p[:, 2] > z_lo + 0.5 * self.r) & (p[:, 2] < z_hi - 2 * self.r) & (r < r_inner_fn(p[:, 2]) - 0.5 * self.r)
+        outside = (p[:, 2] > z_lo) & (p[:, 2] < z_hi - 2 * self.r) & (r > r_outer + self.r)
+        below = (p[:, 2] < -self.r) & (r < r_outer - self.r) & (p[:, 2] > -0.05)
+        return deep, outside | below
+
+    def check(self, grain_pos, T_world_cup, T_world_bottle, state_finite: bool = True) -> str:
+        """Returns the (sticky) fault description, '' when none."""
+        if self.fault:
+            return self.fault
+        if not state_finite or not np.all(np.isfinite(grain_pos)):
+            self.fault = "nan_state"
+            return self.fault
+        # through the table or out of the world
+        xy = grain_pos[:, :2] - self.table_c
+        on_table = np.all(np.abs(xy) < self.table_half - self.r, axis=1)
+        through = on_table & (grain_pos[:, 2] < -1.5 * self.r) & (grain_pos[:, 2] > -0.2)
+        lost = (grain_pos[:, 2] < self.floor_z - 0.05) | (np.abs(grain_pos[:, :2]) > 5).any(axis=1)
+        if through.any():
+            self.fault = f"grain_through_table:{int(np.argmax(through))}"
+            return self.fault
+        if lost.any():
+            self.fault = f"grain_left_world:{int(np.argmax(lost))}"
+            return self.fault
+        pc = transform_points(inv_T(T_world_cup), grain_pos)
+        deep_c, out_c = self._deep_and_outside(pc, self.cup.inner_radius_at, self.cup.wall_m,
+                                               self.cup.height_m, self.cup.outer_radius_m)
+        pb = transform_points(inv_T(T_world_bottle), grain_pos)
+        b = self.bottle
+        deep_b, out_b = self._deep_and_outside(pb, b.inner_radius_at, b.wall_m, b.shoulder_start_m,
+                                               b.body_outer_radius_m)
+        if self.prev_deep_cup is not None:
+            esc_c = self.prev_deep_cup & out_c
+            esc_b = self.prev_deep_bottle & out_b
+            if esc_c.any():
+                self.fault = f"grain_through_cup_wall:{int(np.argmax(esc_c))}"
+            elif esc_b.any():
+                self.fault = f"grain_through_bottle_wall:{int(np.argmax(esc_b))}"
+        self.prev_deep_cup, self.prev_deep_bottle = deep_c, deep_b
+        return self.fault

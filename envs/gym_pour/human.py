@@ -1,0 +1,209 @@
+"""Scripted human-like demonstrator for PourHuman-v0 (the thesis' human RGB-D recordings,
+section 4.2: pick up the bottle, pour into the cup, place the bottle back on the table).
+
+The hand is a mocap body welded to the free bottle; this module only plans the bottle pose
+over time. Natural variation per demonstration (all drawn from the given Generator):
+pre-grasp pause, lift height, transport arc height and sideways bulge, transport speed,
+tilt onset (the bottle starts tilting while still travelling), pour angle and tilt speed,
+pause and wobble at full tilt, pour height and offset over the cup, incomplete return to
+upright, place spot, physiological tremor and a drifting wrist yaw.
+
+It differs on purpose from the robot oracle (oracle.py): curved Bezier arcs instead of
+straight segments, tilt overlapping transport, rotation about the hand (grip point) rather
+than the opening, ease-in-out tilt with wobble instead of a constant-rate tilt, and a place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .scene import BottleSpec, CupSpec
+
+PHASES = ("pick", "pour", "place")
+
+
+def min_jerk(tau):
+    """Minimum-jerk time scaling s(tau), tau in [0, 1]."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t ** 3 * (10 - 15 * t + 6 * t * t)
+
+
+def bezier2(p0, p1, p2, s):
+    s = np.asarray(s)[:, None]
+    return (1 - s) ** 2 * p0 + 2 * (1 - s) * s * p1 + s ** 2 * p2
+
+
+def smooth_noise(n: int, rng: np.random.Generator, dt: float, cutoff_hz: float, amplitude: float) -> np.ndarray:
+    """(n,) low-pass Gaussian noise (moving average of white noise) scaled to `amplitude` std."""
+    w = max(int(1.0 / (cutoff_hz * dt)), 1)
+    x = rng.normal(size=n + w)
+    y = np.convolve(x, np.ones(w) / w, mode="valid")[:n]
+    return y / (y.std() + 1e-12) * amplitude
+
+
+@dataclasses.dataclass
+class HumanDemo:
+    """A planned demonstration sampled at `dt_s`: bottle base position (T, 3) and quaternion
+    wxyz (T, 4) in the world frame, phase boundaries in seconds, the sampled parameters."""
+
+    dt_s: float
+    positions_m: np.ndarray
+    quats_wxyz: np.ndarray
+    phase_times_s: dict  # phase -> (start_s, end_s)
+    params: dict
+
+    @property
+    def duration_s(self) -> float:
+        return (len(self.positions_m) - 1) * self.dt_s
+
+    def pose_at(self, t_s: float):
+        i = int(np.clip(round(t_s / self.dt_s), 0, len(self.positions_m) - 1))
+        return self.positions_m[i], self.quats_wxyz[i]
+
+    def phase_at(self, t_s: float) -> str:
+        for name in PHASES:
+            a, b = self.phase_times_s[name]
+            if t_s < b:
+                return name
+        return PHASES[-1]
+
+
+def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec, rng: np.random.Generator,
+                    dt_s: float = 0.002) -> HumanDemo:
+    """Plan one pick -> pour -> place demonstration (bottle base poses, world frame, m)."""
+    b0 = np.asarray(bottle_start_m, dtype=float)
+    cup_c = np.asarray(cup_pos_m, dtype=float)
+    hg = bottle.grasp_height_m
+    up = np.array([0.0, 0.0, 1.0])
+    d = cup_c[:2] - b0[:2]
+    d = np.append(d / np.linalg.norm(d), 0.0)  # pour direction (horizontal unit)
+    axis = np.cross(up, d)  # tilting about +axis moves the bottle top toward d
+    side = np.cross(up, d)
+
+    p = dict(
+        pause_s=rng.uniform(0.2, 0.6), lift_m=rng.uniform(0.05, 0.12), lift_s=rng.uniform(0.5, 0.9),
+        arc_m=rng.uniform(0.04, 0.14), bulge_m=rng.uniform(-0.05, 0.05), transport_s=rng.uniform(1.0, 1.9),
+        tilt_onset=rng.uniform(0.35, 0.8), pre_tilt_rad=np.radians(rng.uniform(30, 65)),
+        pour_rad=np.radians(rng.uniform(120, 150)), tilt_s=rng.uniform(0.8, 1.5),
+        hold_s=rng.uniform(0.6, 1.4), wobble_rad=np.radians(rng.uniform(0.5, 3.0)), wobble_hz=rng.uniform(1.0, 2.5),
+        pour_height_m=rng.uniform(0.025, 0.06), pour_offset_frac=rng.uniform(0.0, 0.35),
+        end_tilt_rad=np.radians(rng.uniform(0.0, 8.0)), untilt_s=rng.uniform(0.6, 1.1),
+        place_arc_m=rng.uniform(0.03, 0.09), place_s=rng.uniform(1.0, 1.7), lower_s=rng.uniform(0.4, 0.7),
+        release_s=rng.uniform(0.3, 0.5), tremor_m=rng.uniform(0.0004, 0.0012),
+        yaw_drift_rad=np.radians(rng.uniform(-15, 15)),
+    )
+    place_offset = rng.normal(size=2) * 0.015
+    place_xy = b0[:2] + np.clip(place_offset, -0.03, 0.03)
+    p["place_xy_m"] = place_xy
+
+    def R_of(tilt, yaw):
+        return Rotation.from_rotvec(axis * tilt) * Rotation.from_rotvec(up * yaw)
+
+    # key geometry: the opening over the cup at full tilt, slightly toward the bottle side
+    rim_top = cup_c + up * cup.height_m
+    open_final = rim_top + up * p["pour_height_m"] - d * p["pour_offset_frac"] * cup.inner_radius_rim_m
+    open_pre = rim_top + up * (p["pour_height_m"] + 0.03) - d * (cup.inner_radius_rim_m * 0.6 + 0.01)
+    top = np.array([0, 0, bottle.height_m - hg])  # opening relative to the grip point (bottle frame)
+
+    def grip_for_opening(opening, tilt, yaw):
+        return opening - R_of(tilt, yaw).apply(top)
+
+    # phase segments as (duration, function tau -> (grip point, tilt, yaw))
+    grip0 = b0 + up * hg
+    grip_lift = grip0 + up * p["lift_m"] + side * rng.uniform(-0.01, 0.01)
+    yaw_end = p["yaw_drift_rad"]
+    grip_pre = grip_for_opening(open_pre, p["pre_tilt_rad"], 0.6 * yaw_end)
+    segs = []
+    segs.append((p["pause_s"], lambda s: (np.repeat(grip0[None], len(s), 0), 0 * s, 0 * s)))
+
+    def lift(s):
+        m = min_jerk(s)
+        return grip0 + m[:, None] * (grip_lift - grip0), 0 * s, 0.1 * yaw_end * m
+    segs.append((p["lift_s"], lift))
+
+    ctrl = (grip_lift + grip_pre) / 2 + up * p["arc_m"] + side * p["bulge_m"]
+
+    def transport(s):
+        m = min_jerk(s)
+        pos = bezier2(grip_lift, ctrl, grip_pre, m)
+        onset = p["tilt_onset"]
+        tilt = p["pre_tilt_rad"] * min_jerk((s - onset) / (1 - onset))
+        return pos, tilt, yaw_end * (0.1 + 0.5 * m)
+    segs.append((p["transport_s"], transport))
+
+    def tilt_in(s):
+        m = min_jerk(s)
+        tilt = p["pre_tilt_rad"] + (p["pour_rad"] - p["pre_tilt_rad"]) * m
+        yaw = yaw_end * (0.6 + 0.4 * m)
+        opening = open_pre[None] + m[:, None] * (open_final - open_pre)[None]
+        pos = np.array([grip_for_opening(o, t, y) for o, t, y in zip(opening, tilt, yaw)])
+        return pos, tilt, yaw
+    segs.append((p["tilt_s"], tilt_in))
+    grip_full = grip_for_opening(open_final, p["pour_rad"], yaw_end)
+
+    def hold(s):
+        t = s * p["hold_s"]
+        wob = p["wobble_rad"] * np.sin(2 * np.pi * p["wobble_hz"] * t) * np.sin(np.pi * s)
+        return np.repeat(grip_full[None], len(s), 0), p["pour_rad"] + wob, yaw_end + 0 * s
+    segs.append((p["hold_s"], hold))
+    # Thesis Table 4.1: *pour* ends tilted (rotation ~135 deg) and *place* starts tilted
+    # (~133 deg): the untilt belongs to *place*.
+    pour_end_index = len(segs)
+    grip_back = grip_full - d * 0.04 + up * rng.uniform(0.0, 0.03)
+
+    def untilt(s):
+        m = min_jerk(s)
+        pos = grip_full + m[:, None] * (grip_back - grip_full)
+        tilt = p["pour_rad"] + (p["end_tilt_rad"] - p["pour_rad"]) * m
+        return pos, tilt, yaw_end * (1 - 0.3 * m)
+    segs.append((p["untilt_s"], untilt))
+    grip_place_hover = np.array([place_xy[0], place_xy[1], grip0[2] + 0.015])
+    ctrl2 = (grip_back + grip_place_hover) / 2 + up * p["place_arc_m"]
+
+    def place(s):
+        m = min_jerk(s)
+        tilt = p["end_tilt_rad"] * (1 - m)
+        return bezier2(grip_back, ctrl2, grip_place_hover, m), tilt, yaw_end * 0.7 * (1 - m)
+    segs.append((p["place_s"], place))
+    grip_down = np.array([place_xy[0], place_xy[1], grip0[2] + 0.0005])
+
+    def lower(s):
+        m = min_jerk(s)
+        return grip_place_hover + m[:, None] * (grip_down - grip_place_hover), 0 * s, 0 * s
+    segs.append((p["lower_s"], lower))
+    segs.append((p["release_s"], lambda s: (np.repeat(grip_down[None], len(s), 0), 0 * s, 0 * s)))
+
+    # sample densely
+    pos_l, tilt_l, yaw_l, seg_end_t = [], [], [], []
+    t_acc = 0.0
+    for dur, fn in segs:
+        n = max(int(round(dur / dt_s)), 1)
+        s = np.arange(n) / n
+        g, tl, yw = fn(s)
+        pos_l.append(np.asarray(g)), tilt_l.append(np.asarray(tl)), yaw_l.append(np.asarray(yw))
+        t_acc += n * dt_s
+        seg_end_t.append(t_acc)
+    g, tl, yw = segs[-1][1](np.array([1.0]))
+    pos_l.append(g), tilt_l.append(tl), yaw_l.append(yw)
+    grip = np.concatenate(pos_l)
+    tilt = np.concatenate(tilt_l)
+    yaw = np.concatenate(yaw_l)
+    n = len(grip)
+    # tremor, fading out where the bottle touches the table
+    fade = np.ones(n)
+    i_lift = int(seg_end_t[0] / dt_s)
+    i_down = int(seg_end_t[-3] / dt_s)
+    fade[:i_lift] = 0.0
+    fade[i_down:] = 0.0
+    for k in range(3):
+        grip[:, k] += fade * smooth_noise(n, rng, dt_s, 3.0, p["tremor_m"])
+    R = Rotation.from_rotvec(axis[None] * tilt[:, None]) * Rotation.from_rotvec(up[None] * yaw[:, None])
+    base = grip - R.apply(np.array([0.0, 0.0, hg]))
+    quats = R.as_quat(scalar_first=True)
+    quats[quats[:, 0] < 0] *= -1
+    phase_times = {"pick": (0.0, seg_end_t[1]), "pour": (seg_end_t[1], seg_end_t[pour_end_index - 1]),
+                   "place": (seg_end_t[pour_end_index - 1], (n - 1) * dt_s)}
+    return HumanDemo(dt_s, base, quats, phase_times, p)

@@ -1,0 +1,97 @@
+"""Scripted oracle pour, executed by a robot env through its ordinary action interface.
+
+It proves that every configuration is solvable and that the grade is sane; it is not the
+policy. Its motion is deliberately robot-like (and unlike human.py): straight segments with
+minimum-jerk timing and a stop at every waypoint, upright transport, then a tilt about the
+bottle's opening in fixed increments to a fixed pour angle, a long hold, and a return.
+
+The bottle is first yawed about its axis so that the hand ends on a sensible side: for a side
+grasp (Franka) the hand trails the pour direction and ends above the bottle; for a grasp from
+behind (Kinova) the hand lies on the tilt axis, so the tilt is a wrist roll.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .control import min_jerk_pose_path
+from .transforms import mat_to_quat, rot_axis, rot_z
+
+POUR_ANGLE_RAD = math.radians(125.0)
+TALL_POUR_ANGLE_RAD = math.radians(135.0)
+
+
+def _yaw_between(u, v) -> float:
+    """Signed angle (rad) rotating horizontal u onto horizontal v about +z."""
+    return math.atan2(u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1])
+
+
+def plan_oracle(env, dt_s: float | None = None) -> np.ndarray:
+    """Action sequence (T, 7) float32 (bottle pose xyz + wxyz per control step) for the
+    current episode of a robot PourEnv (call after reset)."""
+    env = env.unwrapped
+    dt = dt_s or 1.0 / env.control_hz
+    bottle, cup = env.bottle_spec, env.cup_spec
+    T0 = env.T_world_bottle_start
+    b0 = T0[:3, 3].copy()
+    c = env.T_world_cup[:3, 3].copy()
+    up = np.array([0.0, 0.0, 1.0])
+    d = np.append(c[:2] - b0[:2], 0.0)
+    d /= np.linalg.norm(d)
+    a = np.cross(up, d)  # tilting about +a moves the bottle top toward the cup
+    hand = -env.T_bottle_tcp[:3, 2]  # from the bottle axis toward the hand (bottle frame)
+    if env.robot.grasp == "side":
+        psi = _yaw_between(hand, -d)
+    else:
+        psi = min((_yaw_between(hand, a), _yaw_between(hand, -a)), key=abs)
+    Rz = rot_z(psi)
+    H = bottle.height_m
+    top = np.array([0.0, 0.0, H])
+
+    def pose_from_opening(opening, tilt):
+        R = rot_axis(a, tilt) @ Rz if tilt != 0 else Rz
+        return opening - R @ top, R
+
+    pour = TALL_POUR_ANGLE_RAD if bottle.name == "tall" else POUR_ANGLE_RAD
+    rim = c + up * cup.height_m
+    o_pour = rim + up * 0.03 - d * 0.25 * cup.inner_radius_rim_m
+    base_pre = c - d * (cup.outer_radius_m + bottle.body_outer_radius_m + 0.015)
+    base_pre[2] = cup.height_m + 0.02
+    o_pre = base_pre + top
+
+    keys = [(b0, np.eye(3)), (b0 + up * 0.10, np.eye(3)), (base_pre, Rz)]
+    durations = [1.0, 1.6]
+    for frac, dur in ((45 / 125, 0.9), (90 / 125, 0.9), (1.0, 0.9)):
+        s = min(frac, 1.0)
+        keys.append(pose_from_opening(o_pre + s * (o_pour - o_pre), s * pour))
+        durations.append(dur)
+    keys.append(keys[-1])
+    durations.append(1.2)  # hold at full tilt (the bottle is empty ~0.6 s after reaching it)
+    keys.append(pose_from_opening(o_pour + up * 0.05 - d * 0.02, math.radians(60)))
+    durations.append(0.8)
+    keys.append((base_pre + up * 0.03, Rz))
+    durations.append(0.8)
+    keys.append(keys[-1])
+    durations.append(0.6)  # let the grains settle
+    ps, Rs = min_jerk_pose_path(keys, durations, dt)
+    acts = np.zeros((len(ps) - 1, 7), dtype=np.float32)
+    for i in range(1, len(ps)):
+        acts[i - 1, :3] = ps[i]
+        acts[i - 1, 3:] = mat_to_quat(Rs[i])
+    return acts
+
+
+def run_oracle(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5):
+    """Reset, execute the oracle pour, hold the last pose for `extra_steps`; returns the final
+    info dict (grains, outcome, is_success, infeasible, sim_fault, ...)."""
+    obs, info = env.reset(seed=seed, options=options)
+    if info.get("infeasible"):
+        return info
+    acts = plan_oracle(env)
+    for act in list(acts) + [acts[-1]] * extra_steps:
+        obs, r, terminated, truncated, info = env.step(act)
+        if terminated or truncated:
+            break
+    return info

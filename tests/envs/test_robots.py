@@ -1,0 +1,136 @@
+"""Arms from the makers' DH tables: MJCF forward kinematics, limits, contacts, OSC tracking."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from gym_pour import robots
+from gym_pour.env import PourEnv
+from gym_pour.transforms import rotation_angle_between
+
+PI = math.pi
+
+
+def _rx(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1.0]])
+
+
+def _rz(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def _tr(x, y, z):
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def panda_flange(q):
+    """Franka's published modified-DH table (a, d, alpha), written out independently."""
+    table = [(0, 0.333, 0), (0, 0, -PI / 2), (0, 0.316, PI / 2), (0.0825, 0, PI / 2),
+             (-0.0825, 0.384, -PI / 2), (0, 0, PI / 2), (0.088, 0, PI / 2)]
+    T = np.eye(4)
+    for (a, d, al), qi in zip(table, q):
+        T = T @ _rx(al) @ _tr(a, 0, 0) @ _rz(qi) @ _tr(0, 0, d)
+    return T @ _tr(0, 0, 0.107)
+
+
+def gen3_tool(q):
+    """Kinova Gen3 user guide classic DH (alpha, a, d, theta), base -> frame 0 = Rx(pi)."""
+    d = [-0.2848, -0.0118, -0.4208, -0.0128, -0.3143, 0.0, -0.1674]
+    al = [PI / 2] * 6 + [PI]
+    off = [0] + [PI] * 6
+    T = _rx(PI)
+    for i in range(7):
+        T = T @ _rz(q[i] + off[i]) @ _tr(0, 0, d[i]) @ _rx(al[i])
+    return T
+
+
+@pytest.mark.parametrize("name", ["franka", "kinova"])
+def test_mjcf_matches_dh_table(name):
+    env = PourEnv(robot=name, n_grains=1)
+    m, d = env.model if hasattr(env, "model") else None, None
+    env.reset(seed=0, options={"configuration": "A2->C2"})
+    m, d = env.model, mujoco.MjData(env.model)
+    spec = robots.ROBOTS[name]
+    ref = panda_flange if name == "franka" else gen3_tool
+    rng = np.random.default_rng(0)
+    flange = m.body("flange").id
+    for _ in range(50):
+        q = rng.uniform(-PI, PI, 7)
+        d.qpos[:7] = q
+        mujoco.mj_kinematics(m, d)
+        T = ref(q)
+        np.testing.assert_allclose(d.xpos[flange], T[:3, 3], atol=1e-6)
+        np.testing.assert_allclose(d.xmat[flange].reshape(3, 3), T[:3, :3], atol=1e-6)
+        np.testing.assert_allclose(robots.dh_fk(spec, q)[-2], T, atol=1e-9)
+    # the makers' joint limits, continuous joints unlimited
+    for i, lim in enumerate(spec.joint_limits_rad):
+        j = m.joint(f"joint{i + 1}")
+        if lim is None:
+            assert not m.jnt_limited[j.id]
+        else:
+            assert m.jnt_limited[j.id] and np.allclose(m.jnt_range[j.id], lim)
+    np.testing.assert_allclose(m.actuator_ctrlrange[:, 1], spec.torque_limits_nm)
+    env.close()
+
+
+@pytest.mark.parametrize("name", ["franka", "kinova"])
+def test_arm_self_contacts_excluded(name):
+    env = PourEnv(robot=name, n_grains=1)
+    env.reset(seed=0, options={"configuration": "A2->C2"})
+    m = env.model
+    arm = [g for g in range(m.ngeom) if env._geom_label[g] == 5]
+    for a in arm:
+        for b in arm:
+            ok = (m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a])
+            assert not ok
+    env.close()
+
+
+@pytest.mark.parametrize("name", ["franka", "kinova"])
+def test_osc_tracks_short_waypoint_path(name):
+    env = PourEnv(robot=name, n_grains=5, obs_every=0)
+    env.reset(seed=0, options={"configuration": "B2->C2"})
+    start = env.bottle_pose().astype(float)
+    errs = []
+    n = 20
+    for k in range(1, n + 25):
+        s = min(k / n, 1.0)
+        s = s * s * (3 - 2 * s)
+        target = start.copy()
+        target[:3] += s * np.array([0.06, -0.06, 0.12])
+        _, _, _, _, info = env.step(target.astype(np.float32))
+        errs.append(np.linalg.norm(info["T_world_bottle"][:3, 3] - target[:3]))
+    assert info["infeasible"] == "" and info["sim_fault"] == ""
+    assert max(errs) < 0.006, max(errs)
+    assert errs[-1] < 0.001, errs[-1]
+    R_target = np.eye(3)
+    assert rotation_angle_between(info["T_world_bottle"][:3, :3], R_target) < math.radians(0.5)
+    env.close()
+
+
+def test_unreachable_start_is_reported():
+    env = PourEnv(robot="kinova", n_grains=1, obs_every=0)
+    _, info = env.reset(seed=0, options={"configuration": "B1->A1"})  # too close to the base
+    assert info["infeasible"] == "start_pose_unreachable" and not info["feasible"]
+    env.close()
+
+
+def test_far_target_is_reported_not_hidden():
+    env = PourEnv(robot="franka", n_grains=1, obs_every=0)
+    env.reset(seed=0, options={"configuration": "A2->C2"})
+    a = env.bottle_pose()
+    a[:3] = [1.05, 0.0, 0.9]  # inside the action box, far beyond the arm's reach
+    _, _, _, _, info = env.step(a)
+    assert info["infeasible"] == "reach" and info["infeasible_step"] == 0
+    b = env.bottle_pose()
+    b[2] = 5.0  # outside the action box: clipped and reported
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(b)
+    assert info["infeasible"] == "out_of_workspace"
+    env.close()
