@@ -34,7 +34,28 @@ def _results(args) -> int:
     return 0
 
 
+def _pipeline(args) -> int:
+    from .pipeline import PipelineConfig, run_pipeline
+
+    run_pipeline(PipelineConfig(output=args.output, seed=args.seed, demos=args.demos, val_demos=args.val_demos,
+                                train_steps=args.train_steps, trials=args.trials, grains=args.grains,
+                                franka_configurations=args.franka_configurations, resume=args.resume))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("pipeline", help="the main job: collect -> prepare -> lerobot-train -> grid-eval Franka + Kinova")
+    p.add_argument("--output", default="runs/main")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--demos", type=int, default=50)
+    p.add_argument("--val-demos", type=int, default=9)
+    p.add_argument("--train-steps", type=int, default=6000)
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--franka-configurations", nargs="*", default=None, help="default: all 24")
+    p.add_argument("--resume", action="store_true", help="skip steps whose outputs exist")
+    p.set_defaults(func=_pipeline)
+
     p = sub.add_parser("results", help="write the results page from grid-eval reports (<runs>/<experiment>/report.json)")
     p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")
     p.add_argument("--output", default="docs/results.md")

@@ -1,14 +1,15 @@
 """The *prepared* particle dataset: what the policy trains on (thesis 4.3.1).
 
-One LeRobot episode per sample (one phase of one demonstration), ``T`` frames each. Frame
-``t`` holds, in the cup frame (origin at the cup cloud's mean at t = 0, world axes, z up,
-metres), grid-ordered at t = 0 and carried through the track:
+One LeRobot episode of one frame per sample (one phase of one demonstration). In the cup
+frame (origin at the cup cloud's mean at t = 0, world axes, z up, metres), grid-ordered at
+t = 0 and carried through the track, the frame holds:
 
-- ``observation.particles.<moving>`` float32 (N, 3): the moving object's cloud at frame t
-  (frame 0 is the condition P_moving of eq. 4.2);
+- ``observation.particles.<moving>`` float32 (N, 3): the moving object's cloud at t = 0,
+  the condition P_moving of eq. 4.2;
 - ``observation.particles.<target>`` float32 (N, 3): the static target's cloud at t = 0;
-- ``action`` float32 (N, 3): the moving object's cloud at frame t — the trajectory X of
-  eq. 4.3 is ``action`` over frames 0..T-1;
+- ``action`` float32 (T, N, 3): the moving object's whole track, the trajectory X of
+  eq. 4.3 (as an action chunk; one row per sample makes a training batch ~10x cheaper to
+  load than T frames read through delta timestamps);
 - ``task``: the action label (``pick``, ``pour`` or ``place``).
 
 ``meta/particle.json`` beside LeRobot's own metadata holds what the policy and the
@@ -40,10 +41,11 @@ def particle_key(obj: str) -> str:
     return f"observation.particles.{obj}"
 
 
-def prepared_features(N: int, moving: str = "bottle", target: str = "cup") -> dict:
-    """LeRobot ``features`` of a prepared dataset with ``N`` particles per object."""
-    spec = {"dtype": "float32", "shape": (N, 3), "names": ["particle", "xyz"]}
-    return {particle_key(moving): dict(spec), particle_key(target): dict(spec), "action": dict(spec)}
+def prepared_features(N: int, T: int, moving: str = "bottle", target: str = "cup") -> dict:
+    """LeRobot ``features`` of a prepared dataset with ``N`` particles and ``T`` timesteps."""
+    cloud = {"dtype": "float32", "shape": (N, 3), "names": ["particle", "xyz"]}
+    track = {"dtype": "float32", "shape": (T, N, 3), "names": ["timestep", "particle", "xyz"]}
+    return {particle_key(moving): dict(cloud), particle_key(target): dict(cloud), "action": track}
 
 
 @dataclass(frozen=True)
@@ -173,14 +175,12 @@ def write_prepared_dataset(
             raise ParticleDataError(f"sample {i}: track shape {s.track.shape}, expected {(T, N, 3)} like sample 0")
     ds = None
     try:
-        ds = LeRobotDataset.create(repo_id, fps=fps, features=prepared_features(N, moving, target), root=partial,
+        ds = LeRobotDataset.create(repo_id, fps=fps, features=prepared_features(N, T, moving, target), root=partial,
                                    use_videos=False)
         key_m, key_t = particle_key(moving), particle_key(target)
         for s in samples:
-            tg = s.target.astype(np.float32)
-            for t in range(T):
-                frame = s.track[t].astype(np.float32)
-                ds.add_frame({key_m: frame, key_t: tg, "action": frame, "task": s.action})
+            track = s.track.astype(np.float32)
+            ds.add_frame({key_m: track[0], key_t: s.target.astype(np.float32), "action": track, "task": s.action})
             ds.save_episode()
         ds.finalize()
         meta = ParticleMeta(N=N, T=T, moving=moving, target=target, feature_stats=feature_stats,

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import synthetic_demo
+from demo_factory import synthetic_demo
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hub_stub import HubStub, patched_endpoint  # noqa: E402

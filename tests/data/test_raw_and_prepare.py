@@ -3,7 +3,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import synthetic_demo
+from demo_factory import synthetic_demo
 
 from lerobot_particle import geometry as g
 from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key
@@ -113,7 +113,7 @@ def test_prepare_dataset_end_to_end(tmp_path, camera):
     write_demos(tmp_path / "raw", camera, 6)
     ds, report = prepare_dataset(tmp_path / "raw", tmp_path / "prepared", "local/prepared", val_demos=2, seed=1)
     assert report.samples == 18 and len(report.val_demos) == 2
-    assert ds.meta.total_episodes == 18 and len(ds) == 1800
+    assert ds.meta.total_episodes == 18 and len(ds) == 18  # one frame per sample
     meta = load_particle_meta(tmp_path / "prepared")
     assert sorted(meta.splits["train"] + meta.splits["validation"]) == list(range(18))
     assert len(meta.splits["validation"]) == 6
@@ -122,4 +122,6 @@ def test_prepare_dataset_end_to_end(tmp_path, camera):
     assert pour.count == 4 and 110 < math.degrees(pour.mean[1]) < 150
     item = ds[0]
     assert item[particle_key("bottle")].shape == (25, 3) and item["task"] == "pick"
+    assert item["action"].shape == (100, 25, 3)
+    np.testing.assert_allclose(item["action"][0].numpy(), item[particle_key("bottle")].numpy())
     assert "pour" in report.table and "±" in report.table

@@ -1,0 +1,73 @@
+"""LeRobot's ``--env.type=pour``: points ``lerobot-eval`` at the ``gym_pour`` environments.
+
+Like ``gym_aloha`` / ``gym_pusht``: ``package_name = "gym_pour"``, ``gym_id =
+"gym_pour/<task>"``, so ``lerobot-eval --env.type=pour --env.task=PourFranka-v0`` imports
+``gym_pour`` and calls ``gym.make`` with :attr:`PourEnvConfig.gym_kwargs`.
+
+Observations reach the policy as ``observation.particles.bottle`` / ``observation.particles.cup``
+(N, 3), ``observation.image`` and ``observation.state``; the action is the held object's pose
+(``action_frame="relative"``: the displacement since the episode's first frame, which is what
+the particle policy plans; ``"absolute"``: a world pose), xyz + quaternion wxyz.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+
+AGENT_POS_DIM = 14  # end-effector xyz + quaternion wxyz + 7 joints (zeros for the human)
+
+
+@EnvConfig.register_subclass("pour")
+@dataclass
+class PourEnvConfig(EnvConfig):
+    task: str | None = "PourFranka-v0"
+    fps: int = 10
+    episode_length: int = 150
+    configuration: str = "A1->C1"
+    cup: str = "original"
+    bottle: str = "original"
+    n_grains: int = 60
+    n_particles: int = 64
+    action_frame: str = "relative"
+    observation_height: int = 120
+    observation_width: int = 160
+    depth_noise_std: float = 0.002
+    obs_every: int = 1  # re-render the observation every k steps; 0: only at reset (open-loop policies)
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = self.n_particles
+        self.features = {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(7,)),
+            "particles.bottle": PolicyFeature(type=FeatureType.STATE, shape=(n, 3)),
+            "particles.cup": PolicyFeature(type=FeatureType.STATE, shape=(n, 3)),
+            "pixels": PolicyFeature(type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3)),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(AGENT_POS_DIM,)),
+        }
+        self.features_map = {
+            ACTION: ACTION,
+            "particles.bottle": "observation.particles.bottle",
+            "particles.cup": "observation.particles.cup",
+            "pixels": OBS_IMAGE,
+            "agent_pos": OBS_STATE,
+        }
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            "configuration": self.configuration,
+            "cup": self.cup,
+            "bottle": self.bottle,
+            "n_grains": self.n_grains,
+            "n_particles": self.n_particles,
+            "action_frame": self.action_frame,
+            "image_size": (self.observation_height, self.observation_width),
+            "depth_noise_std": self.depth_noise_std,
+            "obs_every": self.obs_every,
+            "max_episode_steps": self.episode_length,
+        }

@@ -1,0 +1,110 @@
+"""``lerobot-particle pipeline``: the main job, end to end, through the real command lines.
+
+collect human demonstrations (PourHuman-v0) -> prepare -> ``lerobot-train --policy.type=particle``
+-> grid evaluation on the Franka (24 configurations) and the Kinova (row 2, no retraining)
+-> the success tables. Every step's wall time goes to ``<output>/pipeline.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+KINOVA_ROW2 = ["A2->B2", "A2->C2", "B2->A2", "B2->C2", "C2->A2", "C2->B2"]
+
+
+@dataclass
+class PipelineConfig:
+    output: str = "runs/main"
+    seed: int = 0
+    demos: int = 50
+    val_demos: int = 9
+    train_steps: int = 6000
+    batch_size: int = 16
+    trials: int = 4
+    grains: int = 60
+    franka_configurations: list | None = None  # None: all 24
+    kinova_configurations: list | None = None  # None: row 2 (thesis 5.6)
+    resume: bool = False  # keep the steps whose outputs already exist
+
+
+def _exe(name: str) -> str:
+    here = Path(sys.executable).with_name(name)
+    return str(here) if here.exists() else (shutil.which(name) or name)
+
+
+def _run(cmd: list[str], log: Path) -> float:
+    """Run a command, tee its output to ``log``; raise with the log's tail if it fails."""
+    # One torch thread: on a small CPU, a second thread stalls whenever anything else holds a core.
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+    print("$ " + " ".join(cmd), flush=True)
+    t0 = time.perf_counter()
+    with log.open("w") as f:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        in_noise = False  # LeRobot prints a long traceback when torchcodec cannot load (no FFmpeg here)
+        for line in proc.stdout:
+            f.write(line)
+            if "libtorchcodec" in line and not in_noise:
+                in_noise = True
+            if not in_noise:
+                sys.stdout.write(line)
+            if "end of libtorchcodec loading traceback" in line or "Falling back to 'pyav'" in line:
+                in_noise = False
+        proc.wait()
+    if proc.returncode != 0:
+        tail = log.read_text()[-3000:]
+        raise RuntimeError(f"step failed ({proc.returncode}): {' '.join(cmd)}\n--- {log} ---\n{tail}")
+    return time.perf_counter() - t0
+
+
+def run_pipeline(cfg: PipelineConfig) -> dict:
+    out = Path(cfg.output)
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    times: dict[str, float] = {}
+    particle = _exe("lerobot-particle")
+    t_all = time.perf_counter()
+
+    raw, prepared, train = out / "raw", out / "prepared", out / "train"
+    if not (cfg.resume and raw.exists()):
+        times["collect_s"] = _run([particle, "collect", "--output", str(raw), "--demos", str(cfg.demos),
+                                   "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite"], logs / "collect.log")
+    if not (cfg.resume and prepared.exists()):
+        times["prepare_s"] = _run([particle, "prepare", "--raw", str(raw), "--output", str(prepared),
+                                   "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite"],
+                                  logs / "prepare.log")
+    checkpoint = train / "checkpoints" / "last" / "pretrained_model"
+    if not (cfg.resume and checkpoint.exists()):
+        shutil.rmtree(train, ignore_errors=True)
+        times["train_s"] = _run([
+            _exe("lerobot-train"), "--policy.type=particle", "--dataset.repo_id=local/pour_prepared",
+            f"--dataset.root={prepared}", "--dataset.video_backend=pyav", "--policy.device=cpu", "--num_workers=0",
+            "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
+            f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
+            f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log")
+    reports = {}
+    for name, robot, configs in (("franka_grid", "franka", cfg.franka_configurations),
+                                 ("kinova_row2", "kinova", cfg.kinova_configurations or KINOVA_ROW2)):
+        cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", robot, "--trials", str(cfg.trials),
+               "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--output", str(out / name)]
+        if configs:
+            cmd += ["--configurations", *configs]
+        times[f"{name}_s"] = _run(cmd, logs / f"{name}.log")
+        reports[name] = json.loads((out / name / "report.json").read_text())
+    times["total_s"] = time.perf_counter() - t_all
+    summary = {"config": asdict(cfg), "wall_times_s": times,
+               "success": {k: r["summary"] for k, r in reports.items()}}
+    (out / "pipeline.json").write_text(json.dumps(summary, indent=2))
+    for name in reports:
+        print(f"\n== {name} ==")
+        print((out / name / "table.txt").read_text())
+    print("wall times: " + ", ".join(f"{k[:-2]} {v / 60:.1f} min" for k, v in times.items()))
+    return summary

@@ -1,0 +1,242 @@
+"""Configuration of the particle-trajectory diffusion policy (thesis chapter 4, appendix A)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs.types import FeatureType
+from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
+
+from .errors import ParticlePolicyError
+
+#: The action labels a → one-hot e_a of eq. 4.2, in this order.
+ACTION_LABELS = ("pick", "pour", "place")
+BACKBONES = ("unet2d", "unet1d")
+NOISE_SCHEDULERS = ("DDIM", "DDPM", "DPMSolver")
+ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
+
+
+@PreTrainedConfig.register_subclass("particle")
+@dataclass
+class ParticleDiffusionConfig(PreTrainedConfig):
+    """Configuration class for :class:`ParticleDiffusionPolicy`.
+
+    The policy generates the moving object's particle trajectory X ∈ R^{3×N×T} (cup frame,
+    metres, normalised to [-1, 1]) conditioned on c = φ([P̄_moving, P̄_target, e_a, k])
+    (eq. 4.2), then plans with it (thesis 4.3.2, 4.4). Defaults are the compact CPU model
+    (``configs/particle_cpu.json``: a 1D temporal UNet (32, 64, 128), X_0-prediction, DDIM with
+    10 trailing steps, Adam 1e-3 — chosen by ``benchmarks/compare_backbones.py``, results in
+    ``docs/results/backbones.md``); ``configs/particle_thesis.json`` is appendix A exactly.
+
+    Inputs / outputs (a prepared particle dataset, ``lerobot_particle/data/prepared.py``):
+        n_particles: N, particles per cloud (appendix A.2: 25).
+        horizon: T, trajectory timesteps per action (appendix A.2: 100). Training reads
+            each sample's ``action``, the whole (T, N, 3) track, from its single frame.
+        moving_object / target_object: object names; observation keys are
+            ``observation.particles.<name>``.
+        action_labels: the discrete actions, in one-hot order.
+        action_representation: what ``select_action`` returns. ``"relative_pose_wxyz"``: a
+            float32 7-vector [x, y, z, qw, qx, qy, qz] = the rigid displacement D_t of the
+            held object since the plan's first frame, in the world frame (metres, unit
+            quaternion, scalar first): T_world_obj(t) = D_t · T_world_obj(0).
+
+    Backbone (one code path, two sizes):
+        backbone: ``"unet2d"`` = diffusers ``UNet2DConditionModel`` on the 3×N×T "image",
+            condition through cross attention (thesis 4.3, appendix A.1); ``"unet1d"`` = a
+            1D temporal UNet over T with the 3N particle coordinates as channels and FiLM
+            conditioning (Chi et al., Diffusion Policy).
+        down_block_types / up_block_types / block_out_channels / layers_per_block / dropout /
+            attention_head_dim / norm_num_groups: ``UNet2DConditionModel`` arguments.
+        condition_dim: d_c, the width of φ's output (the cross-attention / FiLM space).
+        condition_on_timestep: put k (as k / num_train_timesteps) into φ's input, as eq. 4.2
+            writes it. Both UNets also embed k themselves (sinusoidal + MLP), so this is
+            redundant but harmless; kept to follow the thesis.
+        unet1d_down_dims / unet1d_kernel_size / unet1d_n_groups / unet1d_step_embed_dim /
+            unet1d_film_scale: the 1D UNet (``len(unet1d_down_dims) - 1`` halvings of T).
+
+    Noise scheduler (appendix A.1): noise_scheduler_type (``DDIM``, ``DDPM`` or
+        ``DPMSolver`` = DPM-Solver++ multistep), num_train_timesteps, beta_start, beta_end,
+        beta_schedule (``scaled_linear``; ``squaredcos_cap_v2`` is the cosine schedule of
+        Table 5.1), prediction_type (``epsilon`` or ``sample``), clip_sample,
+        clip_sample_range, num_inference_steps, timestep_spacing (diffusers' ``leading``
+        as in the thesis, or ``trailing``, which starts few-step sampling at k = K - 1),
+        ddim_eta (η of eq. 3.16).
+
+    Classifier-free guidance (thesis 3.3): condition_dropout_prob is the share of training
+        samples whose observation and action label are zeroed (∅); guidance_scale is w of
+        eq. 3.17 at inference (1.0 = conditional only, one UNet pass per step).
+
+    Planning (4.3.2, 4.4): num_candidates M, use_selection (Mahalanobis, eq. 4.10),
+        use_rotation_correction (over correction_fraction of the final frames).
+
+    Augmentation inside the training step (4.3.1, 5.1): augment, observation_volume_range,
+        observation_noise_fraction, trajectory_angle_range (radians), trajectory_scale_range;
+        random_point_order shuffles the particle order of every training sample and skips
+        grid ordering at inference (the ablation of thesis 5.3.1).
+        normalization_margin widens the [-1, 1] bounds (fraction of the span per side).
+    """
+
+    # Inputs / output structure.
+    n_particles: int = 25
+    horizon: int = 100
+    moving_object: str = "bottle"
+    target_object: str = "cup"
+    action_labels: tuple[str, ...] = ACTION_LABELS
+    action_representation: str = "relative_pose_wxyz"
+
+    # The policy normalises to [-1, 1] itself with bounds saved in its safetensors (see
+    # modeling_particle.py); LeRobot's normaliser must leave particles and actions alone.
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ENV": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+    # Each sample is a one-frame episode whose ``action`` is the whole (T, N, 3) track.
+    drop_n_last_frames: int = 0
+
+    # Backbone.
+    backbone: str = "unet1d"
+    # UNet2DConditionModel (appendix A.1).
+    down_block_types: tuple[str, ...] = ("CrossAttnDownBlock2D", "CrossAttnDownBlock2D", "CrossAttnDownBlock2D", "DownBlock2D")
+    up_block_types: tuple[str, ...] = ("UpBlock2D", "CrossAttnUpBlock2D", "CrossAttnUpBlock2D", "CrossAttnUpBlock2D")
+    block_out_channels: tuple[int, ...] = (64, 128, 256, 256)
+    layers_per_block: int = 2
+    dropout: float = 0.1
+    attention_head_dim: int = 8
+    norm_num_groups: int = 32
+    condition_dim: int = 256
+    condition_on_timestep: bool = True
+    # 1D temporal UNet (Chi et al.).
+    unet1d_down_dims: tuple[int, ...] = (32, 64, 128)
+    unet1d_kernel_size: int = 5
+    unet1d_n_groups: int = 8
+    unet1d_step_embed_dim: int = 128
+    unet1d_film_scale: bool = True
+
+    # Noise scheduler.
+    noise_scheduler_type: str = "DDIM"
+    num_train_timesteps: int = 1000
+    beta_start: float = 0.0001
+    beta_end: float = 0.02
+    beta_schedule: str = "scaled_linear"
+    prediction_type: str = "sample"
+    clip_sample: bool = True
+    clip_sample_range: float = 1.0
+    num_inference_steps: int = 10
+    timestep_spacing: str = "trailing"
+    ddim_eta: float = 0.0
+
+    # Classifier-free guidance.
+    condition_dropout_prob: float = 0.1
+    guidance_scale: float = 1.0
+
+    # Planning.
+    num_candidates: int = 20
+    use_selection: bool = True
+    use_rotation_correction: bool = True
+    correction_fraction: float = 0.25
+
+    # Augmentation (training only) and normalisation.
+    augment: bool = True
+    observation_volume_range: tuple[float, float] = (0.9, 1.1)
+    observation_noise_fraction: float = 0.01
+    trajectory_angle_range: tuple[float, float] = (-math.pi, math.pi)
+    trajectory_scale_range: tuple[float, float] = (0.9, 1.1)
+    random_point_order: bool = False
+    normalization_margin: float = 0.05
+
+    # Training presets (appendix A.2: Adam 1e-4, cosine schedule with warm-up; the compact
+    # default trains at 1e-3, chosen by benchmarks/compare_backbones.py).
+    optimizer_lr: float = 1e-3
+    optimizer_betas: tuple[float, float] = (0.9, 0.999)
+    optimizer_eps: float = 1e-8
+    optimizer_weight_decay: float = 0.0
+    scheduler_name: str = "cosine"
+    scheduler_warmup_steps: int = 500
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.action_labels = tuple(self.action_labels)
+        if self.backbone not in BACKBONES:
+            raise ParticlePolicyError(f"backbone: expected one of {BACKBONES}, got {self.backbone!r}")
+        if self.noise_scheduler_type not in NOISE_SCHEDULERS:
+            raise ParticlePolicyError(
+                f"noise_scheduler_type: expected one of {NOISE_SCHEDULERS}, got {self.noise_scheduler_type!r}")
+        if self.prediction_type not in ("epsilon", "sample"):
+            raise ParticlePolicyError(f"prediction_type: expected 'epsilon' or 'sample', got {self.prediction_type!r}")
+        if self.action_representation not in ACTION_REPRESENTATIONS:
+            raise ParticlePolicyError(
+                f"action_representation: expected one of {ACTION_REPRESENTATIONS}, got {self.action_representation!r}")
+        if self.n_particles < 3 or self.horizon < 2:
+            raise ParticlePolicyError(f"n_particles >= 3 and horizon >= 2 needed, got {self.n_particles}, {self.horizon}")
+        if len(set(self.action_labels)) != len(self.action_labels) or not self.action_labels:
+            raise ParticlePolicyError(f"action_labels: expected distinct labels, got {self.action_labels}")
+        if not 0.0 <= self.condition_dropout_prob < 1.0:
+            raise ParticlePolicyError(f"condition_dropout_prob: expected [0, 1), got {self.condition_dropout_prob}")
+        if self.num_candidates < 1 or self.num_inference_steps < 1:
+            raise ParticlePolicyError("num_candidates and num_inference_steps must be >= 1")
+        if self.backbone == "unet1d":
+            halvings = len(self.unet1d_down_dims) - 1
+            if self.horizon % (2**halvings) != 0:
+                raise ParticlePolicyError(
+                    f"horizon {self.horizon} must be divisible by 2^{halvings} for unet1d_down_dims={self.unet1d_down_dims}")
+        elif len(self.down_block_types) != len(self.block_out_channels) or len(self.up_block_types) != len(self.block_out_channels):
+            raise ParticlePolicyError("down_block_types, up_block_types and block_out_channels must have the same length")
+
+    # --- keys ---------------------------------------------------------------------------
+    @property
+    def moving_key(self) -> str:
+        return f"observation.particles.{self.moving_object}"
+
+    @property
+    def target_key(self) -> str:
+        return f"observation.particles.{self.target_object}"
+
+    # --- LeRobot hooks ------------------------------------------------------------------
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.optimizer_lr, betas=self.optimizer_betas, eps=self.optimizer_eps,
+                          weight_decay=self.optimizer_weight_decay)
+
+    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
+        return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+    def validate_features(self) -> None:
+        """The inputs must hold both objects' clouds (N, 3); a dataset's ``action`` must be (N, 3)."""
+        expected = (self.n_particles, 3)
+        action = (self.output_features or {}).get("action")
+        # In lerobot-eval the env's (7,) pose action replaces the dataset's, and the env's
+        # clouds may have any number of points >= 3 (the policy resamples them to N).
+        env_side = action is not None and tuple(action.shape) == (7,)
+        for key in (self.moving_key, self.target_key):
+            ft = self.input_features.get(key) if self.input_features else None
+            if ft is None:
+                have = sorted(self.input_features or {})
+                raise ParticlePolicyError(
+                    f"input feature {key!r} missing (have {have}); train on a prepared particle dataset "
+                    f"(`lerobot-particle prepare`) or set --policy.moving_object / --policy.target_object")
+            shape = tuple(ft.shape)
+            ok = (len(shape) == 2 and shape[1] == 3 and shape[0] >= 3) if env_side else shape == expected
+            if not ok:
+                raise ParticlePolicyError(f"input feature {key!r}: expected shape {expected}, got {shape}")
+        track = (self.horizon, self.n_particles, 3)
+        if action is not None and action.type is FeatureType.ACTION and tuple(action.shape) not in (track, (7,)):
+            raise ParticlePolicyError(
+                f"output feature 'action': expected {track} (a prepared particle dataset's track) or (7,) "
+                f"(an env pose), got {tuple(action.shape)}")
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None  # the stored action is already the (T, N, 3) track
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

@@ -1,0 +1,6 @@
+"""The one exception type of the policy layer."""
+
+
+class ParticlePolicyError(ValueError):
+    """Bad input to the particle policy: a missing feature, an unknown action label, a wrong
+    shape, a checkpoint of another policy type. The message names what was seen and the fix."""

@@ -1,0 +1,223 @@
+"""Validation of a trained particle policy on a prepared dataset (thesis 5.1, Tables 5.1 / 5.2).
+
+For each held-out sample the policy generates M candidates from the sample's frame-0 clouds
+and action label; the metrics of :func:`lerobot_particle.geometry.trajectory_metrics` are
+computed for
+
+- ``single``: one sample, no optimisation (Table 5.1; candidate 0 of the batch);
+- ``selected``: the Mahalanobis choice among the M candidates (Table 5.2, eq. 4.10);
+- ``selected_corrected``: the same, after the rotation correction of 4.4 (what the
+  planner hands the robot).
+
+Distances in metres, angles in degrees, as the thesis reports them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import geometry as g
+from ..data import load_particle_meta
+from ..planning import plan_from_candidates
+from .errors import ParticlePolicyError
+
+VARIANTS = ("single", "selected", "selected_corrected")
+
+
+@dataclass
+class PreparedEpisodes:
+    """A prepared dataset in memory: tracks (E, T, N, 3), target clouds (E, N, 3), labels."""
+
+    tracks: np.ndarray
+    targets: np.ndarray
+    tasks: list[str]
+    meta: object  # ParticleMeta
+
+    def split(self, name: str) -> list[int]:
+        idx = self.meta.splits.get(name)
+        if idx is None:
+            raise ParticlePolicyError(f"dataset has no {name!r} split (have {sorted(self.meta.splits)})")
+        return list(idx)
+
+
+def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpisodes:
+    """Read every sample-episode of a prepared dataset at ``root`` into numpy arrays."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from ..data import particle_key
+
+    meta = load_particle_meta(root)
+    ds = LeRobotDataset(repo_id, root=root)
+    hf = ds.hf_dataset.with_format("numpy")
+    key_m, key_t = particle_key(meta.moving), particle_key(meta.target)
+    for key in (key_m, key_t):
+        if key not in hf.column_names:
+            raise ParticlePolicyError(f"{root}: no {key!r} feature; not a prepared particle dataset")
+    if len(hf) != ds.meta.total_episodes:
+        raise ParticlePolicyError(f"{root}: {len(hf)} frames in {ds.meta.total_episodes} episodes; a prepared dataset "
+                                  "has one frame per sample (re-run `lerobot-particle prepare`)")
+    order = np.argsort(np.asarray(hf["episode_index"]))
+    tracks = np.stack(list(hf["action"])).astype(np.float64)[order]  # (S, T, N, 3)
+    target = np.stack(list(hf[key_t])).astype(np.float64)[order]
+    task_index = np.asarray(hf["task_index"])[order]
+    names = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
+    if tracks.ndim != 4 or tracks.shape[1] != meta.T:
+        raise ParticlePolicyError(f"{root}: 'action' has shape {tracks.shape[1:]}; expected ({meta.T}, N, 3) tracks")
+    return PreparedEpisodes(tracks, target, [names[int(i)] for i in task_index], meta)
+
+
+def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidates: int = 20, seed: int = 0,
+                    batch_scenes: int = 8) -> dict:
+    """Metrics per sample and their means per variant (``single`` / ``selected`` / …).
+
+    Returns ``{"per_sample": [...], "mean": {variant: {metric: value}}, "by_action": ...}``;
+    with ``num_candidates == 1`` only ``single`` is computed.
+    """
+    policy.eval()
+    gen = torch.Generator(device="cpu").manual_seed(seed)
+    indices = list(indices)
+    if not indices:
+        raise ParticlePolicyError("no validation samples to evaluate")
+    results = []
+    for start in range(0, len(indices), batch_scenes):
+        chunk = indices[start:start + batch_scenes]
+        moving0 = torch.as_tensor(episodes.tracks[chunk, 0], dtype=torch.float32)
+        target = torch.as_tensor(episodes.targets[chunk], dtype=torch.float32)
+        tasks = [episodes.tasks[i] for i in chunk]
+        cands = policy.generate_tracks(moving0, target, tasks, num_candidates, generator=gen).cpu().double().numpy()
+        for j, i in enumerate(chunk):
+            truth, cup, label = episodes.tracks[i], episodes.targets[i], tasks[j]
+            stats = policy.feature_stats(label)
+            row = {"index": int(i), "action": label, "tracks": {"single": cands[j, 0]}}
+            if num_candidates > 1:
+                sel = plan_from_candidates(cands[j], cup, stats, select=True, correct=False)
+                cor = plan_from_candidates(cands[j], cup, stats, select=True, correct=True,
+                                           correction_fraction=policy.config.correction_fraction)
+                row["tracks"]["selected"] = sel.track
+                row["tracks"]["selected_corrected"] = cor.track
+                row["selected_index"] = sel.index
+            row["metrics"] = {v: g.trajectory_metrics(t, truth, cup, stats) for v, t in row["tracks"].items()}
+            results.append(row)
+    return summarize(results)
+
+
+def _mean(rows: list[dict], variant: str) -> dict:
+    keys = g.METRIC_NAMES
+    vals = [r["metrics"][variant] for r in rows if variant in r["metrics"]]
+    return {k: float(np.mean([v[k] for v in vals])) for k in keys} if vals else {}
+
+
+def summarize(results: list[dict]) -> dict:
+    variants = [v for v in VARIANTS if any(v in r["metrics"] for r in results)]
+    by_action = {}
+    for a in sorted({r["action"] for r in results}):
+        rows = [r for r in results if r["action"] == a]
+        by_action[a] = {"count": len(rows), "mean": {v: _mean(rows, v) for v in variants}}
+    return {"count": len(results), "variants": variants, "mean": {v: _mean(results, v) for v in variants},
+            "by_action": by_action, "per_sample": results}
+
+
+def metrics_table(summary: dict, title: str = "") -> str:
+    """Markdown table: one row per Table 5.1 metric, one column per variant."""
+    variants = summary["variants"]
+    lines = [title] if title else []
+    lines += ["| metric | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
+    for k in g.METRIC_NAMES:
+        lines.append(f"| {k} | " + " | ".join(f"{summary['mean'][v].get(k, math.nan):.4f}" for v in variants) + " |")
+    return "\n".join(lines)
+
+
+def plot_generated_vs_truth(pred, truth, cup, path, title: str = "") -> Path:
+    """Figure 5.1 analogue: generated (left) and ground-truth (right) particle trajectories, 3D, PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(10, 4.5))
+    lims = np.concatenate([pred.reshape(-1, 3), truth.reshape(-1, 3), cup])
+    lo, hi = lims.min(axis=0), lims.max(axis=0)
+    for k, (name, trk) in enumerate((("generated", pred), ("ground truth", truth))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        T = trk.shape[0]
+        colours = plt.cm.viridis(np.linspace(0, 1, T))
+        for t in range(0, T, max(1, T // 20)):
+            ax.scatter(*trk[t].T, s=3, color=colours[t])
+        ax.plot(*trk.mean(axis=1).T, color="k", lw=1)
+        ax.scatter(*cup.T, s=4, color="tab:red")
+        ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1]); ax.set_zlim(lo[2], hi[2])  # noqa: E702
+        ax.set_xlabel("x (m)"); ax.set_ylabel("y (m)"); ax.set_zlabel("z (m)")  # noqa: E702
+        ax.set_title(name)
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def json_ready(summary: dict) -> dict:
+    """The summary without the track arrays (for JSON)."""
+    out = {k: v for k, v in summary.items() if k != "per_sample"}
+    out["per_sample"] = [{k: v for k, v in r.items() if k != "tracks"} for r in summary["per_sample"]]
+    return out
+
+
+def load_particle_policy(path, device: str = "cpu"):
+    """A trained particle policy from a checkpoint folder (``.../pretrained_model``) or hub id.
+
+    A checkpoint of another policy type is a :class:`ParticlePolicyError`."""
+    from lerobot.configs.policies import PreTrainedConfig
+
+    from .modeling_particle import ParticleDiffusionPolicy
+
+    try:
+        config = PreTrainedConfig.from_pretrained(path)
+    except FileNotFoundError as exc:
+        raise ParticlePolicyError(f"{path}: no policy checkpoint ({exc})") from None
+    if config.type != "particle":
+        raise ParticlePolicyError(f"{path}: a checkpoint of policy type {config.type!r}, not 'particle'")
+    config.device = device
+    policy = ParticleDiffusionPolicy.from_pretrained(path, config=config)
+    policy.to(device)
+    policy.eval()
+    return policy
+
+
+def run_validation(policy_path, dataset_root, *, output=None, num_candidates: int = 20, split: str = "validation",
+                   seed: int = 0, n_plots: int = 3, actions: str = "all") -> dict:
+    """``lerobot-particle validate``: metrics on a split, JSON + markdown + PNG plots in ``output``."""
+    import json
+
+    policy = load_particle_policy(policy_path)
+    episodes = load_prepared_episodes(dataset_root)
+    if (episodes.meta.N, episodes.meta.T) != (policy.config.n_particles, policy.config.horizon):
+        raise ParticlePolicyError(f"{dataset_root}: N={episodes.meta.N}, T={episodes.meta.T} but the policy was trained "
+                                  f"for N={policy.config.n_particles}, T={policy.config.horizon}")
+    indices = [i for i in episodes.split(split) if actions == "all" or episodes.tasks[i] in actions.split(",")]
+    summary = evaluate_policy(policy, episodes, indices, num_candidates=num_candidates, seed=seed)
+    output = Path(output) if output is not None else Path(policy_path) / "validation"
+    output.mkdir(parents=True, exist_ok=True)
+    plots = []
+    for r in summary["per_sample"][:n_plots]:
+        variant = "selected_corrected" if "selected_corrected" in r["tracks"] else "single"
+        i = r["index"]
+        plots.append(str(plot_generated_vs_truth(r["tracks"][variant], episodes.tracks[i], episodes.targets[i],
+                                                 output / f"sample_{i:03d}_{r['action']}.png",
+                                                 title=f"sample {i} ({r['action']}, {variant})")))
+    report = json_ready(summary)
+    report.update({"policy": str(policy_path), "dataset": str(dataset_root), "split": split,
+                   "num_candidates": num_candidates, "seed": seed, "plots": plots})
+    (output / "validation.json").write_text(json.dumps(report, indent=2, default=float))
+    text = metrics_table(summary, f"Validation on {len(indices)} samples of {dataset_root} ({split} split), "
+                                  f"M = {num_candidates}, seed {seed}")
+    (output / "validation.md").write_text(text + "\n")
+    report["table"] = text
+    report["output"] = str(output)
+    return report

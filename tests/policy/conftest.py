@@ -1,0 +1,51 @@
+"""Shared fixtures: a tiny prepared dataset from synthetic pours and a policy on it."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import torch  # noqa: E402
+
+# One thread: on a small shared CPU, torch's default of one thread per core stalls badly
+# whenever another process holds a core.
+torch.set_num_threads(1)
+
+from policy_helpers import REPO, TINY, cli_env, lerobot_train_exe, make_tiny_policy  # noqa: E402,F401
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory) -> Path:
+    from lerobot_particle.data.synthetic_dataset import make_synthetic_prepared_dataset
+
+    root = tmp_path_factory.mktemp("data") / "tiny"
+    make_synthetic_prepared_dataset(root, n_demos=4, seed=0, repo_id="local/tiny")
+    return root
+
+
+@pytest.fixture(scope="session")
+def tiny_meta(tiny_dataset):
+    from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
+
+    return LeRobotDatasetMetadata("local/tiny", root=tiny_dataset)
+
+
+@pytest.fixture(scope="session")
+def trained_checkpoint(tiny_dataset, tmp_path_factory) -> Path:
+    """A 2-step ``lerobot-train --policy.type=particle`` run through the real CLI."""
+    out = tmp_path_factory.mktemp("train") / "run"
+    cmd = [lerobot_train_exe(), "--policy.type=particle", "--dataset.repo_id=local/tiny", f"--dataset.root={tiny_dataset}",
+           "--policy.device=cpu", "--num_workers=0", "--policy.push_to_hub=false", "--steps=2", "--batch_size=4",
+           f"--output_dir={out}", "--dataset.video_backend=pyav", "--save_freq=2", "--log_freq=1",
+           "--policy.unet1d_down_dims=[16,32,64]", "--policy.num_inference_steps=3", "--policy.condition_dim=32",
+           "--policy.unet1d_step_embed_dim=32"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    ckpt = out / "checkpoints" / "000002" / "pretrained_model"
+    assert (ckpt / "model.safetensors").is_file(), proc.stderr[-2000:]
+    return ckpt

@@ -1,0 +1,93 @@
+"""The real ``lerobot-train`` CLI on a tiny prepared dataset, then the checkpoint in use:
+loading with its processors, planning, ``lerobot-particle validate`` and a hub push."""
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+import torch
+
+from policy_helpers import REPO, cli_env, lerobot_train_exe
+from lerobot_particle.policy import ParticleDiffusionPolicy
+
+
+def test_lerobot_train_writes_a_loadable_checkpoint(trained_checkpoint):
+    from lerobot.policies.factory import make_pre_post_processors
+
+    cfg = json.loads((trained_checkpoint / "config.json").read_text())
+    assert cfg["type"] == "particle" and cfg["drop_n_last_frames"] == 0
+    assert (trained_checkpoint / "policy_preprocessor.json").is_file()
+    policy = ParticleDiffusionPolicy.from_pretrained(trained_checkpoint)
+    assert int(policy.feature_count.sum()) > 0, "feature statistics were not saved with the checkpoint"
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(trained_checkpoint))
+    rng = np.random.default_rng(0)
+    obs = {"observation.particles.bottle": torch.as_tensor(rng.normal(0.3, 0.03, (2, 60, 3)), dtype=torch.float32),
+           "observation.particles.cup": torch.as_tensor(rng.normal(0.0, 0.03, (2, 40, 3)), dtype=torch.float32),
+           "task": ["pour", "pick"]}
+    batch = pre(obs)
+    action = post(policy.select_action(batch))
+    assert action.shape == (2, 7) and action.dtype == torch.float32
+    np.testing.assert_allclose(action[:, 3:].norm(dim=1).numpy(), 1.0, atol=1e-5)  # unit quaternion
+
+
+def test_validate_command_writes_tables_and_plots(trained_checkpoint, tiny_dataset, tmp_path, capsys):
+    from lerobot_particle.cli import main
+
+    rc = main(["validate", f"--policy.path={trained_checkpoint}", f"--dataset.root={tiny_dataset}", "--candidates", "3",
+               "--output", str(tmp_path / "val"), "--plots", "1"])
+    assert rc == 0
+    report = json.loads((tmp_path / "val" / "validation.json").read_text())
+    assert report["variants"] == ["single", "selected", "selected_corrected"]
+    assert report["count"] == 3  # the validation split of the tiny dataset: one demo x 3 phases
+    assert set(report["mean"]["selected"]) >= {"endpoint_error_m", "chamfer_distance_m", "mahalanobis_sq"}
+    # Selection picks the smallest D_M^2 among the candidates, so on average it is no worse than one sample.
+    assert report["mean"]["selected"]["mahalanobis_sq"] <= report["mean"]["single"]["mahalanobis_sq"] + 1e-9
+    assert (tmp_path / "val" / "validation.md").is_file()
+    pngs = list((tmp_path / "val").glob("*.png"))
+    assert len(pngs) == 1 and pngs[0].read_bytes()[:4] == b"\x89PNG"
+    assert "endpoint_error_m" in capsys.readouterr().out
+
+
+def test_validate_rejects_another_policy_type(tmp_path, tiny_dataset, capsys):
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+
+    from lerobot_particle.cli import main
+
+    ACTConfig(device="cpu", input_features={"observation.state": PolicyFeature(FeatureType.STATE, (2,))},
+              output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))}).save_pretrained(tmp_path)
+    assert main(["validate", f"--policy.path={tmp_path}", f"--dataset.root={tiny_dataset}"]) == 2
+    assert "'act'" in capsys.readouterr().err
+
+
+def test_push_to_hub_writes_a_model_card(trained_checkpoint, monkeypatch):
+    """``push_model_to_hub`` of the checkpoint against the local hub stub (offline)."""
+    from huggingface_hub import RepoCard
+    from lerobot.configs.train import TrainPipelineConfig
+
+    from hub_stub import HubStub, patched_endpoint
+
+    policy = ParticleDiffusionPolicy.from_pretrained(trained_checkpoint)
+    train_cfg = TrainPipelineConfig.from_pretrained(trained_checkpoint)
+    policy.config.repo_id = "user/particle-test"
+    monkeypatch.setattr(RepoCard, "validate", lambda self, repo_type=None: None)  # posts to huggingface.co
+    with HubStub() as hub, patched_endpoint(monkeypatch, hub.endpoint):
+        policy.push_model_to_hub(train_cfg)
+        files = hub.files["user/particle-test"]
+    assert {"model.safetensors", "config.json", "train_config.json", "README.md"} <= set(files)
+    card = files["README.md"].decode()
+    assert "particle" in card and "lerobot" in card and "local/tiny" in card
+    assert ("commit", "user/particle-test") in hub.requests
+
+
+@pytest.mark.slow
+def test_lerobot_train_with_the_shipped_cpu_config(tiny_dataset, tmp_path):
+    """``--config_path=configs/particle_cpu.json`` (the default model) trains through the CLI."""
+    cmd = [lerobot_train_exe(), f"--config_path={REPO / 'configs' / 'particle_cpu.json'}", "--dataset.repo_id=local/tiny",
+           f"--dataset.root={tiny_dataset}", "--policy.device=cpu", "--num_workers=0", "--policy.push_to_hub=false",
+           "--steps=2", "--batch_size=4", f"--output_dir={tmp_path / 'run'}", "--dataset.video_backend=pyav", "--save_freq=2"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    cfg = json.loads((tmp_path / "run" / "checkpoints" / "000002" / "pretrained_model" / "config.json").read_text())
+    assert cfg["backbone"] == "unet1d" and cfg["num_inference_steps"] == 10
