@@ -83,13 +83,19 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
                                   logs / "prepare.log")
     checkpoint = train / "checkpoints" / "last" / "pretrained_model"
     if not (cfg.resume and checkpoint.exists()):
+        from .data import load_particle_meta
+
         shutil.rmtree(train, ignore_errors=True)
+        train_episodes = load_particle_meta(prepared).splits["train"]  # the validation split stays unseen
         times["train_s"] = _run([
             _exe("lerobot-train"), "--policy.type=particle", "--dataset.repo_id=local/pour_prepared",
-            f"--dataset.root={prepared}", "--dataset.video_backend=pyav", "--policy.device=cpu", "--num_workers=0",
+            f"--dataset.root={prepared}", f"--dataset.episodes={json.dumps(train_episodes)}",
+            "--dataset.video_backend=pyav", "--policy.device=cpu", "--num_workers=0",
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
             f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log")
+    times["validate_s"] = _run([particle, "validate", f"--policy.path={checkpoint}", f"--dataset.root={prepared}",
+                                "--output", str(out / "validation")], logs / "validate.log")
     reports = {}
     for name, robot, configs in (("franka_grid", "franka", cfg.franka_configurations),
                                  ("kinova_row2", "kinova", cfg.kinova_configurations or KINOVA_ROW2)):

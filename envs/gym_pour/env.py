@@ -219,6 +219,8 @@ class PourEnv(gym.Env):
         super().reset(seed=seed)
         opts = dict(self.defaults)
         if options:
+            # LeRobot's evaluator passes bookkeeping keys of its own (e.g. "lerobot_new_rollout")
+            options = {k: v for k, v in options.items() if not str(k).startswith("lerobot_")}
             unknown = set(options) - set(opts)
             if unknown:
                 raise PourEnvError(f"unknown reset option(s) {sorted(unknown)}; valid: {sorted(opts)}")

@@ -1,0 +1,24 @@
+"""``lerobot-eval --env.type=pour`` runs the particle policy through the real CLI (real MuJoCo)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from policy_helpers import REPO, cli_env
+
+
+def test_lerobot_eval_runs_the_particle_policy_on_the_pour_env(trained_checkpoint, tmp_path):
+    exe = str(Path(sys.executable).with_name("lerobot-eval"))
+    out = tmp_path / "eval"
+    cmd = [exe, f"--policy.path={trained_checkpoint}", "--env.type=pour", "--env.task=PourFranka-v0",
+           "--env.configuration=A2->C2", "--env.n_grains=8", "--env.episode_length=8", "--eval.n_episodes=1",
+           "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={out}"]
+    env = {**cli_env(), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    info = json.loads((out / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1
+    videos = list((out / "videos").rglob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000  # LeRobot's own episode video
