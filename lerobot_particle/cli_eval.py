@@ -43,7 +43,22 @@ def _pipeline(args) -> int:
     return 0
 
 
+def _experiments(args) -> int:
+    from .pipeline import run_experiments
+
+    times = run_experiments(args.runs, seed=args.seed, trials=args.trials, only=args.only)
+    print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("experiments", help="ablations, unseen objects and random order with the main job's checkpoint")
+    p.add_argument("--runs", default="runs/main", help="the main job's output folder")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--only", nargs="*", default=None, help="a subset of the experiment names")
+    p.set_defaults(func=_experiments)
+
     p = sub.add_parser("pipeline", help="the main job: collect -> prepare -> lerobot-train -> grid-eval Franka + Kinova")
     p.add_argument("--output", default="runs/main")
     p.add_argument("--seed", type=int, default=0)

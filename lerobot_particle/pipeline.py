@@ -114,3 +114,38 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         print((out / name / "table.txt").read_text())
     print("wall times: " + ", ".join(f"{k[:-2]} {v / 60:.1f} min" for k, v in times.items()))
     return summary
+
+
+#: Thesis 5.3.2, 5.5, 5.3.1 on the two configurations of its ablation study.
+ABLATION_CONFIGURATIONS = ["A1->C1", "A2->C2"]
+EXPERIMENT_FLAGS = {
+    "ablation_full": [],
+    "ablation_no_rotation": ["--no-rotation-correction"],
+    "ablation_single": ["--single-inference"],
+    "cup_white": ["--cup", "white"],
+    "cup_green": ["--cup", "green"],
+    "cup_yellow": ["--cup", "yellow"],
+    "bottle_tall": ["--bottle", "tall"],
+    "random_order": ["--random-point-order"],
+}
+
+
+def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None) -> dict:
+    """The thesis' further experiments with the main job's checkpoint (``<runs>/train``):
+    ablations (Table 5.4), unseen cups and bottle (Table 5.6), random point order (5.3.1).
+    Each writes ``<runs>/<experiment>/report.json``; then ``lerobot-particle results``."""
+    runs_dir = Path(runs)
+    checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
+    if not checkpoint.is_dir():
+        raise FileNotFoundError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
+    logs = runs_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    particle = _exe("lerobot-particle")
+    times = {}
+    for name, flags in EXPERIMENT_FLAGS.items():
+        if only and name not in only:
+            continue
+        cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", "franka", "--trials", str(trials),
+               "--seed", str(seed), "--configurations", *ABLATION_CONFIGURATIONS, *flags, "--output", str(runs_dir / name)]
+        times[name] = _run(cmd, logs / f"{name}.log")
+    return times

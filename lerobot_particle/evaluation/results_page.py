@@ -16,7 +16,7 @@ from .report import table_5_3
 EXPERIMENTS = {
     "franka_grid": ("Franka, 24 configurations x 4 trials", 0.662, "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2": ("Kinova (no retraining), row-2 configurations", 0.625, "Table 5.7: 62.5 %"),
-    "franka_row2": ("Franka, row-2 configurations", 0.542, "5.6: 54.2 %"),
+    "franka_row2": ("Franka, row-2 configurations", 0.542, "5.6: 54.2 %"),  # derived from franka_grid
     "ablation_full": ("A1->C1, A2->C2: full pipeline", 1.0, "Table 5.4: 8/8"),
     "ablation_no_rotation": ("A1->C1, A2->C2: no rotation correction", 0.875, "Table 5.4: 7/8"),
     "ablation_single": ("A1->C1, A2->C2: single inference", 0.75, "Table 5.4: 6/8"),
@@ -48,6 +48,19 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         sections.append(f"### {what}\n\n`{name}/report.json` — "
                         f"{meta.get('machine')}, {meta.get('utc')} UTC, {meta.get('wall_s', 0):.0f} s\n\n"
                         f"```\n{table_5_3(report['trials'])}\n```\n")
+    grid = runs_dir / "franka_grid" / "report.json"
+    if grid.is_file():  # thesis 5.6 compares the Kinova with the Franka on the row-2 subset
+        from .report import summarize
+
+        report = json.loads(grid.read_text())
+        row2 = [t for t in report["trials"] if t["configuration"].count("2") == 2]
+        if row2:
+            s, meta = summarize(row2), report["meta"]
+            what, thesis, ref = EXPERIMENTS["franka_row2"]
+            rows.append(
+                f"| {what} (subset of franka_grid) | {_pct(s['success_rate'])} ({s['success']}/{s['valid_trials']}) | "
+                f"{_pct(s['perfect_rate'])} | {s['infeasible']} | {_pct(thesis)} | {ref} | {meta.get('seed')} | "
+                f"`{meta.get('commit')}` |")
     if not rows:
         raise FileNotFoundError(f"{runs_dir}: no <experiment>/report.json found; run the experiments first (docs/experiments.md)")
     head = (
