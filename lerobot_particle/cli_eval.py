@@ -85,7 +85,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup", default="original", help="original | white | green | yellow")
     p.add_argument("--bottle", default="original", help="original | tall")
     p.add_argument("--grains", type=int, default=60)
-    p.add_argument("--episode-length", type=int, default=150)
+    p.add_argument("--episode-length", type=int, default=200, help="control steps (10 Hz) per trial")
     p.add_argument("--candidates", type=int, default=None, help="M, candidates per plan (default: the checkpoint's)")
     p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")
     p.add_argument("--single-inference", action="store_true", help="one sample, no selection (Table 5.4)")

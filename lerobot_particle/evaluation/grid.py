@@ -27,7 +27,7 @@ class GridEvalConfig:
     cup: str = "original"
     bottle: str = "original"
     n_grains: int = 60
-    episode_length: int = 150
+    episode_length: int = 200  # 20 s: a retimed plan (~110 steps) and time for the grains to settle
     policy_overrides: dict = field(default_factory=dict)  # e.g. {"use_rotation_correction": False}
     device: str = "cpu"
 

@@ -151,3 +151,29 @@ def apply_poses(points, poses) -> np.ndarray:
         raise GeometryError("poses: non-finite values")
     rel = P @ np.linalg.inv(P[0])  # (T, 4, 4)
     return np.einsum("tij,nj->tni", rel[:, :3, :3], pts) + rel[:, None, :3, 3]
+
+
+def retime_poses(poses, max_rotation_step_rad: float, max_translation_step_m: float) -> np.ndarray:
+    """Resample a pose sequence (T, 4, 4) so no step turns more than ``max_rotation_step_rad``
+    or moves more than ``max_translation_step_m``: slow where the motion is fast, unchanged
+    where it is slow (a velocity-limited retiming, for controllers that execute one pose per
+    control step). Rotations are slerped, translations interpolated linearly; the first and
+    last poses are kept. Returns (K, 4, 4) with K >= T.
+    """
+    from scipy.spatial.transform import Rotation, Slerp
+
+    P = np.asarray(poses, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (4, 4) or len(P) < 2 or not np.all(np.isfinite(P)):
+        raise GeometryError(f"poses: expected a finite (T >= 2, 4, 4) sequence, got shape {P.shape}")
+    if not (max_rotation_step_rad > 0 and max_translation_step_m > 0):
+        raise GeometryError("retime_poses: the step limits must be positive (radians, metres)")
+    rot = rotation_angle(np.einsum("tij,tkj->tik", P[1:, :3, :3], P[:-1, :3, :3]))
+    trans = np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1)
+    effort = np.maximum(1.0, np.maximum(rot / max_rotation_step_rad, trans / max_translation_step_m))
+    s = np.concatenate([[0.0], np.cumsum(effort)])  # one unit of s = one control step
+    samples = np.linspace(0.0, s[-1], int(np.ceil(s[-1] - 1e-9)) + 1)
+    out = np.tile(np.eye(4), (len(samples), 1, 1))
+    out[:, :3, :3] = Slerp(s, Rotation.from_matrix(P[:, :3, :3]))(samples).as_matrix()
+    for k in range(3):
+        out[:, k, 3] = np.interp(samples, s, P[:, k, 3])
+    return out

@@ -13,6 +13,7 @@ from ..geometry import (
     correct_rotation,
     mahalanobis_select,
     poses_from_track,
+    savgol_smooth,
 )
 
 
@@ -40,12 +41,17 @@ def plan_from_candidates(
     select: bool = True,
     correct: bool = True,
     correction_fraction: float = 0.25,
+    smoothing_window: int = 0,
 ) -> Plan:
     """Thesis 4.4 then 4.3.2 on M candidate tracks (M, T, N, 3) of the moving object.
 
     ``select``: pick the candidate of smallest Mahalanobis distance to ``stats`` (eq. 4.10);
     otherwise candidate 0 (single inference). ``correct``: blend the relative-orientation
     deviation from ``stats.mean[2]`` in over the final ``correction_fraction`` of steps.
+    ``smoothing_window`` > 0: Savitzky-Golay (order 3) over time of the selected track before
+    the correction and the poses; generated clouds jitter from frame to frame, and chained
+    Kabsch steps turn that jitter into rotations a controller cannot follow (4.3.1 smooths
+    the training tracks the same way, with a window of 5).
     """
     cand = np.asarray(candidates, dtype=np.float64)
     if cand.ndim != 4 or cand.shape[-1] != 3 or cand.shape[0] == 0:
@@ -58,6 +64,10 @@ def plan_from_candidates(
     else:
         index, scores = 0, np.full(len(cand), np.nan)
     track = cand[index]
+    if smoothing_window:
+        window = min(int(smoothing_window) | 1, track.shape[0] - (1 - track.shape[0] % 2))
+        if window > 3:
+            track = savgol_smooth(track, window=window, order=3)
     if correct:
         mean_rel = float(np.clip(stats.mean[2], 0.0, np.pi))
         track = correct_rotation(track, target_points, mean_rel, correction_fraction)

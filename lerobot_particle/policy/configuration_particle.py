@@ -140,6 +140,16 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     use_selection: bool = True
     use_rotation_correction: bool = True
     correction_fraction: float = 0.25
+    # Execution (beyond the thesis): smooth the selected track over time, then retime its poses
+    # so one control step never turns more than max_rotation_step_deg or moves more than
+    # max_translation_step_m (0 disables either).
+    execution_smoothing_window: int = 21
+    # A task label -> the labels planned and executed in turn, e.g. {"pour": ["pick", "pour"]}:
+    # the demonstrations' pour starts in the air after the pick, the envs' on the table. Off by
+    # default: on 6 Franka trials it poured 1/6 against 3/6 for the pour alone (issue-6 note).
+    plan_chains: dict = field(default_factory=dict)
+    max_rotation_step_deg: float = 5.0
+    max_translation_step_m: float = 0.015
 
     # Augmentation (training only) and normalisation.
     augment: bool = True
@@ -162,6 +172,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         self.action_labels = tuple(self.action_labels)
+        self.plan_chains = {str(k): tuple(v) for k, v in dict(self.plan_chains).items()}
+        for key, chain in self.plan_chains.items():
+            unknown = [label for label in (key, *chain) if label not in self.action_labels]
+            if unknown or not chain:
+                raise ParticlePolicyError(f"plan_chains[{key!r}] = {chain}: labels must be among {self.action_labels}")
         if self.backbone not in BACKBONES:
             raise ParticlePolicyError(f"backbone: expected one of {BACKBONES}, got {self.backbone!r}")
         if self.noise_scheduler_type not in NOISE_SCHEDULERS:

@@ -371,7 +371,41 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None,
              generator: torch.Generator | None = None) -> list[dict]:
-        """Plan for B scenes: M candidates in one batch → selection → correction → poses.
+        """Plan for B scenes, chaining the labels of ``config.plan_chains`` (e.g. a pour that
+        starts on the table is planned as pick, then pour from the pick's predicted end).
+
+        Each stage is :meth:`plan_once`; the next stage is conditioned on the moving cloud
+        carried rigidly by the previous stage's final displacement. ``actions`` (K, 7) are the
+        displacements since the first frame over all stages; ``stages`` holds each stage.
+        """
+        moving = _as_numpy(self._check_cloud(moving_world, self.config.moving_key))
+        target = _as_numpy(self._check_cloud(target_world, self.config.target_key))
+        if isinstance(tasks, str):
+            tasks = [tasks] * len(moving)
+        out = []
+        for b in range(len(moving)):
+            label = self.config.action_labels[self.label_index(tasks[b])]
+            chain = dict(self.config.plan_chains).get(label, (label,))
+            cloud, D_acc, parts, stages = moving[b], np.eye(4), [], []
+            for k, stage_label in enumerate(chain):
+                res = self.plan_once(cloud[None], target[b][None], [stage_label], num_candidates, generator)[0]
+                P = res["poses_world"]
+                D = P @ np.linalg.inv(P[0]) @ D_acc  # displacement since the first stage's first frame
+                parts.append(D if k == 0 else D[1:])
+                step = P[-1] @ np.linalg.inv(P[0])
+                cloud = cloud @ step[:3, :3].T + step[:3, 3]
+                D_acc = D[-1]
+                stages.append({"label": stage_label, **res})
+            D_all = np.concatenate(parts)
+            actions = np.concatenate([D_all[:, :3, 3], rotation_to_quaternion_wxyz(D_all[:, :3, :3])], axis=1)
+            out.append({**stages[-1], "stages": stages, "actions": actions.astype(np.float32),
+                        "poses_world": D_all @ stages[0]["poses_world"][0]})
+        return out
+
+    @torch.no_grad()
+    def plan_once(self, moving_world, target_world, tasks, num_candidates: int | None = None,
+                  generator: torch.Generator | None = None) -> list[dict]:
+        """Plan one label for B scenes: M candidates in one batch → selection → correction → poses.
 
         Returns per scene a dict: ``plan`` (:class:`~lerobot_particle.planning.Plan`, cup
         frame), ``candidates`` (M, T, N, 3) cup frame, ``cup_centre`` (3,) world,
@@ -390,11 +424,15 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             need_stats = cfg.use_selection or cfg.use_rotation_correction
             stats = self.feature_stats(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
             p = plan_from_candidates(cands[b], target[b], stats, select=cfg.use_selection,
-                                     correct=cfg.use_rotation_correction, correction_fraction=cfg.correction_fraction)
-            poses_world = p.poses.copy()
+                                     correct=cfg.use_rotation_correction, correction_fraction=cfg.correction_fraction,
+                                     smoothing_window=cfg.execution_smoothing_window)
+            poses = p.poses
+            if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
+                poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
+            poses_world = poses.copy()
             poses_world[:, :3, 3] += centres[b]
             out.append({"plan": p, "candidates": cands[b], "cup_centre": centres[b], "poses_world": poses_world,
-                        "actions": relative_pose_actions(p.poses, centres[b]), "target_cup": target[b]})
+                        "actions": relative_pose_actions(poses, centres[b]), "target_cup": target[b]})
         return out
 
     @torch.no_grad()
@@ -413,7 +451,11 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                           generator=kwargs.get("generator"))
         self.last_plans = plans
         device = moving.device if isinstance(moving, Tensor) else "cpu"
-        return torch.as_tensor(np.stack([p["actions"] for p in plans]), device=device)
+        # retimed plans differ in length: hold each one's final pose up to the longest
+        longest = max(len(p["actions"]) for p in plans)
+        chunk = np.stack([np.concatenate([p["actions"], np.repeat(p["actions"][-1:], longest - len(p["actions"]), 0)])
+                          for p in plans])
+        return torch.as_tensor(chunk, device=device)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:

@@ -113,3 +113,26 @@ def test_poses_from_track_round_trips_through_apply_poses():
 def test_apply_poses_rejects_bad_poses(rng):
     with pytest.raises(GeometryError, match=r"\(T, 4, 4\)"):
         apply_poses(rng.normal(size=(5, 3)), np.eye(4))
+
+
+def test_retime_poses_limits_every_step_and_keeps_the_ends():
+    from lerobot_particle.geometry import retime_poses
+
+    track, _ = synthetic_pour(np.random.default_rng(5), T=30, n_bottle=20)  # a fast pour: ~5 deg per frame
+    poses = poses_from_track(track)
+    out = retime_poses(poses, math.radians(2.0), 0.005)
+    assert len(out) > len(poses)
+    np.testing.assert_allclose(out[0], poses[0], atol=1e-9)
+    np.testing.assert_allclose(out[-1], poses[-1], atol=1e-9)
+    steps = [rotation_angle(out[t, :3, :3] @ out[t - 1, :3, :3].T) for t in range(1, len(out))]
+    assert max(steps) <= math.radians(2.0) + 1e-6
+    assert np.linalg.norm(np.diff(out[:, :3, 3], axis=0), axis=1).max() <= 0.005 + 1e-9
+    slow = retime_poses(poses, math.radians(90.0), 1.0)  # limits never reached: unchanged
+    np.testing.assert_allclose(slow, poses, atol=1e-9)
+
+
+def test_retime_poses_rejects_bad_limits():
+    from lerobot_particle.geometry import retime_poses
+
+    with pytest.raises(GeometryError, match="positive"):
+        retime_poses(np.stack([np.eye(4)] * 3), 0.0, 0.01)

@@ -52,10 +52,11 @@ def test_selected_candidate_is_the_one_matching_the_statistics(policy, scene):
 def test_poses_and_actions_are_consistent_in_the_world_frame(policy, scene):
     p = _plan(policy, scene)
     poses, actions = p["poses_world"], p["actions"]
-    assert poses.shape == (100, 4, 4) and actions.shape == (100, 7)
+    K = len(actions)  # >= T: retimed so that no control step turns or moves too far
+    assert K >= 100 and poses.shape == (K, 4, 4) and actions.shape == (K, 7)
     np.testing.assert_allclose(p["cup_centre"], scene["cup"][0].numpy().mean(axis=0), atol=1e-6)
     np.testing.assert_allclose(poses[0, :3, 3], p["plan"].track[0].mean(axis=0) + p["cup_centre"], atol=1e-6)
-    for t in (1, 50, 99):
+    for t in (1, K // 2, K - 1):
         x, y, z, w, qx, qy, qz = actions[t].astype(np.float64)
         R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * w), 2 * (qx * qz + qy * w)],
                       [2 * (qx * qy + qz * w), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * w)],
@@ -73,9 +74,10 @@ def test_select_action_plans_once_and_holds_the_final_pose(policy, scene):
     plan = policy.last_plans
     chunk = policy._plan_actions
     torch.testing.assert_close(first, chunk[:, 1])
-    for t in range(2, 105):
+    K = chunk.shape[1]
+    for t in range(2, K + 5):
         a = policy.select_action(dict(obs))
-        torch.testing.assert_close(a, chunk[:, min(t, 99)])
+        torch.testing.assert_close(a, chunk[:, min(t, K - 1)])
     assert policy.last_plans is plan  # no re-planning while the plan runs
     policy.reset()
     policy.select_action(dict(obs))
@@ -91,3 +93,20 @@ def test_env_clouds_of_any_size_are_resampled(policy, scene):
         p = policy.plan(torch.as_tensor(cloud), scene["cup"], ["pour"], num_candidates=2,
                         generator=torch.Generator().manual_seed(0))[0]
         assert p["candidates"].shape == (2, 100, 25, 3) and np.isfinite(p["actions"]).all()
+
+
+def test_plan_chain_executes_pick_then_pour(tiny_meta):
+    import numpy as np
+
+    from lerobot_particle.geometry import synthetic_pour
+
+    policy = make_tiny_policy(tiny_meta, plan_chains={"pour": ["pick", "pour"]}, num_candidates=3)
+    single = make_tiny_policy(tiny_meta, num_candidates=3)
+    track, cup = synthetic_pour(np.random.default_rng(0), T=10, n_bottle=40)
+    bottle = torch.as_tensor(track[0][None] + [0.4, 0.0, 0.0], dtype=torch.float32)
+    cup_t = torch.as_tensor(cup[None] + [0.4, 0.0, 0.0], dtype=torch.float32)
+    chained = policy.plan(bottle, cup_t, "pour")[0]
+    alone = single.plan(bottle, cup_t, "pour")[0]
+    assert [s["label"] for s in chained["stages"]] == ["pick", "pour"]
+    assert len(chained["actions"]) > len(alone["actions"])
+    np.testing.assert_allclose(chained["actions"][0], [0, 0, 0, 1, 0, 0, 0], atol=1e-6)  # starts where it is
