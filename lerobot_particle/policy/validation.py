@@ -211,12 +211,16 @@ def run_validation(policy_path, dataset_root, *, output=None, num_candidates: in
         plots.append(str(plot_generated_vs_truth(r["tracks"][variant], episodes.tracks[i], episodes.targets[i],
                                                  output / f"sample_{i:03d}_{r['action']}.png",
                                                  title=f"sample {i} ({r['action']}, {variant})")))
+    from ..provenance import provenance
+
     report = json_ready(summary)
+    meta = provenance(seed)
     report.update({"policy": str(policy_path), "dataset": str(dataset_root), "split": split,
-                   "num_candidates": num_candidates, "seed": seed, "plots": plots})
+                   "num_candidates": num_candidates, "seed": seed, "plots": plots, "meta": meta})
     (output / "validation.json").write_text(json.dumps(report, indent=2, default=float))
     text = metrics_table(summary, f"Validation on {len(indices)} samples of {dataset_root} ({split} split), "
-                                  f"M = {num_candidates}, seed {seed}")
+                                  f"M = {num_candidates}, seed {seed}; {meta['machine']}, commit {meta['commit']}, "
+                                  f"{meta['utc']} UTC")
     (output / "validation.md").write_text(text + "\n")
     report["table"] = text
     report["output"] = str(output)
