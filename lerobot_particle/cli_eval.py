@@ -31,6 +31,18 @@ def _results(args) -> int:
 
     path = write_results_page(args.runs, args.output)
     print(f"wrote {path}")
+    if args.archive:  # keep the reports the page was made from beside it, so it can be regenerated
+        import shutil
+        from pathlib import Path
+
+        for report in sorted(Path(args.runs).glob("*/report.json")):
+            dest = Path(args.archive) / report.parent.name
+            dest.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(report, dest / "report.json")
+            for extra in ("table.txt", "heatmap.png"):
+                if (report.parent / extra).is_file():
+                    shutil.copy2(report.parent / extra, dest / extra)
+        print(f"copied the reports to {args.archive}")
     return 0
 
 
@@ -74,6 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("results", help="write the results page from grid-eval reports (<runs>/<experiment>/report.json)")
     p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")
     p.add_argument("--output", default="docs/results.md")
+    p.add_argument("--archive", default=None, help="also copy the reports here (e.g. docs/results/grid)")
     p.set_defaults(func=_results)
 
     p = sub.add_parser("grid-eval", help="evaluate a checkpoint on the 24-configuration pouring grid (Table 5.3)")
