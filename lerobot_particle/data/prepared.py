@@ -127,6 +127,24 @@ def load_particle_meta(root) -> ParticleMeta:
         raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
 
 
+def _begin_write(root, overwrite: bool) -> tuple[Path, Path]:
+    """(root, partial) for an atomic dataset write: refuse an existing ``root`` unless
+    ``overwrite``, and clear a ``<root>.partial`` left by an earlier crash."""
+    root = Path(root)
+    if root.exists() and not overwrite:
+        raise ParticleDataError(f"{root}: already exists; choose another output or pass --overwrite")
+    partial = root.with_name(root.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    return root, partial
+
+
+def _finish_write(partial: Path, root: Path) -> None:
+    """Replace ``root`` by the complete ``partial`` (the old dataset survives any failure before this)."""
+    if root.exists():
+        shutil.rmtree(root)
+    partial.rename(root)
+
+
 def _discard(ds, partial: Path) -> None:
     """Close a half-written LeRobotDataset (its parquet writer still holds files) and delete it."""
     if ds is not None:
@@ -158,14 +176,7 @@ def write_prepared_dataset(
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    root = Path(root)
-    if root.exists():
-        if not overwrite:
-            raise ParticleDataError(f"{root}: already exists; choose another --output or pass overwrite")
-        shutil.rmtree(root)
-    partial = root.with_name(root.name + ".partial")
-    if partial.exists():
-        shutil.rmtree(partial)
+    root, partial = _begin_write(root, overwrite)
     samples = list(samples)
     if not samples:
         raise ParticleDataError("write_prepared_dataset: no samples to write")
@@ -191,7 +202,7 @@ def write_prepared_dataset(
     except BaseException:
         _discard(ds, partial)
         raise
-    partial.rename(root)
+    _finish_write(partial, root)
     return LeRobotDataset(repo_id, root=root)
 
 

@@ -18,7 +18,6 @@ with its noise model, or a named tracker).
 from __future__ import annotations
 
 import json
-import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ import numpy as np
 
 from .camera import CameraModel
 from .errors import ParticleDataError
-from .prepared import ACTIONS, _discard, particle_key
+from .prepared import ACTIONS, _begin_write, _discard, _finish_write, particle_key
 
 RAW_META_FILE = "meta/particle_raw.json"
 RAW_FORMAT_VERSION = 1
@@ -145,13 +144,7 @@ def write_raw_dataset(
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    root = Path(root)
-    if root.exists():
-        if not overwrite:
-            raise ParticleDataError(f"{root}: already exists; choose another output or overwrite it")
-        shutil.rmtree(root)
-    partial = root.with_name(root.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
+    root, partial = _begin_write(root, overwrite)
     features = raw_features(objects, camera_name=camera_name, image_hw=image_hw, with_depth=with_depth)
     count = 0
     ds = None
@@ -190,7 +183,7 @@ def write_raw_dataset(
     except BaseException:
         _discard(ds, partial)
         raise
-    partial.rename(root)
+    _finish_write(partial, root)
     return LeRobotDataset(repo_id, root=root)
 
 

@@ -125,3 +125,18 @@ def test_prepare_dataset_end_to_end(tmp_path, camera):
     assert item["action"].shape == (100, 25, 3)
     np.testing.assert_allclose(item["action"][0].numpy(), item[particle_key("bottle")].numpy())
     assert "pour" in report.table and "±" in report.table
+
+
+def test_a_failed_overwrite_keeps_the_old_dataset(tmp_path, camera):
+    write_demos(tmp_path / "raw", camera, 1)
+    rng = np.random.default_rng(3)
+
+    def episodes():
+        yield synthetic_demo(rng)[0]
+        raise RuntimeError("simulator crashed")
+
+    with pytest.raises(RuntimeError, match="crashed"):
+        write_raw_dataset(episodes(), tmp_path / "raw", "local/raw", objects=OBJECTS, camera=camera, source={},
+                          fps=20, overwrite=True)
+    meta, eps = load_raw_episodes(tmp_path / "raw")  # the first dataset is intact
+    assert len(eps) == 1 and meta.source == {"kind": "synthetic"}
