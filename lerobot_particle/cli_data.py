@@ -22,7 +22,6 @@ def _collect(args) -> int:
 
 
 def _ingest(args) -> int:
-    import numpy as np
 
     from .data.camera import CameraModel
     from .data.phases import load_phase_file, segment_phases

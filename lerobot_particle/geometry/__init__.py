@@ -84,6 +84,7 @@ __all__ = [
     "relative_angle",
     "resample_points",
     "retime_poses",
+    "rotation_angle",
     "resample_time",
     "savgol_smooth",
     "similarity_about",
