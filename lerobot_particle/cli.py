@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_eval import register as register_eval_commands
 
     register_eval_commands(sub)
+    from .cli_baseline import register as register_baseline_commands
+
+    register_baseline_commands(sub)
     return parser
 
 

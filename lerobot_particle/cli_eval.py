@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 
 
 def _grid_eval(args) -> int:
@@ -17,9 +18,19 @@ def _grid_eval(args) -> int:
         overrides["num_candidates"] = args.candidates
     if args.random_point_order:
         overrides["random_point_order"] = True
+    for item in args.policy_override or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--policy-override {item!r}: expected KEY=VALUE (VALUE in JSON, e.g. start_anchor_fraction=0.5)")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value  # a bare string
     cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, configurations=args.configurations,
                          trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
-                         episode_length=args.episode_length, policy_overrides=overrides)
+                         episode_length=args.episode_length, start_lift_m=args.start_lift,
+                         feasibility_filter=not args.no_feasibility_filter,
+                         policy_overrides=overrides)
     report = grid_eval(cfg, args.output)
     print(report["table"])
     print(f"report: {args.output}/report.json, heat map: {args.output}/heatmap.png")
@@ -103,5 +114,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")
     p.add_argument("--single-inference", action="store_true", help="one sample, no selection (Table 5.4)")
     p.add_argument("--random-point-order", action="store_true", help="ablation of thesis 5.3.1")
+    p.add_argument("--start-lift", type=float, default=0.09,
+                   help="metres the grasped bottle starts above the table (thesis 5.2: the pour starts in the hand; "
+                        "0: on the table)")
+    p.add_argument("--no-feasibility-filter", action="store_true",
+                   help="plan without the arm's kinematics (the thesis' planner; infeasible plans are then not executed)")
+    p.add_argument("--policy-override", action="append", metavar="KEY=VALUE",
+                   help="override a ParticleDiffusionConfig field for this evaluation (VALUE in JSON); repeatable")
     p.add_argument("--output", required=True, help="folder for report.json, heatmap.png, table.txt")
     p.set_defaults(func=_grid_eval)

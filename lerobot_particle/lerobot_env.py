@@ -37,6 +37,8 @@ class PourEnvConfig(EnvConfig):
     observation_width: int = 160
     depth_noise_std: float = 0.002
     obs_every: int = 1  # re-render the observation every k steps; 0: only at reset (open-loop policies)
+    start_lift_m: float = 0.09  # the bottle starts grasped this high (thesis 5.2: the pour starts in the hand)
+    appearance: str = "default"  # scene look: default | table_dark | table_texture | background | lighting
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -69,5 +71,7 @@ class PourEnvConfig(EnvConfig):
             "image_size": (self.observation_height, self.observation_width),
             "depth_noise_std": self.depth_noise_std,
             "obs_every": self.obs_every,
+            "start_lift_m": self.start_lift_m,
+            "appearance": self.appearance,
             "max_episode_steps": self.episode_length,
         }

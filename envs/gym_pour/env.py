@@ -34,7 +34,7 @@ from . import grading, robots, scene
 from .control import OperationalSpaceController, SegmentInterpolator
 from .errors import PourEnvError
 from .human import plan_human_demo
-from .perception import Camera, noisy_depth, object_points
+from .perception import EXTRA_CAMERAS, Camera, noisy_depth, object_points
 from .transforms import inv_T, make_T, mat_to_quat, quat_to_mat, rotation_angle_between
 
 WORKSPACE_LOW_M = np.array([-0.4, -0.8, -0.05])
@@ -61,6 +61,13 @@ class PourEnv(gym.Env):
       obs_every: refresh the rendered observation every k steps (1 = every step, 0 = only at
         reset; stale observations are reported with info["obs_age"]).
       position_jitter_m*: uniform jitter of both objects around their grid points (default 3 mm).
+      start_lift_m*: robot envs: the bottle starts grasped this high above its grid point
+        (default 0: standing on the table). Thesis 5.2 evaluates the pour with the bottle
+        already in the hand; 0.09 m is where the human demonstrations' *pour* phase starts.
+      appearance*: visual scene variant, a name in scene.APPEARANCES ("default", "table_dark",
+        "table_texture", "background", "lighting"); physics is the same for all.
+      extra_cameras: additional fixed RGB cameras (names in perception.EXTRA_CAMERAS, e.g.
+        "side", or Camera objects), rendered on demand with render_rgb(); not in the obs.
       strict_quaternion: raise on any non-unit quaternion instead of normalising.
       action_frame: "world" (alias "absolute"): the action is the bottle's target pose in the
         world frame. "relative": the action is the rigid displacement D of the bottle since
@@ -74,8 +81,8 @@ class PourEnv(gym.Env):
     def __init__(self, robot=None, cup="original", bottle="original", configuration="A1->C1",
                  n_grains=scene.DEFAULT_N_GRAINS, n_particles=64, control_hz=10, image_size=(120, 160),
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
-                 position_jitter_m=0.003, strict_quaternion=False, render_mode="rgb_array",
-                 action_frame="world"):
+                 position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
+                 action_frame="world", appearance="default", extra_cameras=()):
         if action_frame not in ("world", "absolute", "relative"):
             raise PourEnvError(f"unknown action_frame {action_frame!r}; valid: 'world' (= 'absolute'): the "
                                f"bottle's target pose in the world frame, or 'relative': its displacement "
@@ -95,12 +102,14 @@ class PourEnv(gym.Env):
         self.metadata = dict(self.metadata, render_fps=int(round(control_hz)))
         self.n_substeps = int(round(1.0 / (control_hz * scene.TIMESTEP_S)))
         self.camera = Camera(width=int(image_size[1]), height=int(image_size[0]))
+        self.extra_cameras = self._resolve_cameras(extra_cameras)
         self.render_size = tuple(render_size)
         self.obs_every = int(obs_every)
         self.strict_quaternion = bool(strict_quaternion)
         self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=int(n_grains),
                              depth_noise_std=float(depth_noise_std), depth_dropout=float(depth_dropout),
-                             position_jitter_m=float(position_jitter_m))
+                             position_jitter_m=float(position_jitter_m), start_lift_m=float(start_lift_m),
+                             appearance=appearance)
         self._check_options(self.defaults)
         self.task = "PourHuman-v0" if robot is None else ("PourFranka-v0" if robot == "franka" else "PourKinova-v0")
         self.task_description = TASK_DESCRIPTION
@@ -126,6 +135,7 @@ class PourEnv(gym.Env):
         self._key = None
         self._renderer = None
         self._render_renderer = None
+        self._rgb_renderers = {}
         self._obs = None
 
     # ------------------------------------------------------------------ options / model
@@ -134,16 +144,39 @@ class PourEnv(gym.Env):
         scene.cup_spec(o["cup"])
         scene.bottle_spec(o["bottle"])
         scene.get_configuration(o["configuration"])
+        scene.appearance_spec(o["appearance"])
         if not (isinstance(o["n_grains"], (int, np.integer)) and 1 <= o["n_grains"] <= 200):
             raise PourEnvError(f"n_grains must be an int in 1..200, got {o['n_grains']!r}")
         if o["depth_noise_std"] < 0 or not 0 <= o["depth_dropout"] < 1:
             raise PourEnvError("depth_noise_std must be >= 0 and depth_dropout in [0, 1)")
+        if not 0.0 <= o["start_lift_m"] <= 0.3:
+            raise PourEnvError(f"start_lift_m must be in [0, 0.3] m, got {o['start_lift_m']!r}")
+
+    def _resolve_cameras(self, cams) -> list:
+        out = []
+        for c in cams:
+            if isinstance(c, str):
+                if c not in EXTRA_CAMERAS:
+                    raise PourEnvError(f"unknown extra camera {c!r}; valid: {sorted(EXTRA_CAMERAS)} or a Camera")
+                c = EXTRA_CAMERAS[c]
+            if not isinstance(c, Camera):
+                raise PourEnvError(f"extra_cameras entries must be names or perception.Camera, got {c!r}")
+            out.append(c)
+        names = [self.camera.name] + [c.name for c in out]
+        if len(set(names)) != len(names):
+            raise PourEnvError(f"camera names must be unique, got {names}")
+        return out
+
+    def _camera_xml(self) -> str:
+        return "\n    ".join([self.camera.mjcf()] + [c.mjcf() for c in self.extra_cameras])
 
     def _offscreen(self):
-        return (max(self.camera.width, self.render_size[1]), max(self.camera.height, self.render_size[0]))
+        cams = [self.camera] + self.extra_cameras
+        return (max([c.width for c in cams] + [self.render_size[1]]),
+                max([c.height for c in cams] + [self.render_size[0]]))
 
-    def _build(self, cup_name, bottle_name, n_grains):
-        key = (cup_name, bottle_name, n_grains)
+    def _build(self, cup_name, bottle_name, n_grains, appearance="default"):
+        key = (cup_name, bottle_name, n_grains, appearance)
         if key == self._key:
             return
         if key not in self._models:
@@ -157,16 +190,17 @@ class PourEnv(gym.Env):
                         f'{bottle.grasp_height_m + 0.03:.4f}" size="0.014" rgba="0.9 0.7 0.6 1" class="visual"/></body>')
                 extra = ('<equality><weld name="grip" body1="hand" body2="bottle" relpose="0 0 0 1 0 0 0" '
                          'solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"/></equality>')
-                xml = scene.scene_xml(cup, body, n_grains, self.camera.mjcf(), extra_worldbody=hand, extra=extra,
-                                      offscreen=self._offscreen())
+                xml = scene.scene_xml(cup, body, n_grains, self._camera_xml(), extra_worldbody=hand, extra=extra,
+                                      offscreen=self._offscreen(), appearance=appearance)
             else:
                 geoms = "\n".join(scene.bottle_geoms_xml(bottle))
                 body = f'<body name="bottle" pos="0 0 0.2">{geoms}</body>'
                 rx, act = robots.robot_mjcf(self.robot, body, bottle.body_outer_radius_m)
                 exclude = ('<contact><exclude body1="bottle" body2="link7"/><exclude body1="bottle" body2="flange"/>'
                            '<exclude body1="world" body2="link1"/></contact>')
-                xml = scene.scene_xml(cup, "", n_grains, self.camera.mjcf(), robot_xml=rx, extra=act + exclude,
-                                      robot_defaults=robots.ROBOT_DEFAULTS, offscreen=self._offscreen())
+                xml = scene.scene_xml(cup, "", n_grains, self._camera_xml(), robot_xml=rx, extra=act + exclude,
+                                      robot_defaults=robots.ROBOT_DEFAULTS, offscreen=self._offscreen(),
+                                      appearance=appearance)
             m = mujoco.MjModel.from_xml_string(xml)
             self._models[key] = m
         self.model = self._models[key]
@@ -205,6 +239,9 @@ class PourEnv(gym.Env):
         if self._render_renderer is not None:
             self._render_renderer.close()
             self._render_renderer = None
+        for r in self._rgb_renderers.values():
+            r.close()
+        self._rgb_renderers = {}
         if self.robot is not None:
             self._osc = OperationalSpaceController(m, "tcp", 7, self.robot.torque_limits_nm)
             self._tcp_site = m.site("tcp").id
@@ -229,7 +266,7 @@ class PourEnv(gym.Env):
         self._check_options(opts)
         self.options = opts
         self.configuration = scene.get_configuration(opts["configuration"])
-        self._build(opts["cup"], opts["bottle"], opts["n_grains"])
+        self._build(opts["cup"], opts["bottle"], opts["n_grains"], opts["appearance"])
         rng = self.np_random
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
@@ -238,7 +275,11 @@ class PourEnv(gym.Env):
         bottle_xy = self.configuration.bottle_xy_m + rng.uniform(-jit, jit, 2)
         m.body_pos[self._cup_body] = [cup_xy[0], cup_xy[1], 0.0]
         self.T_world_cup = make_T(np.eye(3), [cup_xy[0], cup_xy[1], 0.0])
-        T_world_bottle0 = make_T(np.eye(3), [bottle_xy[0], bottle_xy[1], 0.0005])
+        lift = float(opts["start_lift_m"])
+        if self.robot is None and lift > 0:
+            raise PourEnvError("start_lift_m is for the robot envs; the human demonstrator always starts "
+                               "with the bottle on the table (its pick phase lifts it)")
+        T_world_bottle0 = make_T(np.eye(3), [bottle_xy[0], bottle_xy[1], 0.0005 + lift])
         self.T_world_bottle_start = T_world_bottle0
         self.step_count = 0
         self.time_s = 0.0
@@ -686,6 +727,26 @@ class PourEnv(gym.Env):
         T = self._T_world_bottle()
         return np.concatenate([T[:3, 3], mat_to_quat(T[:3, :3])]).astype(np.float32)
 
+    def render_rgb(self, camera_name: str, size=None) -> np.ndarray:
+        """RGB uint8 (H, W, 3) of the current state from a named camera ("front" or one of
+        extra_cameras); size = (H, W) pixels, default that camera's own size. Call after reset()."""
+        cams = {c.name: c for c in [self.camera] + self.extra_cameras}
+        if camera_name not in cams:
+            raise PourEnvError(f"unknown camera {camera_name!r}; this env has {sorted(cams)} "
+                               f"(add fixed ones with extra_cameras=)")
+        if self._obs is None:
+            raise PourEnvError("call reset() before render_rgb()")
+        h, w = (cams[camera_name].height, cams[camera_name].width) if size is None else (int(size[0]), int(size[1]))
+        ow, oh = self._offscreen()
+        if not (1 <= h <= oh and 1 <= w <= ow):
+            raise PourEnvError(f"render_rgb size {(h, w)} must be within the offscreen buffer (H, W) = {(oh, ow)}; "
+                               f"raise render_size or the camera's size")
+        r = self._rgb_renderers.get((h, w))
+        if r is None:
+            r = self._rgb_renderers[(h, w)] = mujoco.Renderer(self.model, h, w)
+        r.update_scene(self.data, camera=camera_name)
+        return r.render().copy()
+
     def render(self):
         if self.render_mode != "rgb_array":
             return None
@@ -695,7 +756,8 @@ class PourEnv(gym.Env):
         return self._render_renderer.render().copy()
 
     def close(self):
-        for r in (self._renderer, self._render_renderer):
+        for r in (self._renderer, self._render_renderer, *self._rgb_renderers.values()):
             if r is not None:
                 r.close()
         self._renderer = self._render_renderer = None
+        self._rgb_renderers = {}

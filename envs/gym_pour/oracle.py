@@ -12,6 +12,7 @@ behind (Kinova) the hand lies on the tilt axis, so the tilt is a wrist roll.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -28,10 +29,51 @@ def _yaw_between(u, v) -> float:
     return math.atan2(u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1])
 
 
-def plan_oracle(env, dt_s: float | None = None) -> np.ndarray:
+N_SEGMENTS = 9  # lift, transport, tilt x3, hold, untilt, return, settle
+
+
+@dataclasses.dataclass(frozen=True)
+class OracleVariation:
+    """Per-demonstration perturbation of the oracle pour (all zero / one: the plain oracle).
+
+    pour_angle_rad: added to the final tilt; pour_offset_m: (along the pour direction,
+    sideways, up) shift of the bottle opening at the pour pose; duration_scale: one factor
+    per segment (N_SEGMENTS); lift_height_m / transport_height_m: added to the lift
+    waypoint's and the pre-pour waypoint's height; yaw_rad: added to the bottle's yaw.
+    """
+
+    pour_angle_rad: float = 0.0
+    pour_offset_m: tuple = (0.0, 0.0, 0.0)
+    duration_scale: tuple = (1.0,) * N_SEGMENTS
+    lift_height_m: float = 0.0
+    transport_height_m: float = 0.0
+    yaw_rad: float = 0.0
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator, pour_angle_deg: float = 10.0, offset_m: float = 0.01,
+               duration_frac: float = 0.2, height_m: float = 0.015, yaw_deg: float = 5.0) -> OracleVariation:
+        """Uniform draws in ±each range (degrees, metres, fraction of each segment's duration)."""
+        u = lambda r, n=None: rng.uniform(-r, r, n)
+        return cls(pour_angle_rad=math.radians(u(pour_angle_deg)), pour_offset_m=tuple(u(offset_m, 3)),
+                   duration_scale=tuple(1.0 + u(duration_frac, N_SEGMENTS)), lift_height_m=u(height_m),
+                   transport_height_m=u(height_m), yaw_rad=math.radians(u(yaw_deg)))
+
+    def to_dict(self) -> dict:
+        return {"pour_angle_deg": math.degrees(self.pour_angle_rad), "pour_offset_m": list(map(float, self.pour_offset_m)),
+                "duration_scale": list(map(float, self.duration_scale)), "lift_height_m": float(self.lift_height_m),
+                "transport_height_m": float(self.transport_height_m), "yaw_deg": math.degrees(self.yaw_rad)}
+
+
+def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | None = None) -> np.ndarray:
     """Action sequence (T, 7) float32 (bottle pose xyz + wxyz per control step) for the
-    current episode of a robot PourEnv (call after reset)."""
+    current episode of a robot PourEnv (call after reset); `variation` perturbs it."""
     env = env.unwrapped
+    var = variation or OracleVariation()
+    if len(var.duration_scale) != N_SEGMENTS or min(var.duration_scale) <= 0:
+        from .errors import PourEnvError
+
+        raise PourEnvError(f"OracleVariation.duration_scale needs {N_SEGMENTS} positive factors, "
+                           f"got {var.duration_scale}")
     dt = dt_s or 1.0 / env.control_hz
     bottle, cup = env.bottle_spec, env.cup_spec
     T0 = env.T_world_bottle_start
@@ -46,7 +88,7 @@ def plan_oracle(env, dt_s: float | None = None) -> np.ndarray:
         psi = _yaw_between(hand, -d)
     else:
         psi = min((_yaw_between(hand, a), _yaw_between(hand, -a)), key=abs)
-    Rz = rot_z(psi)
+    Rz = rot_z(psi + var.yaw_rad)
     H = bottle.height_m
     top = np.array([0.0, 0.0, H])
 
@@ -54,14 +96,16 @@ def plan_oracle(env, dt_s: float | None = None) -> np.ndarray:
         R = rot_axis(a, tilt) @ Rz if tilt != 0 else Rz
         return opening - R @ top, R
 
-    pour = TALL_POUR_ANGLE_RAD if bottle.name == "tall" else POUR_ANGLE_RAD
+    pour = (TALL_POUR_ANGLE_RAD if bottle.name == "tall" else POUR_ANGLE_RAD) + var.pour_angle_rad
     rim = c + up * cup.height_m
-    o_pour = rim + up * 0.03 - d * 0.25 * cup.inner_radius_rim_m
+    off = var.pour_offset_m
+    o_pour = rim + up * (0.03 + off[2]) - d * (0.25 * cup.inner_radius_rim_m - off[0]) + a * off[1]
     base_pre = c - d * (cup.outer_radius_m + bottle.body_outer_radius_m + 0.015)
-    base_pre[2] = cup.height_m + 0.02
+    base_pre[2] = cup.height_m + 0.02 + var.transport_height_m
     o_pre = base_pre + top
 
-    keys = [(b0, np.eye(3)), (b0 + up * 0.10, np.eye(3)), (base_pre, Rz)]
+    lift = max(0.10 + var.lift_height_m - (b0[2] - 0.0005), 0.0)  # to 10 cm above the table (less when it starts lifted)
+    keys = [(b0, np.eye(3)), (b0 + up * lift, np.eye(3)), (base_pre, Rz)]
     durations = [1.0, 1.6]
     for frac, dur in ((45 / 125, 0.9), (90 / 125, 0.9), (1.0, 0.9)):
         s = min(frac, 1.0)
@@ -75,6 +119,7 @@ def plan_oracle(env, dt_s: float | None = None) -> np.ndarray:
     durations.append(0.8)
     keys.append(keys[-1])
     durations.append(0.6)  # let the grains settle
+    durations = [t * k for t, k in zip(durations, var.duration_scale)]
     ps, Rs = min_jerk_pose_path(keys, durations, dt)
     acts = np.zeros((len(ps) - 1, 7), dtype=np.float32)
     for i in range(1, len(ps)):

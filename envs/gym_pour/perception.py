@@ -109,3 +109,11 @@ def object_points(depth_m: np.ndarray, labels: np.ndarray, label: int, n: int, K
     idx = rng.choice(count, size=n, replace=count < n)
     uv = np.stack([cols[idx], rows[idx]], axis=1).astype(float)
     return lift(uv, depth_m[rows[idx], cols[idx]], K, T_world_cam), int(count)
+
+
+# Fixed extra RGB cameras an env can add (PourEnv(extra_cameras=("side",))); they never feed
+# the particle observation. "side": on the robot's right (-y), looking across the grid.
+EXTRA_CAMERAS: dict[str, Camera] = {
+    "side": Camera(width=96, height=96, fovy_rad=math.radians(50.0), position_m=(0.55, -1.05, 0.55),
+                   look_at_m=(0.40, 0.0, 0.08), name="side"),
+}

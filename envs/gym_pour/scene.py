@@ -276,15 +276,71 @@ def grain_bodies_xml(n: int) -> str:
     return "\n".join(parts)
 
 
+# --------------------------------------------------------------------------- appearance
+@dataclasses.dataclass(frozen=True)
+class Appearance:
+    """Visual-only scene variant (colours, textures, backdrop, lights); physics is unchanged.
+
+    Fields hold MJCF attribute values verbatim, so "default" reproduces the original scene
+    byte for byte. `table_texture`: (rgb1, rgb2, texrepeat) of a checker texture on the
+    table top, or None for the flat `table_rgba`. `backdrop_rgba`: colour of a vertical
+    visual-only curtain behind the robot (x = -0.6 m), or None for none.
+    """
+
+    name: str
+    table_rgba: str = "0.62 0.48 0.34 1"
+    table_texture: tuple | None = None
+    floor_rgb: tuple = ("0.35 0.35 0.38", "0.3 0.3 0.33")
+    backdrop_rgba: str | None = None
+    headlight: tuple = ("0.45 0.45 0.45", "0.5 0.5 0.5", "0.1 0.1 0.1")  # ambient, diffuse, specular
+    light: tuple = ("0.5 0 2.0", "0 0 -1", "0.6 0.6 0.6")  # pos (m), dir, diffuse
+
+    def table_attrs(self) -> str:
+        return 'material="table"' if self.table_texture else f'rgba="{self.table_rgba}"'
+
+    def assets_xml(self) -> str:
+        if not self.table_texture:
+            return ""
+        rgb1, rgb2, rep = self.table_texture
+        return (f'\n    <texture name="table_tex" type="2d" builtin="checker" width="256" height="256" '
+                f'rgb1="{rgb1}" rgb2="{rgb2}"/>\n    <material name="table" texture="table_tex" '
+                f'texrepeat="{rep}" texuniform="true"/>')
+
+    def backdrop_xml(self) -> str:
+        if not self.backdrop_rgba:
+            return ""
+        return (f'\n    <geom name="backdrop" type="box" size="0.01 2.0 1.2" pos="-0.6 0 0.35" '
+                f'rgba="{self.backdrop_rgba}" class="visual"/>')
+
+
+APPEARANCES: dict[str, Appearance] = {
+    "default": Appearance("default"),
+    "table_dark": Appearance("table_dark", table_rgba="0.18 0.16 0.15 1"),
+    "table_texture": Appearance("table_texture", table_texture=("0.66 0.50 0.33", "0.45 0.31 0.20", "10 12")),
+    "background": Appearance("background", backdrop_rgba="0.20 0.45 0.32 1",
+                             floor_rgb=("0.62 0.58 0.52", "0.55 0.5 0.45")),
+    "lighting": Appearance("lighting", headlight=("0.2 0.2 0.25", "0.25 0.25 0.3", "0.05 0.05 0.05"),
+                           light=("1.2 0.9 1.3", "-0.55 -0.45 -0.7", "0.95 0.75 0.5")),
+}
+
+
+def appearance_spec(name: str) -> Appearance:
+    """Appearance variant by name (scene.APPEARANCES: 'default', 'table_dark', 'table_texture',
+    'background', 'lighting')."""
+    return _lookup(APPEARANCES, name, "appearance")
+
+
 def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, robot_xml: str = "",
               extra_worldbody: str = "", extra: str = "", cup_pos=(0.5, 0.0, 0.0), cup_yaw: float = 0.0,
-              robot_defaults: str = "", offscreen=(640, 480)) -> str:
+              robot_defaults: str = "", offscreen=(640, 480), appearance: str = "default") -> str:
     """The full MJCF: physics options, defaults, table, floor, cup, bottle, grains, camera.
 
     The robot (if any) comes first in the worldbody so that its joints are dofs 0..6.
     `offscreen` = (width, height) of the offscreen buffer: at least the largest rendered
     image; rendering without MSAA or shadows (DESIGN.md: they dominate CPU render cost).
+    `appearance`: a name in APPEARANCES (visual only; "default" is the original scene).
     """
+    look = appearance_spec(appearance)
     tx, ty = TABLE_CENTER_XY_M
     hx, hy = TABLE_HALF_EXTENT_M
     return f"""
@@ -294,7 +350,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
           tolerance="1e-6" iterations="50"/>
   <size memory="64M"/>
   <visual><global offwidth="{offscreen[0]}" offheight="{offscreen[1]}"/><quality shadowsize="0" offsamples="0"/>
-    <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1"/></visual>
+    <headlight ambient="{look.headlight[0]}" diffuse="{look.headlight[1]}" specular="{look.headlight[2]}"/></visual>
   <default>
     <geom condim="3" solref="{CONTACT_SOLREF}" solimp="{CONTACT_SOLIMP}" friction="0.6 0.005 0.0001"/>
     <default class="solid"><geom contype="1" conaffinity="1"/></default>
@@ -304,15 +360,15 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
     {robot_defaults}
   </default>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="0.35 0.35 0.38" rgb2="0.3 0.3 0.33"/>
-    <material name="floor" texture="grid" texrepeat="8 8"/>
+    <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="{look.floor_rgb[0]}" rgb2="{look.floor_rgb[1]}"/>
+    <material name="floor" texture="grid" texrepeat="8 8"/>{look.assets_xml()}
   </asset>
   <worldbody>
-    <light name="top" pos="0.5 0 2.0" dir="0 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>
+    <light name="top" pos="{look.light[0]}" dir="{look.light[1]}" diffuse="{look.light[2]}" castshadow="false"/>{look.backdrop_xml()}
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 {FLOOR_Z_M}" material="floor" class="solid"
           condim="6" friction="0.8 0.01 0.01"/>
     <geom name="table" type="box" size="{hx} {hy} {TABLE_THICKNESS_M / 2}" pos="{tx} {ty} {-TABLE_THICKNESS_M / 2}"
-          rgba="0.62 0.48 0.34 1" class="solid"/>
+          {look.table_attrs()} class="solid"/>
     {camera_xml}
     {robot_xml}
     {cup_body_xml(cup, cup_pos, cup_yaw)}

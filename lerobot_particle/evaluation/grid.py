@@ -28,6 +28,8 @@ class GridEvalConfig:
     bottle: str = "original"
     n_grains: int = 60
     episode_length: int = 200  # 20 s: a retimed plan (~110 steps) and time for the grains to settle
+    start_lift_m: float = 0.09  # the bottle starts grasped, lifted where the demonstrations' pour starts
+    feasibility_filter: bool = True  # plan with the arm's kinematics (policy.feasibility_arm = robot)
     policy_overrides: dict = field(default_factory=dict)  # e.g. {"use_rotation_correction": False}
     device: str = "cpu"
 
@@ -61,6 +63,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
 
     obs, info = env.reset(seed=seed)
     policy.reset()
+    torch.manual_seed(seed)  # the diffusion samples: a trial replays exactly from its seed
     t0 = time.perf_counter()
     plan_s = None
     steps = 0
@@ -73,6 +76,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
             action = policy.select_action(batch)
         if plan_s is None:
             plan_s = time.perf_counter() - t_plan
+            feasibility = (getattr(policy, "last_plans", None) or [{}])[0].get("feasibility")
         action = postprocessor(action)
         obs, _, terminated, truncated, info = env.step(action[0].cpu().numpy().astype(np.float32))
         steps += 1
@@ -91,6 +95,10 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         "infeasible_reason": info.get("infeasible") or "",
         "steps": steps,
         "plan_s": plan_s,
+        # the planner's own verdict (feasibility filter on): could the arm follow the plan, and
+        # how many candidates it tried
+        "planner_feasible": None if feasibility is None else feasibility["feasible"],
+        "candidates_tried": None if feasibility is None else feasibility["tried"],
         "episode_s": time.perf_counter() - t0,
     }
 
@@ -108,7 +116,10 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     names = cfg.configurations or gym_pour.configuration_names()
     for name in names:
         gym_pour.get_configuration(name)  # unknown names fail here, listing the valid ones
-    policy, pre, post = load_policy(cfg.policy_path, cfg.policy_overrides, cfg.device)
+    overrides = dict(cfg.policy_overrides)
+    if cfg.feasibility_filter:
+        overrides.setdefault("feasibility_arm", cfg.robot)
+    policy, pre, post = load_policy(cfg.policy_path, overrides, cfg.device)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -118,7 +129,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     t0 = time.perf_counter()
     for c_index, name in enumerate(names):
         env = gym.make(ENV_IDS[cfg.robot], configuration=name, cup=cfg.cup, bottle=cfg.bottle, n_grains=cfg.n_grains,
-                       action_frame="relative", obs_every=0, max_episode_steps=cfg.episode_length)
+                       action_frame="relative", obs_every=0, max_episode_steps=cfg.episode_length,
+                       start_lift_m=cfg.start_lift_m)
         try:
             for k in range(cfg.trials):
                 seed = cfg.seed * 1_000_003 + c_index * 101 + k
@@ -132,7 +144,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     if bar:
         bar.close()
     meta = {**provenance(cfg.seed), "robot": cfg.robot, "policy_path": str(cfg.policy_path), "trials_per_cell": cfg.trials,
-            "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": cfg.policy_overrides,
+            "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
+            "start_lift_m": cfg.start_lift_m,
             "wall_s": time.perf_counter() - t0,
             "title": f"{cfg.robot}: success per configuration ({cfg.cup} cup, {cfg.bottle} bottle)"}
     report = write_report(trials, output_dir, meta)

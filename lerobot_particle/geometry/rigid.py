@@ -153,6 +153,34 @@ def apply_poses(points, poses) -> np.ndarray:
     return np.einsum("tij,nj->tni", rel[:, :3, :3], pts) + rel[:, None, :3, 3]
 
 
+def anchor_start(poses, offset_m, fraction: float) -> np.ndarray:
+    """Poses (T, 4, 4) that start ``offset_m`` (3,) away from ``poses`` and join them after
+    ``fraction`` of the steps: ``p_t + (1 - s_t) offset``, s a minimum-jerk ramp 0 -> 1.
+
+    A generated track's first frame need not sit exactly on the observed object. Executing it
+    relative to the observed start keeps that offset to the end (the pour lands off by it);
+    anchoring executes the generated motion relative to the target object instead, the
+    offset fading out while the object is carried (before the tilt). ``fraction`` = 0
+    returns the generated poses shifted by the full offset (purely relative execution).
+    """
+    P = np.asarray(poses, dtype=np.float64)
+    off = np.asarray(offset_m, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (4, 4) or len(P) < 2 or not np.all(np.isfinite(P)):
+        raise GeometryError(f"poses: expected a finite (T >= 2, 4, 4) sequence, got shape {P.shape}")
+    if off.shape != (3,) or not np.all(np.isfinite(off)):
+        raise GeometryError(f"offset_m: expected a finite 3-vector (metres), got {off!r}")
+    if not 0.0 <= fraction <= 1.0:
+        raise GeometryError(f"fraction must be in [0, 1], got {fraction!r}")
+    out = P.copy()
+    if fraction == 0.0:
+        out[:, :3, 3] += off
+        return out
+    tau = np.clip(np.arange(len(P)) / (fraction * (len(P) - 1)), 0.0, 1.0)
+    s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+    out[:, :3, 3] += (1.0 - s)[:, None] * off
+    return out
+
+
 def retime_poses(poses, max_rotation_step_rad: float, max_translation_step_m: float) -> np.ndarray:
     """Resample a pose sequence (T, 4, 4) so no step turns more than ``max_rotation_step_rad``
     or moves more than ``max_translation_step_m``: slow where the motion is fast, unchanged

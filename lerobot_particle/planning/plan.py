@@ -42,6 +42,7 @@ def plan_from_candidates(
     correct: bool = True,
     correction_fraction: float = 0.25,
     smoothing_window: int = 0,
+    index: int | None = None,
 ) -> Plan:
     """Thesis 4.4 then 4.3.2 on M candidate tracks (M, T, N, 3) of the moving object.
 
@@ -51,7 +52,8 @@ def plan_from_candidates(
     ``smoothing_window`` > 0: Savitzky-Golay (order 3) over time of the selected track before
     the correction and the poses; generated clouds jitter from frame to frame, and chained
     Kabsch steps turn that jitter into rotations a controller cannot follow (4.3.1 smooths
-    the training tracks the same way, with a window of 5).
+    the training tracks the same way, with a window of 5). ``index``: execute this candidate
+    instead (the scores are still computed), e.g. the best one an arm can follow.
     """
     cand = np.asarray(candidates, dtype=np.float64)
     if cand.ndim != 4 or cand.shape[-1] != 3 or cand.shape[0] == 0:
@@ -60,9 +62,14 @@ def plan_from_candidates(
         raise GeometryError(f"stats: expected a FeatureStats, got {type(stats).__name__}")
     features = batch_trajectory_features(cand, target_points)
     if select:
-        index, scores = mahalanobis_select(features, stats.mean, stats.cov)
+        best, scores = mahalanobis_select(features, stats.mean, stats.cov)
     else:
-        index, scores = 0, np.full(len(cand), np.nan)
+        best, scores = 0, np.full(len(cand), np.nan)
+    if index is None:
+        index = best
+    elif not 0 <= int(index) < len(cand):
+        raise GeometryError(f"index {index} out of range for {len(cand)} candidates")
+    index = int(index)
     track = cand[index]
     if smoothing_window:
         window = min(int(smoothing_window) | 1, track.shape[0] - (1 - track.shape[0] % 2))

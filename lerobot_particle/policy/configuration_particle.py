@@ -150,6 +150,17 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     plan_chains: dict = field(default_factory=dict)
     max_rotation_step_deg: float = 5.0
     max_translation_step_m: float = 0.015
+    # Anchoring (beyond the thesis): the generated first frame's centroid offset from the
+    # observed moving cloud fades out over this fraction of the plan, so the motion is
+    # executed relative to the target object (0: relative to the observed start throughout;
+    # see geometry.anchor_start).
+    start_anchor_fraction: float = 0.5
+    # Feasibility (DESIGN step 6, beyond the thesis): with an arm ("franka" | "kinova"), the
+    # candidates are tried in order of D_M² and the first one whose tool path the arm can
+    # follow (IK from the observed joints in observation.state, joint-limit margin) is
+    # executed. The weights do not change: the same checkpoint plans for either arm.
+    feasibility_arm: str | None = None
+    feasibility_min_margin_deg: float = 2.0
 
     # Augmentation (training only) and normalisation.
     augment: bool = True
@@ -177,6 +188,14 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             unknown = [label for label in (key, *chain) if label not in self.action_labels]
             if unknown or not chain:
                 raise ParticlePolicyError(f"plan_chains[{key!r}] = {chain}: labels must be among {self.action_labels}")
+        if self.feasibility_arm is not None:
+            from ..planning import ARMS
+
+            if self.feasibility_arm not in ARMS:
+                raise ParticlePolicyError(f"feasibility_arm: expected one of {sorted(ARMS)} or None, got "
+                                          f"{self.feasibility_arm!r}")
+        if not 0.0 <= self.start_anchor_fraction <= 1.0:
+            raise ParticlePolicyError(f"start_anchor_fraction: expected [0, 1], got {self.start_anchor_fraction}")
         if self.backbone not in BACKBONES:
             raise ParticlePolicyError(f"backbone: expected one of {BACKBONES}, got {self.backbone!r}")
         if self.noise_scheduler_type not in NOISE_SCHEDULERS:

@@ -40,6 +40,7 @@ from .errors import ParticlePolicyError
 
 ACTION = "action"
 TASK = "task"
+OBS_STATE = "observation.state"
 
 
 # ---------------------------------------------------------------------------------------
@@ -370,31 +371,38 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None,
-             generator: torch.Generator | None = None) -> list[dict]:
+             generator: torch.Generator | None = None, robot_state=None) -> list[dict]:
         """Plan for B scenes, chaining the labels of ``config.plan_chains`` (e.g. a pour that
         starts on the table is planned as pick, then pour from the pick's predicted end).
 
         Each stage is :meth:`plan_once`; the next stage is conditioned on the moving cloud
         carried rigidly by the previous stage's final displacement. ``actions`` (K, 7) are the
         displacements since the first frame over all stages; ``stages`` holds each stage.
+        ``robot_state`` (B, 14) (``observation.state``: tool xyz, quaternion wxyz, 7 joint
+        angles) enables the feasibility filter when ``config.feasibility_arm`` is set.
         """
         moving = _as_numpy(self._check_cloud(moving_world, self.config.moving_key))
         target = _as_numpy(self._check_cloud(target_world, self.config.target_key))
         if isinstance(tasks, str):
             tasks = [tasks] * len(moving)
+        arm_states = self._arm_states(robot_state, len(moving))
         out = []
         for b in range(len(moving)):
             label = self.config.action_labels[self.label_index(tasks[b])]
             chain = dict(self.config.plan_chains).get(label, (label,))
             cloud, D_acc, parts, stages = moving[b], np.eye(4), [], []
+            arm_state = arm_states[b]
             for k, stage_label in enumerate(chain):
-                res = self.plan_once(cloud[None], target[b][None], [stage_label], num_candidates, generator)[0]
+                res = self.plan_once(cloud[None], target[b][None], [stage_label], num_candidates, generator,
+                                     arm_states=[arm_state])[0]
                 P = res["poses_world"]
                 D = P @ np.linalg.inv(P[0]) @ D_acc  # displacement since the first stage's first frame
                 parts.append(D if k == 0 else D[1:])
                 step = P[-1] @ np.linalg.inv(P[0])
                 cloud = cloud @ step[:3, :3].T + step[:3, 3]
                 D_acc = D[-1]
+                if arm_state is not None:  # the next stage starts where this one's IK ended
+                    arm_state = (res["feasibility"]["q_end"], step @ arm_state[1])
                 stages.append({"label": stage_label, **res})
             D_all = np.concatenate(parts)
             actions = np.concatenate([D_all[:, :3, 3], rotation_to_quaternion_wxyz(D_all[:, :3, :3])], axis=1)
@@ -402,20 +410,73 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                         "poses_world": D_all @ stages[0]["poses_world"][0]})
         return out
 
+    def _arm_states(self, robot_state, batch_size: int) -> list:
+        """Per scene (q (7,) rad, T_base_tool (4, 4)) from ``observation.state``, or None when
+        the feasibility filter is off."""
+        if not self.config.feasibility_arm:
+            return [None] * batch_size
+        if robot_state is None:
+            raise ParticlePolicyError(
+                f"feasibility_arm={self.config.feasibility_arm!r} needs the robot state (observation.state: tool "
+                f"xyz, quaternion wxyz, 7 joint angles); the batch has none. Set --policy.feasibility_arm=null "
+                f"to plan without the feasibility filter")
+        state = _as_numpy(robot_state).astype(np.float64)
+        state = state.reshape(-1, state.shape[-1])
+        if state.shape != (batch_size, 14):
+            raise ParticlePolicyError(f"observation.state: expected ({batch_size}, 14) (tool xyz, quaternion wxyz, "
+                                      f"7 joint angles), got {state.shape}")
+        from scipy.spatial.transform import Rotation
+
+        out = []
+        for s in state:
+            T = np.eye(4)
+            T[:3, :3] = Rotation.from_quat(s[3:7], scalar_first=True).as_matrix()
+            T[:3, 3] = s[:3]
+            out.append((s[7:14].copy(), T))
+        return out
+
+    def _execution_poses(self, p, moving_cup: np.ndarray) -> np.ndarray:
+        """The poses (K, 4, 4), cup frame, that execute plan ``p``: anchored to the observed
+        moving cloud, then retimed (see the config's execution fields)."""
+        cfg = self.config
+        poses = p.poses
+        if cfg.start_anchor_fraction > 0:
+            # poses follow the generated cloud; start them on the observed one instead
+            poses = g.anchor_start(poses, moving_cup.mean(axis=0) - p.track[0].mean(axis=0), cfg.start_anchor_fraction)
+        if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
+            poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
+        return poses
+
+    def _check_arm(self, poses_cup: np.ndarray, centre: np.ndarray, arm_state):
+        """IK of the arm's tool along the object poses (``planning.track_ik``)."""
+        from ..planning import get_arm, tool_offset_from_observation, track_ik
+
+        arm = get_arm(self.config.feasibility_arm)
+        q0, T_tool0 = arm_state
+        D = poses_cup @ np.linalg.inv(poses_cup[0])
+        D[:, :3, 3] += centre - D[:, :3, :3] @ centre  # cup frame -> world (base) frame
+        T_flange_tool = tool_offset_from_observation(arm, q0, T_tool0)
+        return track_ik(arm, (D @ T_tool0)[None], q0, T_flange_tool,
+                        min_margin_rad=math.radians(self.config.feasibility_min_margin_deg))
+
     @torch.no_grad()
     def plan_once(self, moving_world, target_world, tasks, num_candidates: int | None = None,
-                  generator: torch.Generator | None = None) -> list[dict]:
+                  generator: torch.Generator | None = None, arm_states=None) -> list[dict]:
         """Plan one label for B scenes: M candidates in one batch → selection → correction → poses.
 
         Returns per scene a dict: ``plan`` (:class:`~lerobot_particle.planning.Plan`, cup
         frame), ``candidates`` (M, T, N, 3) cup frame, ``cup_centre`` (3,) world,
-        ``poses_world`` (T, 4, 4) and ``actions`` (T, 7) (``relative_pose_wxyz``).
+        ``poses_world`` (T, 4, 4), ``actions`` (T, 7) (``relative_pose_wxyz``) and, with an
+        arm state per scene (``arm_states``: (q, T_base_tool) or None), ``feasibility``: the
+        candidates are tried in order of D_M² and the first the arm can follow is executed
+        (none: the one it follows longest).
         """
         cfg = self.config
         moving, target, centres = self.prepare_observation(moving_world, target_world)
         B = len(moving)
         if isinstance(tasks, str):
             tasks = [tasks] * B
+        arm_states = list(arm_states) if arm_states is not None else [None] * B
         cands = self.generate_tracks(torch.as_tensor(moving), torch.as_tensor(target), tasks, num_candidates, generator)
         cands = cands.cpu().double().numpy()
         out = []
@@ -423,16 +484,37 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             label = cfg.action_labels[self.label_index(tasks[b])]
             need_stats = cfg.use_selection or cfg.use_rotation_correction
             stats = self.feature_stats(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
-            p = plan_from_candidates(cands[b], target[b], stats, select=cfg.use_selection,
-                                     correct=cfg.use_rotation_correction, correction_fraction=cfg.correction_fraction,
-                                     smoothing_window=cfg.execution_smoothing_window)
-            poses = p.poses
-            if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
-                poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
+
+            def make_plan(index=None):
+                return plan_from_candidates(cands[b], target[b], stats, select=cfg.use_selection,  # noqa: B023
+                                            correct=cfg.use_rotation_correction,
+                                            correction_fraction=cfg.correction_fraction,
+                                            smoothing_window=cfg.execution_smoothing_window, index=index)
+
+            p = make_plan()
+            poses = self._execution_poses(p, moving[b])
+            feasibility = None
+            if arm_states[b] is not None:
+                order = np.argsort(p.scores, kind="stable") if cfg.use_selection else np.arange(len(cands[b]))
+                best = None
+                for tried, index in enumerate(order, start=1):
+                    p_i = p if index == p.index else make_plan(int(index))
+                    poses_i = poses if index == p.index else self._execution_poses(p_i, moving[b])
+                    ik = self._check_arm(poses_i, centres[b], arm_states[b])
+                    reach = len(poses_i) if ik.feasible[0] else int(ik.first_failure[0])
+                    if best is None or reach > best[0]:
+                        best = (reach, p_i, poses_i, ik)
+                    if ik.feasible[0]:
+                        break
+                _, p, poses, ik = best
+                feasibility = {"arm": cfg.feasibility_arm, "feasible": bool(ik.feasible[0]), "tried": tried,
+                               "first_failure": int(ik.first_failure[0]), "q_end": ik.q[0, -1].copy(),
+                               "min_margin_rad": float(ik.margin_rad[0].min())}
             poses_world = poses.copy()
             poses_world[:, :3, 3] += centres[b]
             out.append({"plan": p, "candidates": cands[b], "cup_centre": centres[b], "poses_world": poses_world,
-                        "actions": relative_pose_actions(poses, centres[b]), "target_cup": target[b]})
+                        "actions": relative_pose_actions(poses, centres[b]), "target_cup": target[b],
+                        "feasibility": feasibility})
         return out
 
     @torch.no_grad()
@@ -448,7 +530,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if tasks is None:
             raise ParticlePolicyError(f"batch has no {TASK!r}; give the action label ({cfg.action_labels})")
         plans = self.plan(moving, target, tasks if not isinstance(tasks, str) else [tasks] * B,
-                          generator=kwargs.get("generator"))
+                          generator=kwargs.get("generator"), robot_state=batch.get(OBS_STATE))
         self.last_plans = plans
         device = moving.device if isinstance(moving, Tensor) else "cpu"
         # retimed plans differ in length: hold each one's final pose up to the longest

@@ -136,3 +136,28 @@ def test_retime_poses_rejects_bad_limits():
 
     with pytest.raises(GeometryError, match="positive"):
         retime_poses(np.stack([np.eye(4)] * 3), 0.0, 0.01)
+
+
+def test_anchor_start_starts_on_the_offset_and_joins_the_poses():
+    from lerobot_particle.geometry import anchor_start
+
+    P = np.repeat(np.eye(4)[None], 21, axis=0)
+    P[:, 0, 3] = np.linspace(0.0, 0.2, 21)
+    offset = np.array([0.03, -0.01, 0.0])
+    A = anchor_start(P, offset, 0.5)
+    np.testing.assert_allclose(A[0, :3, 3], P[0, :3, 3] + offset)
+    np.testing.assert_allclose(A[10:], P[10:])  # joined after half the steps
+    np.testing.assert_allclose(A[:, :3, :3], P[:, :3, :3])  # rotations untouched
+    dist = np.linalg.norm(A[:, :3, 3] - P[:, :3, 3], axis=1)
+    assert np.all(np.diff(dist) <= 1e-12)  # the offset only shrinks
+    np.testing.assert_allclose(anchor_start(P, offset, 0.0)[:, :3, 3], P[:, :3, 3] + offset)
+
+
+def test_anchor_start_rejects_bad_input():
+    from lerobot_particle.geometry import anchor_start
+
+    P = np.repeat(np.eye(4)[None], 5, axis=0)
+    with pytest.raises(GeometryError, match="fraction"):
+        anchor_start(P, np.zeros(3), 1.5)
+    with pytest.raises(GeometryError, match="offset_m"):
+        anchor_start(P, np.zeros(2), 0.5)

@@ -1,9 +1,7 @@
 """Shared fixtures: a tiny prepared dataset from synthetic pours and a policy on it."""
 
 import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest

@@ -55,7 +55,8 @@ def test_poses_and_actions_are_consistent_in_the_world_frame(policy, scene):
     K = len(actions)  # >= T: retimed so that no control step turns or moves too far
     assert K >= 100 and poses.shape == (K, 4, 4) and actions.shape == (K, 7)
     np.testing.assert_allclose(p["cup_centre"], scene["cup"][0].numpy().mean(axis=0), atol=1e-6)
-    np.testing.assert_allclose(poses[0, :3, 3], p["plan"].track[0].mean(axis=0) + p["cup_centre"], atol=1e-6)
+    # anchored (start_anchor_fraction > 0): the plan starts on the observed cloud's centroid
+    np.testing.assert_allclose(poses[0, :3, 3], scene["bottle"][0].numpy().mean(axis=0), atol=1e-6)
     for t in (1, K // 2, K - 1):
         x, y, z, w, qx, qy, qz = actions[t].astype(np.float64)
         R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * w), 2 * (qx * qz + qy * w)],

@@ -9,10 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_particle import geometry as g
 from lerobot_particle.data import load_particle_meta
 from lerobot_particle.data.phases import segment_phases
-from lerobot_particle.data.raw import load_raw_episodes, load_raw_meta
+from lerobot_particle.data.raw import load_raw_episodes
 
 CLI = [str(Path(sys.executable).with_name("lerobot-particle"))]
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}

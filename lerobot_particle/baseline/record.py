@@ -1,0 +1,208 @@
+"""``lerobot-particle record-robot-demos``: scripted, varied Franka pours -> a visual LeRobotDataset.
+
+Each demonstration resets ``gym_pour/PourFranka-v0`` (bottle already grasped ``start_lift_m``
+above its grid point), plans the scripted oracle pour with a per-demonstration
+:class:`gym_pour.oracle.OracleVariation` drawn from a seeded generator, and executes it
+through ``env.step`` at the env's control rate (10 Hz). Frame t holds the observation
+*before* action t:
+
+- ``observation.images.front`` / ``observation.images.side``: uint8 RGB (S, S, 3), the env's
+  camera and a fixed side camera (``gym_pour.perception.EXTRA_CAMERAS["side"]``);
+- ``observation.state`` float32 (7,): TCP position (m, world) + quaternion wxyz;
+- ``action`` float32 (7,): the bottle's target pose in the world frame (m + wxyz), the env's
+  ``action_frame="world"`` action;
+- ``task``: the env's task description.
+
+Only demonstrations that end "perfect" or "near" with no infeasibility and no simulation
+fault are kept. ``meta/robot_demos.json`` lists each kept demonstration's configuration,
+seed, variation and grade. The dataset is written to ``<output>.partial`` and moved into
+place only when complete.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..data.errors import ParticleDataError
+from ..data.prepared import _begin_write, _discard, _finish_write
+
+ENV_ID = "gym_pour/PourFranka-v0"
+KEPT_OUTCOMES = ("perfect", "near")
+META_FILE = "meta/robot_demos.json"
+CAMERAS = ("front", "side")
+POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+
+
+class RobotDemoError(ParticleDataError):
+    """Recording robot demonstrations failed (bad options, too few successful pours)."""
+
+
+def _baseline_configurations() -> list[str]:
+    from gym_pour.scene import CONFIGURATIONS
+
+    moves = {("A", "B"), ("A", "C"), ("B", "C")}
+    return [c.name for c in CONFIGURATIONS if (c.bottle_position[0], c.cup_position[0]) in moves]
+
+
+# The thesis' baseline subset: bottle column A -> cup column B, A -> C, B -> C, both rows (12).
+BASELINE_CONFIGURATIONS: tuple[str, ...] = tuple(_baseline_configurations())
+
+
+@dataclass
+class RecordConfig:
+    """What to record; sizes in pixels, lengths in metres."""
+
+    num_demos: int = 50
+    seed: int = 0
+    configurations: list | None = None  # names or indices; None: BASELINE_CONFIGURATIONS, cycled
+    image_size: int = 96  # square S x S images from both cameras
+    appearance: str = "default"
+    start_lift_m: float = 0.09
+    n_grains: int = 60
+    cup: str = "original"
+    bottle: str = "original"
+    vary: bool = True  # False: the plain oracle (only the objects' reset jitter varies)
+    extra_steps: int = 5  # hold the last pose this many steps after the plan
+    max_attempts: int | None = None  # None: 3 x num_demos + 5
+    variation_ranges: dict = field(default_factory=dict)  # kwargs of OracleVariation.sample
+
+    def check(self) -> None:
+        from gym_pour import PourEnvError, get_configuration
+        from gym_pour.scene import appearance_spec
+
+        if self.num_demos < 1:
+            raise RobotDemoError(f"num_demos must be >= 1, got {self.num_demos}")
+        if not 8 <= self.image_size <= 480:
+            raise RobotDemoError(f"image_size must be in 8..480 pixels, got {self.image_size}")
+        try:
+            for c in self.configurations or ():
+                get_configuration(c)
+            appearance_spec(self.appearance)
+        except PourEnvError as exc:
+            raise RobotDemoError(str(exc)) from None
+
+
+def robot_demo_features(image_size: int) -> dict:
+    """LeRobot ``features`` of a robot demonstration dataset with S x S images."""
+    img = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channel"]}
+    pose = {"dtype": "float32", "shape": (7,), "names": list(POSE_NAMES)}
+    feats = {f"observation.images.{c}": dict(img) for c in CAMERAS}
+    feats["observation.state"] = dict(pose)
+    feats["action"] = dict(pose)
+    return feats
+
+
+def make_env(cfg: RecordConfig):
+    import gym_pour  # noqa: F401 - registers the envs
+    import gymnasium as gym
+
+    s = cfg.image_size
+    return gym.make(ENV_ID, image_size=(s, s), extra_cameras=("side",), start_lift_m=cfg.start_lift_m,
+                    appearance=cfg.appearance, n_grains=cfg.n_grains, cup=cfg.cup, bottle=cfg.bottle,
+                    render_size=(s, s), action_frame="world")
+
+
+def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5, image_size: int = 96):
+    """One varied oracle pour; returns (frames, final info). Frames are dicts without "task"."""
+    from gym_pour.oracle import plan_oracle
+
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed, options={"configuration": configuration})
+    if info.get("infeasible"):
+        return [], info
+    acts = plan_oracle(env, variation=variation)
+    frames = []
+    for act in list(acts) + [acts[-1]] * extra_steps:
+        frames.append({"observation.images.front": obs["pixels"],
+                       "observation.images.side": base.render_rgb("side", (image_size, image_size)),
+                       "observation.state": obs["agent_pos"][:7].astype(np.float32),
+                       "action": np.asarray(act, dtype=np.float32)})
+        obs, _, terminated, truncated, info = env.step(act)
+        if terminated or truncated:
+            break
+    return frames, info
+
+
+def _kept(info) -> bool:
+    return (info.get("outcome") in KEPT_OUTCOMES and not info.get("infeasible") and not info.get("sim_fault"))
+
+
+def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "local/pour_franka_visual",
+                       overwrite: bool = False, log=None):
+    """Record ``cfg.num_demos`` successful varied oracle pours into a LeRobotDataset at ``output``.
+
+    Returns (dataset, stats) with stats = {"seconds", "attempts", "kept", "rejected": {reason: n}}.
+    Raises RobotDemoError when ``max_attempts`` pass before enough pours succeed (nothing is left
+    on disk then).
+    """
+    from gym_pour import get_configuration
+    from gym_pour.oracle import OracleVariation
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    cfg = cfg or RecordConfig()
+    cfg.check()
+    configs = [get_configuration(c).name for c in (cfg.configurations or BASELINE_CONFIGURATIONS)]
+    budget = cfg.max_attempts if cfg.max_attempts is not None else 3 * cfg.num_demos + 5
+    root, partial = _begin_write(output, overwrite)
+    rng = np.random.default_rng(cfg.seed)
+    env = make_env(cfg)
+    task = env.unwrapped.task_description
+    t0 = time.perf_counter()
+    ds, kept, rejected, attempts = None, [], {}, 0
+    try:
+        ds = LeRobotDataset.create(repo_id, fps=round(env.unwrapped.control_hz),
+                                   features=robot_demo_features(cfg.image_size), root=partial, robot_type="franka",
+                                   use_videos=False)
+        while len(kept) < cfg.num_demos:
+            if attempts >= budget:
+                raise RobotDemoError(
+                    f"only {len(kept)} of {cfg.num_demos} demonstrations succeeded in {attempts} attempts "
+                    f"(rejected: {rejected}); raise max_attempts (--max-attempts) or check the configurations")
+            configuration = configs[len(kept) % len(configs)]  # cycle; retry a failed one
+            seed = cfg.seed + attempts
+            var = OracleVariation.sample(rng, **cfg.variation_ranges) if cfg.vary else OracleVariation()
+            attempts += 1
+            frames, info = run_demo(env, seed, configuration, var, cfg.extra_steps, cfg.image_size)
+            if not _kept(info) or not frames:
+                why = info.get("infeasible") or info.get("sim_fault") or info.get("outcome", "?")
+                rejected[why] = rejected.get(why, 0) + 1
+                if log:
+                    log(f"attempt {attempts}: {configuration} seed {seed} rejected ({why})")
+                continue
+            for f in frames:
+                ds.add_frame({**f, "task": task})
+            ds.save_episode()
+            kept.append({"episode_index": len(kept), "configuration": configuration, "seed": seed,
+                         "frames": len(frames), "outcome": info["outcome"], "grains": dict(info["grains"]),
+                         "variation": var.to_dict()})
+            if log:
+                log(f"demo {len(kept)}/{cfg.num_demos}: {configuration} seed {seed} {info['outcome']} "
+                    f"({len(frames)} frames, {time.perf_counter() - t0:.0f} s)")
+        ds.finalize()
+        seconds = time.perf_counter() - t0
+        meta = {"env": ENV_ID, "cameras": list(CAMERAS), "image_size": cfg.image_size, "appearance": cfg.appearance,
+                "start_lift_m": cfg.start_lift_m, "seed": cfg.seed, "configurations": configs, "vary": cfg.vary,
+                "kept_outcomes": list(KEPT_OUTCOMES), "attempts": attempts, "rejected": rejected,
+                "seconds": seconds, "episodes": kept}
+        (partial / META_FILE).write_text(json.dumps(meta, indent=2))
+    except BaseException:
+        _discard(ds, partial)
+        raise
+    finally:
+        env.close()
+    _finish_write(partial, root)
+    stats = {"seconds": seconds, "attempts": attempts, "kept": len(kept), "rejected": rejected}
+    return LeRobotDataset(repo_id, root=root), stats
+
+
+def load_record_meta(root) -> dict:
+    """``meta/robot_demos.json`` of a recorded dataset."""
+    path = Path(root) / META_FILE
+    if not path.is_file():
+        raise RobotDemoError(f"{path}: not found; record one with `lerobot-particle record-robot-demos`")
+    return json.loads(path.read_text())

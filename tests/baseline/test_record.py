@@ -1,0 +1,102 @@
+"""Robot demonstrations for the visual baseline: real MuJoCo pours -> LeRobotDataset on disk."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lerobot_particle.baseline.record import (
+    BASELINE_CONFIGURATIONS,
+    META_FILE,
+    RecordConfig,
+    RobotDemoError,
+    make_env,
+    record_robot_demos,
+)
+
+REPO = "local/test_robot_demos"
+S = 24  # tiny images keep the test fast
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    root = tmp_path_factory.mktemp("rec") / "demos"
+    cfg = RecordConfig(num_demos=2, seed=7, image_size=S, n_grains=20)
+    ds, stats = record_robot_demos(root, cfg, repo_id=REPO)
+    return root, ds, stats
+
+
+def test_baseline_configurations_are_moves_toward_c():
+    assert len(BASELINE_CONFIGURATIONS) == 12
+    assert {"A1->B1", "A2->C1", "B1->C2", "B2->C2"} <= set(BASELINE_CONFIGURATIONS)
+    assert all((b[0], c[0]) in {("A", "B"), ("A", "C"), ("B", "C")}
+               for b, c in (n.split("->") for n in BASELINE_CONFIGURATIONS))
+
+
+def test_recorded_dataset_loads_back(recorded):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root, _, stats = recorded
+    assert stats["kept"] == 2 and stats["attempts"] >= 2
+    assert not root.with_name(root.name + ".partial").exists()
+    ds = LeRobotDataset(REPO, root=root)
+    assert ds.meta.total_episodes == 2 and ds.fps == 10 and ds.meta.robot_type == "franka"
+    feats = ds.features
+    for cam in ("front", "side"):
+        assert feats[f"observation.images.{cam}"]["dtype"] == "image"
+        assert tuple(feats[f"observation.images.{cam}"]["shape"]) == (S, S, 3)
+    assert tuple(feats["observation.state"]["shape"]) == (7,) and tuple(feats["action"]["shape"]) == (7,)
+    meta = json.loads((root / META_FILE).read_text())
+    eps = meta["episodes"]
+    assert [e["configuration"] for e in eps] == list(BASELINE_CONFIGURATIONS[:2])
+    assert all(e["outcome"] in ("perfect", "near") for e in eps)
+    assert len(ds) == sum(e["frames"] for e in eps) > 150  # ~9 s pours at 10 Hz
+    f = ds[0]
+    assert f["observation.images.front"].shape == (3, S, S) and f["observation.images.side"].shape == (3, S, S)
+    assert float(f["observation.images.front"].std()) > 0.02
+    assert f["task"] == "Pour the grains from the bottle into the cup."
+    state, act = f["observation.state"].numpy(), f["action"].numpy()
+    np.testing.assert_allclose(np.linalg.norm(state[3:]), 1.0, atol=1e-4)  # TCP quaternion
+    np.testing.assert_allclose(np.linalg.norm(act[3:]), 1.0, atol=1e-4)
+    assert 0.08 < act[2] < 0.12  # the bottle starts grasped ~9 cm above the table
+    # the two demonstrations differ (variation + configuration) and the bottle is tilted mid-pour
+    a0 = np.stack([ds[i]["action"].numpy() for i in range(eps[0]["frames"])])
+    tilt = np.degrees(2 * np.arccos(np.clip(np.abs(a0[:, 3]), 0, 1)))
+    assert tilt.max() > 100
+    assert eps[0]["variation"] != eps[1]["variation"]
+
+
+def test_plain_variation_is_the_plain_oracle():
+    from gym_pour.oracle import OracleVariation, plan_oracle
+
+    env = make_env(RecordConfig(image_size=16, n_grains=5))
+    env.reset(seed=0, options={"configuration": "A1->C1"})
+    plain = plan_oracle(env)
+    np.testing.assert_array_equal(plan_oracle(env, variation=OracleVariation()), plain)
+    v1, v2 = (OracleVariation.sample(np.random.default_rng(1)) for _ in range(2))
+    assert v1 == v2  # seeded
+    varied = plan_oracle(env, variation=v1)
+    assert varied.shape != plain.shape or np.abs(varied - plain).max() > 1e-3
+    env.close()
+
+
+def test_gives_up_and_leaves_nothing(tmp_path):
+    root = tmp_path / "demos"
+    with pytest.raises(RobotDemoError, match="only 1 of 2 demonstrations succeeded in 1 attempts"):
+        record_robot_demos(root, RecordConfig(num_demos=2, image_size=16, n_grains=10, max_attempts=1), repo_id=REPO)
+    assert not root.exists() and not root.with_name("demos.partial").exists()
+
+
+def test_cli_rejects_bad_options(tmp_path):
+    cli = [str(Path(sys.executable).with_name("lerobot-particle")), "record-robot-demos", "--output",
+           str(tmp_path / "x"), "--demos", "1"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    out = subprocess.run(cli + ["--appearance", "neon"], capture_output=True, text=True, env=env, timeout=120, check=False)
+    assert out.returncode == 2 and "unknown appearance 'neon'" in out.stderr
+    out = subprocess.run(cli + ["--configurations", "A1->A2"], capture_output=True, text=True, env=env, timeout=120, check=False)
+    assert out.returncode == 2 and "unknown configuration" in out.stderr
+    assert not (tmp_path / "x").exists()
