@@ -45,6 +45,10 @@ SETTLE_S = 0.4
 TASK_DESCRIPTION = "Pour the grains from the bottle into the cup."
 
 
+def _copy_obs(obs: dict) -> dict:
+    return {k: _copy_obs(v) if isinstance(v, dict) else v.copy() for k, v in obs.items()}
+
+
 class PourEnv(gym.Env):
     """Pouring grains from a hollow bottle into a hollow cup, graded by counting grains.
 
@@ -68,6 +72,9 @@ class PourEnv(gym.Env):
         "table_texture", "background", "lighting"); physics is the same for all.
       extra_cameras: additional fixed RGB cameras (names in perception.EXTRA_CAMERAS, e.g.
         "side", or Camera objects), rendered on demand with render_rgb(); not in the obs.
+      pixels_cameras: e.g. ("front", "side"): observation "pixels" becomes a dict of these
+        cameras' RGB images at image_size (LeRobot: observation.images.<name>), for visual
+        policies; named extra cameras are added. Default (): "pixels" is the front camera's image.
       strict_quaternion: raise on any non-unit quaternion instead of normalising.
       action_frame: "world" (alias "absolute"): the action is the bottle's target pose in the
         world frame. "relative": the action is the rigid displacement D of the bottle since
@@ -82,7 +89,7 @@ class PourEnv(gym.Env):
                  n_grains=scene.DEFAULT_N_GRAINS, n_particles=64, control_hz=10, image_size=(120, 160),
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
-                 action_frame="world", appearance="default", extra_cameras=()):
+                 action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=()):
         if action_frame not in ("world", "absolute", "relative"):
             raise PourEnvError(f"unknown action_frame {action_frame!r}; valid: 'world' (= 'absolute'): the "
                                f"bottle's target pose in the world frame, or 'relative': its displacement "
@@ -102,7 +109,10 @@ class PourEnv(gym.Env):
         self.metadata = dict(self.metadata, render_fps=int(round(control_hz)))
         self.n_substeps = int(round(1.0 / (control_hz * scene.TIMESTEP_S)))
         self.camera = Camera(width=int(image_size[1]), height=int(image_size[0]))
-        self.extra_cameras = self._resolve_cameras(extra_cameras)
+        self.pixels_cameras = tuple(pixels_cameras)
+        extra = list(extra_cameras) + [c for c in self.pixels_cameras
+                                        if c != self.camera.name and c not in extra_cameras]
+        self.extra_cameras = self._resolve_cameras(extra)
         self.render_size = tuple(render_size)
         self.obs_every = int(obs_every)
         self.strict_quaternion = bool(strict_quaternion)
@@ -121,7 +131,8 @@ class PourEnv(gym.Env):
         self.observation_space = spaces.Dict({
             "particles.bottle": pts,
             "particles.cup": pts,
-            "pixels": spaces.Box(0, 255, (h, w, 3), dtype=np.uint8),
+            "pixels": (spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), dtype=np.uint8) for c in self.pixels_cameras})
+                       if self.pixels_cameras else spaces.Box(0, 255, (h, w, 3), dtype=np.uint8)),
             "agent_pos": spaces.Box(agent_lo, -agent_lo, dtype=np.float32),
         })
         if self.action_frame == "relative":  # a displacement: the workspace's extent either way
@@ -326,7 +337,7 @@ class PourEnv(gym.Env):
         info.update(self._info())
         info["configuration"] = self.configuration.name
         info["camera"] = self.camera_info()
-        return {k: v.copy() for k, v in self._obs.items()}, info
+        return _copy_obs(self._obs), info
 
     # ------------------------------------------------------------------ robot helpers
     def _grasp_tcp_in_bottle(self) -> np.ndarray:
@@ -570,7 +581,7 @@ class PourEnv(gym.Env):
             else:
                 self._obs_age += 1
         info = self._info()
-        obs = {k: v.copy() for k, v in self._obs.items()}
+        obs = _copy_obs(self._obs)
         return obs, 1.0 if info["is_success"] else 0.0, terminated, False, info
 
     def _track_and_collide(self):
@@ -644,6 +655,10 @@ class PourEnv(gym.Env):
             self._last_clouds[name] = pts
             obs[f"particles.{name}"] = np.clip(pts, POINTS_LOW_M, POINTS_HIGH_M).astype(np.float32)
         obs["pixels"] = rgb
+        if self.pixels_cameras:
+            self._obs = obs  # render_rgb needs an observed state
+            size = (self.camera.height, self.camera.width)
+            obs["pixels"] = {c: rgb if c == self.camera.name else self.render_rgb(c, size) for c in self.pixels_cameras}
         obs["agent_pos"] = self._agent_pos()
         self._depth, self._labels = depth, labels
         return obs

@@ -8,7 +8,8 @@ through ``env.step`` at the env's control rate (10 Hz). Frame t holds the observ
 
 - ``observation.images.front`` / ``observation.images.side``: uint8 RGB (S, S, 3), the env's
   camera and a fixed side camera (``gym_pour.perception.EXTRA_CAMERAS["side"]``);
-- ``observation.state`` float32 (7,): TCP position (m, world) + quaternion wxyz;
+- ``observation.state`` float32 (14,): the env's ``agent_pos``, TCP position (m, world) +
+  quaternion wxyz + the 7 joint angles (rad), as the env hands it to ``lerobot-eval``;
 - ``action`` float32 (7,): the bottle's target pose in the world frame (m + wxyz), the env's
   ``action_frame="world"`` action;
 - ``task``: the env's task description.
@@ -36,6 +37,8 @@ KEPT_OUTCOMES = ("perfect", "near")
 META_FILE = "meta/robot_demos.json"
 CAMERAS = ("front", "side")
 POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+#: observation.state: the env's agent_pos, tool pose then the arm's joint angles (rad)
+STATE_NAMES = [f"tcp_{n}" for n in POSE_NAMES] + [f"joint{i}" for i in range(1, 8)]
 
 
 class RobotDemoError(ParticleDataError):
@@ -92,7 +95,7 @@ def robot_demo_features(image_size: int) -> dict:
     img = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channel"]}
     pose = {"dtype": "float32", "shape": (7,), "names": list(POSE_NAMES)}
     feats = {f"observation.images.{c}": dict(img) for c in CAMERAS}
-    feats["observation.state"] = dict(pose)
+    feats["observation.state"] = {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)}
     feats["action"] = dict(pose)
     return feats
 
@@ -102,7 +105,7 @@ def make_env(cfg: RecordConfig):
     import gymnasium as gym
 
     s = cfg.image_size
-    return gym.make(ENV_ID, image_size=(s, s), extra_cameras=("side",), start_lift_m=cfg.start_lift_m,
+    return gym.make(ENV_ID, image_size=(s, s), pixels_cameras=CAMERAS, start_lift_m=cfg.start_lift_m,
                     appearance=cfg.appearance, n_grains=cfg.n_grains, cup=cfg.cup, bottle=cfg.bottle,
                     render_size=(s, s), action_frame="world")
 
@@ -118,9 +121,8 @@ def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5, ima
     acts = plan_oracle(env, variation=variation)
     frames = []
     for act in list(acts) + [acts[-1]] * extra_steps:
-        frames.append({"observation.images.front": obs["pixels"],
-                       "observation.images.side": base.render_rgb("side", (image_size, image_size)),
-                       "observation.state": obs["agent_pos"][:7].astype(np.float32),
+        frames.append({**{f"observation.images.{c}": obs["pixels"][c] for c in CAMERAS},
+                       "observation.state": obs["agent_pos"].astype(np.float32),
                        "action": np.asarray(act, dtype=np.float32)})
         obs, _, terminated, truncated, info = env.step(act)
         if terminated or truncated:

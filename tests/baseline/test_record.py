@@ -49,7 +49,7 @@ def test_recorded_dataset_loads_back(recorded):
     for cam in ("front", "side"):
         assert feats[f"observation.images.{cam}"]["dtype"] == "image"
         assert tuple(feats[f"observation.images.{cam}"]["shape"]) == (S, S, 3)
-    assert tuple(feats["observation.state"]["shape"]) == (7,) and tuple(feats["action"]["shape"]) == (7,)
+    assert tuple(feats["observation.state"]["shape"]) == (14,) and tuple(feats["action"]["shape"]) == (7,)
     meta = json.loads((root / META_FILE).read_text())
     eps = meta["episodes"]
     assert [e["configuration"] for e in eps] == list(BASELINE_CONFIGURATIONS[:2])
@@ -60,7 +60,8 @@ def test_recorded_dataset_loads_back(recorded):
     assert float(f["observation.images.front"].std()) > 0.02
     assert f["task"] == "Pour the grains from the bottle into the cup."
     state, act = f["observation.state"].numpy(), f["action"].numpy()
-    np.testing.assert_allclose(np.linalg.norm(state[3:]), 1.0, atol=1e-4)  # TCP quaternion
+    assert state.shape == (14,)
+    np.testing.assert_allclose(np.linalg.norm(state[3:7]), 1.0, atol=1e-4)  # TCP quaternion, then 7 joints
     np.testing.assert_allclose(np.linalg.norm(act[3:]), 1.0, atol=1e-4)
     assert 0.08 < act[2] < 0.12  # the bottle starts grasped ~9 cm above the table
     # the two demonstrations differ (variation + configuration) and the bottle is tilted mid-pour
