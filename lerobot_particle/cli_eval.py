@@ -29,7 +29,7 @@ def _grid_eval(args) -> int:
     cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, configurations=args.configurations,
                          trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
                          episode_length=args.episode_length, start_lift_m=args.start_lift,
-                         feasibility_filter=not args.no_feasibility_filter,
+                         feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
                          policy_overrides=overrides)
     report = grid_eval(cfg, args.output)
     print(report["table"])
@@ -46,8 +46,9 @@ def _results(args) -> int:
         import shutil
         from pathlib import Path
 
-        for report in sorted(Path(args.runs).glob("*/report.json")):
-            dest = Path(args.archive) / report.parent.name
+        runs = Path(args.runs)
+        for report in sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json")]):
+            dest = Path(args.archive) / report.parent.relative_to(runs)
             dest.mkdir(parents=True, exist_ok=True)
             shutil.copy2(report, dest / "report.json")
             for extra in ("table.txt", "heatmap.png"):
@@ -74,7 +75,25 @@ def _experiments(args) -> int:
     return 0
 
 
+def _baseline_eval(args) -> int:
+    from .pipeline import run_baseline_comparison
+
+    times = run_baseline_comparison(args.runs, args.baseline, seed=args.seed, only=args.only,
+                                    trial_scale=args.trial_scale)
+    print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("baseline-eval", help="visual baseline vs. the particle policy on the same splits and seeds "
+                                             "(thesis Tables 5.5, 5.6, appearance shift)")
+    p.add_argument("--runs", default="runs/main", help="the main job's output folder (its particle checkpoint)")
+    p.add_argument("--baseline", required=True, help="the visual policy's checkpoint (.../pretrained_model)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--only", nargs="*", default=None, help="a subset of the splits (subset, cup_white, ...)")
+    p.add_argument("--trial-scale", type=float, default=1.0, help="scale the trials per configuration")
+    p.set_defaults(func=_baseline_eval)
+
     p = sub.add_parser("experiments", help="ablations, unseen objects and random order with the main job's checkpoint")
     p.add_argument("--runs", default="runs/main", help="the main job's output folder")
     p.add_argument("--seed", type=int, default=0)
@@ -101,7 +120,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_results)
 
     p = sub.add_parser("grid-eval", help="evaluate a checkpoint on the 24-configuration pouring grid (Table 5.3)")
-    p.add_argument("--policy.path", dest="policy_path", required=True, help="checkpoint folder (.../pretrained_model)")
+    p.add_argument("--policy.path", dest="policy_path", required=True,
+                   help="checkpoint folder (.../pretrained_model): the particle policy or a LeRobot visual policy "
+                        "trained on record-robot-demos data (e.g. diffusion)")
     p.add_argument("--robot", choices=["franka", "kinova"], default="franka")
     p.add_argument("--configurations", nargs="*", default=None, help="e.g. A1->C1 A2->C2 (default: all 24)")
     p.add_argument("--trials", type=int, default=4, help="seeded trials per configuration (thesis: 4)")
@@ -109,6 +130,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup", default="original", help="original | white | green | yellow")
     p.add_argument("--bottle", default="original", help="original | tall")
     p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--appearance", default="default",
+                   help="scene look: default | table_dark | table_texture | background | lighting")
     p.add_argument("--episode-length", type=int, default=200, help="control steps (10 Hz) per trial")
     p.add_argument("--candidates", type=int, default=None, help="M, candidates per plan (default: the checkpoint's)")
     p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")

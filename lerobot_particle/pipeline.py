@@ -16,6 +16,8 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from .baseline.record import BASELINE_CONFIGURATIONS
+
 KINOVA_ROW2 = ["A2->B2", "A2->C2", "B2->A2", "B2->C2", "C2->A2", "C2->B2"]
 
 
@@ -148,4 +150,48 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
         cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", "franka", "--trials", str(trials),
                "--seed", str(seed), "--configurations", *ABLATION_CONFIGURATIONS, *flags, "--output", str(runs_dir / name)]
         times[name] = _run(cmd, logs / f"{name}.log")
+    return times
+
+
+#: Thesis 5.4-5.5: the visual baseline and the particle policy on identical seeds. Split ->
+#: (configurations, grid-eval flags, trials per configuration).
+BASELINE_SPLITS = {
+    "subset": (list(BASELINE_CONFIGURATIONS), [], 2),  # A->B, A->C, B->C (5.4), both rows
+    "cup_white": (ABLATION_CONFIGURATIONS, ["--cup", "white"], 4),
+    "cup_green": (ABLATION_CONFIGURATIONS, ["--cup", "green"], 4),
+    "cup_yellow": (ABLATION_CONFIGURATIONS, ["--cup", "yellow"], 4),
+    "bottle_tall": (ABLATION_CONFIGURATIONS, ["--bottle", "tall"], 4),
+    "table_dark": (ABLATION_CONFIGURATIONS, ["--appearance", "table_dark"], 4),
+    "table_texture": (ABLATION_CONFIGURATIONS, ["--appearance", "table_texture"], 4),
+    "background": (ABLATION_CONFIGURATIONS, ["--appearance", "background"], 4),
+    "lighting": (ABLATION_CONFIGURATIONS, ["--appearance", "lighting"], 4),
+}
+
+
+def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 0, only: list[str] | None = None,
+                            trial_scale: float = 1.0) -> dict:
+    """Thesis 5.4-5.5 in gym_pour: the visual baseline (``baseline_checkpoint``, e.g. LeRobot's
+    ``diffusion`` trained on ``record-robot-demos``) and the main job's particle checkpoint on
+    the same splits and seeds. Writes ``<runs>/visual_<split>/<policy>/report.json``."""
+    runs_dir = Path(runs)
+    particle_ckpt = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
+    for ckpt in (particle_ckpt, Path(baseline_checkpoint)):
+        if not (ckpt / "config.json").is_file():
+            raise FileNotFoundError(f"{ckpt}: no checkpoint (config.json); train it first (docs/experiments.md)")
+    unknown = set(only or []) - set(BASELINE_SPLITS)
+    if unknown:
+        raise ValueError(f"unknown split(s) {sorted(unknown)}; valid: {sorted(BASELINE_SPLITS)}")
+    logs = runs_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    particle = _exe("lerobot-particle")
+    times = {}
+    for split, (configs, flags, trials) in BASELINE_SPLITS.items():
+        if only and split not in only:
+            continue
+        for name, ckpt in (("particle", particle_ckpt), ("baseline", Path(baseline_checkpoint))):
+            out = runs_dir / f"visual_{split}" / name
+            cmd = [particle, "grid-eval", f"--policy.path={ckpt}", "--robot", "franka",
+                   "--trials", str(max(1, round(trials * trial_scale))), "--seed", str(seed),
+                   "--configurations", *configs, *flags, "--output", str(out)]
+            times[f"{split}/{name}"] = _run(cmd, logs / f"visual_{split}_{name}.log")
     return times

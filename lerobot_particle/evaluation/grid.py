@@ -29,7 +29,8 @@ class GridEvalConfig:
     n_grains: int = 60
     episode_length: int = 200  # 20 s: a retimed plan (~110 steps) and time for the grains to settle
     start_lift_m: float = 0.09  # the bottle starts grasped, lifted where the demonstrations' pour starts
-    feasibility_filter: bool = True  # plan with the arm's kinematics (policy.feasibility_arm = robot)
+    feasibility_filter: bool = True  # particle policy: plan with the arm's kinematics (feasibility_arm = robot)
+    appearance: str = "default"  # gym_pour scene look (table, background, lighting variants)
     policy_overrides: dict = field(default_factory=dict)  # e.g. {"use_rotation_correction": False}
     device: str = "cpu"
 
@@ -37,23 +38,61 @@ class GridEvalConfig:
 ENV_IDS = {"franka": "gym_pour/PourFranka-v0", "kinova": "gym_pour/PourKinova-v0"}
 
 
+def read_policy_config(path):
+    """A checkpoint's policy config, of whichever registered type (LeRobot's or ``particle``)."""
+    import lerobot.policies.factory  # noqa: F401  (registers LeRobot's policy configs)
+    from lerobot.configs.policies import PreTrainedConfig
+
+    from .. import policy  # noqa: F401  (registers "particle")
+
+    return PreTrainedConfig.from_pretrained(path)
+
+
 def load_policy(path: str, overrides: dict, device: str = "cpu"):
-    """The checkpoint's policy and its LeRobot pre/post-processors."""
-    from lerobot.policies.factory import make_pre_post_processors
+    """The checkpoint's policy (the particle policy or any LeRobot policy, e.g. ``diffusion``)
+    and its LeRobot pre/post-processors."""
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
     from ..policy import ParticleDiffusionConfig, ParticleDiffusionPolicy
 
-    config = ParticleDiffusionConfig.from_pretrained(path)
+    config = read_policy_config(path)
     for key, value in overrides.items():
         if not hasattr(config, key):
-            raise ValueError(f"policy override {key!r}: ParticleDiffusionConfig has no such field")
+            raise ValueError(f"policy override {key!r}: {type(config).__name__} has no such field")
         setattr(config, key, value)
     config.device = device
-    policy = ParticleDiffusionPolicy.from_pretrained(path, config=config)
+    cls = ParticleDiffusionPolicy if isinstance(config, ParticleDiffusionConfig) else get_policy_class(config.type)
+    policy = cls.from_pretrained(path, config=config)
     policy.eval()
     pre, post = make_pre_post_processors(policy.config, pretrained_path=path,
                                          preprocessor_overrides={"device_processor": {"device": device}})
     return policy, pre, post
+
+
+def env_kwargs_for_policy(config) -> dict:
+    """The env observation/action interface a policy was trained on.
+
+    The particle policy plans once from the first observation (``obs_every=0``) and acts in
+    the held object's displacement (``action_frame="relative"``). A visual policy trained on
+    ``record-robot-demos`` data sees ``observation.images.<camera>`` at its trained size every
+    step and acts in world poses.
+    """
+    if getattr(config, "type", None) == "particle":
+        return {"action_frame": "relative", "obs_every": 0}
+    cameras, size = [], None
+    for key, feature in config.input_features.items():
+        if key.startswith("observation.images."):
+            cameras.append(key.removeprefix("observation.images."))
+            size = tuple(feature.shape[-2:])  # (C, H, W)
+    if not cameras:
+        raise ValueError(f"policy type {config.type!r} has no observation.images.* inputs and is not the particle "
+                         f"policy: grid-eval cannot tell which observations it needs")
+    return {"action_frame": "world", "obs_every": 1, "pixels_cameras": tuple(cameras), "image_size": size}
+
+
+def _batched(obs: dict) -> dict:
+    """A single env observation as a batch of one (nested dicts, e.g. several cameras, too)."""
+    return {k: _batched(v) if isinstance(v, dict) else np.asarray(v)[None] for k, v in obs.items()}
 
 
 def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
@@ -68,7 +107,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
     plan_s = None
     steps = 0
     while True:
-        batch = preprocess_observation({k: np.asarray(v)[None] for k, v in obs.items()})
+        batch = preprocess_observation(_batched(obs))
         batch["task"] = [env.unwrapped.task_description]
         batch = preprocessor(batch)
         t_plan = time.perf_counter()
@@ -117,9 +156,11 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     for name in names:
         gym_pour.get_configuration(name)  # unknown names fail here, listing the valid ones
     overrides = dict(cfg.policy_overrides)
-    if cfg.feasibility_filter:
+    is_particle = read_policy_config(cfg.policy_path).type == "particle"
+    if cfg.feasibility_filter and is_particle:
         overrides.setdefault("feasibility_arm", cfg.robot)
     policy, pre, post = load_policy(cfg.policy_path, overrides, cfg.device)
+    env_kwargs = env_kwargs_for_policy(policy.config)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -129,8 +170,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     t0 = time.perf_counter()
     for c_index, name in enumerate(names):
         env = gym.make(ENV_IDS[cfg.robot], configuration=name, cup=cfg.cup, bottle=cfg.bottle, n_grains=cfg.n_grains,
-                       action_frame="relative", obs_every=0, max_episode_steps=cfg.episode_length,
-                       start_lift_m=cfg.start_lift_m)
+                       max_episode_steps=cfg.episode_length, start_lift_m=cfg.start_lift_m,
+                       appearance=cfg.appearance, **env_kwargs)
         try:
             for k in range(cfg.trials):
                 seed = cfg.seed * 1_000_003 + c_index * 101 + k
@@ -145,9 +186,12 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
         bar.close()
     meta = {**provenance(cfg.seed), "robot": cfg.robot, "policy_path": str(cfg.policy_path), "trials_per_cell": cfg.trials,
             "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
-            "start_lift_m": cfg.start_lift_m,
+            "start_lift_m": cfg.start_lift_m, "appearance": cfg.appearance,
+            "policy_type": policy.config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
+                                                              for k, v in env_kwargs.items()},
             "wall_s": time.perf_counter() - t0,
-            "title": f"{cfg.robot}: success per configuration ({cfg.cup} cup, {cfg.bottle} bottle)"}
+            "title": f"{policy.config.type} on {cfg.robot}: success per configuration ({cfg.cup} cup, "
+                     f"{cfg.bottle} bottle, {cfg.appearance} appearance)"}
     report = write_report(trials, output_dir, meta)
     report["table"] = table_5_3(trials)
     (Path(output_dir) / "table.txt").write_text(report["table"] + "\n")

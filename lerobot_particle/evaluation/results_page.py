@@ -28,6 +28,54 @@ EXPERIMENTS = {
 }
 
 
+#: visual-baseline split -> (what, thesis baseline, thesis particle policy, thesis reference)
+VISUAL_SPLITS = {
+    "subset": ("A->B, A->C, B->C subset (12 configurations)", 0.594, 0.722, "Table 5.5 / 5.4: 59.4 % vs 72.2 %"),
+    "cup_white": ("unseen white cup", 0.0, 0.25, "Table 5.6"),
+    "cup_green": ("unseen green cup", 0.0, 0.50, "Table 5.6"),
+    "cup_yellow": ("unseen yellow cup", 0.0, 0.0, "Table 5.6"),
+    "bottle_tall": ("unseen bottle", None, 0.25, "Table 5.6 (baseline not run: fixed fingertips)"),
+    "table_dark": ("appearance: dark table", None, None, "–"),
+    "table_texture": ("appearance: textured table", None, None, "–"),
+    "background": ("appearance: backdrop changed", 0.0, None, "5.5: curtain removed, baseline fails completely"),
+    "lighting": ("appearance: other lighting", None, None, "–"),
+}
+
+
+def _visual_section(runs_dir: Path) -> str:
+    """Thesis 5.4-5.5: the visual baseline beside the particle policy, same splits and seeds."""
+    rows = []
+    for split, (what, thesis_base, thesis_ours, ref) in VISUAL_SPLITS.items():
+        reports = {}
+        for name in ("baseline", "particle"):
+            path = runs_dir / f"visual_{split}" / name / "report.json"
+            if path.is_file():
+                reports[name] = json.loads(path.read_text())
+        if not reports:
+            continue
+        cells = []
+        for name in ("baseline", "particle"):
+            r = reports.get(name)
+            if r is None:
+                cells += ["–", "–"]
+                continue
+            s = r["summary"]
+            cells += [f"{_pct(s['success_rate'])} ({s['success']}/{s['valid_trials']})",
+                      f"{_pct(s['success'] / s['trials'] if s['trials'] else None)} ({s['infeasible']} inf.)"]
+        meta = next(iter(reports.values()))["meta"]
+        base_type = reports.get("baseline", {}).get("meta", {}).get("policy_type", "–")
+        rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {_pct(thesis_base)} | {_pct(thesis_ours)} | {ref} | "
+                    f"{meta.get('seed')} | `{meta.get('commit')}` |")
+    if not rows:
+        return ""
+    return ("\n## Visual baseline vs. particle policy (thesis 5.4, 5.5)\n\n"
+            "Same configurations, seeds and grading for both; the baseline is closed loop (images every step), the "
+            "particle policy plans once. 'all trials' counts infeasible trials as failures.\n\n"
+            "| split | baseline | baseline success (valid) | baseline success (all trials) | particle success (valid) | "
+            "particle success (all trials) | thesis baseline | thesis particle | thesis reference | seed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
 def _pct(x) -> str:
     return "–" if x is None or x != x else f"{100 * x:.1f} %"
 
@@ -70,7 +118,8 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| experiment | success | perfect | infeasible | thesis | thesis reference | seed | commit |\n"
         "| --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
-    return head + "\n".join(rows) + "\n\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections)
+    return (head + "\n".join(rows) + "\n" + _visual_section(runs_dir)
+            + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 
 def write_results_page(runs_dir, output) -> Path:
