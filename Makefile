@@ -10,7 +10,10 @@ PYTEST_FLAGS ?=
 RUNS    ?= runs/main
 DEMO_FLAGS ?=
 
-.PHONY: demo demo-synthetic test test-slow bench venv clean
+BASELINE ?= runs/baseline
+BASELINE_STEPS ?= 1500
+
+.PHONY: demo demo-synthetic baseline test test-slow bench venv clean
 
 $(STAMP): pyproject.toml
 	@python_bin=$$(scripts/find_python.sh) || exit 1; \
@@ -24,6 +27,18 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle pipeline --output $(RUNS) $(DEMO_FLAGS)
+
+# Thesis 5.4-5.5: robot demos -> LeRobot's diffusion policy -> both policies on the same splits
+# (needs the main job's checkpoint in $(RUNS)).
+baseline: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle record-robot-demos --output $(BASELINE)/demos --demos 50 --seed 0 --overwrite
+	rm -rf $(BASELINE)/train
+	OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 $(VENV)/bin/lerobot-train --config_path=configs/diffusion_baseline.json \
+	  --dataset.repo_id=local/pour_franka_visual --dataset.root=$(BASELINE)/demos --dataset.video_backend=pyav \
+	  --policy.device=cpu --num_workers=0 --policy.push_to_hub=false --steps=$(BASELINE_STEPS) --log_freq=50 \
+	  --save_freq=500 --seed=0 --output_dir=$(BASELINE)/train --job_name=visual_baseline
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle baseline-eval --runs $(RUNS) \
+	  --baseline $(BASELINE)/train/checkpoints/last/pretrained_model
 
 demo-synthetic: $(STAMP)
 	$(VENV)/bin/lerobot-particle demo

@@ -51,3 +51,22 @@ def test_results_page_without_reports_is_an_error(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="no <experiment>/report.json"):
         build_results_page(tmp_path)
+
+
+def test_results_page_sets_the_visual_baseline_beside_the_particle_policy(tmp_path):
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    runs = tmp_path / "runs"
+    meta = {"seed": 0, "commit": "abc123", "machine": "x", "utc": "now"}
+    write_report(trials(), runs / "franka_grid", meta)
+    base = [{"configuration": "A1->C1", "seed": s, "outcome": o} for s, o in enumerate(["fail", "infeasible", "near", "none"])]
+    write_report(base, runs / "visual_subset" / "baseline", {**meta, "policy_type": "diffusion"})
+    write_report(trials(), runs / "visual_subset" / "particle", {**meta, "policy_type": "particle"})
+    write_report(base, runs / "visual_background" / "baseline", {**meta, "policy_type": "diffusion"})
+    page = build_results_page(runs)
+    assert "## Visual baseline vs. particle policy" in page
+    subset = next(line for line in page.splitlines() if line.startswith("| A->B, A->C, B->C subset"))
+    # baseline: 1 success of 3 executed, 1 of 4 over all trials; particle: 5/7 and 5/8
+    assert "| diffusion | 33.3 % (1/3) | 25.0 % (1 inf.) | 71.4 % (5/7) | 62.5 % (1 inf.) | 59.4 % | 72.2 % |" in subset
+    background = next(line for line in page.splitlines() if line.startswith("| appearance: backdrop changed"))
+    assert "| – | – |" in background  # the particle policy's report is missing there
