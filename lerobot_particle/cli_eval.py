@@ -106,7 +106,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--demos", type=int, default=50)
     p.add_argument("--val-demos", type=int, default=9)
-    p.add_argument("--train-steps", type=int, default=6000)
+    p.add_argument("--train-steps", type=int, default=8000)
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--grains", type=int, default=60)
     p.add_argument("--franka-configurations", nargs="*", default=None, help="default: all 24")

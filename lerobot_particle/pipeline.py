@@ -27,7 +27,7 @@ class PipelineConfig:
     seed: int = 0
     demos: int = 50
     val_demos: int = 9
-    train_steps: int = 6000
+    train_steps: int = 8000
     batch_size: int = 16
     trials: int = 4
     grains: int = 60

@@ -138,6 +138,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         # how many candidates it tried
         "planner_feasible": None if feasibility is None else feasibility["feasible"],
         "candidates_tried": None if feasibility is None else feasibility["tried"],
+        "spin_deg": None if feasibility is None else feasibility.get("spin_deg"),
         "episode_s": time.perf_counter() - t0,
     }
 

@@ -45,7 +45,7 @@ from .preprocessing import (
     to_cup_frame,
 )
 from .synthetic import corrupt_track, cylinder_surface_points, pour_track, synthetic_pour
-from .rigid import anchor_start, apply_poses, axis_angle_matrix, kabsch_batch, kabsch_umeyama, pca_pose, poses_from_track, principal_axes, retime_poses, rotation_angle
+from .rigid import anchor_start, apply_poses, axis_angle_matrix, kabsch_batch, kabsch_umeyama, pca_pose, poses_from_track, principal_axes, retime_poses, rotation_angle, spin_about_axis, vertical_axis_xy
 
 __all__ = [
     "FEATURE_NAMES",
@@ -85,6 +85,8 @@ __all__ = [
     "resample_points",
     "retime_poses",
     "anchor_start",
+    "spin_about_axis",
+    "vertical_axis_xy",
     "rotation_angle",
     "resample_time",
     "savgol_smooth",

@@ -181,6 +181,46 @@ def anchor_start(poses, offset_m, fraction: float) -> np.ndarray:
     return out
 
 
+def vertical_axis_xy(points) -> tuple[np.ndarray, float]:
+    """Centre (x, y) (metres) and radius of the vertical symmetry axis of an upright,
+    round object from points on its surface (N, 3): a least-squares circle fit (Kasa) in the
+    horizontal plane. A camera sees only the near half of a bottle, so the cloud's centroid
+    lies off the axis by ~2/pi of the radius; the fitted circle does not.
+    """
+    pts = _checks.points(points, "points", min_points=3)
+    x, y = pts[:, 0], pts[:, 1]
+    A = np.stack([2 * x, 2 * y, np.ones_like(x)], axis=1)
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    cx, cy, c = sol
+    r2 = c + cx * cx + cy * cy
+    if not np.isfinite(r2) or r2 <= 0 or np.linalg.matrix_rank(A) < 3:
+        raise GeometryError("points: no circle fits their horizontal projection (collinear or coincident points)")
+    return np.array([cx, cy]), float(np.sqrt(r2))
+
+
+def spin_about_axis(displacements, axis_xy_m, angle_rad: float, fraction: float) -> np.ndarray:
+    """Displacements (K, 4, 4) that also spin the object about its own vertical axis (through
+    ``axis_xy_m`` at the first frame) by ``angle_rad``, ramped in over ``fraction`` of the
+    steps: ``D'_t = D_t Y(s_t angle)``. For an object symmetric about that axis (a bottle) the
+    surface follows the same path; only where it is held changes (the choice a person makes
+    when grasping it from one side or the other).
+    """
+    D = np.asarray(displacements, dtype=np.float64)
+    if D.ndim != 3 or D.shape[1:] != (4, 4) or len(D) < 2 or not np.all(np.isfinite(D)):
+        raise GeometryError(f"displacements: expected a finite (K >= 2, 4, 4) sequence, got shape {D.shape}")
+    if not 0.0 < fraction <= 1.0:
+        raise GeometryError(f"fraction must be in (0, 1], got {fraction!r}")
+    c = np.array([axis_xy_m[0], axis_xy_m[1], 0.0])
+    tau = np.clip(np.arange(len(D)) / (fraction * (len(D) - 1)), 0.0, 1.0)
+    a = angle_rad * tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+    Y = np.zeros_like(D)
+    Y[:, 0, 0], Y[:, 0, 1], Y[:, 1, 0], Y[:, 1, 1] = np.cos(a), -np.sin(a), np.sin(a), np.cos(a)
+    Y[:, 2, 2] = Y[:, 3, 3] = 1.0
+    Y[:, :3, 3] = c - np.einsum("kij,j->ki", Y[:, :3, :3], c)
+    return D @ Y
+
+
 def retime_poses(poses, max_rotation_step_rad: float, max_translation_step_m: float) -> np.ndarray:
     """Resample a pose sequence (T, 4, 4) so no step turns more than ``max_rotation_step_rad``
     or moves more than ``max_translation_step_m``: slow where the motion is fast, unchanged

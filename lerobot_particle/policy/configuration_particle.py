@@ -161,6 +161,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # executed. The weights do not change: the same checkpoint plans for either arm.
     feasibility_arm: str | None = None
     feasibility_min_margin_deg: float = 2.0
+    # A bottle is symmetric about its own axis: spinning it about that axis while it is
+    # carried (over the first feasibility_spin_fraction of the plan) changes only where the
+    # hand holds it. The filter tries these spins (degrees) of each candidate, in this order.
+    feasibility_spins_deg: tuple[float, ...] = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
+    feasibility_spin_fraction: float = 0.4
 
     # Augmentation (training only) and normalisation.
     augment: bool = True
@@ -194,6 +199,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             if self.feasibility_arm not in ARMS:
                 raise ParticlePolicyError(f"feasibility_arm: expected one of {sorted(ARMS)} or None, got "
                                           f"{self.feasibility_arm!r}")
+        if not self.feasibility_spins_deg or self.feasibility_spins_deg[0] != 0 or not 0 < self.feasibility_spin_fraction <= 1:
+            raise ParticlePolicyError(f"feasibility_spins_deg must start with 0 (the plan as generated), got "
+                                      f"{self.feasibility_spins_deg}; feasibility_spin_fraction in (0, 1], got "
+                                      f"{self.feasibility_spin_fraction}")
         if not 0.0 <= self.start_anchor_fraction <= 1.0:
             raise ParticlePolicyError(f"start_anchor_fraction: expected [0, 1], got {self.start_anchor_fraction}")
         if self.backbone not in BACKBONES:

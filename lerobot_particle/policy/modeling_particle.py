@@ -84,19 +84,32 @@ def rotation_to_quaternion_wxyz(R: np.ndarray) -> np.ndarray:
     return q.reshape(*R.shape[:-2], 4)
 
 
-def relative_pose_actions(poses_cup: np.ndarray, cup_centre_world: np.ndarray) -> np.ndarray:
-    """``relative_pose_wxyz`` actions (T, 7) from plan poses P_t (T, 4, 4) in the cup frame.
-
-    D_t = P_t · P_0⁻¹ is the displacement since frame 0; moved to the world frame (the cup
-    frame is the world frame translated by the cup centre c): D_world = Tr(c) D_t Tr(-c).
-    Returns [x, y, z, qw, qx, qy, qz] per step (metres, unit quaternion).
-    """
-    P0_inv = np.linalg.inv(poses_cup[0])
-    D = poses_cup @ P0_inv  # (T, 4, 4)
-    R = D[:, :3, :3]
+def world_displacements(poses_cup: np.ndarray, cup_centre_world: np.ndarray) -> np.ndarray:
+    """D_t = P_t · P_0⁻¹ (T, 4, 4) moved from the cup frame to the world frame (the cup frame is
+    the world frame translated by the cup centre c): D_world = Tr(c) D_t Tr(-c)."""
+    D = poses_cup @ np.linalg.inv(poses_cup[0])
     c = np.asarray(cup_centre_world, dtype=np.float64)
-    t_world = D[:, :3, 3] + c - R @ c
-    return np.concatenate([t_world, rotation_to_quaternion_wxyz(R)], axis=1).astype(np.float32)
+    D[:, :3, 3] += c - D[:, :3, :3] @ c
+    return D
+
+
+def displacement_actions(D_world: np.ndarray) -> np.ndarray:
+    """``relative_pose_wxyz`` actions (T, 7) [x, y, z, qw, qx, qy, qz] from world-frame
+    displacements (T, 4, 4) (metres; unit quaternion)."""
+    return np.concatenate([D_world[:, :3, 3], rotation_to_quaternion_wxyz(D_world[:, :3, :3])], axis=1).astype(np.float32)
+
+
+def _translated(T: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    out = np.array(T, dtype=np.float64)
+    out[:3, 3] += offset
+    return out
+
+
+def relative_pose_actions(poses_cup: np.ndarray, cup_centre_world: np.ndarray) -> np.ndarray:
+    """``relative_pose_wxyz`` actions (T, 7) from plan poses P_t (T, 4, 4) in the cup frame:
+    the world-frame displacements D_t = P_t · P_0⁻¹ (:func:`world_displacements`) as
+    [x, y, z, qw, qx, qy, qz] per step (metres, unit quaternion)."""
+    return displacement_actions(world_displacements(poses_cup, cup_centre_world))
 
 
 def _as_numpy(x) -> np.ndarray:
@@ -447,17 +460,23 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses
 
-    def _check_arm(self, poses_cup: np.ndarray, centre: np.ndarray, arm_state):
-        """IK of the arm's tool along the object poses (``planning.track_ik``)."""
+    def _check_arm(self, D_world: np.ndarray, axis_xy: np.ndarray, arm_state):
+        """IK of the arm's tool along the object displacements D_world (K, 4, 4), spun about
+        the object's vertical axis by each of ``config.feasibility_spins_deg`` (all in one
+        batch). Returns (index of the first feasible spin or None, displacements per spin,
+        ``planning.TrackIK``)."""
         from ..planning import get_arm, tool_offset_from_observation, track_ik
 
-        arm = get_arm(self.config.feasibility_arm)
+        cfg = self.config
+        arm = get_arm(cfg.feasibility_arm)
         q0, T_tool0 = arm_state
-        D = poses_cup @ np.linalg.inv(poses_cup[0])
-        D[:, :3, 3] += centre - D[:, :3, :3] @ centre  # cup frame -> world (base) frame
-        T_flange_tool = tool_offset_from_observation(arm, q0, T_tool0)
-        return track_ik(arm, (D @ T_tool0)[None], q0, T_flange_tool,
-                        min_margin_rad=math.radians(self.config.feasibility_min_margin_deg))
+        spins = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
+                             for a in cfg.feasibility_spins_deg if a != 0]
+        Ds = np.stack(spins)
+        ik = track_ik(arm, Ds @ T_tool0, q0, tool_offset_from_observation(arm, q0, T_tool0),
+                      min_margin_rad=math.radians(cfg.feasibility_min_margin_deg))
+        ok = np.nonzero(ik.feasible)[0]
+        return (int(ok[0]) if ok.size else None), Ds, ik
 
     @torch.no_grad()
     def plan_once(self, moving_world, target_world, tasks, num_candidates: int | None = None,
@@ -493,27 +512,33 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
             p = make_plan()
             poses = self._execution_poses(p, moving[b])
+            D_world = world_displacements(poses, centres[b])
             feasibility = None
             if arm_states[b] is not None:
                 order = np.argsort(p.scores, kind="stable") if cfg.use_selection else np.arange(len(cands[b]))
+                try:  # the bottle's own vertical axis (its visible cloud's centroid is off it)
+                    axis_xy, _ = g.vertical_axis_xy(moving[b] + centres[b])
+                except g.GeometryError:
+                    axis_xy = (moving[b] + centres[b]).mean(axis=0)[:2]
                 best = None
                 for tried, index in enumerate(order, start=1):
                     p_i = p if index == p.index else make_plan(int(index))
                     poses_i = poses if index == p.index else self._execution_poses(p_i, moving[b])
-                    ik = self._check_arm(poses_i, centres[b], arm_states[b])
-                    reach = len(poses_i) if ik.feasible[0] else int(ik.first_failure[0])
+                    spin, Ds, ik = self._check_arm(world_displacements(poses_i, centres[b]), axis_xy, arm_states[b])
+                    k = spin if spin is not None else int(np.argmax(np.where(ik.feasible, len(poses_i), ik.first_failure)))
+                    reach = len(poses_i) if spin is not None else int(ik.first_failure[k])
                     if best is None or reach > best[0]:
-                        best = (reach, p_i, poses_i, ik)
-                    if ik.feasible[0]:
+                        best = (reach, p_i, Ds[k], ik, k)
+                    if spin is not None:
                         break
-                _, p, poses, ik = best
-                feasibility = {"arm": cfg.feasibility_arm, "feasible": bool(ik.feasible[0]), "tried": tried,
-                               "first_failure": int(ik.first_failure[0]), "q_end": ik.q[0, -1].copy(),
-                               "min_margin_rad": float(ik.margin_rad[0].min())}
-            poses_world = poses.copy()
-            poses_world[:, :3, 3] += centres[b]
+                _, p, D_world, ik, k = best
+                spins = [0.0] + [a for a in cfg.feasibility_spins_deg if a != 0]
+                feasibility = {"arm": cfg.feasibility_arm, "feasible": bool(ik.feasible[k]), "tried": tried,
+                               "spin_deg": float(spins[k]), "first_failure": int(ik.first_failure[k]),
+                               "q_end": ik.q[k, -1].copy(), "min_margin_rad": float(ik.margin_rad[k].min())}
+            poses_world = D_world @ _translated(poses[0], centres[b])  # the object's poses, world frame
             out.append({"plan": p, "candidates": cands[b], "cup_centre": centres[b], "poses_world": poses_world,
-                        "actions": relative_pose_actions(poses, centres[b]), "target_cup": target[b],
+                        "actions": displacement_actions(D_world), "target_cup": target[b],
                         "feasibility": feasibility})
         return out
 

@@ -161,3 +161,35 @@ def test_anchor_start_rejects_bad_input():
         anchor_start(P, np.zeros(3), 1.5)
     with pytest.raises(GeometryError, match="offset_m"):
         anchor_start(P, np.zeros(2), 0.5)
+
+
+def test_vertical_axis_from_the_visible_half_of_a_cylinder(rng):
+    from lerobot_particle.geometry import vertical_axis_xy
+
+    theta = rng.uniform(-np.pi / 2, np.pi / 2, 80)  # the half facing a camera on +x
+    pts = np.stack([0.31 + 0.0175 * np.cos(theta), -0.2 + 0.0175 * np.sin(theta), rng.uniform(0, 0.2, 80)], axis=1)
+    pts += rng.normal(0, 0.001, pts.shape)
+    centre, radius = vertical_axis_xy(pts)
+    assert np.linalg.norm(centre - [0.31, -0.2]) < 0.003 and radius == pytest.approx(0.0175, abs=0.003)
+    assert np.linalg.norm(pts[:, :2].mean(axis=0) - [0.31, -0.2]) > 0.008  # the centroid is off the axis
+    with pytest.raises(GeometryError, match="circle"):
+        vertical_axis_xy(np.stack([np.linspace(0, 1, 10), np.zeros(10), np.zeros(10)], axis=1))
+
+
+def test_spin_about_axis_keeps_the_axis_on_its_path_and_spins_about_it():
+    from lerobot_particle.geometry import spin_about_axis
+
+    K = 30
+    D = np.repeat(np.eye(4)[None], K, axis=0)
+    D[:, :3, :3] = Rotation.from_rotvec(np.outer(np.linspace(0, 2.0, K), [1.0, 0, 0])).as_matrix()
+    D[:, :3, 3] = np.outer(np.linspace(0, 1, K), [0.1, -0.2, 0.05])
+    c = np.array([0.3, 0.2])
+    S = spin_about_axis(D, c, np.pi / 2, 0.5)
+    for z in (0.0, 0.15):
+        p = np.array([c[0], c[1], z, 1.0])
+        np.testing.assert_allclose(S @ p, D @ p, atol=1e-12)  # the axis follows the same path
+    rel = np.linalg.inv(D) @ S
+    angles = Rotation.from_matrix(rel[:, :3, :3]).as_rotvec()
+    np.testing.assert_allclose(angles[:, :2], 0.0, atol=1e-12)  # a spin about the vertical only
+    assert angles[0, 2] == pytest.approx(0.0) and np.allclose(angles[K // 2:, 2], np.pi / 2)
+    assert np.all(np.diff(angles[:, 2]) >= -1e-12)

@@ -1,0 +1,65 @@
+"""The policy's feasibility filter on a real PourFranka-v0 observation (observation.state)."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import gym_pour  # noqa: F401
+from policy_helpers import make_tiny_policy
+from lerobot_particle.planning import get_arm, tool_offset_from_observation, track_ik
+from lerobot_particle.policy.errors import ParticlePolicyError
+
+
+@pytest.fixture(scope="module")
+def observed():
+    env = gym.make("gym_pour/PourFranka-v0", configuration="A1->C1", n_grains=5, start_lift_m=0.09,
+                   action_frame="relative", obs_every=0)
+    obs, info = env.reset(seed=0)
+    env.close()
+    return {k: torch.as_tensor(obs[k])[None] for k in ("particles.bottle", "particles.cup", "agent_pos")}
+
+
+def test_the_executed_plan_is_the_one_the_arm_check_reported(tiny_meta, observed):
+    policy = make_tiny_policy(tiny_meta, feasibility_arm="franka").eval()
+    res = policy.plan(observed["particles.bottle"], observed["particles.cup"], ["pour"], num_candidates=4,
+                      generator=torch.Generator().manual_seed(0), robot_state=observed["agent_pos"])[0]
+    f = res["feasibility"]
+    assert f["arm"] == "franka" and 1 <= f["tried"] <= 4 and f["spin_deg"] in policy.config.feasibility_spins_deg
+    if not f["feasible"]:
+        assert f["tried"] == 4  # every candidate was tried before giving up
+    # re-check the executed actions independently: same verdict, same first failure
+    state = observed["agent_pos"][0].double().numpy()
+    arm = get_arm("franka")
+    T_tool0 = np.eye(4)
+    from scipy.spatial.transform import Rotation
+
+    T_tool0[:3, :3] = Rotation.from_quat(state[3:7], scalar_first=True).as_matrix()
+    T_tool0[:3, 3] = state[:3]
+    a = res["actions"].astype(np.float64)
+    D = np.repeat(np.eye(4)[None], len(a), axis=0)
+    D[:, :3, :3] = Rotation.from_quat(a[:, 3:7], scalar_first=True).as_matrix()
+    D[:, :3, 3] = a[:, :3]
+    ik = track_ik(arm, (D @ T_tool0)[None], state[7:], tool_offset_from_observation(arm, state[7:], T_tool0),
+                  min_margin_rad=math.radians(policy.config.feasibility_min_margin_deg))
+    assert bool(ik.feasible[0]) == f["feasible"]
+    if not f["feasible"]:
+        assert abs(int(ik.first_failure[0]) - f["first_failure"]) <= 1  # float32 actions
+
+
+def test_the_filter_needs_the_robot_state(tiny_meta, observed):
+    policy = make_tiny_policy(tiny_meta, feasibility_arm="kinova").eval()
+    with pytest.raises(ParticlePolicyError, match="observation.state"):
+        policy.plan(observed["particles.bottle"], observed["particles.cup"], ["pour"], num_candidates=2)
+    with pytest.raises(ParticlePolicyError, match=r"\(1, 14\)"):
+        policy.plan(observed["particles.bottle"], observed["particles.cup"], ["pour"], num_candidates=2,
+                    robot_state=observed["agent_pos"][:, :7])
+
+
+def test_unknown_arm_is_refused():
+    from lerobot_particle.policy import ParticleDiffusionConfig
+
+    with pytest.raises(ParticlePolicyError, match="feasibility_arm"):
+        ParticleDiffusionConfig(feasibility_arm="ur5")
