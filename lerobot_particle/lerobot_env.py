@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
 AGENT_POS_DIM = 14  # end-effector xyz + quaternion wxyz + 7 joints (zeros for the human)
 
@@ -39,6 +39,9 @@ class PourEnvConfig(EnvConfig):
     obs_every: int = 1  # re-render the observation every k steps; 0: only at reset (open-loop policies)
     start_lift_m: float = 0.09  # the bottle starts grasped this high (thesis 5.2: the pour starts in the hand)
     appearance: str = "default"  # scene look: default | table_dark | table_texture | background | lighting
+    # visual policies: e.g. ["front", "side"] -> observation.images.front / .side (the cameras
+    # record-robot-demos records; set observation_height/width to the recorded size)
+    cameras: list[str] = field(default_factory=list)
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -48,15 +51,20 @@ class PourEnvConfig(EnvConfig):
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(7,)),
             "particles.bottle": PolicyFeature(type=FeatureType.STATE, shape=(n, 3)),
             "particles.cup": PolicyFeature(type=FeatureType.STATE, shape=(n, 3)),
-            "pixels": PolicyFeature(type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(AGENT_POS_DIM,)),
         }
+        image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.observation_height, self.observation_width, 3))
+        if self.cameras:
+            self.features.update({f"pixels/{c}": image for c in self.cameras})
+        else:
+            self.features["pixels"] = image
         self.features_map = {
             ACTION: ACTION,
             "particles.bottle": "observation.particles.bottle",
             "particles.cup": "observation.particles.cup",
             "pixels": OBS_IMAGE,
             "agent_pos": OBS_STATE,
+            **{f"pixels/{c}": f"{OBS_IMAGES}.{c}" for c in self.cameras},
         }
 
     @property
@@ -73,5 +81,6 @@ class PourEnvConfig(EnvConfig):
             "obs_every": self.obs_every,
             "start_lift_m": self.start_lift_m,
             "appearance": self.appearance,
+            "pixels_cameras": tuple(self.cameras),
             "max_episode_steps": self.episode_length,
         }

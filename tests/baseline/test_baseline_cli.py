@@ -67,3 +67,17 @@ def test_baseline_eval_needs_both_checkpoints(tmp_path):
     res = subprocess.run([PARTICLE, "baseline-eval", "--runs", str(tmp_path), "--baseline", str(tmp_path / "nope")],
                          env=cli_env(), capture_output=True, text=True)
     assert res.returncode != 0 and "no checkpoint" in (res.stdout + res.stderr)
+
+
+def test_lerobot_eval_runs_the_diffusion_policy_on_the_pour_env(diffusion_checkpoint, tmp_path):
+    exe = str(Path(sys.executable).with_name("lerobot-eval"))
+    res = subprocess.run([exe, f"--policy.path={diffusion_checkpoint}", "--env.type=pour", "--env.task=PourFranka-v0",
+                          "--env.cameras=[front,side]", "--env.observation_height=32", "--env.observation_width=32",
+                          "--env.action_frame=world", "--env.episode_length=10", "--env.n_grains=20",
+                          "--eval.n_episodes=1", "--eval.batch_size=1", "--policy.device=cpu",
+                          f"--output_dir={tmp_path / 'eval'}"], env=dict(cli_env(), MUJOCO_GL="egl"),
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 1
+    assert list((tmp_path / "eval" / "videos").rglob("*.mp4"))  # LeRobot's own episode videos
