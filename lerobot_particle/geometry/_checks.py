@@ -6,6 +6,9 @@ import numpy as np
 
 from .errors import GeometryError
 
+#: Larger coordinates are not metres of a tabletop scene (and overflow squared distances).
+MAX_COORDINATE_M = 1e6
+
 
 def as_array(x, name: str, ndim: int, last: int | None = 3, dtype=np.float64) -> np.ndarray:
     """Return ``x`` as a float array of ``ndim`` dims (last axis ``last``), all finite."""
@@ -26,6 +29,9 @@ def as_array(x, name: str, ndim: int, last: int | None = 3, dtype=np.float64) ->
             f"{name}: {bad} non-finite value(s) (NaN or inf); clean the input first "
             "(for tracks: lerobot_particle.geometry.clean_tracks)"
         )
+    if last == 3 and arr.size and np.abs(arr).max() > MAX_COORDINATE_M:
+        raise GeometryError(f"{name}: coordinates up to {np.abs(arr).max():.3g} m; geometry works in metres "
+                            f"(|x| <= {MAX_COORDINATE_M:g}): convert the units first")
     return arr
 
 

@@ -45,6 +45,9 @@ def augment_observation(
     scale = rng.uniform(lo, hi) ** (1.0 / 3.0)
     centroid = pts.mean(axis=0)
     rms = float(np.sqrt(((pts - centroid) ** 2).sum(axis=1).mean()))
+    if not np.isfinite(rms):
+        raise GeometryError(f"points: coordinates too large to augment (RMS radius overflows; max |x| = "
+                            f"{np.abs(pts).max():.3g}); clouds are expected in metres")
     noise = rng.normal(0.0, noise_fraction * rms, size=pts.shape)
     return (pts - centroid) * scale + centroid + noise
 

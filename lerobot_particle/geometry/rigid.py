@@ -119,22 +119,31 @@ def kabsch_batch(src, dst) -> tuple[np.ndarray, np.ndarray]:
     return R, t
 
 
-def poses_from_track(track) -> np.ndarray:
+def poses_from_track(track, reference: str = "previous") -> np.ndarray:
     """Object poses (T, 4, 4) along a particle track (T, N, 3) (thesis 4.3.2).
 
-    Frame 0 from :func:`pca_pose`; each later pose is the previous one composed with the
-    Kabsch-Umeyama transform between consecutive clouds: ``T_t = D_t @ T_{t-1}`` with
-    ``x_t ≈ D_t x_{t-1}``. The translation thus follows the centroid displacement.
+    Frame 0 from :func:`pca_pose`. ``reference="previous"`` (the thesis): each later pose is
+    the previous one composed with the Kabsch-Umeyama transform between consecutive clouds,
+    ``T_t = D_t @ T_{t-1}`` with ``x_t ≈ D_t x_{t-1}``. ``reference="first"``: each pose from
+    the transform between frame 0 and frame t, ``T_t = D_{0→t} @ T_0``, so per-step errors of
+    a generated (not rigid) cloud do not accumulate along the track. The translation follows
+    the centroid displacement either way.
     """
     trk = _checks.track(track, "track", min_points=3)
+    if reference not in ("previous", "first"):
+        raise GeometryError(f"reference: expected 'previous' (the thesis' chained Kabsch) or 'first', got {reference!r}")
     poses = np.empty((trk.shape[0], 4, 4))
     poses[0] = pca_pose(trk[0])
     if trk.shape[0] > 1:
-        R, d = kabsch_batch(trk[:-1], trk[1:])
+        src = trk[:-1] if reference == "previous" else np.repeat(trk[:1], trk.shape[0] - 1, axis=0)
+        R, d = kabsch_batch(src, trk[1:])
         steps = np.zeros((len(R), 4, 4))
         steps[:, :3, :3], steps[:, :3, 3], steps[:, 3, 3] = R, d, 1.0
-        for t in range(1, trk.shape[0]):
-            poses[t] = steps[t - 1] @ poses[t - 1]
+        if reference == "first":
+            poses[1:] = steps @ poses[0]
+        else:
+            for t in range(1, trk.shape[0]):
+                poses[t] = steps[t - 1] @ poses[t - 1]
     return poses
 
 

@@ -43,6 +43,7 @@ def plan_from_candidates(
     correction_fraction: float = 0.25,
     smoothing_window: int = 0,
     index: int | None = None,
+    pose_reference: str = "previous",
 ) -> Plan:
     """Thesis 4.4 then 4.3.2 on M candidate tracks (M, T, N, 3) of the moving object.
 
@@ -54,6 +55,7 @@ def plan_from_candidates(
     Kabsch steps turn that jitter into rotations a controller cannot follow (4.3.1 smooths
     the training tracks the same way, with a window of 5). ``index``: execute this candidate
     instead (the scores are still computed), e.g. the best one an arm can follow.
+    ``pose_reference``: see :func:`~lerobot_particle.geometry.poses_from_track`.
     """
     cand = np.asarray(candidates, dtype=np.float64)
     if cand.ndim != 4 or cand.shape[-1] != 3 or cand.shape[0] == 0:
@@ -78,4 +80,4 @@ def plan_from_candidates(
     if correct:
         mean_rel = float(np.clip(stats.mean[2], 0.0, np.pi))
         track = correct_rotation(track, target_points, mean_rel, correction_fraction)
-    return Plan(index=index, track=track, poses=poses_from_track(track), features=features, scores=scores)
+    return Plan(index=index, track=track, poses=poses_from_track(track, pose_reference), features=features, scores=scores)

@@ -155,6 +155,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # executed relative to the target object (0: relative to the observed start throughout;
     # see geometry.anchor_start).
     start_anchor_fraction: float = 0.5
+    # Rigid poses from the selected track: "previous" chains Kabsch between consecutive frames
+    # (thesis 4.3.2); "first" fits each frame to frame 0, so per-step errors of the generated
+    # cloud do not accumulate (measured: the pour lands closer to the cup; issue-6 note).
+    pose_reference: str = "first"
     # Feasibility (DESIGN step 6, beyond the thesis): with an arm ("franka" | "kinova"), the
     # candidates are tried in order of D_M² and the first one whose tool path the arm can
     # follow (IK from the observed joints in observation.state, joint-limit margin) is
@@ -203,6 +207,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             raise ParticlePolicyError(f"feasibility_spins_deg must start with 0 (the plan as generated), got "
                                       f"{self.feasibility_spins_deg}; feasibility_spin_fraction in (0, 1], got "
                                       f"{self.feasibility_spin_fraction}")
+        if self.pose_reference not in ("previous", "first"):
+            raise ParticlePolicyError(f"pose_reference: expected 'previous' (thesis) or 'first', got {self.pose_reference!r}")
         if not 0.0 <= self.start_anchor_fraction <= 1.0:
             raise ParticlePolicyError(f"start_anchor_fraction: expected [0, 1], got {self.start_anchor_fraction}")
         if self.backbone not in BACKBONES:

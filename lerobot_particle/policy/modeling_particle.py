@@ -508,7 +508,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                 return plan_from_candidates(cands[b], target[b], stats, select=cfg.use_selection,  # noqa: B023
                                             correct=cfg.use_rotation_correction,
                                             correction_fraction=cfg.correction_fraction,
-                                            smoothing_window=cfg.execution_smoothing_window, index=index)
+                                            smoothing_window=cfg.execution_smoothing_window, index=index,
+                                            pose_reference=cfg.pose_reference)
 
             p = make_plan()
             poses = self._execution_poses(p, moving[b])

@@ -193,3 +193,14 @@ def test_spin_about_axis_keeps_the_axis_on_its_path_and_spins_about_it():
     np.testing.assert_allclose(angles[:, :2], 0.0, atol=1e-12)  # a spin about the vertical only
     assert angles[0, 2] == pytest.approx(0.0) and np.allclose(angles[K // 2:, 2], np.pi / 2)
     assert np.all(np.diff(angles[:, 2]) >= -1e-12)
+
+
+def test_poses_from_track_references_agree_on_rigid_tracks_and_differ_under_jitter(rng):
+    track, _ = synthetic_pour(rng, n_bottle=25)
+    chained, direct = poses_from_track(track), poses_from_track(track, "first")
+    np.testing.assert_allclose(chained, direct, atol=1e-8)  # a rigid track: the same poses
+    noisy = track + rng.normal(0, 0.003, track.shape)  # a generated cloud is not rigid
+    err = lambda P: rotation_angle(P[-1, :3, :3] @ poses_from_track(track)[-1, :3, :3].T)  # noqa: E731
+    assert err(poses_from_track(noisy, "first")) < err(poses_from_track(noisy))  # no accumulated drift
+    with pytest.raises(GeometryError, match="reference"):
+        poses_from_track(track, "last")
