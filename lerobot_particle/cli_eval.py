@@ -79,7 +79,8 @@ def _baseline_eval(args) -> int:
     from .pipeline import run_baseline_comparison
 
     times = run_baseline_comparison(args.runs, args.baseline, seed=args.seed, only=args.only,
-                                    trial_scale=args.trial_scale)
+                                    trial_scale=args.trial_scale, policies=tuple(args.policies),
+                                    baseline_overrides=args.baseline_override)
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 
@@ -92,6 +93,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--only", nargs="*", default=None, help="a subset of the splits (subset, cup_white, ...)")
     p.add_argument("--trial-scale", type=float, default=1.0, help="scale the trials per configuration")
+    p.add_argument("--policies", nargs="+", default=["particle", "baseline"], choices=["particle", "baseline"])
+    p.add_argument("--baseline-override", action="append", metavar="KEY=VALUE",
+                   help="config override for the baseline (VALUE in JSON or a bare string), e.g. noise_scheduler_type=DDPM")
     p.set_defaults(func=_baseline_eval)
 
     p = sub.add_parser("experiments", help="ablations, unseen objects and random order with the main job's checkpoint")

@@ -169,15 +169,22 @@ BASELINE_SPLITS = {
 
 
 def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 0, only: list[str] | None = None,
-                            trial_scale: float = 1.0) -> dict:
+                            trial_scale: float = 1.0, policies: tuple[str, ...] = ("particle", "baseline"),
+                            baseline_overrides: list[str] | None = None) -> dict:
     """Thesis 5.4-5.5 in gym_pour: the visual baseline (``baseline_checkpoint``, e.g. LeRobot's
     ``diffusion`` trained on ``record-robot-demos``) and the main job's particle checkpoint on
-    the same splits and seeds. Writes ``<runs>/visual_<split>/<policy>/report.json``."""
+    the same splits and seeds. Writes ``<runs>/visual_<split>/<policy>/report.json``.
+    ``baseline_overrides``: ``KEY=VALUE`` config overrides for the baseline (e.g. its sampler)."""
     runs_dir = Path(runs)
-    particle_ckpt = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
-    for ckpt in (particle_ckpt, Path(baseline_checkpoint)):
-        if not (ckpt / "config.json").is_file():
-            raise FileNotFoundError(f"{ckpt}: no checkpoint (config.json); train it first (docs/experiments.md)")
+    checkpoints = {"particle": runs_dir / "train" / "checkpoints" / "last" / "pretrained_model",
+                   "baseline": Path(baseline_checkpoint)}
+    unknown = set(policies) - set(checkpoints)
+    if unknown:
+        raise ValueError(f"unknown policies {sorted(unknown)}; valid: {sorted(checkpoints)}")
+    for name in policies:
+        if not (checkpoints[name] / "config.json").is_file():
+            raise FileNotFoundError(f"{checkpoints[name]}: no checkpoint (config.json); train it first "
+                                    f"(docs/experiments.md)")
     unknown = set(only or []) - set(BASELINE_SPLITS)
     if unknown:
         raise ValueError(f"unknown split(s) {sorted(unknown)}; valid: {sorted(BASELINE_SPLITS)}")
@@ -188,10 +195,12 @@ def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 
     for split, (configs, flags, trials) in BASELINE_SPLITS.items():
         if only and split not in only:
             continue
-        for name, ckpt in (("particle", particle_ckpt), ("baseline", Path(baseline_checkpoint))):
+        for name in policies:
             out = runs_dir / f"visual_{split}" / name
-            cmd = [particle, "grid-eval", f"--policy.path={ckpt}", "--robot", "franka",
+            cmd = [particle, "grid-eval", f"--policy.path={checkpoints[name]}", "--robot", "franka",
                    "--trials", str(max(1, round(trials * trial_scale))), "--seed", str(seed),
                    "--configurations", *configs, *flags, "--output", str(out)]
+            if name == "baseline":
+                cmd += [arg for item in baseline_overrides or [] for arg in ("--policy-override", item)]
             times[f"{split}/{name}"] = _run(cmd, logs / f"visual_{split}_{name}.log")
     return times
