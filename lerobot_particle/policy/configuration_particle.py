@@ -170,6 +170,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # hand holds it. The filter tries these spins (degrees) of each candidate, in this order.
     feasibility_spins_deg: tuple[float, ...] = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
     feasibility_spin_fraction: float = 0.4
+    # candidates tried at most (in order of D_M²); measured, a feasible one came by the 10th
+    feasibility_max_candidates: int = 10
 
     # Augmentation (training only) and normalisation.
     augment: bool = True

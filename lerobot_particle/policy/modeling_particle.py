@@ -517,6 +517,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             feasibility = None
             if arm_states[b] is not None:
                 order = np.argsort(p.scores, kind="stable") if cfg.use_selection else np.arange(len(cands[b]))
+                order = order[:max(1, cfg.feasibility_max_candidates)]
                 try:  # the bottle's own vertical axis (its visible cloud's centroid is off it)
                     axis_xy, _ = g.vertical_axis_xy(moving[b] + centres[b])
                 except g.GeometryError:

@@ -29,7 +29,7 @@ def test_the_executed_plan_is_the_one_the_arm_check_reported(tiny_meta, observed
     f = res["feasibility"]
     assert f["arm"] == "franka" and 1 <= f["tried"] <= 4 and f["spin_deg"] in policy.config.feasibility_spins_deg
     if not f["feasible"]:
-        assert f["tried"] == 4  # every candidate was tried before giving up
+        assert f["tried"] == min(4, policy.config.feasibility_max_candidates)  # all were tried before giving up
     # re-check the executed actions independently: same verdict, same first failure
     state = observed["agent_pos"][0].double().numpy()
     arm = get_arm("franka")
