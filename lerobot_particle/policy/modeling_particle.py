@@ -504,12 +504,12 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             need_stats = cfg.use_selection or cfg.use_rotation_correction
             stats = self.feature_stats(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
 
-            def make_plan(index=None):
+            def make_plan(index=None, pose_reference=cfg.pose_reference):
                 return plan_from_candidates(cands[b], target[b], stats, select=cfg.use_selection,  # noqa: B023
                                             correct=cfg.use_rotation_correction,
                                             correction_fraction=cfg.correction_fraction,
                                             smoothing_window=cfg.execution_smoothing_window, index=index,
-                                            pose_reference=cfg.pose_reference)
+                                            pose_reference=pose_reference)
 
             p = make_plan()
             poses = self._execution_poses(p, moving[b])
@@ -523,19 +523,29 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                 except g.GeometryError:
                     axis_xy = (moving[b] + centres[b]).mean(axis=0)[:2]
                 best = None
+                # the candidate's poses as configured, then from the other pose estimate (the
+                # two read a generated, not quite rigid, track differently; either is its motion)
+                references = [cfg.pose_reference] + [r for r in ("first", "previous") if r != cfg.pose_reference]
+                found = False
                 for tried, index in enumerate(order, start=1):
-                    p_i = p if index == p.index else make_plan(int(index))
-                    poses_i = poses if index == p.index else self._execution_poses(p_i, moving[b])
-                    spin, Ds, ik = self._check_arm(world_displacements(poses_i, centres[b]), axis_xy, arm_states[b])
-                    k = spin if spin is not None else int(np.argmax(np.where(ik.feasible, len(poses_i), ik.first_failure)))
-                    reach = len(poses_i) if spin is not None else int(ik.first_failure[k])
-                    if best is None or reach > best[0]:
-                        best = (reach, p_i, Ds[k], ik, k)
-                    if spin is not None:
+                    for ref in references:
+                        same = index == p.index and ref == cfg.pose_reference
+                        p_i = p if same else make_plan(int(index), ref)
+                        poses_i = poses if same else self._execution_poses(p_i, moving[b])
+                        spin, Ds, ik = self._check_arm(world_displacements(poses_i, centres[b]), axis_xy, arm_states[b])
+                        k = spin if spin is not None else int(np.argmax(ik.first_failure))
+                        reach = len(poses_i) if spin is not None else int(ik.first_failure[k])
+                        if best is None or reach > best[0]:
+                            best = (reach, p_i, Ds[k], ik, k, ref)
+                        if spin is not None:
+                            found = True
+                            break
+                    if found:
                         break
-                _, p, D_world, ik, k = best
+                _, p, D_world, ik, k, used_ref = best
                 spins = [0.0] + [a for a in cfg.feasibility_spins_deg if a != 0]
                 feasibility = {"arm": cfg.feasibility_arm, "feasible": bool(ik.feasible[k]), "tried": tried,
+                               "pose_reference": used_ref,
                                "spin_deg": float(spins[k]), "first_failure": int(ik.first_failure[k]),
                                "q_end": ik.q[k, -1].copy(), "min_margin_rad": float(ik.margin_rad[k].min())}
             poses_world = D_world @ _translated(poses[0], centres[b])  # the object's poses, world frame
