@@ -63,9 +63,10 @@ def _visual_section(runs_dir: Path) -> str:
             cells += [f"{_pct(s['success_rate'])} ({s['success']}/{s['valid_trials']})",
                       f"{_pct(s['success'] / s['trials'] if s['trials'] else None)} ({s['infeasible']} inf.)"]
         meta = next(iter(reports.values()))["meta"]
+        commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
         base_type = reports.get("baseline", {}).get("meta", {}).get("policy_type", "–")
         rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {_pct(thesis_base)} | {_pct(thesis_ours)} | {ref} | "
-                    f"{meta.get('seed')} | `{meta.get('commit')}` |")
+                    f"{meta.get('seed')} | {commits} |")
     if not rows:
         return ""
     return ("\n## Visual baseline vs. particle policy (thesis 5.4, 5.5)\n\n"
