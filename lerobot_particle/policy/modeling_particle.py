@@ -536,13 +536,13 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                         k = spin if spin is not None else int(np.argmax(ik.first_failure))
                         reach = len(poses_i) if spin is not None else int(ik.first_failure[k])
                         if best is None or reach > best[0]:
-                            best = (reach, p_i, Ds[k], ik, k, ref)
+                            best = (reach, p_i, poses_i, Ds[k], ik, k, ref)
                         if spin is not None:
                             found = True
                             break
                     if found:
                         break
-                _, p, D_world, ik, k, used_ref = best
+                _, p, poses, D_world, ik, k, used_ref = best
                 spins = [0.0] + [a for a in cfg.feasibility_spins_deg if a != 0]
                 feasibility = {"arm": cfg.feasibility_arm, "feasible": bool(ik.feasible[k]), "tried": tried,
                                "pose_reference": used_ref,
