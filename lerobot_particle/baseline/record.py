@@ -114,7 +114,6 @@ def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5, ima
     """One varied oracle pour; returns (frames, final info). Frames are dicts without "task"."""
     from gym_pour.oracle import plan_oracle
 
-    base = env.unwrapped
     obs, info = env.reset(seed=seed, options={"configuration": configuration})
     if info.get("infeasible"):
         return [], info
