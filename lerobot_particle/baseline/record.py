@@ -110,7 +110,7 @@ def make_env(cfg: RecordConfig):
                     render_size=(s, s), action_frame="world")
 
 
-def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5, image_size: int = 96):
+def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5):
     """One varied oracle pour; returns (frames, final info). Frames are dicts without "task"."""
     from gym_pour.oracle import plan_oracle
 
@@ -168,7 +168,7 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "
             seed = cfg.seed + attempts
             var = OracleVariation.sample(rng, **cfg.variation_ranges) if cfg.vary else OracleVariation()
             attempts += 1
-            frames, info = run_demo(env, seed, configuration, var, cfg.extra_steps, cfg.image_size)
+            frames, info = run_demo(env, seed, configuration, var, cfg.extra_steps)
             if not _kept(info) or not frames:
                 why = info.get("infeasible") or info.get("sim_fault") or info.get("outcome", "?")
                 rejected[why] = rejected.get(why, 0) + 1
