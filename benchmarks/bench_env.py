@@ -17,11 +17,11 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
+import gymnasium as gym
+import numpy as np
 
-import gym_pour  # noqa: E402
-from gym_pour.oracle import plan_oracle, run_oracle  # noqa: E402
+import gym_pour
+from gym_pour.oracle import plan_oracle, run_oracle
 
 
 def bench_speed(n_grains: int = 60):

@@ -1,5 +1,6 @@
 """Cost of planning from M candidates: features + Mahalanobis selection + rotation
-correction + rigid poses (issue 2 target: < 20 ms for M = 20, N = 25, T = 100).
+correction + rigid poses (target: < 20 ms for M = 20, N = 25, T = 100, so that planning
+never costs more than the sampling it follows).
 
     .venv/bin/python benchmarks/bench_planning.py [--candidates 20] [--repeats 50] [--json out.json]
 """
@@ -13,10 +14,9 @@ import time
 
 import numpy as np
 
-from lerobot_particle.provenance import provenance
-
 from lerobot_particle import geometry as g
 from lerobot_particle.planning import plan_from_candidates
+from lerobot_particle.provenance import provenance
 
 
 def main() -> None:

@@ -1,4 +1,4 @@
-"""Training step time and planning latency of the particle policy, both sizes (issue 5, item 8).
+"""Training step time and planning latency of the particle policy, both sizes.
 
 For the compact default (``configs/particle_cpu.json``) and the thesis model
 (``configs/particle_thesis.json``, appendix A): one training step at batch 16 (median of 3
@@ -6,7 +6,7 @@ after a warm-up) and the full plan for M = 1, 20, 100 candidates (sampling + Mah
 selection + rotation correction + poses + actions), printed beside the thesis' H100 plan
 times (1.6 s, 3.4 s, 14.1 s; thesis 4.3.2).
 
-The thesis model's plans cost minutes here (DESIGN.md, "Cost of the thesis model"), so by
+The thesis model's plans cost minutes here (minutes per plan on a 2-core CPU), so by
 default its M = 20 and M = 100 plans are *extrapolated*: one denoising step at batch M is
 measured and multiplied by the number of DDIM steps, plus the measured planning overhead;
 ``--full-thesis`` measures them end to end instead. Every number printed is measured in
@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_backbones import REPO, build_policy, ensure_dataset, stamp  # noqa: E402
+from compare_backbones import REPO, build_policy, ensure_dataset, stamp
 
 THESIS_H100_S = {1: 1.6, 20: 3.4, 100: 14.1}
 
@@ -82,18 +82,18 @@ def bench_size(name: str, overrides: dict, root: Path, episodes, full: bool, ms)
         extrapolate = cfg.backbone == "unet2d" and not full and M > 1
         if not extrapolate:
             policy.plan(moving, target, ["pour"], num_candidates=M)  # warm-up
-            t = median_time(lambda: policy.plan(moving, target, ["pour"], num_candidates=M), 3 if step_s < 1 else 1)
+            t = median_time(lambda M=M: policy.plan(moving, target, ["pour"], num_candidates=M), 3 if step_s < 1 else 1)
             plans[M] = {"plan_s": t, "how": "measured"}
         else:
             x = torch.randn(M, 3, cfg.n_particles, cfg.horizon)
             cond = torch.zeros(M, cfg.condition_dim)
             k = torch.full((M,), 500, dtype=torch.long)
             with torch.no_grad():
-                step = median_time(lambda: policy.model.denoise(x, k, cond), 1)
+                step = median_time(lambda x=x, k=k, cond=cond: policy.model.denoise(x, k, cond), 1)
             # Planning overhead = a 1-step plan minus one denoising step at batch M.
             saved = cfg.num_inference_steps
             cfg.num_inference_steps = 1
-            one = median_time(lambda: policy.plan(moving, target, ["pour"], num_candidates=M), 1)
+            one = median_time(lambda M=M: policy.plan(moving, target, ["pour"], num_candidates=M), 1)
             cfg.num_inference_steps = saved
             plans[M] = {"plan_s": saved * step + max(0.0, one - step), "how": f"extrapolated: {saved} x {step:.2f} s/step"}
         print(f"[{name}] plan M={M}: {plans[M]['plan_s']:.3f} s ({plans[M]['how']}); thesis H100 {THESIS_H100_S.get(M, float('nan'))} s",
@@ -113,7 +113,6 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     import lerobot_policy_particle  # noqa: F401
-
     from lerobot_particle.policy.validation import load_prepared_episodes
 
     root = ensure_dataset(Path(args.data_root), 40, 0)

@@ -1,4 +1,4 @@
-"""Choose the compact default backbone by measurement (issue 5, item 7).
+"""Choose the compact default backbone by measurement.
 
 Every candidate is trained for the same wall-clock budget on the same synthetic prepared
 dataset (``lerobot_particle.data.synthetic_dataset``), through the policy's own training
@@ -39,7 +39,7 @@ import torch
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = Path(os.environ.get("BACKBONE_RESULTS", "/tmp/lerobot_particle_bench/results"))  # per-run JSON
-PLAN_TARGET_S = 1.0  # issue 5: a full M = 20 plan within 1 s on this CPU
+PLAN_TARGET_S = 1.0  # a full M = 20 plan within 1 s on a 2-core CPU keeps a plan cheaper than one env second
 DOC = REPO / "docs" / "results" / "backbones.md"
 
 UNET2D_SMALL = dict(backbone="unet2d", block_out_channels=(32, 64, 64), layers_per_block=1, norm_num_groups=16,
@@ -281,11 +281,14 @@ def cmd_report(args) -> int:
         lines += ["", f"**Choice** (rule: M = 20 plan ≤ {PLAN_TARGET_S:.0f} s, then lowest endpoint error after selection): "
                   f"`{best['candidate']}`."]
     for sm in samplers:
-        lines += ["", f"## Samplers on the trained `{sm['candidate']}` (M = 20; commit {sm['stamp']['commit']}, {sm['stamp']['machine']})", "",
-                  "| sampler | plan s | endpoint single | endpoint selected | chamfer selected | mahalanobis selected |", "|---|---|---|---|---|---|"]
+        stamp = f"M = 20; commit {sm['stamp']['commit']}, {sm['stamp']['machine']}"
+        lines += ["", f"## Samplers on the trained `{sm['candidate']}` ({stamp})", "",
+                  "| sampler | plan s | endpoint single | endpoint selected | chamfer selected | mahalanobis selected |",
+                  "|---|---|---|---|---|---|"]
         for name, v in sm["samplers"].items():
             m = v["validation"]["mean"]
-            lines.append(f"| {name} | {v['plan_s']:.3f} | {m['single']['endpoint_error_m']:.4f} | {m['selected']['endpoint_error_m']:.4f} | "
+            lines.append(f"| {name} | {v['plan_s']:.3f} | {m['single']['endpoint_error_m']:.4f} | "
+                         f"{m['selected']['endpoint_error_m']:.4f} | "
                          f"{m['selected']['chamfer_distance_m']:.4f} | {m['selected']['mahalanobis_sq']:.3f} |")
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text("\n".join(lines) + "\n")

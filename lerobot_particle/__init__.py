@@ -3,9 +3,15 @@
 Layers, bottom to top (imports only point downwards):
 
 - ``lerobot_particle.geometry``: every thesis step as a pure numpy function.
-- ``lerobot_particle.data``: particle-track dataset format, tracker ingestion, preparation.
-- ``lerobot_particle.policy``: the LeRobot policy (configuration / modeling / processor).
-- ``lerobot_particle.planning``: candidates -> selection -> correction -> poses.
+- ``lerobot_particle.planning``: candidates -> selection -> correction -> poses -> the arm's
+  feasibility -> actions (pure numpy, on geometry).
+- ``lerobot_particle.data``: particle-track dataset formats, tracker ingestion, preparation.
+- ``lerobot_particle.policy``: the LeRobot policy (configuration / modeling / processor), on
+  the three above.
+- the edges: ``sim`` (simulated demonstrations), ``baseline`` (robot demonstrations for visual
+  policies), ``evaluation`` (grid evaluation, reports), ``lerobot_env`` (``--env.type=pour``),
+  ``pipeline`` and the ``cli*`` modules. The environments are a package of their own,
+  ``gym_pour``, which imports nothing of this one.
 
 Importing this package is cheap: it does not import LeRobot, torch or MuJoCo.
 """

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .evaluation.protocol import START_LIFT_M
+
 
 def _record(args) -> int:
     from .baseline.record import RecordConfig, record_robot_demos
@@ -34,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"grid configurations, cycled (default: A->B, A->C, B->C: {' '.join(BASELINE_CONFIGURATIONS)})")
     p.add_argument("--image-size", type=int, default=96, help="S: both cameras record S x S RGB")
     p.add_argument("--appearance", default="default", help="gym_pour scene appearance (scene.APPEARANCES)")
-    p.add_argument("--start-lift", type=float, default=0.09, help="bottle starts grasped this high (m)")
+    p.add_argument("--start-lift", type=float, default=START_LIFT_M, help="bottle starts grasped this high (m)")
     p.add_argument("--grains", type=int, default=60)
     p.add_argument("--no-variation", action="store_true", help="plain oracle motion (no per-demo variation)")
     p.add_argument("--max-attempts", type=int, default=None, help="give up after this many pours (default 3 x demos + 5)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from .evaluation.protocol import EPISODE_STEPS, START_LIFT_M
+
 
 def _grid_eval(args) -> int:
     from .evaluation.grid import GridEvalConfig, grid_eval
@@ -136,12 +138,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--grains", type=int, default=60)
     p.add_argument("--appearance", default="default",
                    help="scene look: default | table_dark | table_texture | background | lighting")
-    p.add_argument("--episode-length", type=int, default=200, help="control steps (10 Hz) per trial")
+    p.add_argument("--episode-length", type=int, default=EPISODE_STEPS, help="control steps (10 Hz) per trial")
     p.add_argument("--candidates", type=int, default=None, help="M, candidates per plan (default: the checkpoint's)")
     p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")
     p.add_argument("--single-inference", action="store_true", help="one sample, no selection (Table 5.4)")
     p.add_argument("--random-point-order", action="store_true", help="ablation of thesis 5.3.1")
-    p.add_argument("--start-lift", type=float, default=0.09,
+    p.add_argument("--start-lift", type=float, default=START_LIFT_M,
                    help="metres the grasped bottle starts above the table (thesis 5.2: the pour starts in the hand; "
                         "0: on the table)")
     p.add_argument("--no-feasibility-filter", action="store_true",

@@ -14,18 +14,8 @@ import time
 import numpy as np
 
 from . import geometry as g
-from .data.prepare import prepare_moving_track
+from .data.prepare import prepare_track
 from .planning import plan_from_candidates
-
-
-def prepare_track(raw, valid, cup_points, rng, *, N: int = 25, T: int = 100):
-    """Thesis 4.3.1 on one raw (T_raw, N_raw, 3) z-up track: returns the (T, N, 3) sample in
-    the cup frame, grid-ordered like every prepared sample (``data.prepare.order_cloud``),
-    and the cleaning result."""
-    cleaned = g.clean_tracks(raw, valid)  # for the report; prepare_moving_track cleans the same way
-    sample = prepare_moving_track(raw, valid, N, T, rng)
-    sample, _ = g.to_cup_frame(sample, cup_points)
-    return sample, cleaned
 
 
 def run_synthetic_demo(seed: int = 0, n_demos: int = 30, n_candidates: int = 20) -> dict:

@@ -18,6 +18,8 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
+from .evaluation.protocol import EPISODE_STEPS, START_LIFT_M
+
 AGENT_POS_DIM = 14  # end-effector xyz + quaternion wxyz + 7 joints (zeros for the human)
 
 
@@ -26,7 +28,7 @@ AGENT_POS_DIM = 14  # end-effector xyz + quaternion wxyz + 7 joints (zeros for t
 class PourEnvConfig(EnvConfig):
     task: str | None = "PourFranka-v0"
     fps: int = 10
-    episode_length: int = 150
+    episode_length: int = EPISODE_STEPS
     configuration: str = "A1->C1"
     cup: str = "original"
     bottle: str = "original"
@@ -37,7 +39,7 @@ class PourEnvConfig(EnvConfig):
     observation_width: int = 160
     depth_noise_std: float = 0.002
     obs_every: int = 1  # re-render the observation every k steps; 0: only at reset (open-loop policies)
-    start_lift_m: float = 0.09  # the bottle starts grasped this high (thesis 5.2: the pour starts in the hand)
+    start_lift_m: float = START_LIFT_M  # metres; the bottle starts grasped (thesis 5.2)
     appearance: str = "default"  # scene look: default | table_dark | table_texture | background | lighting
     # visual policies: e.g. ["front", "side"] -> observation.images.front / .side (the cameras
     # record-robot-demos records; set observation_height/width to the recorded size)

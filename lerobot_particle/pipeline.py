@@ -17,8 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .baseline.record import BASELINE_CONFIGURATIONS
-
-KINOVA_ROW2 = ["A2->B2", "A2->C2", "B2->A2", "B2->C2", "C2->A2", "C2->B2"]
+from .evaluation.protocol import KINOVA_ROW2
 
 
 @dataclass

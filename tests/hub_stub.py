@@ -44,7 +44,7 @@ class _Handler(BaseHTTPRequestHandler):
         self.end_headers()
         self.wfile.write(data)
 
-    def do_POST(self):  # noqa: N802
+    def do_POST(self):
         path = self.path.split("?")[0]
         body = self._body()
         hub = self.server
@@ -88,7 +88,7 @@ class _Handler(BaseHTTPRequestHandler):
             return self._json({})
         return self._json({"error": f"stub: no route POST {path}"}, 404)
 
-    def do_DELETE(self):  # noqa: N802  (LeRobot's dataset push deletes the version tag first)
+    def do_DELETE(self):
         path = self.path.split("?")[0]
         m = re.fullmatch(rf"/api/{_REPO}/tag/(?P<tag>[^/]+)", path)
         if m:
@@ -96,7 +96,7 @@ class _Handler(BaseHTTPRequestHandler):
             return self._json({})
         return self._json({"error": f"stub: no route DELETE {path}"}, 404)
 
-    def do_GET(self):  # noqa: N802
+    def do_GET(self):
         path = self.path.split("?")[0]
         m = re.fullmatch(rf"/api/{_REPO}(?:/revision/(?P<rev>.+))?", path)
         if m and m["repo"] in self.server.files:

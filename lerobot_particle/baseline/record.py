@@ -25,12 +25,12 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
+from ..data.atomic_write import begin_write, discard_partial, finish_write
 from ..data.errors import ParticleDataError
-from ..data.prepared import _begin_write, _discard, _finish_write
+from ..evaluation.protocol import START_LIFT_M
 
 ENV_ID = "gym_pour/PourFranka-v0"
 KEPT_OUTCOMES = ("perfect", "near")
@@ -65,7 +65,7 @@ class RecordConfig:
     configurations: list | None = None  # names or indices; None: BASELINE_CONFIGURATIONS, cycled
     image_size: int = 96  # square S x S images from both cameras
     appearance: str = "default"
-    start_lift_m: float = 0.09
+    start_lift_m: float = START_LIFT_M
     n_grains: int = 60
     cup: str = "original"
     bottle: str = "original"
@@ -101,8 +101,9 @@ def robot_demo_features(image_size: int) -> dict:
 
 
 def make_env(cfg: RecordConfig):
-    import gym_pour  # noqa: F401 - registers the envs
     import gymnasium as gym
+
+    import gym_pour  # noqa: F401 - registers the envs
 
     s = cfg.image_size
     return gym.make(ENV_ID, image_size=(s, s), pixels_cameras=CAMERAS, start_lift_m=cfg.start_lift_m,
@@ -141,15 +142,16 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "
     Raises RobotDemoError when ``max_attempts`` pass before enough pours succeed (nothing is left
     on disk then).
     """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
     from gym_pour import get_configuration
     from gym_pour.oracle import OracleVariation
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     cfg = cfg or RecordConfig()
     cfg.check()
     configs = [get_configuration(c).name for c in (cfg.configurations or BASELINE_CONFIGURATIONS)]
     budget = cfg.max_attempts if cfg.max_attempts is not None else 3 * cfg.num_demos + 5
-    root, partial = _begin_write(output, overwrite)
+    root, partial = begin_write(output, overwrite)
     rng = np.random.default_rng(cfg.seed)
     env = make_env(cfg)
     task = env.unwrapped.task_description
@@ -192,18 +194,10 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "
                 "seconds": seconds, "episodes": kept}
         (partial / META_FILE).write_text(json.dumps(meta, indent=2))
     except BaseException:
-        _discard(ds, partial)
+        discard_partial(ds, partial)
         raise
     finally:
         env.close()
-    _finish_write(partial, root)
+    finish_write(partial, root)
     stats = {"seconds": seconds, "attempts": attempts, "kept": len(kept), "rejected": rejected}
     return LeRobotDataset(repo_id, root=root), stats
-
-
-def load_record_meta(root) -> dict:
-    """``meta/robot_demos.json`` of a recorded dataset."""
-    path = Path(root) / META_FILE
-    if not path.is_file():
-        raise RobotDemoError(f"{path}: not found; record one with `lerobot-particle record-robot-demos`")
-    return json.loads(path.read_text())

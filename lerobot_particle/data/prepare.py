@@ -18,23 +18,12 @@ from .errors import ParticleDataError
 from .prepared import ACTIONS, PreparedSample, feature_stats_table, write_prepared_dataset
 from .raw import RawEpisode, load_raw_episodes
 
-#: Grid order in the image plane of a camera that faces the robot: world y right, z up (docs/geometry.md).
-ORDER_AXES = (1, 2)
-ORDER_Y_DOWN = False
-
-
-def order_cloud(points: np.ndarray) -> np.ndarray:
-    """Indices that grid-order a cloud (N, 3) the way every prepared sample is ordered."""
-    return g.grid_order(points, axes=ORDER_AXES, y_down=ORDER_Y_DOWN)
-
 
 def prepare_target_cloud(cup_track: np.ndarray, valid: np.ndarray | None, N: int, rng) -> np.ndarray:
     """The static target's cloud (N, 3): cleaned, per-particle temporal median, resampled to N,
     grid-ordered (world frame)."""
     cleaned = g.clean_tracks(cup_track, valid)
-    cloud = np.median(cleaned.tracks, axis=0)
-    cloud = g.resample_points(cloud[None], N, rng)[0]
-    return cloud[order_cloud(cloud)]
+    return g.prepare_cloud(np.median(cleaned.tracks, axis=0), N, rng)
 
 
 def prepare_moving_track(track: np.ndarray, valid: np.ndarray | None, N: int, T: int, rng) -> np.ndarray:
@@ -42,7 +31,16 @@ def prepare_moving_track(track: np.ndarray, valid: np.ndarray | None, N: int, T:
     cleaned = g.clean_tracks(track, valid)
     smooth = g.savgol_smooth(cleaned.tracks)
     sample = g.resample_points(g.resample_time(smooth, T), N, rng)
-    return sample[:, order_cloud(sample[0])]
+    return sample[:, g.order_cloud(sample[0])]
+
+
+def prepare_track(raw, valid, cup_points, rng, *, N: int = 25, T: int = 100):
+    """Thesis 4.3.1 on one raw (T_raw, N_raw, 3) z-up track: the (T, N, 3) sample in the cup
+    frame of ``cup_points``, grid-ordered like every prepared sample, and the cleaning result
+    (:class:`~lerobot_particle.geometry.CleanedTracks`, for reports)."""
+    cleaned = g.clean_tracks(raw, valid)
+    sample, _ = g.to_cup_frame(prepare_moving_track(raw, valid, N, T, rng), cup_points)
+    return sample, cleaned
 
 
 def phase_ranges(phases: list[str]) -> dict[str, tuple[int, int]]:
@@ -76,8 +74,9 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
             track = prepare_moving_track(episode.tracks[moving][sl], episode.valid[moving][sl], N, T, rng)
         except g.GeometryError as exc:
             raise ParticleDataError(f"{where}, phase {action!r}: {exc}") from None
-        centre = cup.mean(axis=0)
-        samples.append(PreparedSample(track=track - centre, target=cup - centre, action=action, source_episode=episode_index))
+        track_cup, _ = g.to_cup_frame(track, cup)
+        cup_cup, _ = g.to_cup_frame(cup, cup)
+        samples.append(PreparedSample(track=track_cup, target=cup_cup, action=action, source_episode=episode_index))
     return samples
 
 
@@ -126,7 +125,7 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
         raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
     stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()})
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
-              "order": {"axes": list(ORDER_AXES), "y_down": ORDER_Y_DOWN}}
+              "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}}
     ds = write_prepared_dataset(samples, output_root, repo_id, feature_stats=stats, splits=split, source=source,
                                 moving=moving, target=target, overwrite=overwrite)
     return ds, PrepareReport(samples=len(samples), train_demos=train, val_demos=val, table=feature_stats_table(stats))

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,8 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import FeatureStats
+from .atomic_write import begin_write, discard_partial, finish_write
 from .errors import ParticleDataError
 
+#: The action labels a of eq. 4.2, in one-hot order (also the phase labels of a demonstration).
 ACTIONS = ("pick", "pour", "place")
 PARTICLE_META_FILE = "meta/particle.json"
 FORMAT_VERSION = 1
@@ -127,34 +128,6 @@ def load_particle_meta(root) -> ParticleMeta:
         raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
 
 
-def _begin_write(root, overwrite: bool) -> tuple[Path, Path]:
-    """(root, partial) for an atomic dataset write: refuse an existing ``root`` unless
-    ``overwrite``, and clear a ``<root>.partial`` left by an earlier crash."""
-    root = Path(root)
-    if root.exists() and not overwrite:
-        raise ParticleDataError(f"{root}: already exists; choose another output or pass --overwrite")
-    partial = root.with_name(root.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    return root, partial
-
-
-def _finish_write(partial: Path, root: Path) -> None:
-    """Replace ``root`` by the complete ``partial`` (the old dataset survives any failure before this)."""
-    if root.exists():
-        shutil.rmtree(root)
-    partial.rename(root)
-
-
-def _discard(ds, partial: Path) -> None:
-    """Close a half-written LeRobotDataset (its parquet writer still holds files) and delete it."""
-    if ds is not None:
-        try:
-            ds.finalize()
-        except Exception:  # noqa: BLE001 - the dataset is being thrown away
-            pass
-    shutil.rmtree(partial, ignore_errors=True)
-
-
 def write_prepared_dataset(
     samples: Iterable[PreparedSample],
     root,
@@ -176,7 +149,7 @@ def write_prepared_dataset(
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    root, partial = _begin_write(root, overwrite)
+    root, partial = begin_write(root, overwrite)
     samples = list(samples)
     if not samples:
         raise ParticleDataError("write_prepared_dataset: no samples to write")
@@ -200,9 +173,9 @@ def write_prepared_dataset(
         meta_json["source_episodes"] = [int(s.source_episode) for s in samples]
         (partial / PARTICLE_META_FILE).write_text(json.dumps(meta_json, indent=2))
     except BaseException:
-        _discard(ds, partial)
+        discard_partial(ds, partial)
         raise
-    _finish_write(partial, root)
+    finish_write(partial, root)
     return LeRobotDataset(repo_id, root=root)
 
 

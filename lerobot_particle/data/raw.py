@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic_write import begin_write, discard_partial, finish_write
 from .camera import CameraModel
 from .errors import ParticleDataError
-from .prepared import ACTIONS, _begin_write, _discard, _finish_write, particle_key
+from .prepared import ACTIONS, particle_key
 
 RAW_META_FILE = "meta/particle_raw.json"
 RAW_FORMAT_VERSION = 1
@@ -144,7 +145,7 @@ def write_raw_dataset(
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    root, partial = _begin_write(root, overwrite)
+    root, partial = begin_write(root, overwrite)
     features = raw_features(objects, camera_name=camera_name, image_hw=image_hw, with_depth=with_depth)
     count = 0
     ds = None
@@ -181,9 +182,9 @@ def write_raw_dataset(
         meta = RawMeta(objects=list(objects), frame=frame, camera=camera, source=source, fps=fps)
         (partial / RAW_META_FILE).write_text(json.dumps(meta.to_json(), indent=2))
     except BaseException:
-        _discard(ds, partial)
+        discard_partial(ds, partial)
         raise
-    _finish_write(partial, root)
+    finish_write(partial, root)
     return LeRobotDataset(repo_id, root=root)
 
 

@@ -2,7 +2,7 @@
 
 Each synthetic demonstration is a scene (a cup at the origin, an upright bottle 0.2-0.45 m
 away in a random direction) and three rigid phases of the bottle, each run through the same
-preparation as real tracks (:func:`lerobot_particle.demo.prepare_track`: tracker noise and
+preparation as real tracks (:func:`lerobot_particle.data.prepare.prepare_track`: tracker noise and
 lost particles, cleaning, Savitzky-Golay, N x T resampling, grid order, cup frame):
 
 - ``pick``: the bottle is lifted 8-12 cm and carried a third of the way toward the cup,
@@ -12,7 +12,7 @@ lost particles, cleaning, Savitzky-Golay, N x T resampling, grid order, cup fram
 - ``place``: a pour played backwards from a new resting spot: from tilted over the cup to
   upright on the table.
 
-The cup cloud is resampled to N, grid-ordered (``data.prepare.order_cloud``) and both clouds
+The cup cloud is resampled to N, grid-ordered (``geometry.prepare_cloud``) and both clouds
 are moved into the cup frame (origin at the mean of the N-point cup cloud), as
 ``data/prepare.py`` prepares real demonstrations.
 """
@@ -24,8 +24,7 @@ import math
 import numpy as np
 
 from .. import geometry as g
-from ..demo import prepare_track
-from .prepare import order_cloud
+from .prepare import prepare_track
 from .prepared import ACTIONS, PreparedSample, write_prepared_dataset
 
 BOTTLE_RADIUS_M = 0.035
@@ -65,8 +64,7 @@ def make_synthetic_samples(n_demos: int, seed: int, actions=ACTIONS, *, N: int =
     samples = []
     for demo in range(n_demos):
         cup_raw = g.cylinder_surface_points(150, rng, radius_m=CUP_RADIUS_M, height_m=CUP_HEIGHT_M, front_only=True)
-        cup_n = g.resample_points(cup_raw[None], N, rng)[0]
-        cup_n = cup_n[order_cloud(cup_n)]
+        cup_n = g.prepare_cloud(cup_raw, N, rng)
         cup_local, _ = g.to_cup_frame(cup_n, cup_n)  # origin: the mean of the N-point cup cloud
         for action in actions:
             raw = synthetic_phase(action, cup_raw, rng, T_raw=int(rng.integers(90, 160)))

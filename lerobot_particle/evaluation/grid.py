@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .protocol import EPISODE_STEPS, START_LIFT_M
 from .report import table_5_3, write_report
 
 
@@ -27,8 +28,8 @@ class GridEvalConfig:
     cup: str = "original"
     bottle: str = "original"
     n_grains: int = 60
-    episode_length: int = 200  # 20 s: a retimed plan (~110 steps) and time for the grains to settle
-    start_lift_m: float = 0.09  # the bottle starts grasped, lifted where the demonstrations' pour starts
+    episode_length: int = EPISODE_STEPS
+    start_lift_m: float = START_LIFT_M
     feasibility_filter: bool = True  # particle policy: plan with the arm's kinematics (feasibility_arm = robot)
     appearance: str = "default"  # gym_pour scene look (table, background, lighting variants)
     policy_overrides: dict = field(default_factory=dict)  # e.g. {"use_rotation_correction": False}
@@ -115,7 +116,8 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
             action = policy.select_action(batch)
         if plan_s is None:
             plan_s = time.perf_counter() - t_plan
-            feasibility = (getattr(policy, "last_plans", None) or [{}])[0].get("feasibility")
+            plans = getattr(policy, "last_plans", None)  # the particle policy's PlanResult list
+            feasibility = plans[0].feasibility if plans else None
         action = postprocessor(action)
         obs, _, terminated, truncated, info = env.step(action[0].cpu().numpy().astype(np.float32))
         steps += 1
@@ -136,9 +138,9 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         "plan_s": plan_s,
         # the planner's own verdict (feasibility filter on): could the arm follow the plan, and
         # how many candidates it tried
-        "planner_feasible": None if feasibility is None else feasibility["feasible"],
-        "candidates_tried": None if feasibility is None else feasibility["tried"],
-        "spin_deg": None if feasibility is None else feasibility.get("spin_deg"),
+        "planner_feasible": None if feasibility is None else feasibility.feasible,
+        "candidates_tried": None if feasibility is None else feasibility.tried,
+        "spin_deg": None if feasibility is None else feasibility.spin_deg,
         "episode_s": time.perf_counter() - t0,
     }
 

@@ -3,7 +3,9 @@
 Pipeline order (thesis sections):
 
 - 4.2.1 / 4.3.1 preprocessing: :func:`clean_tracks`, :func:`savgol_smooth`,
-  :func:`resample_time`, :func:`resample_points`, :func:`grid_order`, :func:`to_cup_frame`,
+  :func:`resample_time`, :func:`resample_points`, :func:`grid_order`, :func:`order_cloud`,
+  :func:`prepare_cloud` (one cloud → the model's input, for training and inference alike),
+  :func:`to_cup_frame`,
   :func:`normalize` / :func:`denormalize` with :class:`NormalizationBounds`;
 - 4.3.1 augmentation: :func:`augment_observation`, :func:`augment_trajectory`;
 - 4.4 selection: :func:`trajectory_features` (eq. 4.9), :func:`fit_feature_stats`,
@@ -33,27 +35,47 @@ from .features import (
 )
 from .metrics import METRIC_NAMES, chamfer_distance, hausdorff_distance, path_length, trajectory_metrics
 from .preprocessing import (
+    ORDER_AXES,
+    ORDER_Y_DOWN,
     CleanedTracks,
     NormalizationBounds,
     clean_tracks,
     denormalize,
     grid_order,
     normalize,
+    order_cloud,
+    prepare_cloud,
     resample_points,
     resample_time,
     savgol_smooth,
     to_cup_frame,
 )
+from .rigid import (
+    anchor_start,
+    apply_poses,
+    axis_angle_matrix,
+    kabsch_batch,
+    kabsch_umeyama,
+    pca_pose,
+    poses_from_track,
+    principal_axes,
+    retime_poses,
+    rotation_angle,
+    spin_about_axis,
+    vertical_axis_xy,
+)
 from .synthetic import corrupt_track, cylinder_surface_points, pour_track, synthetic_pour
-from .rigid import anchor_start, apply_poses, axis_angle_matrix, kabsch_batch, kabsch_umeyama, pca_pose, poses_from_track, principal_axes, retime_poses, rotation_angle, spin_about_axis, vertical_axis_xy
 
 __all__ = [
     "FEATURE_NAMES",
     "METRIC_NAMES",
+    "ORDER_AXES",
+    "ORDER_Y_DOWN",
     "CleanedTracks",
     "FeatureStats",
     "GeometryError",
     "NormalizationBounds",
+    "anchor_start",
     "apply_poses",
     "apply_similarity",
     "augment_observation",
@@ -75,25 +97,26 @@ __all__ = [
     "mahalanobis_sq",
     "moving_axis",
     "normalize",
+    "order_cloud",
     "path_length",
     "pca_pose",
     "poses_from_track",
     "pour_track",
+    "prepare_cloud",
     "principal_axes",
     "regularized_inverse",
     "relative_angle",
     "resample_points",
-    "retime_poses",
-    "anchor_start",
-    "spin_about_axis",
-    "vertical_axis_xy",
-    "rotation_angle",
     "resample_time",
+    "retime_poses",
+    "rotation_angle",
     "savgol_smooth",
     "similarity_about",
+    "spin_about_axis",
     "synthetic_pour",
     "target_axis",
     "to_cup_frame",
     "trajectory_features",
     "trajectory_metrics",
+    "vertical_axis_xy",
 ]

@@ -229,6 +229,27 @@ def grid_order(points, *, axes: tuple[int, int] = (0, 1), y_down: bool = True) -
     return order.astype(np.int64)
 
 
+#: The grid-order image plane of every prepared sample: a camera facing the robot sees world y
+#: to its right and z up (docs/geometry.md), so clouds are ordered on (y, z), z up.
+ORDER_AXES = (1, 2)
+ORDER_Y_DOWN = False
+
+
+def order_cloud(points) -> np.ndarray:
+    """Indices that grid-order a world-frame cloud (N, 3) the way every prepared sample is
+    ordered (:func:`grid_order` on world (y, z), z up)."""
+    return grid_order(points, axes=ORDER_AXES, y_down=ORDER_Y_DOWN)
+
+
+def prepare_cloud(points, N: int, rng, *, ordered: bool = True) -> np.ndarray:
+    """One cloud (n >= 1, 3) → the model's (N, 3) input (thesis 4.3.1): resampled to N points
+    (:func:`resample_points`) and, unless ``ordered`` is False (the random-order ablation),
+    grid-ordered (:func:`order_cloud`). Training samples and inference observations both
+    pass through here."""
+    cloud = resample_points(np.asarray(points, dtype=np.float64)[None], N, rng)[0]
+    return cloud[order_cloud(cloud)] if ordered else cloud
+
+
 def to_cup_frame(points, cup_points) -> tuple[np.ndarray, np.ndarray]:
     """Translate into the cup-centred frame of thesis 4.3.1: origin at the cup cloud's mean.
 

@@ -1,10 +1,14 @@
 """Planning (thesis 4.3.2, 4.4): M candidates -> Mahalanobis selection -> rotation correction
--> rigid poses -> (optional) kinematic feasibility for an arm. Pure numpy on top of
-:mod:`lerobot_particle.geometry`."""
+-> rigid poses -> execution poses -> (optional) kinematic feasibility for an arm -> actions.
+Pure numpy on top of :mod:`lerobot_particle.geometry`."""
 
+from .actions import displacement_actions, relative_pose_actions, world_displacements
 from .feasibility import TrackIK, tool_offset_from_observation, track_ik
 from .kinematics import ARMS, ArmKinematics, forward_kinematics, get_arm, tool_pose_and_jacobian
 from .plan import Plan, plan_from_candidates
+from .planner import ArmState, Feasibility, Planner, PlannerConfig, PlanResult
 
-__all__ = ["ARMS", "ArmKinematics", "Plan", "TrackIK", "forward_kinematics", "get_arm", "plan_from_candidates",
-           "tool_offset_from_observation", "tool_pose_and_jacobian", "track_ik"]
+__all__ = ["ARMS", "ArmKinematics", "ArmState", "Feasibility", "Plan", "PlanResult", "Planner", "PlannerConfig",
+           "TrackIK", "displacement_actions", "forward_kinematics", "get_arm", "plan_from_candidates",
+           "relative_pose_actions", "tool_offset_from_observation", "tool_pose_and_jacobian", "track_ik",
+           "world_displacements"]

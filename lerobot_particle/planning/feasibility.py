@@ -1,4 +1,4 @@
-"""Kinematic feasibility of planned object motions for a given arm (DESIGN.md step 6, optional).
+"""Kinematic feasibility of planned object motions for a given arm (optional planning step).
 
 The object is held rigidly, so the tool follows it: ``T_tool(t) = D_t T_tool(0)`` with D_t the
 object's displacement since the first frame (base frame). :func:`track_ik` solves inverse

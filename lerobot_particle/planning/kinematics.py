@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import GeometryError
+from ..geometry.transforms import homogeneous_rot_x, homogeneous_rot_z, homogeneous_translation
 
 PI = math.pi
 
@@ -73,31 +74,6 @@ def get_arm(name: str) -> ArmKinematics:
     return ARMS[name]
 
 
-def _rot_x(a) -> np.ndarray:
-    a = np.asarray(a, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    T = np.zeros(a.shape + (4, 4))
-    T[..., 0, 0] = 1.0
-    T[..., 1, 1], T[..., 1, 2], T[..., 2, 1], T[..., 2, 2] = c, -s, s, c
-    T[..., 3, 3] = 1.0
-    return T
-
-
-def _rot_z(a) -> np.ndarray:
-    a = np.asarray(a, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    T = np.zeros(a.shape + (4, 4))
-    T[..., 0, 0], T[..., 0, 1], T[..., 1, 0], T[..., 1, 1] = c, -s, s, c
-    T[..., 2, 2] = T[..., 3, 3] = 1.0
-    return T
-
-
-def _trans(x: float, y: float, z: float) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, 3] = (x, y, z)
-    return T
-
-
 def forward_kinematics(arm: ArmKinematics, q) -> tuple[np.ndarray, np.ndarray]:
     """Joint frames and flange pose for joint angles ``q`` (B, 7) (rad).
 
@@ -112,16 +88,17 @@ def forward_kinematics(arm: ArmKinematics, q) -> tuple[np.ndarray, np.ndarray]:
     if arm.convention == "modified":
         T = np.broadcast_to(np.eye(4), (B, 4, 4))
         for i, (a, d, alpha) in enumerate(arm.dh):
-            T = T @ (_rot_x(alpha) @ _trans(a, 0, 0)) @ _rot_z(q[:, i]) @ _trans(0, 0, d)
+            T = (T @ (homogeneous_rot_x(alpha) @ homogeneous_translation(a, 0, 0)) @ homogeneous_rot_z(q[:, i])
+                 @ homogeneous_translation(0, 0, d))
             joints[:, i] = T
         a, d, alpha = arm.flange
-        flange = T @ (_rot_x(alpha) @ _trans(a, 0, 0) @ _trans(0, 0, d))
+        flange = T @ (homogeneous_rot_x(alpha) @ homogeneous_translation(a, 0, 0) @ homogeneous_translation(0, 0, d))
     elif arm.convention == "classic":
-        T = np.broadcast_to(_rot_x(arm.base_rot_x_rad), (B, 4, 4))
+        T = np.broadcast_to(homogeneous_rot_x(arm.base_rot_x_rad), (B, 4, 4))
         for i, (alpha, a, d, offset) in enumerate(arm.dh):
-            T = T @ _rot_z(q[:, i] + offset)
+            T = T @ homogeneous_rot_z(q[:, i] + offset)
             joints[:, i] = T
-            T = T @ (_trans(0, 0, d) @ _trans(a, 0, 0) @ _rot_x(alpha))
+            T = T @ (homogeneous_translation(0, 0, d) @ homogeneous_translation(a, 0, 0) @ homogeneous_rot_x(alpha))
         flange = T
     else:
         raise GeometryError(f"arm {arm.name!r}: unknown DH convention {arm.convention!r} (modified | classic)")

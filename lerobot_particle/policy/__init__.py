@@ -2,13 +2,12 @@
 its own policies). Importing this package registers ``--policy.type=particle``; it imports
 torch and LeRobot, unlike :mod:`lerobot_particle` itself."""
 
-from .configuration_particle import ACTION_LABELS, ParticleDiffusionConfig
+from .configuration_particle import ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .modeling_particle import ParticleDiffusionPolicy
 from .processor_particle import make_particle_pre_post_processors
 
 __all__ = [
-    "ACTION_LABELS",
     "ParticleDiffusionConfig",
     "ParticleDiffusionPolicy",
     "ParticlePolicyError",

@@ -59,3 +59,29 @@ def augment_observation(points: Tensor, volume_range, noise_fraction: float, gen
     rms = ((points - centroid) ** 2).sum(-1).mean(-1).sqrt()  # (B,)
     noise = torch.randn(points.shape, device=points.device, dtype=points.dtype, generator=generator)
     return scale_about_centroid(points, linear) + noise * (noise_fraction * rms)[:, None, None]
+
+
+def augment_training_sample(traj: Tensor, moving: Tensor, target: Tensor, config) -> tuple[Tensor, Tensor, Tensor]:
+    """The training augmentation of thesis 4.3.1 on a batch, cup frame, metres: one random
+    rotation about the vertical through the cup and one isotropic scale per sample for the
+    track (B, T, N, 3) and both clouds (B, N, 3), then each cloud's volume and point noise."""
+    centre = target.mean(dim=1)
+    A, b = random_trajectory_similarity(centre, config.trajectory_angle_range, config.trajectory_scale_range)
+    traj = apply_similarity(traj, A, b)
+    moving = apply_similarity(moving, A, b)
+    target = apply_similarity(target, A, b)
+    moving = augment_observation(moving, config.observation_volume_range, config.observation_noise_fraction)
+    target = augment_observation(target, config.observation_volume_range, config.observation_noise_fraction)
+    return traj, moving, target
+
+
+def shuffle_point_order(traj: Tensor, moving: Tensor, target: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """A random particle order per sample (the random-order ablation of thesis 5.3.1): the
+    track (B, T, N, 3) and the moving cloud share one permutation, the target gets its own."""
+    B, T, N, _ = traj.shape
+    perm = torch.argsort(torch.rand(B, N, device=traj.device), dim=1)
+    traj = torch.gather(traj, 2, perm[:, None, :, None].expand(B, T, N, 3))
+    moving = torch.gather(moving, 1, perm[:, :, None].expand(B, N, 3))
+    perm_t = torch.argsort(torch.rand(B, N, device=traj.device), dim=1)
+    target = torch.gather(target, 1, perm_t[:, :, None].expand(B, N, 3))
+    return traj, moving, target

@@ -9,13 +9,18 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
+from ..data.prepared import ACTIONS
+from ..planning.planner import POSE_REFERENCES, PlannerConfig
 from .errors import ParticlePolicyError
 
-#: The action labels a → one-hot e_a of eq. 4.2, in this order.
-ACTION_LABELS = ("pick", "pour", "place")
+#: The batch key of the action label (LeRobot carries the task string under it; it has no constant for it).
+TASK = "task"
 BACKBONES = ("unet2d", "unet1d")
 NOISE_SCHEDULERS = ("DDIM", "DDPM", "DPMSolver")
 ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
+
+
+_PLANNER = PlannerConfig()
 
 
 @PreTrainedConfig.register_subclass("particle")
@@ -68,8 +73,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         samples whose observation and action label are zeroed (∅); guidance_scale is w of
         eq. 3.17 at inference (1.0 = conditional only, one UNet pass per step).
 
-    Planning (4.3.2, 4.4): num_candidates M, use_selection (Mahalanobis, eq. 4.10),
-        use_rotation_correction (over correction_fraction of the final frames).
+    Planning (4.3.2, 4.4) and execution: num_candidates M, then the fields of
+        :class:`~lerobot_particle.planning.PlannerConfig` (selection, rotation correction,
+        smoothing, anchoring, retiming, pose reference, the arm's feasibility search), and
+        plan_chains.
 
     Augmentation inside the training step (4.3.1, 5.1): augment, observation_volume_range,
         observation_noise_fraction, trajectory_angle_range (radians), trajectory_scale_range;
@@ -83,7 +90,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     horizon: int = 100
     moving_object: str = "bottle"
     target_object: str = "cup"
-    action_labels: tuple[str, ...] = ACTION_LABELS
+    action_labels: tuple[str, ...] = ACTIONS
     action_representation: str = "relative_pose_wxyz"
 
     # The policy normalises to [-1, 1] itself with bounds saved in its safetensors (see
@@ -135,43 +142,26 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     condition_dropout_prob: float = 0.1
     guidance_scale: float = 1.0
 
-    # Planning.
+    # Planning and execution: the fields of planning.PlannerConfig (its docstring says what
+    # each does), with its defaults.
     num_candidates: int = 20
-    use_selection: bool = True
-    use_rotation_correction: bool = True
-    correction_fraction: float = 0.25
-    # Execution (beyond the thesis): smooth the selected track over time, then retime its poses
-    # so one control step never turns more than max_rotation_step_deg or moves more than
-    # max_translation_step_m (0 disables either).
-    execution_smoothing_window: int = 21
+    use_selection: bool = _PLANNER.use_selection
+    use_rotation_correction: bool = _PLANNER.use_rotation_correction
+    correction_fraction: float = _PLANNER.correction_fraction
+    execution_smoothing_window: int = _PLANNER.execution_smoothing_window
+    max_rotation_step_deg: float = _PLANNER.max_rotation_step_deg
+    max_translation_step_m: float = _PLANNER.max_translation_step_m
+    start_anchor_fraction: float = _PLANNER.start_anchor_fraction
+    pose_reference: str = _PLANNER.pose_reference
+    feasibility_arm: str | None = _PLANNER.feasibility_arm
+    feasibility_min_margin_deg: float = _PLANNER.feasibility_min_margin_deg
+    feasibility_spins_deg: tuple[float, ...] = _PLANNER.feasibility_spins_deg
+    feasibility_spin_fraction: float = _PLANNER.feasibility_spin_fraction
+    feasibility_max_candidates: int = _PLANNER.feasibility_max_candidates
     # A task label -> the labels planned and executed in turn, e.g. {"pour": ["pick", "pour"]}:
-    # the demonstrations' pour starts in the air after the pick, the envs' on the table. Off by
-    # default: on 6 Franka trials it poured 1/6 against 3/6 for the pour alone (issue-6 note).
+    # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
+    # the table. Off by default: with the bottle starting in the hand the pour alone does better.
     plan_chains: dict = field(default_factory=dict)
-    max_rotation_step_deg: float = 5.0
-    max_translation_step_m: float = 0.015
-    # Anchoring (beyond the thesis): the generated first frame's centroid offset from the
-    # observed moving cloud fades out over this fraction of the plan, so the motion is
-    # executed relative to the target object (0: relative to the observed start throughout;
-    # see geometry.anchor_start).
-    start_anchor_fraction: float = 0.5
-    # Rigid poses from the selected track: "previous" chains Kabsch between consecutive frames
-    # (thesis 4.3.2); "first" fits each frame to frame 0, so per-step errors of the generated
-    # cloud do not accumulate (measured: the pour lands closer to the cup; issue-6 note).
-    pose_reference: str = "first"
-    # Feasibility (DESIGN step 6, beyond the thesis): with an arm ("franka" | "kinova"), the
-    # candidates are tried in order of D_M² and the first one whose tool path the arm can
-    # follow (IK from the observed joints in observation.state, joint-limit margin) is
-    # executed. The weights do not change: the same checkpoint plans for either arm.
-    feasibility_arm: str | None = None
-    feasibility_min_margin_deg: float = 2.0
-    # A bottle is symmetric about its own axis: spinning it about that axis while it is
-    # carried (over the first feasibility_spin_fraction of the plan) changes only where the
-    # hand holds it. The filter tries these spins (degrees) of each candidate, in this order.
-    feasibility_spins_deg: tuple[float, ...] = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
-    feasibility_spin_fraction: float = 0.4
-    # candidates tried at most (in order of D_M²); measured, a feasible one came by the 10th
-    feasibility_max_candidates: int = 10
 
     # Augmentation (training only) and normalisation.
     augment: bool = True
@@ -209,7 +199,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             raise ParticlePolicyError(f"feasibility_spins_deg must start with 0 (the plan as generated), got "
                                       f"{self.feasibility_spins_deg}; feasibility_spin_fraction in (0, 1], got "
                                       f"{self.feasibility_spin_fraction}")
-        if self.pose_reference not in ("previous", "first"):
+        if self.pose_reference not in POSE_REFERENCES:
             raise ParticlePolicyError(f"pose_reference: expected 'previous' (thesis) or 'first', got {self.pose_reference!r}")
         if not 0.0 <= self.start_anchor_fraction <= 1.0:
             raise ParticlePolicyError(f"start_anchor_fraction: expected [0, 1], got {self.start_anchor_fraction}")
@@ -239,7 +229,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         elif len(self.down_block_types) != len(self.block_out_channels) or len(self.up_block_types) != len(self.block_out_channels):
             raise ParticlePolicyError("down_block_types, up_block_types and block_out_channels must have the same length")
 
-    # --- keys ---------------------------------------------------------------------------
+    # --- keys and labels ----------------------------------------------------------------
     @property
     def moving_key(self) -> str:
         return f"observation.particles.{self.moving_object}"
@@ -247,6 +237,18 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     @property
     def target_key(self) -> str:
         return f"observation.particles.{self.target_object}"
+
+    def label_index(self, label: str) -> int:
+        """Index of an action label in ``action_labels``: an exact label, or a task sentence
+        containing exactly one label word ("pour the grains into the cup" → pour)."""
+        text = str(label).strip().lower()
+        if text in self.action_labels:
+            return self.action_labels.index(text)
+        words = set(text.replace(",", " ").replace(".", " ").split())
+        hits = [a for a in self.action_labels if a in words]
+        if len(hits) == 1:
+            return self.action_labels.index(hits[0])
+        raise ParticlePolicyError(f"task {label!r}: unknown action label; expected one of {self.action_labels}")
 
     # --- LeRobot hooks ------------------------------------------------------------------
     def get_optimizer_preset(self) -> AdamConfig:

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-
 from lerobot.processor import (
     AddBatchDimensionProcessorStep,
     DeviceProcessorStep,
@@ -36,7 +35,7 @@ def make_particle_pre_post_processors(
 
     Normalisation to [-1, 1] (thesis 4.3.1) and the cup frame are *not* processor steps:
     the policy applies them itself with the bounds saved in its ``model.safetensors``
-    (``bounds_low`` / ``bounds_high`` buffers), because (a) the training-time augmentation
+    (``statistics.bounds_low`` / ``bounds_high`` buffers), because (a) the training-time augmentation
     (rotation about the vertical through the cup, isotropic scaling) must act on metres in
     the cup frame before normalisation, (b) planning needs the cup centre to return world
     poses, and (c) in ``lerobot-eval`` the policy's output feature becomes the env's (7,)

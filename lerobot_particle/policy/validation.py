@@ -197,7 +197,7 @@ def run_validation(policy_path, dataset_root, *, output=None, num_candidates: in
 
     policy = load_particle_policy(policy_path)
     episodes = load_prepared_episodes(dataset_root)
-    if (episodes.meta.N, episodes.meta.T) != (policy.config.n_particles, policy.config.horizon):
+    if (policy.config.n_particles, policy.config.horizon) != (episodes.meta.N, episodes.meta.T):
         raise ParticlePolicyError(f"{dataset_root}: N={episodes.meta.N}, T={episodes.meta.T} but the policy was trained "
                                   f"for N={policy.config.n_particles}, T={policy.config.horizon}")
     indices = [i for i in episodes.split(split) if actions == "all" or episodes.tasks[i] in actions.split(",")]

@@ -59,7 +59,10 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
             raise ParticleDataError(f"demo seed {seed}: the {name} is not visible in the first frame ({configuration})")
     depth_seen = noisy_depth(depth, rng, cfg.noise.depth_std_at_1m_m)
     seeds = seed_particles(masks, depth_seen, camera, cfg.particles)
-    poses = lambda inf: {"bottle": inf["T_world_bottle"], "cup": inf["T_world_cup"]}
+
+    def poses(inf: dict) -> dict:
+        return {"bottle": inf["T_world_bottle"], "cup": inf["T_world_cup"]}
+
     tracker = SimulatedTracker(camera, cfg.noise, rng)
     tracker.start(seeds, poses(info), num_frames_hint=env.spec.max_episode_steps if env.spec else 150)
     frames = [tracker.observe(poses(info), depth, labels, label_of)]

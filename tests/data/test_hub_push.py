@@ -8,11 +8,11 @@ import pytest
 from demo_factory import synthetic_demo
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from hub_stub import HubStub, patched_endpoint  # noqa: E402
+from hub_stub import HubStub, patched_endpoint
 
-from lerobot_particle.data.hub import dataset_description, push_particle_dataset  # noqa: E402
-from lerobot_particle.data.prepare import prepare_dataset  # noqa: E402
-from lerobot_particle.data.raw import write_raw_dataset  # noqa: E402
+from lerobot_particle.data.hub import dataset_description, push_particle_dataset
+from lerobot_particle.data.prepare import prepare_dataset
+from lerobot_particle.data.raw import write_raw_dataset
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-import torch  # noqa: E402
+import torch
 
 # One thread: on a small shared CPU, torch's default of one thread per core stalls badly
 # whenever another process holds a core.

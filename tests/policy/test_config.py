@@ -5,9 +5,9 @@ import math
 from pathlib import Path
 
 import pytest
+from lerobot.configs import PreTrainedConfig
 
 import lerobot_policy_particle  # noqa: F401  the discovery shim registers the policy
-from lerobot.configs import PreTrainedConfig
 from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

@@ -6,9 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from policy_helpers import make_tiny_policy
 
 import gym_pour  # noqa: F401
-from policy_helpers import make_tiny_policy
 from lerobot_particle.planning import get_arm, tool_offset_from_observation, track_ik
 from lerobot_particle.policy.errors import ParticlePolicyError
 
@@ -26,10 +26,10 @@ def test_the_executed_plan_is_the_one_the_arm_check_reported(tiny_meta, observed
     policy = make_tiny_policy(tiny_meta, feasibility_arm="franka").eval()
     res = policy.plan(observed["particles.bottle"], observed["particles.cup"], ["pour"], num_candidates=4,
                       generator=torch.Generator().manual_seed(0), robot_state=observed["agent_pos"])[0]
-    f = res["feasibility"]
-    assert f["arm"] == "franka" and 1 <= f["tried"] <= 4 and f["spin_deg"] in policy.config.feasibility_spins_deg
-    if not f["feasible"]:
-        assert f["tried"] == min(4, policy.config.feasibility_max_candidates)  # all were tried before giving up
+    f = res.feasibility
+    assert f.arm == "franka" and 1 <= f.tried <= 4 and f.spin_deg in policy.config.feasibility_spins_deg
+    if not f.feasible:
+        assert f.tried == min(4, policy.config.feasibility_max_candidates)  # all were tried before giving up
     # re-check the executed actions independently: same verdict, same first failure
     state = observed["agent_pos"][0].double().numpy()
     arm = get_arm("franka")
@@ -38,15 +38,15 @@ def test_the_executed_plan_is_the_one_the_arm_check_reported(tiny_meta, observed
 
     T_tool0[:3, :3] = Rotation.from_quat(state[3:7], scalar_first=True).as_matrix()
     T_tool0[:3, 3] = state[:3]
-    a = res["actions"].astype(np.float64)
+    a = res.actions.astype(np.float64)
     D = np.repeat(np.eye(4)[None], len(a), axis=0)
     D[:, :3, :3] = Rotation.from_quat(a[:, 3:7], scalar_first=True).as_matrix()
     D[:, :3, 3] = a[:, :3]
     ik = track_ik(arm, (D @ T_tool0)[None], state[7:], tool_offset_from_observation(arm, state[7:], T_tool0),
                   min_margin_rad=math.radians(policy.config.feasibility_min_margin_deg))
-    assert bool(ik.feasible[0]) == f["feasible"]
-    if not f["feasible"]:
-        assert abs(int(ik.first_failure[0]) - f["first_failure"]) <= 1  # float32 actions
+    assert bool(ik.feasible[0]) == f.feasible
+    if not f.feasible:
+        assert abs(int(ik.first_failure[0]) - f.first_failure) <= 1  # float32 actions
 
 
 def test_the_filter_needs_the_robot_state(tiny_meta, observed):

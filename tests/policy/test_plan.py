@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch
-
 from policy_helpers import make_tiny_policy
+
 from lerobot_particle import geometry as g
 from lerobot_particle.geometry import FeatureStats
 from lerobot_particle.policy.validation import load_prepared_episodes
@@ -32,29 +32,29 @@ def _plan(policy, scene, seed=3, M=8):
 
 def test_selected_candidate_is_the_one_matching_the_statistics(policy, scene):
     first = _plan(policy, scene)
-    feats = first["plan"].features
-    assert first["candidates"].shape == (8, 100, 25, 3)
+    feats = first.plan.features
+    assert first.candidates.shape == (8, 100, 25, 3)
     saved = policy.feature_stats("pour")
     try:
         for j in (2, 5):
             # Statistics centred on candidate j's features: eq. 4.10 must pick j.
-            policy.set_feature_stats({"pour": FeatureStats(mean=feats[j], cov=np.diag([1e-4, 1e-3, 1e-3]), count=10)})
+            policy.statistics.set_feature_stats({"pour": FeatureStats(mean=feats[j], cov=np.diag([1e-4, 1e-3, 1e-3]), count=10)})
             p = _plan(policy, scene)
-            assert p["plan"].index == j
-            np.testing.assert_allclose(p["candidates"], first["candidates"])  # same seed, same candidates
-            assert p["plan"].scores[j] == pytest.approx(0.0, abs=1e-9)
+            assert p.plan.index == j
+            np.testing.assert_allclose(p.candidates, first.candidates)  # same seed, same candidates
+            assert p.plan.scores[j] == pytest.approx(0.0, abs=1e-9)
             # Rotation correction sets the final relative angle to μ's θ_rel.
-            assert g.relative_angle(p["plan"].track, p["target_cup"]) == pytest.approx(feats[j][2], abs=1e-6)
+            assert g.relative_angle(p.plan.track, p.target_cup) == pytest.approx(feats[j][2], abs=1e-6)
     finally:
-        policy.set_feature_stats({"pour": saved})
+        policy.statistics.set_feature_stats({"pour": saved})
 
 
 def test_poses_and_actions_are_consistent_in_the_world_frame(policy, scene):
     p = _plan(policy, scene)
-    poses, actions = p["poses_world"], p["actions"]
+    poses, actions = p.poses_world, p.actions
     K = len(actions)  # >= T: retimed so that no control step turns or moves too far
     assert K >= 100 and poses.shape == (K, 4, 4) and actions.shape == (K, 7)
-    np.testing.assert_allclose(p["cup_centre"], scene["cup"][0].numpy().mean(axis=0), atol=1e-6)
+    np.testing.assert_allclose(p.cup_centre, scene["cup"][0].numpy().mean(axis=0), atol=1e-6)
     # anchored (start_anchor_fraction > 0): the plan starts on the observed cloud's centroid
     np.testing.assert_allclose(poses[0, :3, 3], scene["bottle"][0].numpy().mean(axis=0), atol=1e-6)
     for t in (1, K // 2, K - 1):
@@ -93,7 +93,7 @@ def test_env_clouds_of_any_size_are_resampled(policy, scene):
     for cloud in (dense, few):
         p = policy.plan(torch.as_tensor(cloud), scene["cup"], ["pour"], num_candidates=2,
                         generator=torch.Generator().manual_seed(0))[0]
-        assert p["candidates"].shape == (2, 100, 25, 3) and np.isfinite(p["actions"]).all()
+        assert p.candidates.shape == (2, 100, 25, 3) and np.isfinite(p.actions).all()
 
 
 def test_plan_chain_executes_pick_then_pour(tiny_meta):
@@ -108,6 +108,6 @@ def test_plan_chain_executes_pick_then_pour(tiny_meta):
     cup_t = torch.as_tensor(cup[None] + [0.4, 0.0, 0.0], dtype=torch.float32)
     chained = policy.plan(bottle, cup_t, "pour")[0]
     alone = single.plan(bottle, cup_t, "pour")[0]
-    assert [s["label"] for s in chained["stages"]] == ["pick", "pour"]
-    assert len(chained["actions"]) > len(alone["actions"])
-    np.testing.assert_allclose(chained["actions"][0], [0, 0, 0, 1, 0, 0, 0], atol=1e-6)  # starts where it is
+    assert [s.label for s in chained.stages] == ["pick", "pour"]
+    assert len(chained.actions) > len(alone.actions)
+    np.testing.assert_allclose(chained.actions[0], [0, 0, 0, 1, 0, 0, 0], atol=1e-6)  # starts where it is

@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 import torch
-
 from policy_helpers import make_tiny_policy
+
 from lerobot_particle import geometry as g
 from lerobot_particle.data import load_particle_meta
+from lerobot_particle.geometry.transforms import matrix_to_quaternion_wxyz
+from lerobot_particle.planning import relative_pose_actions
 from lerobot_particle.policy import ParticleDiffusionPolicy, ParticlePolicyError
-from lerobot_particle.policy.modeling_particle import relative_pose_actions, rotation_to_quaternion_wxyz
 
 
 @pytest.fixture(scope="module")
@@ -29,9 +30,9 @@ def _batch(meta, indices=(0, 1, 2)):
 def test_stats_and_bounds_come_from_the_dataset(policy, tiny_meta):
     meta = load_particle_meta(tiny_meta.root)
     for i, label in enumerate(policy.config.action_labels):
-        np.testing.assert_allclose(policy.feature_mean[i].numpy(), meta.feature_stats[label].mean)
-        np.testing.assert_allclose(policy.feature_cov[i].numpy(), meta.feature_stats[label].cov)
-    lo, hi = policy.bounds.low, policy.bounds.high
+        np.testing.assert_allclose(policy.statistics.feature_mean[i].numpy(), meta.feature_stats[label].mean)
+        np.testing.assert_allclose(policy.statistics.feature_cov[i].numpy(), meta.feature_stats[label].cov)
+    lo, hi = policy.statistics.bounds.low, policy.statistics.bounds.high
     amin = np.asarray(tiny_meta.stats["action"]["min"]).reshape(-1, 3).min(axis=0)
     amax = np.asarray(tiny_meta.stats["action"]["max"]).reshape(-1, 3).max(axis=0)
     assert np.all(lo < amin) and np.all(hi > amax)
@@ -55,7 +56,7 @@ def test_save_load_round_trip_gives_identical_plans(policy, tiny_meta, tmp_path)
     assert (tmp_path / "ckpt" / "model.safetensors").is_file()
     loaded = ParticleDiffusionPolicy.from_pretrained(tmp_path / "ckpt")
     for name in ("bounds_low", "bounds_high", "feature_mean", "feature_cov", "feature_count"):
-        torch.testing.assert_close(getattr(loaded, name), getattr(policy, name))
+        torch.testing.assert_close(getattr(loaded.statistics, name), getattr(policy.statistics, name))
     batch = _batch(tiny_meta, (3,))
     obs = {"observation.particles.bottle": batch["observation.particles.bottle"] + 0.4,
            "observation.particles.cup": batch["observation.particles.cup"] + 0.4, "task": batch["task"]}
@@ -72,7 +73,8 @@ def test_quaternion_matches_rotation(rng):
     for _ in range(20):
         axis, angle = rng.normal(size=3), rng.uniform(-np.pi, np.pi)
         R = g.axis_angle_matrix(axis, angle)
-        w, x, y, z = rotation_to_quaternion_wxyz(R)
+        w, x, y, z = matrix_to_quaternion_wxyz(R)
+        assert w >= 0
         Rq = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
@@ -116,9 +118,9 @@ def test_unknown_task_label(policy, tiny_meta):
 
 
 def test_task_sentence_with_one_label_is_accepted(policy):
-    assert policy.label_index("Pour the grains into the cup.") == 1
+    assert policy.config.label_index("Pour the grains into the cup.") == 1
     with pytest.raises(ParticlePolicyError):
-        policy.label_index("pick and place")
+        policy.config.label_index("pick and place")
 
 
 @pytest.mark.parametrize("shape,match", [((1, 2, 3), "at least 3"), ((1, 30, 2), "expected"), ((30,), "expected")])
@@ -132,6 +134,7 @@ def test_bad_observation_shapes(policy, shape, match):
 
 def test_dataset_without_particle_features(tmp_path):
     from lerobot.configs.types import FeatureType, PolicyFeature
+
     from lerobot_particle.policy import ParticleDiffusionConfig
 
     cfg = ParticleDiffusionConfig(device="cpu", input_features={"observation.state": PolicyFeature(FeatureType.STATE, (6,))},
@@ -156,6 +159,7 @@ def test_dataset_without_particle_meta(tiny_meta, tmp_path):
 def test_checkpoint_of_another_policy_type(tmp_path):
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
     from lerobot_particle.policy.validation import load_particle_policy
 
     cfg = DiffusionConfig(device="cpu", input_features={"observation.state": PolicyFeature(FeatureType.STATE, (2,))},

@@ -7,8 +7,8 @@ import subprocess
 import numpy as np
 import pytest
 import torch
-
 from policy_helpers import REPO, cli_env, lerobot_train_exe
+
 from lerobot_particle.policy import ParticleDiffusionPolicy
 
 
@@ -19,7 +19,7 @@ def test_lerobot_train_writes_a_loadable_checkpoint(trained_checkpoint):
     assert cfg["type"] == "particle" and cfg["drop_n_last_frames"] == 0
     assert (trained_checkpoint / "policy_preprocessor.json").is_file()
     policy = ParticleDiffusionPolicy.from_pretrained(trained_checkpoint)
-    assert int(policy.feature_count.sum()) > 0, "feature statistics were not saved with the checkpoint"
+    assert int(policy.statistics.feature_count.sum()) > 0, "feature statistics were not saved with the checkpoint"
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(trained_checkpoint))
     rng = np.random.default_rng(0)
     obs = {"observation.particles.bottle": torch.as_tensor(rng.normal(0.3, 0.03, (2, 60, 3)), dtype=torch.float32),
@@ -63,10 +63,9 @@ def test_validate_rejects_another_policy_type(tmp_path, tiny_dataset, capsys):
 
 def test_push_to_hub_writes_a_model_card(trained_checkpoint, monkeypatch):
     """``push_model_to_hub`` of the checkpoint against the local hub stub (offline)."""
+    from hub_stub import HubStub, patched_endpoint
     from huggingface_hub import RepoCard
     from lerobot.configs.train import TrainPipelineConfig
-
-    from hub_stub import HubStub, patched_endpoint
 
     policy = ParticleDiffusionPolicy.from_pretrained(trained_checkpoint)
     train_cfg = TrainPipelineConfig.from_pretrained(trained_checkpoint)

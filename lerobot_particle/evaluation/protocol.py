@@ -1,0 +1,10 @@
+"""The evaluation protocol (thesis 5.2) as constants shared by ``grid-eval``, ``--env.type=pour``
+and the robot-demonstration recorder, so that they cannot drift apart."""
+
+#: Control steps (10 Hz) per trial: 20 s hold a retimed plan (~110 steps) and time for the grains to settle.
+EPISODE_STEPS = 200
+#: The bottle starts grasped and lifted this high (metres): where the human demonstrations' pour
+#: phase starts (thesis 5.2 puts the bottle in the gripper by hand and evaluates the pour).
+START_LIFT_M = 0.09
+#: Thesis 5.6 evaluates the Kinova on the second row of the grid.
+KINOVA_ROW2 = ("A2->B2", "A2->C2", "B2->A2", "B2->C2", "C2->A2", "C2->B2")

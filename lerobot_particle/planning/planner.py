@@ -1,0 +1,275 @@
+"""The planner: M candidate tracks → the motion an arm executes (thesis 4.3.2, 4.4, and beyond).
+
+For one scene and one action label: Mahalanobis selection (eq. 4.10) → rotation correction →
+rigid poses (PCA + Kabsch-Umeyama) → execution poses (anchored to the observed cloud, retimed)
+→ optionally the arm's feasibility: candidates in order of D_M², each also spun about the
+bottle's own vertical axis, until the arm's IK can follow one. Pure numpy; the diffusion model
+that samples the candidates is passed in as a function, so the planner is testable without it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import geometry as g
+from ..geometry import FeatureStats
+from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_quaternion, translated
+from .actions import displacement_actions, world_displacements
+from .feasibility import TrackIK, tool_offset_from_observation, track_ik
+from .kinematics import get_arm
+from .plan import Plan, plan_from_candidates
+
+POSE_REFERENCES = ("first", "previous")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """What the planner does with the candidates; the policy config carries the same fields.
+
+    Thesis 4.4 / 4.3.2: ``use_selection`` (eq. 4.10; off: candidate 0, single inference),
+    ``use_rotation_correction`` over the final ``correction_fraction`` of the steps.
+
+    Execution, beyond the thesis: ``execution_smoothing_window`` (Savitzky-Golay over time of
+    the selected track; generated clouds jitter and Kabsch turns jitter into rotations a
+    controller cannot follow); ``pose_reference`` "first" fits every frame to frame 0 so
+    per-step errors of a not-quite-rigid cloud do not accumulate, "previous" is the thesis'
+    chained Kabsch; ``start_anchor_fraction``: the generated first frame's offset from the
+    observed cloud fades out over this share of the plan, so the motion is executed relative
+    to the target; retiming keeps one step below ``max_rotation_step_deg`` and
+    ``max_translation_step_m`` (0 disables it).
+
+    Feasibility for ``feasibility_arm`` (None: off): at most ``feasibility_max_candidates``
+    candidates in order of D_M², each with both pose references and each spin of
+    ``feasibility_spins_deg`` about the bottle's own axis (applied over the first
+    ``feasibility_spin_fraction`` of the plan: a round bottle's spin only changes where the
+    hand holds it); the first path whose IK keeps ``feasibility_min_margin_deg`` from every
+    joint limit is executed, else the one followed longest.
+    """
+
+    use_selection: bool = True
+    use_rotation_correction: bool = True
+    correction_fraction: float = 0.25
+    execution_smoothing_window: int = 21
+    pose_reference: str = "first"
+    start_anchor_fraction: float = 0.5
+    max_rotation_step_deg: float = 5.0
+    max_translation_step_m: float = 0.015
+    feasibility_arm: str | None = None
+    feasibility_min_margin_deg: float = 2.0
+    feasibility_spins_deg: tuple[float, ...] = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
+    feasibility_spin_fraction: float = 0.4
+    # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
+    feasibility_max_candidates: int = 10
+
+    @classmethod
+    def from_config(cls, config) -> PlannerConfig:
+        """The planner fields of any object that has them (e.g. ``ParticleDiffusionConfig``)."""
+        return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(cls)})
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """The arm as observed: joint angles ``q_rad`` (7,) and the tool pose ``T_base_tool`` (4, 4)."""
+
+    q_rad: np.ndarray
+    T_base_tool: np.ndarray
+
+    @classmethod
+    def from_observation_state(cls, state) -> ArmState:
+        """From one ``observation.state`` row (14,): tool xyz (m), quaternion wxyz, 7 joint angles (rad)."""
+        s = np.asarray(state, dtype=np.float64)
+        return cls(q_rad=s[7:14].copy(), T_base_tool=pose_from_position_quaternion(s[:3], s[3:7]))
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """The arm check of the executed path: ``tried`` candidates, the ``spin_deg`` and
+    ``pose_reference`` that were executed, the first failing step (-1: none), the joints at
+    the end ``q_end`` (7,) rad and the smallest joint-limit margin (rad) along the path."""
+
+    arm: str
+    feasible: bool
+    tried: int
+    pose_reference: str
+    spin_deg: float
+    first_failure: int
+    q_end: np.ndarray
+    min_margin_rad: float
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What one scene's plan executes.
+
+    ``plan``: the chosen candidate's :class:`Plan` (cup frame); ``candidates`` (M, T, N, 3)
+    cup frame; ``cup_centre`` (3,) world; ``target_cup`` (N, 3) the target cloud, cup frame;
+    ``poses_world`` (K, 4, 4) the object's poses; ``actions`` (K, 7) ``relative_pose_wxyz``;
+    ``feasibility`` (None without an arm); ``stages``: each label's result when a chain of
+    labels was planned (the last stage's fields are repeated at the top).
+    """
+
+    label: str
+    plan: Plan
+    candidates: np.ndarray
+    cup_centre: np.ndarray
+    target_cup: np.ndarray
+    poses_world: np.ndarray
+    actions: np.ndarray
+    feasibility: Feasibility | None = None
+    stages: tuple[PlanResult, ...] = ()
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    feasible: bool
+    reach: int  # steps the arm follows (all of them when feasible)
+    plan: Plan
+    poses: np.ndarray
+    D_world: np.ndarray
+    ik: TrackIK
+    spin_index: int
+    pose_reference: str
+
+
+#: (moving world cloud (n, 3), target world cloud (n, 3), label) -> (candidates (M, T, N, 3),
+#: moving (N, 3), target (N, 3), cup centre (3,)), all but the centre in the cup frame.
+SampleCandidates = Callable[[np.ndarray, np.ndarray, str], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+
+
+class Planner:
+    """Turns candidate tracks into an executable plan (see the module docstring)."""
+
+    def __init__(self, config: PlannerConfig):
+        if config.pose_reference not in POSE_REFERENCES:
+            raise g.GeometryError(f"pose_reference: expected one of {POSE_REFERENCES}, got {config.pose_reference!r}")
+        self.config = config
+        self.arm = get_arm(config.feasibility_arm) if config.feasibility_arm else None
+
+    def plan_chain(self, labels: Sequence[str], moving_world, target_world, sample: SampleCandidates,
+                   stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None) -> PlanResult:
+        """Plan ``labels`` in turn (e.g. pick, then pour): each stage is conditioned on the moving
+        cloud carried rigidly by the previous stage's final displacement; the actions are the
+        displacements since the first stage's first frame."""
+        cloud, target = np.asarray(moving_world, dtype=np.float64), np.asarray(target_world, dtype=np.float64)
+        D_acc, parts, stages = np.eye(4), [], []
+        for k, label in enumerate(labels):
+            candidates, moving_cup, target_cup, centre = sample(cloud, target, label)
+            res = self.plan_candidates(label, candidates, moving_cup, target_cup, centre, stats_for, arm_state)
+            P = res.poses_world
+            D = P @ np.linalg.inv(P[0]) @ D_acc
+            parts.append(D if k == 0 else D[1:])
+            step = P[-1] @ np.linalg.inv(P[0])
+            cloud = cloud @ step[:3, :3].T + step[:3, 3]
+            D_acc = D[-1]
+            if arm_state is not None:  # the next stage starts where this one's IK ended
+                arm_state = ArmState(res.feasibility.q_end, step @ arm_state.T_base_tool)
+            stages.append(res)
+        D_all = np.concatenate(parts)
+        actions = np.concatenate([D_all[:, :3, 3], matrix_to_quaternion_wxyz(D_all[:, :3, :3])], axis=1)
+        return dataclasses.replace(stages[-1], stages=tuple(stages), actions=actions.astype(np.float32),
+                                   poses_world=D_all @ stages[0].poses_world[0])
+
+    def plan_candidates(self, label: str, candidates, moving_cup, target_cup, cup_centre,
+                        stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None) -> PlanResult:
+        """One label's plan from its candidates (M, T, N, 3) and the observed clouds (N, 3), cup
+        frame; ``stats_for(label)`` gives μ_a, Σ_a (asked only when selection or correction is on)."""
+        cfg = self.config
+        need_stats = cfg.use_selection or cfg.use_rotation_correction
+        stats = stats_for(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
+        plan = self.select(candidates, target_cup, stats)
+        poses = self.execution_poses(plan, moving_cup)
+        D_world = world_displacements(poses, cup_centre)
+        feasibility = None
+        if arm_state is not None:
+            if self.arm is None:
+                raise g.GeometryError("arm_state given but the planner has no feasibility_arm; set one or pass None")
+            attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
+                                                   arm_state)
+            plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
+            ik, k = attempt.ik, attempt.spin_index
+            feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
+                                      pose_reference=attempt.pose_reference, spin_deg=float(self._spins_deg()[k]),
+                                      first_failure=int(ik.first_failure[k]), q_end=ik.q[k, -1].copy(),
+                                      min_margin_rad=float(ik.margin_rad[k].min()))
+        poses_world = D_world @ translated(poses[0], cup_centre)
+        return PlanResult(label=label, plan=plan, candidates=candidates, cup_centre=cup_centre, target_cup=target_cup,
+                          poses_world=poses_world, actions=displacement_actions(D_world), feasibility=feasibility)
+
+    def select(self, candidates, target_cup, stats: FeatureStats, index: int | None = None,
+               pose_reference: str | None = None) -> Plan:
+        """Selection, correction and rigid poses (:func:`plan_from_candidates`) as configured;
+        ``index`` / ``pose_reference`` override the choice of candidate and pose estimate."""
+        cfg = self.config
+        return plan_from_candidates(candidates, target_cup, stats, select=cfg.use_selection,
+                                    correct=cfg.use_rotation_correction, correction_fraction=cfg.correction_fraction,
+                                    smoothing_window=cfg.execution_smoothing_window, index=index,
+                                    pose_reference=pose_reference or cfg.pose_reference)
+
+    def execution_poses(self, plan: Plan, moving_cup: np.ndarray) -> np.ndarray:
+        """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving
+        cloud, then retimed."""
+        cfg = self.config
+        poses = plan.poses
+        if cfg.start_anchor_fraction > 0:
+            poses = g.anchor_start(poses, moving_cup.mean(axis=0) - plan.track[0].mean(axis=0), cfg.start_anchor_fraction)
+        if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
+            poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
+        return poses
+
+    def _spins_deg(self) -> list[float]:
+        return [0.0] + [a for a in self.config.feasibility_spins_deg if a != 0]
+
+    def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
+                         arm_state: ArmState) -> tuple[_Attempt, int]:
+        """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
+        it follows longest; and how many candidates were tried."""
+        cfg = self.config
+        order = np.argsort(plan.scores, kind="stable") if cfg.use_selection else np.arange(len(candidates))
+        order = order[:max(1, cfg.feasibility_max_candidates)]
+        moving_world = moving_cup + cup_centre
+        try:  # the bottle's own vertical axis: its visible half-shell's centroid lies off it
+            axis_xy, _ = g.vertical_axis_xy(moving_world)
+        except g.GeometryError:
+            axis_xy = moving_world.mean(axis=0)[:2]
+        # a generated, not quite rigid, track reads differently with either pose estimate;
+        # either is its motion
+        references = [cfg.pose_reference] + [r for r in POSE_REFERENCES if r != cfg.pose_reference]
+        best, tried = None, 0
+        for tried, index in enumerate(order, start=1):
+            for reference in references:
+                if index == plan.index and reference == cfg.pose_reference:
+                    plan_i, poses_i = plan, poses
+                else:
+                    plan_i = self.select(candidates, target_cup, stats, int(index), reference)
+                    poses_i = self.execution_poses(plan_i, moving_cup)
+                attempt = self._follow(plan_i, poses_i, reference, world_displacements(poses_i, cup_centre), axis_xy,
+                                       arm_state)
+                if best is None or attempt.reach > best.reach:
+                    best = attempt
+                if attempt.feasible:
+                    return best, tried
+        return best, tried
+
+    def _follow(self, plan: Plan, poses, reference: str, D_world, axis_xy, arm_state: ArmState) -> _Attempt:
+        """IK of the arm's tool along D_world (K, 4, 4) and each spin of it about the bottle axis
+        (one batch); the first feasible spin, else the one followed longest."""
+        cfg = self.config
+        spins = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
+                             for a in cfg.feasibility_spins_deg if a != 0]
+        Ds = np.stack(spins)
+        q0, T_tool0 = arm_state.q_rad, arm_state.T_base_tool
+        ik = track_ik(self.arm, Ds @ T_tool0, q0, tool_offset_from_observation(self.arm, q0, T_tool0),
+                      min_margin_rad=math.radians(cfg.feasibility_min_margin_deg))
+        ok = np.nonzero(ik.feasible)[0]
+        if ok.size:
+            k, reach = int(ok[0]), len(poses)
+        else:
+            k = int(np.argmax(ik.first_failure))
+            reach = int(ik.first_failure[k])
+        return _Attempt(feasible=bool(ok.size), reach=reach, plan=plan, poses=poses, D_world=Ds[k], ik=ik, spin_index=k,
+                        pose_reference=reference)

@@ -1,0 +1,121 @@
+"""The planner without the model: synthetic candidates → selection → poses → feasibility → actions."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from lerobot_particle import geometry as g
+from lerobot_particle.planning import ArmState, Planner, PlannerConfig, get_arm, tool_pose_and_jacobian
+
+TOOL = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]], dtype=float)
+FRANKA_HOME_RAD = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """M = 6 candidates: one demonstration-like pour and five rotated about the cup, cup frame."""
+    rng = np.random.default_rng(0)
+    track, cup = g.synthetic_pour(rng, T=100, n_bottle=25, n_cup=25)
+    centre = cup.mean(axis=0)
+    track, cup = track - centre, cup - centre
+    cands = [track] + [g.apply_similarity(track, g.similarity_about(np.zeros(3), a, 1.0)) for a in (0.6, 1.2, -0.6, -1.2, 2.5)]
+    feats = np.stack([g.trajectory_features(c, cup) for c in cands])
+    stats = g.FeatureStats(mean=feats[0], cov=np.diag([1e-4, 1e-2, 1e-2]), count=10)
+    return {"candidates": np.stack(cands), "cup": cup, "moving": track[0], "stats": stats,
+            "centre": np.array([0.5, 0.0, 0.1])}
+
+
+def _plan(planner, scene, arm_state=None, label="pour"):
+    return planner.plan_candidates(label, scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                   lambda _: scene["stats"], arm_state)
+
+
+def test_the_planner_does_not_need_torch():
+    code = "import sys, lerobot_particle.planning; assert 'torch' not in sys.modules, 'planning imported torch'"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_selection_picks_the_candidate_matching_the_statistics(scene):
+    res = _plan(Planner(PlannerConfig()), scene)
+    assert res.plan.index == 0 and res.plan.scores[0] == pytest.approx(0.0, abs=1e-9)
+    assert res.feasibility is None and res.label == "pour"
+    # single inference executes candidate 0 whatever its score; a shifted statistic moves selection
+    single = Planner(PlannerConfig(use_selection=False, use_rotation_correction=False))
+    assert single.plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                  lambda _: pytest.fail("statistics asked for")).plan.index == 0
+
+
+def test_actions_replay_the_world_poses(scene):
+    res = _plan(Planner(PlannerConfig()), scene)
+    K = len(res.actions)
+    assert res.poses_world.shape == (K, 4, 4) and res.actions.dtype == np.float32
+    np.testing.assert_allclose(res.actions[0], [0, 0, 0, 1, 0, 0, 0], atol=1e-6)
+    # anchored: the plan starts on the observed cloud's centroid, in the world frame
+    np.testing.assert_allclose(res.poses_world[0, :3, 3], scene["moving"].mean(axis=0) + scene["centre"], atol=1e-9)
+    for t in (K // 2, K - 1):
+        D = np.eye(4)
+        D[:3, :3] = Rotation.from_quat(res.actions[t, 3:].astype(float), scalar_first=True).as_matrix()
+        D[:3, 3] = res.actions[t, :3]
+        np.testing.assert_allclose(D @ res.poses_world[0], res.poses_world[t], atol=1e-4)
+    # retimed: no step turns more than the limit
+    steps = g.rotation_angle(res.poses_world[1:, :3, :3] @ np.swapaxes(res.poses_world[:-1, :3, :3], 1, 2))
+    assert np.degrees(steps).max() <= PlannerConfig().max_rotation_step_deg + 1e-6
+
+
+def test_a_chain_continues_from_the_previous_stage(scene):
+    calls = []
+
+    def sample(moving_world, target_world, label):
+        calls.append((label, moving_world.mean(axis=0)))
+        return scene["candidates"], moving_world - scene["centre"], scene["cup"], scene["centre"]
+
+    planner = Planner(PlannerConfig())
+    moving_world = scene["moving"] + scene["centre"]
+    one = planner.plan_chain(["pour"], moving_world, scene["cup"] + scene["centre"], sample, lambda _: scene["stats"])
+    two = planner.plan_chain(["pick", "pour"], moving_world, scene["cup"] + scene["centre"], sample,
+                             lambda _: scene["stats"])
+    assert [s.label for s in two.stages] == ["pick", "pour"]
+    assert len(two.actions) == 2 * len(one.actions) - 1
+    # the second stage starts where the first one's motion ended
+    end = one.poses_world[-1] @ np.linalg.inv(one.poses_world[0])
+    np.testing.assert_allclose(calls[-1][1], end[:3, :3] @ calls[-2][1] + end[:3, 3], atol=1e-9)
+
+
+def test_feasibility_reports_the_executed_attempt(scene):
+    arm = get_arm("franka")
+    T_tool, _ = tool_pose_and_jacobian(arm, FRANKA_HOME_RAD[None], TOOL)
+    # put the scene in front of the arm, the bottle at the tool
+    state = ArmState(q_rad=FRANKA_HOME_RAD, T_base_tool=T_tool[0])
+    offset = T_tool[0, :3, 3] - (scene["moving"].mean(axis=0) + scene["centre"])
+    shifted = {**scene, "centre": scene["centre"] + offset}
+    planner = Planner(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=3))
+    res = _plan(planner, shifted, state)
+    f = res.feasibility
+    assert f.arm == "franka" and 1 <= f.tried <= 3 and f.spin_deg in planner.config.feasibility_spins_deg
+    assert f.q_end.shape == (7,) and f.pose_reference in ("first", "previous")
+    assert f.feasible == (f.first_failure == -1)
+    if f.feasible:
+        assert f.min_margin_rad >= math.radians(planner.config.feasibility_min_margin_deg)
+
+
+def test_an_arm_state_without_an_arm_is_an_error(scene):
+    with pytest.raises(g.GeometryError, match="feasibility_arm"):
+        _plan(Planner(PlannerConfig()), scene, ArmState(np.zeros(7), np.eye(4)))
+    with pytest.raises(g.GeometryError, match="pose_reference"):
+        Planner(PlannerConfig(pose_reference="sideways"))
+
+
+def test_from_config_reads_the_policy_fields():
+    class Cfg:
+        pass
+
+    cfg = Cfg()
+    for f in PlannerConfig.__dataclass_fields__:
+        setattr(cfg, f, getattr(PlannerConfig(), f))
+    cfg.use_selection = False
+    assert PlannerConfig.from_config(cfg) == PlannerConfig(use_selection=False)
