@@ -13,7 +13,7 @@ DEMO_FLAGS ?=
 BASELINE ?= runs/baseline
 BASELINE_STEPS ?= 1500
 
-.PHONY: demo demo-synthetic baseline test test-slow bench venv clean
+.PHONY: demo demo-synthetic baseline test lint test-slow bench venv clean
 
 $(STAMP): pyproject.toml
 	@python_bin=$$(scripts/find_python.sh) || exit 1; \
@@ -43,8 +43,12 @@ baseline: $(STAMP)
 demo-synthetic: $(STAMP)
 	$(VENV)/bin/lerobot-particle demo
 
-test: $(STAMP)
+# The linter first (rules in pyproject.toml), then the fast tests.
+test: lint
 	$(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow $(PYTEST_FLAGS)
