@@ -73,6 +73,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         samples whose observation and action label are zeroed (∅); guidance_scale is w of
         eq. 3.17 at inference (1.0 = conditional only, one UNet pass per step).
 
+    Weight averaging (beyond the thesis): ema_decay > 0 keeps an exponential moving average
+        of the model's weights, updated after every optimiser step (LeRobot calls the
+        policy's ``update()``), with diffusers' warm-up ``min(ema_decay, (1 + n) / (10 + n))``;
+        sampling then uses the averaged weights. 0 disables it (the thesis trains without).
+
     Planning (4.3.2, 4.4) and execution: num_candidates M, then the fields of
         :class:`~lerobot_particle.planning.PlannerConfig` (selection, rotation correction,
         smoothing, anchoring, retiming, pose reference, the arm's feasibility search), and
@@ -141,6 +146,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # Classifier-free guidance.
     condition_dropout_prob: float = 0.1
     guidance_scale: float = 1.0
+
+    # Exponential moving average of the weights, used for sampling (0: off).
+    ema_decay: float = 0.0
 
     # Planning and execution: the fields of planning.PlannerConfig (its docstring says what
     # each does), with its defaults.
@@ -217,6 +225,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             raise ParticlePolicyError(f"n_particles >= 3 and horizon >= 2 needed, got {self.n_particles}, {self.horizon}")
         if len(set(self.action_labels)) != len(self.action_labels) or not self.action_labels:
             raise ParticlePolicyError(f"action_labels: expected distinct labels, got {self.action_labels}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ParticlePolicyError(f"ema_decay: expected [0, 1) (0 disables the weight average), got {self.ema_decay}")
         if not 0.0 <= self.condition_dropout_prob < 1.0:
             raise ParticlePolicyError(f"condition_dropout_prob: expected [0, 1), got {self.condition_dropout_prob}")
         if self.num_candidates < 1 or self.num_inference_steps < 1:

@@ -17,6 +17,8 @@ at t = 0, world axes, z up, metres) normalised to [-1, 1] per axis with bounds k
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 import torch.nn.functional as F  # noqa: N812
@@ -98,6 +100,10 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         self.model = ParticleDiffusionModel(config)
+        self.ema_model = None
+        if config.ema_decay > 0:  # the averaged weights that sample; not optimised
+            self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
+            self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.statistics = ParticleStatistics(config.action_labels)
         if dataset_stats is not None:
             self.statistics.set_bounds_from_dataset_stats(dataset_stats, config)
@@ -107,6 +113,19 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
     def get_optim_params(self):
         return self.model.parameters()
+
+    @torch.no_grad()
+    def update(self) -> None:
+        """After an optimiser step (LeRobot calls it): move the averaged weights towards the model's."""
+        if self.ema_model is None:
+            return
+        n = int(self.ema_updates)
+        decay = min(self.config.ema_decay, (1 + n) / (10 + n))
+        for avg, p in zip(self.ema_model.parameters(), self.model.parameters()):
+            avg.lerp_(p.detach(), 1.0 - decay)
+        for avg, b in zip(self.ema_model.buffers(), self.model.buffers()):
+            avg.copy_(b)
+        self.ema_updates += 1
 
     def reset(self):
         """Forget the plan; the next ``select_action`` plans again. Call on ``env.reset()``."""
@@ -165,7 +184,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         normalize = self.statistics.normalize
         # (B * M, ...): the candidates of one scene side by side
         moving_m, target_m = (normalize(x).repeat_interleave(M, dim=0) for x in (moving, target))
-        image = self.model.sample(moving_m, target_m, labels.repeat_interleave(M, dim=0), generator=generator)
+        sampler = self.ema_model if self.ema_model is not None else self.model
+        image = sampler.sample(moving_m, target_m, labels.repeat_interleave(M, dim=0), generator=generator)
         tracks = self.statistics.denormalize(image_to_track(image))
         return tracks.reshape(B, M, cfg.horizon, cfg.n_particles, 3)
 

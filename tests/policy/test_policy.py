@@ -169,3 +169,37 @@ def test_checkpoint_of_another_policy_type(tmp_path):
         load_particle_policy(tmp_path)
     with pytest.raises(ParticlePolicyError, match="ParticleDiffusionConfig"):
         ParticleDiffusionPolicy.from_pretrained(tmp_path)
+
+
+def test_weight_average_follows_the_optimiser_and_samples(tiny_meta, tmp_path):
+    policy = make_tiny_policy(tiny_meta, ema_decay=0.5)
+    assert policy.ema_model is not None and not any(p.requires_grad for p in policy.ema_model.parameters())
+    assert all(id(p) not in {id(q) for q in policy.ema_model.parameters()} for p in policy.get_optim_params())
+    opt = torch.optim.Adam(policy.get_optim_params(), lr=1e-2)
+    policy.train()
+    for _ in range(3):
+        before = [p.detach().clone() for p in policy.ema_model.parameters()]
+        loss, _ = policy.forward(_batch(tiny_meta, (0, 1)))
+        loss.backward()
+        opt.step()
+        opt.zero_grad()
+        n = int(policy.ema_updates)
+        decay = min(0.5, (1 + n) / (10 + n))
+        policy.update()
+        for avg, old, p in zip(policy.ema_model.parameters(), before, policy.model.parameters()):
+            torch.testing.assert_close(avg, decay * old + (1 - decay) * p.detach())
+    assert int(policy.ema_updates) == 3
+    # sampling reads the averaged weights: perturbing the trained ones changes nothing
+    policy.eval()
+    batch = _batch(tiny_meta, (2,))
+    args = (batch["observation.particles.bottle"], batch["observation.particles.cup"], batch["task"], 2)
+    a = policy.generate_tracks(*args, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        for p in policy.model.parameters():
+            p.add_(1.0)
+    b = policy.generate_tracks(*args, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    policy.save_pretrained(tmp_path / "ema")
+    loaded = ParticleDiffusionPolicy.from_pretrained(tmp_path / "ema").eval()
+    c = loaded.generate_tracks(*args, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(a, c, rtol=0, atol=0)
