@@ -14,21 +14,12 @@ import os
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-from gymnasium.envs.registration import register  # noqa: E402
-
-from . import grading, transforms  # noqa: E402,F401
+from . import grading, transforms  # noqa: F401
 from .errors import PourEnvError
-from .scene import (BOTTLE_VARIANTS, CUP_VARIANTS, GRID_POSITIONS_M, configuration_names,
-                    get_configuration)
+from .scene import BOTTLE_VARIANTS, CUP_VARIANTS, GRID_POSITIONS_M, configuration_names, get_configuration
+from .tasks import DEFAULT_EPISODE_STEPS, ENV_IDS, register_tasks
 
-__all__ = ["PourEnvError", "configuration_names", "get_configuration", "CUP_VARIANTS",
-           "BOTTLE_VARIANTS", "GRID_POSITIONS_M", "ENV_IDS"]
+__all__ = ["BOTTLE_VARIANTS", "CUP_VARIANTS", "DEFAULT_EPISODE_STEPS", "ENV_IDS", "GRID_POSITIONS_M",
+           "PourEnvError", "configuration_names", "get_configuration"]
 
-ENV_IDS = ("gym_pour/PourFranka-v0", "gym_pour/PourKinova-v0", "gym_pour/PourHuman-v0")
-
-register(id="gym_pour/PourFranka-v0", entry_point="gym_pour.env:PourEnv", max_episode_steps=150,
-         kwargs={"robot": "franka"})
-register(id="gym_pour/PourKinova-v0", entry_point="gym_pour.env:PourEnv", max_episode_steps=150,
-         kwargs={"robot": "kinova"})
-register(id="gym_pour/PourHuman-v0", entry_point="gym_pour.env:PourEnv", max_episode_steps=120,
-         kwargs={"robot": None})
+register_tasks()

@@ -1,16 +1,17 @@
-"""Operational-space control at the physics rate (500 Hz) and waypoint splines.
+"""Operational-space control at the physics rate (500 Hz), waypoint splines, minimum-jerk timing.
 
 OSC (Khatib): Lambda = (J M^-1 J^T)^-1, tau = J^T Lambda (a_ff + Kp e + Kd (v_des - v)) + bias
 + N^T tau_posture, with the dynamically consistent null-space projector N^T = I - J^T Lambda J M^-1.
-Gains Kp = 400 (position) / 300 (orientation) 1/s^2, critical damping (DESIGN.md part 2).
+Gains Kp = 400 (position) / 300 (orientation) 1/s^2, critical damping: the oracle pour is
+tracked within about 1 mm on average (docs/gym_pour.md, Tracking).
 The thesis executes on a Cartesian impedance controller (section 4.9); this is the simulated
 counterpart.
 """
 
 from __future__ import annotations
 
-import numpy as np
 import mujoco
+import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 
@@ -35,9 +36,6 @@ class OperationalSpaceController:
         self._err_rot = np.zeros(3)
         self._vec = np.zeros(nv)
         self._res = np.zeros(nv)
-
-    def site_pose(self, d: mujoco.MjData):
-        return d.site_xpos[self.site].copy(), d.site_xmat[self.site].reshape(3, 3).copy()
 
     def torque(self, d: mujoco.MjData, p_target, R_target, v_target=None, w_target=None,
                q_posture=None, a_target=None, alpha_target=None) -> np.ndarray:
@@ -80,6 +78,12 @@ class OperationalSpaceController:
 
 
 # --------------------------------------------------------------------------- splines
+def min_jerk(tau):
+    """Minimum-jerk time scaling s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5, tau clipped to [0, 1]."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t ** 3 * (10 - 15 * t + 6 * t * t)
+
+
 def hermite(p0, v0, p1, v1, T: float, t, with_acceleration: bool = False):
     """Cubic Hermite position and velocity (and acceleration) at time t in [0, T]."""
     s = np.clip(t / T, 0.0, 1.0)
@@ -143,6 +147,8 @@ def min_jerk_pose_path(key_poses, durations_s, dt_s: float):
     for (p0, R0), (p1, R1), dur in zip(key_poses[:-1], key_poses[1:], durations_s):
         n = max(int(round(dur / dt_s)), 1)
         tau = np.arange(1, n + 1) / n
+        # min_jerk's polynomial grouped 6 (tau tau) instead of (6 tau) tau: the two round
+        # differently in the last bit, and the oracle's actions depend on this grouping
         s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
         ps.append(p0[None] + s[:, None] * (p1 - p0)[None])
         sl = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([R0, R1])))

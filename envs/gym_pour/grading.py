@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import BottleSpec, CupSpec, GRAIN_RADIUS_M
+from .scene import GRAIN_RADIUS_M, BottleSpec, CupSpec
 from .transforms import inv_T, transform_points
 
 OUTCOMES = ("perfect", "near", "fail", "none")

@@ -18,17 +18,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from .control import min_jerk
 from .scene import BottleSpec, CupSpec
+from .transforms import tilt_after_yaw
 
 PHASES = ("pick", "pour", "place")
-
-
-def min_jerk(tau):
-    """Minimum-jerk time scaling s(tau), tau in [0, 1]."""
-    t = np.clip(tau, 0.0, 1.0)
-    return t ** 3 * (10 - 15 * t + 6 * t * t)
 
 
 def bezier2(p0, p1, p2, s):
@@ -99,9 +94,6 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
     place_xy = b0[:2] + np.clip(place_offset, -0.03, 0.03)
     p["place_xy_m"] = place_xy
 
-    def R_of(tilt, yaw):
-        return Rotation.from_rotvec(axis * tilt) * Rotation.from_rotvec(up * yaw)
-
     # key geometry: the opening over the cup at full tilt, slightly toward the bottle side
     rim_top = cup_c + up * cup.height_m
     open_final = rim_top + up * p["pour_height_m"] - d * p["pour_offset_frac"] * cup.inner_radius_rim_m
@@ -109,7 +101,7 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
     top = np.array([0, 0, bottle.height_m - hg])  # opening relative to the grip point (bottle frame)
 
     def grip_for_opening(opening, tilt, yaw):
-        return opening - R_of(tilt, yaw).apply(top)
+        return opening - tilt_after_yaw(axis, tilt, yaw).apply(top)
 
     # phase segments as (duration, function tau -> (grip point, tilt, yaw))
     grip0 = b0 + up * hg
@@ -200,7 +192,7 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
     fade[i_down:] = 0.0
     for k in range(3):
         grip[:, k] += fade * smooth_noise(n, rng, dt_s, 3.0, p["tremor_m"])
-    R = Rotation.from_rotvec(axis[None] * tilt[:, None]) * Rotation.from_rotvec(up[None] * yaw[:, None])
+    R = tilt_after_yaw(axis, tilt, yaw)
     base = grip - R.apply(np.array([0.0, 0.0, hg]))
     quats = R.as_quat(scalar_first=True)
     quats[quats[:, 0] < 0] *= -1

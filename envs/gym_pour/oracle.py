@@ -18,15 +18,11 @@ import math
 import numpy as np
 
 from .control import min_jerk_pose_path
-from .transforms import mat_to_quat, rot_axis, rot_z
+from .errors import PourEnvError
+from .transforms import mat_to_quat, rot_axis, rot_z, yaw_between
 
 POUR_ANGLE_RAD = math.radians(125.0)
 TALL_POUR_ANGLE_RAD = math.radians(135.0)
-
-
-def _yaw_between(u, v) -> float:
-    """Signed angle (rad) rotating horizontal u onto horizontal v about +z."""
-    return math.atan2(u[0] * v[1] - u[1] * v[0], u[0] * v[0] + u[1] * v[1])
 
 
 N_SEGMENTS = 9  # lift, transport, tilt x3, hold, untilt, return, settle
@@ -53,7 +49,9 @@ class OracleVariation:
     def sample(cls, rng: np.random.Generator, pour_angle_deg: float = 10.0, offset_m: float = 0.01,
                duration_frac: float = 0.2, height_m: float = 0.015, yaw_deg: float = 5.0) -> OracleVariation:
         """Uniform draws in ±each range (degrees, metres, fraction of each segment's duration)."""
-        u = lambda r, n=None: rng.uniform(-r, r, n)
+        def u(r, n=None):
+            return rng.uniform(-r, r, n)
+
         return cls(pour_angle_rad=math.radians(u(pour_angle_deg)), pour_offset_m=tuple(u(offset_m, 3)),
                    duration_scale=tuple(1.0 + u(duration_frac, N_SEGMENTS)), lift_height_m=u(height_m),
                    transport_height_m=u(height_m), yaw_rad=math.radians(u(yaw_deg)))
@@ -70,8 +68,6 @@ def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | Non
     env = env.unwrapped
     var = variation or OracleVariation()
     if len(var.duration_scale) != N_SEGMENTS or min(var.duration_scale) <= 0:
-        from .errors import PourEnvError
-
         raise PourEnvError(f"OracleVariation.duration_scale needs {N_SEGMENTS} positive factors, "
                            f"got {var.duration_scale}")
     dt = dt_s or 1.0 / env.control_hz
@@ -85,9 +81,9 @@ def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | Non
     a = np.cross(up, d)  # tilting about +a moves the bottle top toward the cup
     hand = -env.T_bottle_tcp[:3, 2]  # from the bottle axis toward the hand (bottle frame)
     if env.robot.grasp == "side":
-        psi = _yaw_between(hand, -d)
+        psi = yaw_between(hand, -d)
     else:
-        psi = min((_yaw_between(hand, a), _yaw_between(hand, -a)), key=abs)
+        psi = min((yaw_between(hand, a), yaw_between(hand, -a)), key=abs)
     Rz = rot_z(psi + var.yaw_rad)
     H = bottle.height_m
     top = np.array([0.0, 0.0, H])

@@ -1,4 +1,4 @@
-"""Compact MJCF arms generated from the makers' published kinematic tables (DESIGN.md part 2).
+"""Compact MJCF arms generated from the makers' published kinematic tables.
 
 Franka Emika Panda: modified (Craig) DH, T_{i-1,i} = RotX(alpha) TransX(a) RotZ(q) TransZ(d).
 Kinova Gen3 7-DoF: classic DH from its user guide, T_{i-1,i} = RotZ(q + offset) TransZ(d)
@@ -8,7 +8,7 @@ Links are capsules between joint origins plus a housing capsule along each joint
 masses approximate the makers' data; arm self-contacts are excluded (contype 2 /
 conaffinity 1: arm geoms touch the scene and grains, not each other). Torque motors with the
 makers' torque limits. The hand carries a "tcp" site; the held bottle becomes a child body of
-the hand (env.py). `dh_fk` is the numpy reference the MJCF must match.
+the hand (drivers.ArmDriver). `dh_fk` is the numpy reference the MJCF must match.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .transforms import make_T, mat_to_quat
+from .transforms import make_T, mat_to_quat, rot_x_cossin, rot_z_cossin
 
 PI = math.pi
 
@@ -82,20 +82,6 @@ GEN3 = RobotSpec(
 ROBOTS = {"franka": PANDA, "kinova": GEN3}
 
 
-def _rx(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def _rz(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
-def _T(R=None, p=None):
-    return make_T(R, p)
-
-
 def dh_fk(spec: RobotSpec, q) -> list:
     """Reference forward kinematics from the DH table: the list of 4x4 frames of joints
     1..7 (the frame each joint's angle lives in, after rotation) followed by the flange /
@@ -105,18 +91,18 @@ def dh_fk(spec: RobotSpec, q) -> list:
     if spec.convention == "modified":
         T = np.eye(4)
         for (a, d, al), qi in zip(spec.dh, q):
-            T = T @ _T(_rx(al)) @ _T(p=(a, 0, 0)) @ _T(_rz(qi)) @ _T(p=(0, 0, d))
+            T = T @ make_T(rot_x_cossin(al)) @ make_T(p=(a, 0, 0)) @ make_T(rot_z_cossin(qi)) @ make_T(p=(0, 0, d))
             frames.append(T)
         a, d, al = spec.flange
-        T = T @ _T(_rx(al)) @ _T(p=(a, 0, 0)) @ _T(p=(0, 0, d))
+        T = T @ make_T(rot_x_cossin(al)) @ make_T(p=(a, 0, 0)) @ make_T(p=(0, 0, d))
     else:
-        T = _T(_rx(spec.base_rot_x))
+        T = make_T(rot_x_cossin(spec.base_rot_x))
         for (al, a, d, off), qi in zip(spec.dh, q):
-            T = T @ _T(_rz(qi + off))
+            T = T @ make_T(rot_z_cossin(qi + off))
             frames.append(T)  # joint i rotates about z of this frame
-            T = T @ _T(p=(0, 0, d)) @ _T(p=(a, 0, 0)) @ _T(_rx(al))
+            T = T @ make_T(p=(0, 0, d)) @ make_T(p=(a, 0, 0)) @ make_T(rot_x_cossin(al))
     frames.append(T)
-    frames.append(T @ _T(_rz(spec.tcp_yaw_rad), (0, 0, 0)) @ _T(p=(0, 0, spec.tcp_offset_m)))
+    frames.append(T @ make_T(rot_z_cossin(spec.tcp_yaw_rad), (0, 0, 0)) @ make_T(p=(0, 0, spec.tcp_offset_m)))
     return frames
 
 
@@ -126,15 +112,15 @@ def _body_offsets(spec: RobotSpec):
     out = []
     if spec.convention == "modified":
         for a, d, al in spec.dh:
-            out.append((np.array([a, -d * math.sin(al), d * math.cos(al)]), _rx(al)))
+            out.append((np.array([a, -d * math.sin(al), d * math.cos(al)]), rot_x_cossin(al)))
         a, d, al = spec.flange
-        out.append((np.array([a, -d * math.sin(al), d * math.cos(al)]), _rx(al)))
+        out.append((np.array([a, -d * math.sin(al), d * math.cos(al)]), rot_x_cossin(al)))
     else:
-        out.append((np.zeros(3), _rx(spec.base_rot_x) @ _rz(spec.dh[0][3])))
-        for i, (al, a, d, off) in enumerate(spec.dh):
-            R = _rx(al)
+        out.append((np.zeros(3), rot_x_cossin(spec.base_rot_x) @ rot_z_cossin(spec.dh[0][3])))
+        for i, (al, a, d, _offset) in enumerate(spec.dh):
+            R = rot_x_cossin(al)
             if i + 1 < len(spec.dh):
-                R = R @ _rz(spec.dh[i + 1][3])
+                R = R @ rot_z_cossin(spec.dh[i + 1][3])
             out.append((np.array([a, 0.0, d]), R))
     return out
 
@@ -171,7 +157,7 @@ def robot_mjcf(spec: RobotSpec, bottle_body_xml: str, bottle_radius_m: float) ->
         depth += 1
     pos, R = offs[7]
     lines.append(f'<body name="flange" pos="{_f(pos)}" quat="{_f(mat_to_quat(R))}">')
-    Rh = _rz(spec.tcp_yaw_rad)
+    Rh = rot_z_cossin(spec.tcp_yaw_rad)
     lines.append(f'<body name="hand" quat="{_f(mat_to_quat(Rh))}">')
     off = spec.tcp_offset_m
     fy = bottle_radius_m + 0.009

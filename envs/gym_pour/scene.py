@@ -22,11 +22,12 @@ import math
 import numpy as np
 
 from .errors import PourEnvError
+from .transforms import quat_z, quat_zy
 
 # --------------------------------------------------------------------------- physics
-# Verified settings (DESIGN.md part 2): 2 ms, implicitfast, pyramidal, CG, stiff contacts.
+# 2 ms steps (500 Hz, the controller's rate), implicitfast, pyramidal cones, CG (scene_xml)
 TIMESTEP_S = 0.002
-CONTACT_SOLREF = "0.004 1"
+CONTACT_SOLREF = "0.004 1"  # time constant 2 steps, the stiffest MuJoCo integrates stably: grains stay out of walls
 CONTACT_SOLIMP = "0.9 0.95 0.001 0.5 2"
 
 TABLE_HALF_EXTENT_M = (0.65, 0.75)  # x, y half sizes of the table top
@@ -208,14 +209,6 @@ def _fmt(v) -> str:
     return " ".join(f"{x:.6g}" for x in np.atleast_1d(v))
 
 
-def _quat_zy(yaw: float, pitch: float) -> np.ndarray:
-    """Quaternion (wxyz) of Rz(yaw) @ Ry(pitch)."""
-    cz, sz = math.cos(yaw / 2), math.sin(yaw / 2)
-    cy, sy = math.cos(pitch / 2), math.sin(pitch / 2)
-    # (cz + sz k)(cy + sy j) = cz cy + cz sy j + sz cy k + sz sy (k j = -i)
-    return np.array([cz * cy, -sz * sy, cz * sy, sz * cy])
-
-
 def ring_wall_geoms(prefix: str, r0: float, r1: float, z0: float, z1: float, wall: float, n: int,
                     geom_attrs: str) -> list[str]:
     """Box ring approximating a (conical) wall whose inner surface goes from radius r0 at
@@ -231,7 +224,7 @@ def ring_wall_geoms(prefix: str, r0: float, r1: float, z0: float, z1: float, wal
     out = []
     for i in range(n):
         th = 2 * math.pi * i / n
-        q = _quat_zy(th, -beta)
+        q = quat_zy(th, -beta)
         pos = (rc * math.cos(th), rc * math.sin(th), zc)
         out.append(f'<geom name="{prefix}{i}" type="box" size="{_fmt((wall / 2, half_w, half_l))}" '
                    f'pos="{_fmt(pos)}" quat="{_fmt(q)}" {geom_attrs}/>')
@@ -245,8 +238,7 @@ def cup_body_xml(spec: CupSpec, pos, yaw: float = 0.0, name: str = "cup") -> str
              f'{spec.wall_m / 2:.6g}" pos="0 0 {spec.wall_m / 2:.6g}" {attrs}/>']
     geoms += ring_wall_geoms(f"{name}_wall", spec.inner_radius_bottom_m, spec.inner_radius_rim_m,
                              spec.wall_m, spec.height_m, spec.wall_m, spec.n_wall_boxes, attrs)
-    q = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
-    return (f'<body name="{name}" pos="{_fmt(pos)}" quat="{_fmt(q)}">\n  ' + "\n  ".join(geoms)
+    return (f'<body name="{name}" pos="{_fmt(pos)}" quat="{_fmt(quat_z(yaw))}">\n  ' + "\n  ".join(geoms)
             + "\n</body>")
 
 
@@ -265,6 +257,13 @@ def bottle_geoms_xml(spec: BottleSpec, name: str = "bottle") -> list[str]:
     g += ring_wall_geoms(f"{name}_neck", spec.opening_radius_m, spec.opening_radius_m,
                          spec.neck_start_m, spec.height_m - w / 2, w, 16, attrs)
     return g
+
+
+def bottle_body_xml(spec: BottleSpec, pos: str, free: bool) -> str:
+    """The <body> "bottle" at `pos` (MJCF text, m): free (a freejoint, the human env) or fixed to
+    its parent (the robot's hand)."""
+    joint = '<freejoint name="bottle"/>' if free else ""
+    return f'<body name="bottle" pos="{pos}">{joint}' + "\n".join(bottle_geoms_xml(spec)) + "</body>"
 
 
 def grain_bodies_xml(n: int) -> str:
@@ -337,7 +336,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
 
     The robot (if any) comes first in the worldbody so that its joints are dofs 0..6.
     `offscreen` = (width, height) of the offscreen buffer: at least the largest rendered
-    image; rendering without MSAA or shadows (DESIGN.md: they dominate CPU render cost).
+    image; rendering without MSAA or shadows (they dominate the render cost on a CPU).
     `appearance`: a name in APPEARANCES (visual only; "default" is the original scene).
     """
     look = appearance_spec(appearance)

@@ -1,9 +1,10 @@
 """Appearance variants (visual only) and extra RGB cameras of gym_pour, on real MuJoCo renders."""
 
-import gym_pour  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
+
+import gym_pour  # noqa: F401
 from gym_pour import PourEnvError, scene
 from gym_pour.perception import Camera
 

@@ -142,8 +142,8 @@ def test_human_demo_phases_ordered_and_bottle_tilts_past_90_degrees():
 
 def test_human_motion_differs_from_oracle_motion():
     """Human demonstrations tilt while travelling; the oracle transports upright."""
-    from gym_pour.human import plan_human_demo
     from gym_pour import scene
+    from gym_pour.human import plan_human_demo
     rng = np.random.default_rng(0)
     demo = plan_human_demo([0.32, 0.2, 0.0], [0.52, -0.2, 0.0], scene.bottle_spec("original"),
                            scene.cup_spec("original"), rng)

@@ -1,0 +1,273 @@
+"""Agent drivers: what moves the held bottle in a PourEnv. `ArmDriver` (PourFranka-v0,
+PourKinova-v0): the bottle in a robot hand, IK to the grasped start pose, operational-space
+control toward each action's target, feasibility reported by a FeasibilityMonitor.
+`HumanDriver` (PourHuman-v0): a mocap hand welded to the free bottle, moved along a scripted
+demonstration (human.py); the action is ignored.
+
+A driver contributes its part of the MJCF, binds to the built model (`bind`), places the
+agent at reset, applies its control in every physics step and adds its entries to the
+observation ("agent_pos") and to the info.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from . import robots, scene
+from .control import OperationalSpaceController, SegmentInterpolator
+from .errors import PourEnvError
+from .feasibility import FeasibilityMonitor, limit_margin_rad
+from .human import plan_human_demo
+from .transforms import inv_T, make_T, mat_to_quat, quat_to_mat
+
+# Start posture: IK from the home posture, then from random seeds (a fixed generator: the
+# start posture must not depend on the episode's seed); the best solution keeps joint-limit
+# margin (counted up to a cap: more margin than that buys nothing) and a high elbow (away
+# from the table).
+START_IK_RANDOM_SEEDS = 40
+START_IK_SEED_RNG = 12345
+START_IK_ITERS = 200
+START_MARGIN_CAP_RAD = 0.6
+START_ELBOW_WEIGHT_PER_M = 2.0  # score per metre of elbow (link 4) height
+# the human's grip: solref 0.01 s, as a weld as stiff as the contacts (0.004 s) stalls CG and
+# pushes grains through the bottle wall
+HAND_WELD = ('<equality><weld name="grip" body1="hand" body2="bottle" relpose="0 0 0 1 0 0 0" '
+             'solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"/></equality>')
+# the held bottle touches the wrist it hangs from (link 7, flange); link 1 turns on the table
+# top at the base (the Kinova's link 1 housing reaches into it)
+ARM_CONTACT_EXCLUDES = ('<contact><exclude body1="bottle" body2="link7"/><exclude body1="bottle" body2="flange"/>'
+                        '<exclude body1="world" body2="link1"/></contact>')
+
+
+class AgentDriver:
+    """Interface of the agent drivers (see the module docstring); times in seconds."""
+
+    hand_label = scene.LABELS["robot"]  # segmentation label of the geoms of the body "hand"
+    spec: robots.RobotSpec | None = None  # the arm's; None for the human demonstrator
+
+    def scene_parts(self, bottle: scene.BottleSpec) -> dict:
+        """Keyword arguments of scene.scene_xml for the agent and the bottle it holds."""
+        raise NotImplementedError
+
+    def bind(self, sim):
+        """Look up the agent's ids in a newly built model (sim: sim.Simulation)."""
+        raise NotImplementedError
+
+    def check_start_lift(self, lift_m: float):
+        """Raise PourEnvError if the agent cannot start with the bottle lift_m above the table."""
+
+    def reset(self, sim, T_world_bottle0, configuration, rng) -> dict:
+        """Place the agent holding the bottle at T_world_bottle0; returns reset-only info entries."""
+        raise NotImplementedError
+
+    def command(self, pos, quat, clipped: bool, step: int):
+        """A new action: the bottle's target position (m) and quaternion wxyz, world frame."""
+
+    def physics_step(self, time_s: float, t_in_period_s: float, hold: bool):
+        """One physics step with the agent's control; hold: keep the start pose (settling)."""
+        raise NotImplementedError
+
+    def end_of_period(self, step: int):
+        """After the physics steps of one action (not after a simulation fault)."""
+
+    def finished(self, time_s: float) -> bool:
+        """True when the agent's episode is over (terminated)."""
+        return False
+
+    def agent_pose(self):
+        """(position (3,) m, quaternion wxyz (4,), joint angles (7,) rad) for "agent_pos"."""
+        raise NotImplementedError
+
+    def info(self, time_s: float) -> dict:
+        """The agent's entries of every step's info."""
+        raise NotImplementedError
+
+
+class HumanDriver(AgentDriver):
+    """Scripted human demonstrator: a mocap hand welded to the free bottle."""
+
+    hand_label = scene.LABELS["hand"]
+
+    def __init__(self, control_hz: float):
+        self.control_hz = control_hz
+
+    def scene_parts(self, bottle):
+        r, h = bottle.body_outer_radius_m + 0.012, bottle.grasp_height_m
+        hand = ('<body name="hand" mocap="true" pos="0.3 0 0.0005">'
+                f'<geom name="hand_visual" type="capsule" fromto="0 {r:.4f} {h - 0.03:.4f} 0 {r:.4f} {h + 0.03:.4f}" '
+                'size="0.014" rgba="0.9 0.7 0.6 1" class="visual"/></body>')
+        return {"bottle_body": scene.bottle_body_xml(bottle, "0.3 0 0.0005", free=True),
+                "extra_worldbody": hand, "extra": HAND_WELD}
+
+    def bind(self, sim):
+        m = self.model = sim.model
+        self.data = sim.data
+        self.mocap = m.body_mocapid[m.body("hand").id]
+        self.bottle_qadr = m.jnt_qposadr[m.joint("bottle").id]
+
+    def check_start_lift(self, lift_m):
+        if lift_m > 0:
+            raise PourEnvError("start_lift_m is for the robot envs; the human demonstrator always starts "
+                               "with the bottle on the table (its pick phase lifts it)")
+
+    def reset(self, sim, T_world_bottle0, configuration, rng):
+        self.demo = plan_human_demo(T_world_bottle0[:3, 3], sim.T_world_cup[:3, 3], sim.bottle_spec, sim.cup_spec,
+                                    rng, dt_s=scene.TIMESTEP_S)
+        d, a = self.data, self.bottle_qadr
+        d.qpos[a:a + 3] = T_world_bottle0[:3, 3]
+        d.qpos[a + 3:a + 7] = [1, 0, 0, 0]
+        d.mocap_pos[self.mocap] = T_world_bottle0[:3, 3]
+        d.mocap_quat[self.mocap] = [1, 0, 0, 0]
+        hz = self.control_hz
+        self.phase_boundaries = {k: (int(round(t0 * hz)), int(round(t1 * hz))) for k, (t0, t1) in self.demo.phase_times_s.items()}
+        return {"phase_boundaries": dict(self.phase_boundaries), "demo_params": dict(self.demo.params)}
+
+    def physics_step(self, time_s, t_in_period_s, hold):
+        d = self.data
+        if not hold:
+            p, q = self.demo.pose_at(time_s)
+            d.mocap_pos[self.mocap] = p
+            d.mocap_quat[self.mocap] = q
+        mujoco.mj_step(self.model, d)
+
+    def finished(self, time_s):
+        return time_s >= self.demo.duration_s
+
+    def agent_pose(self):
+        return self.data.mocap_pos[self.mocap], self.data.mocap_quat[self.mocap], np.zeros(7)
+
+    def info(self, time_s):
+        d = self.data
+        return {"phase": self.demo.phase_at(max(time_s - 1e-9, 0.0)),
+                "T_world_hand": make_T(quat_to_mat(d.mocap_quat[self.mocap]), d.mocap_pos[self.mocap])}
+
+
+class ArmDriver(AgentDriver):
+    """A 7-DoF arm (robots.RobotSpec) holding the bottle as a child body of its hand; each
+    action's TCP target is splined over the control period and tracked by OSC at 500 Hz."""
+
+    def __init__(self, spec: robots.RobotSpec, control_hz: float, n_substeps: int):
+        self.spec, self.control_hz, self.n_substeps = spec, control_hz, n_substeps
+
+    def scene_parts(self, bottle):
+        body = scene.bottle_body_xml(bottle, "0 0 0.2", free=False)
+        arm, actuators = robots.robot_mjcf(self.spec, body, bottle.body_outer_radius_m)
+        return {"bottle_body": "", "robot_xml": arm, "extra": actuators + ARM_CONTACT_EXCLUDES,
+                "robot_defaults": robots.ROBOT_DEFAULTS}
+
+    def bind(self, sim):
+        m = self.model = sim.model
+        self.data, self.scratch, self.bottle_body = sim.data, sim.scratch, sim.bottle_body
+        self.osc = OperationalSpaceController(m, "tcp", 7, self.spec.torque_limits_nm)
+        self.tcp_site = m.site("tcp").id
+        self.limits = robots.limits_array(self.spec)
+        self.feasibility = FeasibilityMonitor(m, sim.scratch, self.spec, self.tcp_site, self.limits, sim.bottle_body,
+                                              sim.geom_label, self.control_hz)
+
+    def T_world_tcp(self) -> np.ndarray:
+        d = self.data
+        return make_T(d.site_xmat[self.tcp_site].reshape(3, 3), d.site_xpos[self.tcp_site])
+
+    def grasp_tcp_in_bottle(self, configuration, bottle) -> np.ndarray:
+        """T_bottle_tcp: the TCP on the bottle axis at its grasp height; approach direction
+        (TCP z) horizontal: Franka from the side away from the cup (thesis 5.2), Kinova from
+        behind (from the robot base, +x)."""
+        left = configuration.grasp_side == "left"
+        if self.spec.grasp == "side":
+            approach = np.array([0.0, -1.0, 0.0]) if left else np.array([0.0, 1.0, 0.0])
+        else:
+            approach = np.array([1.0, 0.0, 0.0])
+        # the hand's x axis points down the bottle for a left grasp and up for a right grasp
+        # (mirror images: the Panda's asymmetric wrist (joint 7) keeps room for the pour)
+        roll = 1.0 if self.spec.grasp != "side" or left else -1.0
+        x_axis = np.array([0.0, 0.0, -1.0]) * roll
+        y_axis = np.cross(approach, x_axis)
+        R = np.stack([x_axis, y_axis, approach], axis=1)
+        return make_T(R, [0.0, 0.0, bottle.grasp_height_m])
+
+    def _start_posture(self, T_world_tcp):
+        """Joint angles (rad) reaching T_world_tcp, the best of several IK seeds; None if none does."""
+        m, scratch, spec = self.model, self.scratch, self.spec
+        seeds = [np.array(spec.home_rad)]
+        rng = np.random.default_rng(START_IK_SEED_RNG)
+        lim = np.where(np.isfinite(self.limits), self.limits, np.array([-math.pi, math.pi]))
+        seeds += [rng.uniform(lim[:, 0], lim[:, 1]) for _ in range(START_IK_RANDOM_SEEDS)]
+        best = None
+        for s in seeds:
+            q, ok, pe, re = robots.solve_ik(m, scratch, self.tcp_site, 7, T_world_tcp[:3, 3], T_world_tcp[:3, :3], s,
+                                            self.limits, iters=START_IK_ITERS)
+            if ok:
+                scratch.qpos[:7] = q
+                mujoco.mj_kinematics(m, scratch)
+                elbow_z = scratch.xpos[m.body("link4").id][2]
+                score = min(limit_margin_rad(q, self.limits), START_MARGIN_CAP_RAD) + START_ELBOW_WEIGHT_PER_M * elbow_z
+                if best is None or score > best[1]:
+                    best = (q, score)
+        return None if best is None else best[0]
+
+    def reset(self, sim, T_world_bottle0, configuration, rng):
+        m, d = self.model, self.data
+        self.feasibility.reset()
+        self.T_bottle_tcp = self.grasp_tcp_in_bottle(configuration, sim.bottle_spec)
+        # the bottle is a child body of the hand: hand -> tcp -> bottle
+        T_hand_bottle = make_T(np.eye(3), [0, 0, self.spec.tcp_offset_m]) @ inv_T(self.T_bottle_tcp)
+        m.body_pos[self.bottle_body] = T_hand_bottle[:3, 3]
+        m.body_quat[self.bottle_body] = mat_to_quat(T_hand_bottle[:3, :3])
+        T_world_tcp = T_world_bottle0 @ self.T_bottle_tcp
+        q = self._start_posture(T_world_tcp)
+        d.qpos[:7] = self.spec.home_rad if q is None else q
+        self.q_posture = np.array(self.spec.home_rad) if q is None else q.copy()
+        self.feasibility.ik_q = d.qpos[:7].copy() if q is None else q.copy()
+        mujoco.mj_forward(m, d)
+        T_ref = self.T_world_tcp() if q is None else T_world_tcp
+        self._interp = SegmentInterpolator(T_ref[:3, 3], T_ref[:3, :3])
+        if q is None:
+            self.feasibility.flag("start_pose_unreachable", 0)
+        return {}
+
+    def command(self, pos, quat, clipped, step):
+        if clipped:
+            self.feasibility.flag("out_of_workspace", step)
+        T_target = make_T(quat_to_mat(quat), pos) @ self.T_bottle_tcp
+        self._pending = self.feasibility.predict(self.data, T_target)
+        self._interp.set_target(T_target[:3, 3], T_target[:3, :3], 1.0 / self.control_hz, self.n_substeps)
+
+    def physics_step(self, time_s, t_in_period_s, hold):
+        m, d = self.model, self.data
+        mujoco.mj_step1(m, d)
+        if hold:
+            z = np.zeros(3)
+            p, v, a, R, w, al = self._interp.p_new, z, z, self._interp.R_new, z, z
+        else:
+            p, v, a, R, w, al = self._interp.at(t_in_period_s)
+        d.ctrl[:7] = self.osc.torque(d, p, R, v, w, self.q_posture, a, al)
+        mujoco.mj_step2(m, d)
+        self._last_ref = (p, R)
+
+    def end_of_period(self, step):
+        f = self.feasibility
+        f.end_of_period(self.data, self.T_world_tcp(), *self._last_ref, step)
+        if self._pending:
+            f.confirm(self._pending, self.data, self.T_world_tcp(), self._interp.p_new, self._interp.R_new, step)
+
+    def agent_pose(self):
+        d = self.data
+        q = d.qpos[:7].copy()
+        cont = ~np.isfinite(self.limits[:, 0])
+        q[cont] = (q[cont] + math.pi) % (2 * math.pi) - math.pi  # continuous joints wrapped to [-pi, pi)
+        return d.site_xpos[self.tcp_site], mat_to_quat(d.site_xmat[self.tcp_site].reshape(3, 3)), q
+
+    def info(self, time_s):
+        f = self.feasibility
+        return {"infeasible": f.infeasible, "infeasible_step": f.infeasible_step, "feasible": not f.infeasible,
+                "collision": f.collision, "T_world_tcp": self.T_world_tcp(), "q": self.data.qpos[:7].copy()}
+
+
+def make_driver(robot: str | None, control_hz: float, n_substeps: int) -> AgentDriver:
+    """The driver of an env: None -> HumanDriver, "franka" / "kinova" -> ArmDriver."""
+    if robot is None:
+        return HumanDriver(control_hz)
+    return ArmDriver(robots.ROBOTS[robot], control_hz, n_substeps)

@@ -1,0 +1,181 @@
+"""The scene/physics core of a PourEnv: the MuJoCo model (built once per scene variant and
+cached) and data, the bodies and grains, segmentation labels, rendering and the perceived
+point clouds of bottle and cup. World frame, metres; see scene.py.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from . import scene
+from .cameras import Camera, CameraRig
+from .errors import PourEnvError
+from .perception import noisy_depth, object_points
+from .spaces import POINTS_HIGH_M, POINTS_LOW_M
+from .transforms import make_T
+
+
+class Simulation:
+    """Model, data and renderers of one env; `build()` switches the scene variant."""
+
+    def __init__(self, cameras: CameraRig):
+        self.cameras = cameras
+        self._models = {}
+        self._key = None
+        self._renderer = None  # the observation camera: rgb, depth, segmentation
+        self._render_renderer = None  # render()
+        self._rgb_renderers = {}  # render_rgb() by (H, W)
+        self.last_clouds = {}  # object -> its last perceived cloud (an occluded object keeps it)
+        self.visible = {}  # object -> visible pixel count at the last observation
+
+    # ------------------------------------------------------------------ model
+    def build(self, driver, cup_name: str, bottle_name: str, n_grains: int, appearance: str) -> bool:
+        """Make the scene variant current (new MjData); False if it already was."""
+        key = (cup_name, bottle_name, n_grains, appearance)
+        if key == self._key:
+            return False
+        if key not in self._models:
+            xml = scene.scene_xml(scene.cup_spec(cup_name), n_grains=n_grains, camera_xml=self.cameras.mjcf(),
+                                  offscreen=self.cameras.offscreen(), appearance=appearance,
+                                  **driver.scene_parts(scene.bottle_spec(bottle_name)))
+            self._models[key] = mujoco.MjModel.from_xml_string(xml)
+        m = self.model = self._models[key]
+        self.data = mujoco.MjData(m)
+        self.scratch = mujoco.MjData(m)  # kinematics for IK and collision checks, off the simulated state
+        self._key = key
+        self.cup_spec, self.bottle_spec = scene.cup_spec(cup_name), scene.bottle_spec(bottle_name)
+        self.n_grains = n_grains
+        self.grain_body = np.array([m.body(f"grain{i}").id for i in range(n_grains)])
+        self.grain_qadr = np.array([m.jnt_qposadr[m.joint(f"grain{i}").id] for i in range(n_grains)])
+        self.grain_vadr = np.array([m.jnt_dofadr[m.joint(f"grain{i}").id] for i in range(n_grains)])
+        self.bottle_body = m.body("bottle").id
+        self.cup_body = m.body("cup").id
+        self.geom_label = self._geom_labels(driver.hand_label)
+        self.close()
+        return True
+
+    def _geom_labels(self, hand_label: int) -> np.ndarray:
+        """Segmentation label (scene.LABELS) of every geom id."""
+        m = self.model
+        lab = np.zeros(m.ngeom, dtype=np.int32)
+        for g in range(m.ngeom):
+            b = m.geom_bodyid[g]
+            name = m.body(b).name
+            if name in ("bottle", "cup"):
+                lab[g] = scene.LABELS[name]
+            elif name.startswith("grain"):
+                lab[g] = scene.LABELS["grain"]
+            elif name == "hand":
+                lab[g] = hand_label
+            elif b == 0:
+                lab[g] = scene.LABELS["table"]
+            else:
+                lab[g] = scene.LABELS["robot"]
+        return lab
+
+    # ------------------------------------------------------------------ state
+    def reset_episode(self):
+        """MuJoCo's reset of the data (model defaults, time 0); the perceived clouds are forgotten."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.last_clouds = {}
+
+    def place_cup(self, xy_m):
+        """Stand the cup at xy_m (m) on the table; sets T_world_cup."""
+        self.model.body_pos[self.cup_body] = [xy_m[0], xy_m[1], 0.0]
+        self.T_world_cup = make_T(np.eye(3), [xy_m[0], xy_m[1], 0.0])
+
+    def T_world_bottle(self) -> np.ndarray:
+        """4x4 pose of the bottle frame (base centre) in the world frame."""
+        d = self.data
+        return make_T(d.xmat[self.bottle_body].reshape(3, 3), d.xpos[self.bottle_body])
+
+    def grain_positions(self) -> np.ndarray:
+        """(n_grains, 3) grain centres, world frame (m)."""
+        return self.data.xpos[self.grain_body].copy()
+
+    def grain_velocities(self) -> np.ndarray:
+        """(n_grains, 3) linear grain velocities (m/s)."""
+        return np.stack([self.data.qvel[v:v + 3] for v in self.grain_vadr])
+
+    def place_grains(self, points_world):
+        """Teleport the grains to points_world (n_grains, 3) m, upright and at rest."""
+        pts = np.asarray(points_world, dtype=float)
+        if pts.shape != (self.n_grains, 3):
+            raise PourEnvError(f"grain positions must have shape ({self.n_grains}, 3), got {pts.shape}")
+        for i in range(self.n_grains):
+            a, v = self.grain_qadr[i], self.grain_vadr[i]
+            self.data.qpos[a:a + 3] = pts[i]
+            self.data.qpos[a + 3:a + 7] = [1, 0, 0, 0]
+            self.data.qvel[v:v + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    # ------------------------------------------------------------------ rendering / perception
+    def render_views(self):
+        """(rgb uint8 (H, W, 3), depth float (H, W) m, labels int (H, W)) from the observation
+        camera; labels follow scene.LABELS."""
+        cam = self.cameras.main
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, cam.height, cam.width)
+        r = self._renderer
+        r.update_scene(self.data, camera=cam.name)
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth = r.render().copy()
+        r.disable_depth_rendering()
+        r.enable_segmentation_rendering()
+        seg = r.render().copy()
+        r.disable_segmentation_rendering()
+        labels = np.zeros(seg.shape[:2], dtype=np.int32)
+        is_geom = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (seg[..., 0] >= 0)
+        labels[is_geom] = self.geom_label[seg[..., 0][is_geom]]
+        return rgb, depth, labels
+
+    def observe_clouds(self, rng, n_particles: int, depth_noise_std: float, depth_dropout: float):
+        """Perceived clouds: {"particles.bottle", "particles.cup": (n_particles, 3) float32 m} and
+        the camera's RGB image. An occluded object keeps its last cloud (or, at the first
+        observation, n_particles copies of its frame origin)."""
+        rgb, depth, labels = self.render_views()
+        depth_n = noisy_depth(depth, rng, depth_noise_std, depth_dropout)
+        K, T = self.cameras.main.K, self.cameras.main.T_world_cam
+        clouds = {}
+        self.visible = {}
+        for name in ("bottle", "cup"):
+            pts, count = object_points(depth_n, labels, scene.LABELS[name], n_particles, K, T, rng)
+            self.visible[name] = count
+            if pts is None:
+                pts = self.last_clouds.get(name)
+                if pts is None:
+                    T_obj = self.T_world_bottle() if name == "bottle" else self.T_world_cup
+                    pts = np.repeat(T_obj[None, :3, 3], n_particles, 0)
+            self.last_clouds[name] = pts
+            clouds[f"particles.{name}"] = np.clip(pts, POINTS_LOW_M, POINTS_HIGH_M).astype(np.float32)
+        return clouds, rgb
+
+    def render_rgb(self, cam: Camera, size=None) -> np.ndarray:
+        """RGB uint8 (H, W, 3) from cam; size = (H, W) pixels, default the camera's own."""
+        h, w = (cam.height, cam.width) if size is None else (int(size[0]), int(size[1]))
+        ow, oh = self.cameras.offscreen()
+        if not (1 <= h <= oh and 1 <= w <= ow):
+            raise PourEnvError(f"render_rgb size {(h, w)} must be within the offscreen buffer (H, W) = {(oh, ow)}; "
+                               f"raise render_size or the camera's size")
+        r = self._rgb_renderers.get((h, w))
+        if r is None:
+            r = self._rgb_renderers[(h, w)] = mujoco.Renderer(self.model, h, w)
+        r.update_scene(self.data, camera=cam.name)
+        return r.render().copy()
+
+    def render_frame(self) -> np.ndarray:
+        """RGB uint8 at the rig's render_size from the observation camera (env.render())."""
+        if self._render_renderer is None:
+            self._render_renderer = mujoco.Renderer(self.model, *self.cameras.render_size)
+        self._render_renderer.update_scene(self.data, camera=self.cameras.main.name)
+        return self._render_renderer.render().copy()
+
+    def close(self):
+        """Release the renderers (they are made again on demand)."""
+        for r in (self._renderer, self._render_renderer, *self._rgb_renderers.values()):
+            if r is not None:
+                r.close()
+        self._renderer = self._render_renderer = None
+        self._rgb_renderers = {}

@@ -1,0 +1,75 @@
+"""Observation and action spaces of the PourEnvs, and the decoding of an action into the
+bottle's target pose (world frame, metres; quaternions wxyz)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium.spaces import Box, Dict
+
+from .errors import PourEnvError
+from .transforms import make_T, mat_to_quat, quat_to_mat
+
+# the action box (m, world): the table and the air above it, with the robot base inside
+WORKSPACE_LOW_M = np.array([-0.4, -0.8, -0.05])
+WORKSPACE_HIGH_M = np.array([1.1, 0.8, 1.0])
+# perceived points are clipped to this box (m, world): a depth outlier must not leave the space
+POINTS_LOW_M = np.array([-1.0, -1.5, -1.0], dtype=np.float32)
+POINTS_HIGH_M = np.array([2.0, 1.5, 2.0], dtype=np.float32)
+# a quaternion whose norm is below this has no direction to normalise to
+MIN_QUATERNION_NORM = 1e-3
+# with strict_quaternion: the tolerated distance of the norm from 1
+STRICT_QUATERNION_TOL = 1e-3
+
+
+def observation_space(n_particles: int, image_size, pixels_cameras=()) -> Dict:
+    """Dict of "particles.bottle", "particles.cup" (n, 3) float32 m, "pixels" uint8 (H, W, 3)
+    (a Dict per camera with pixels_cameras) and "agent_pos" (14,) float32."""
+    n, (h, w) = n_particles, image_size
+    pts = Box(np.tile(POINTS_LOW_M, (n, 1)), np.tile(POINTS_HIGH_M, (n, 1)), dtype=np.float32)
+    q_hi = np.array([2 * math.pi] * 7, dtype=np.float32)
+    agent_lo = np.concatenate([[-3, -3, -3], [-1] * 4, -q_hi]).astype(np.float32)
+    return Dict({
+        "particles.bottle": pts,
+        "particles.cup": pts,
+        "pixels": (Dict({c: Box(0, 255, (h, w, 3), dtype=np.uint8) for c in pixels_cameras})
+                   if pixels_cameras else Box(0, 255, (h, w, 3), dtype=np.uint8)),
+        "agent_pos": Box(agent_lo, -agent_lo, dtype=np.float32),
+    })
+
+
+def action_space(action_frame: str) -> Box:
+    """Box (7,) float32: position (m) + quaternion wxyz; "relative": a displacement, whose
+    extent is the workspace's either way."""
+    if action_frame == "relative":
+        span = WORKSPACE_HIGH_M - WORKSPACE_LOW_M
+        low, high = -span, span
+    else:
+        low, high = WORKSPACE_LOW_M, WORKSPACE_HIGH_M
+    return Box(np.concatenate([low, [-1] * 4]).astype(np.float32),
+               np.concatenate([high, [1] * 4]).astype(np.float32), dtype=np.float32)
+
+
+def decode_action(action, action_frame: str, strict_quaternion: bool, T_world_bottle_first):
+    """(position (3,) m clipped to the workspace, unit quaternion wxyz (4,), clipped?) of the
+    bottle's target in the world frame. "relative" actions are displacements D of the bottle
+    since T_world_bottle_first (target = D @ T_world_bottle_first)."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (7,):
+        raise PourEnvError(f"action must have shape (7,) = x, y, z (m, world) + quaternion w, x, y, z; "
+                           f"got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise PourEnvError(f"action must be finite; got {a.tolist()}")
+    n = np.linalg.norm(a[3:])
+    if n < MIN_QUATERNION_NORM or (strict_quaternion and abs(n - 1.0) > STRICT_QUATERNION_TOL):
+        raise PourEnvError(f"action quaternion (w, x, y, z) {a[3:].tolist()} has norm {n:.4g}; "
+                           f"it must be a unit quaternion" + ("" if strict_quaternion else
+                                                              " (norm >= 1e-3 is normalised)"))
+    quat = a[3:] / n
+    pos = a[:3]
+    if action_frame == "relative":
+        T = make_T(quat_to_mat(quat), pos) @ T_world_bottle_first
+        pos, quat = T[:3, 3], mat_to_quat(T[:3, :3])
+    clipped = np.clip(pos, WORKSPACE_LOW_M, WORKSPACE_HIGH_M)
+    return clipped, quat, bool(np.any(clipped != pos))
