@@ -23,6 +23,8 @@ demo_params. Reward: 1.0 while is_success, else 0.0. Full spec: docs/gym_pour.md
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -81,7 +83,7 @@ class PourEnv(gym.Env):
     and grading.FaultMonitor; tasks and reset options: tasks.py; spaces: spaces.py.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, robot=None, cup="original", bottle="original", configuration="A1->C1",
                  n_grains=scene.DEFAULT_N_GRAINS, n_particles=64, control_hz=10, image_size=(120, 160),

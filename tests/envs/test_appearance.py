@@ -43,7 +43,10 @@ def test_variants_change_what_they_say(renders):
     ref = renders["default"][0].astype(float)
     table = np.s_[45:, 20:60]  # lower middle of the front view: table top
     assert renders["table_dark"][0][table].mean() < 0.6 * ref[table].mean()
-    lum = lambda img: img[table].astype(float).mean(-1)
+
+    def lum(img):
+        return img[table].astype(float).mean(-1)
+
     assert lum(renders["table_texture"][0]).std() > 2 * lum(ref).std()  # checker pattern
     assert renders["lighting"][0].astype(float).mean() < ref.mean()  # dimmer headlight
     top = np.s_[:6]  # behind the robot: the backdrop
