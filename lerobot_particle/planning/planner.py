@@ -249,10 +249,10 @@ class Planner:
                     poses_i = self.execution_poses(plan_i, moving_cup)
                 attempt = self._follow(plan_i, poses_i, reference, world_displacements(poses_i, cup_centre), axis_xy,
                                        arm_state)
+                if attempt.feasible:  # a shorter feasible path beats a longer one the arm cannot finish
+                    return attempt, tried
                 if best is None or attempt.reach > best.reach:
                     best = attempt
-                if attempt.feasible:
-                    return best, tried
         return best, tried
 
     def _follow(self, plan: Plan, poses, reference: str, D_world, axis_xy, arm_state: ArmState) -> _Attempt:

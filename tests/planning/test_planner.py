@@ -119,3 +119,30 @@ def test_from_config_reads_the_policy_fields():
         setattr(cfg, f, getattr(PlannerConfig(), f))
     cfg.use_selection = False
     assert PlannerConfig.from_config(cfg) == PlannerConfig(use_selection=False)
+
+
+def test_the_first_feasible_attempt_is_executed_even_when_an_infeasible_one_reached_further(scene):
+    """Retimed paths differ in length: an infeasible attempt may follow more steps than a
+    feasible, shorter one; the feasible one must win."""
+    from lerobot_particle.planning import planner as planner_module
+
+    class ScriptedArm(Planner):
+        def __init__(self, outcomes):
+            super().__init__(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=3))
+            self.outcomes = iter(outcomes)
+
+        def _follow(self, plan, poses, reference, D_world, axis_xy, arm_state):
+            feasible, reach = next(self.outcomes)
+            ik = planner_module.TrackIK(q=np.zeros((1, len(poses), 7)), reached=np.ones((1, len(poses)), bool),
+                                        margin_rad=np.ones((1, len(poses))),
+                                        first_failure=np.array([-1 if feasible else reach]))
+            return planner_module._Attempt(feasible=feasible, reach=reach, plan=plan, poses=poses, D_world=D_world, ik=ik,
+                                           spin_index=0, pose_reference=reference)
+
+    state = ArmState(q_rad=FRANKA_HOME_RAD, T_base_tool=np.eye(4))
+    planner = ScriptedArm([(False, 500), (True, 100)])
+    res = _plan(planner, scene, state)
+    assert res.feasibility.feasible and res.feasibility.tried == 1 and res.feasibility.pose_reference == "previous"
+    planner = ScriptedArm([(False, 50), (False, 80)] + [(False, 10)] * 4)
+    res = _plan(planner, scene, state)
+    assert not res.feasibility.feasible and res.feasibility.tried == 3 and res.feasibility.first_failure == 80
