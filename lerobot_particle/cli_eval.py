@@ -3,12 +3,39 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+import sys
 
 from .evaluation.protocol import EPISODE_STEPS, START_LIFT_M
 
 
+def _reports_errors(func):
+    """Bad input (``EvaluationError``, gym_pour's ``PourEnvError``) as one line on stderr and exit 2,
+    as ``lerobot-particle``'s own error handling prints the data and geometry errors."""
+
+    @functools.wraps(func)
+    def wrapper(args) -> int:
+        from gym_pour.errors import PourEnvError
+
+        from .evaluation.errors import EvaluationError
+
+        try:
+            return func(args)
+        except (EvaluationError, PourEnvError) as exc:
+            print(f"lerobot-particle {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+
+    return wrapper
+
+
+def _run_options(args) -> dict:
+    return {"workers": args.workers, "ray_address": args.ray_address}
+
+
+@_reports_errors
 def _grid_eval(args) -> int:
+    from .evaluation.errors import EvaluationError
     from .evaluation.grid import GridEvalConfig, grid_eval
 
     overrides = {}
@@ -23,7 +50,8 @@ def _grid_eval(args) -> int:
     for item in args.policy_override or []:
         key, sep, value = item.partition("=")
         if not sep:
-            raise SystemExit(f"--policy-override {item!r}: expected KEY=VALUE (VALUE in JSON, e.g. start_anchor_fraction=0.5)")
+            raise EvaluationError(f"--policy-override {item!r}: expected KEY=VALUE (VALUE in JSON, e.g. "
+                                  f"start_anchor_fraction=0.5)")
         try:
             overrides[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -32,7 +60,7 @@ def _grid_eval(args) -> int:
                          trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
                          episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
-                         policy_overrides=overrides)
+                         policy_overrides=overrides, torch_threads=args.torch_threads, **_run_options(args))
     report = grid_eval(cfg, args.output)
     print(report["table"])
     print(f"report: {args.output}/report.json, heat map: {args.output}/heatmap.png")
@@ -69,22 +97,34 @@ def _pipeline(args) -> int:
     return 0
 
 
+@_reports_errors
 def _experiments(args) -> int:
     from .pipeline import run_experiments
 
-    times = run_experiments(args.runs, seed=args.seed, trials=args.trials, only=args.only)
+    times = run_experiments(args.runs, seed=args.seed, trials=args.trials, only=args.only, **_run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 
 
+@_reports_errors
 def _baseline_eval(args) -> int:
     from .pipeline import run_baseline_comparison
 
     times = run_baseline_comparison(args.runs, args.baseline, seed=args.seed, only=args.only,
                                     trial_scale=args.trial_scale, policies=tuple(args.policies),
-                                    baseline_overrides=args.baseline_override)
+                                    baseline_overrides=args.baseline_override, **_run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes, each loading the policy once and running whole trials (default 1: "
+                        "this process); with --ray-address the Ray actors (default: one per CPU of the cluster). The "
+                        "report is the same, trial for trial, for any number")
+    p.add_argument("--ray-address", default=None,
+                   help="run the trials on a Ray cluster (pip install -e '.[ray]'): 'local' starts a local instance, "
+                        "'auto' or host:port joins one (its nodes need this package and the checkpoint path)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -98,6 +138,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policies", nargs="+", default=["particle", "baseline"], choices=["particle", "baseline"])
     p.add_argument("--baseline-override", action="append", metavar="KEY=VALUE",
                    help="config override for the baseline (VALUE in JSON or a bare string), e.g. noise_scheduler_type=DDPM")
+    _add_run_options(p)
     p.set_defaults(func=_baseline_eval)
 
     p = sub.add_parser("experiments", help="ablations, unseen objects and random order with the main job's checkpoint")
@@ -105,6 +146,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--only", nargs="*", default=None, help="a subset of the experiment names")
+    _add_run_options(p)
     p.set_defaults(func=_experiments)
 
     p = sub.add_parser("pipeline", help="the main job: collect -> prepare -> lerobot-train -> grid-eval Franka + Kinova")
@@ -150,5 +192,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="plan without the arm's kinematics (the thesis' planner; infeasible plans are then not executed)")
     p.add_argument("--policy-override", action="append", metavar="KEY=VALUE",
                    help="override a ParticleDiffusionConfig field for this evaluation (VALUE in JSON); repeatable")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch threads per trial, in every worker alike (a trial's numbers must not depend on how it ran)")
+    _add_run_options(p)
     p.add_argument("--output", required=True, help="folder for report.json, heatmap.png, table.txt")
     p.set_defaults(func=_grid_eval)

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .baseline.record import BASELINE_CONFIGURATIONS
+from .evaluation.errors import EvaluationError
 from .evaluation.protocol import KINOVA_ROW2
 
 
@@ -131,10 +132,24 @@ EXPERIMENT_FLAGS = {
 }
 
 
-def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None) -> dict:
+def _run_flags(workers: int | None, ray_address: str | None) -> list[str]:
+    """``grid-eval`` flags that spread each evaluation's trials over workers or a Ray cluster."""
+    return ([f"--workers={workers}"] if workers is not None else []) + \
+        ([f"--ray-address={ray_address}"] if ray_address is not None else [])
+
+
+def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
+                    workers: int | None = None, ray_address: str | None = None) -> dict:
     """The thesis' further experiments with the main job's checkpoint (``<runs>/train``):
     ablations (Table 5.4), unseen cups and bottle (Table 5.6), random point order (5.3.1).
-    Each writes ``<runs>/<experiment>/report.json``; then ``lerobot-particle results``."""
+    Each writes ``<runs>/<experiment>/report.json``; then ``lerobot-particle results``.
+    ``workers`` / ``ray_address``: as ``grid-eval --workers / --ray-address``, for each experiment."""
+    from .evaluation.grid import check_run_options
+
+    check_run_options(trials=trials, workers=workers, ray_address=ray_address)
+    unknown = set(only or []) - set(EXPERIMENT_FLAGS)
+    if unknown:
+        raise EvaluationError(f"unknown experiment(s) {sorted(unknown)}; valid: {sorted(EXPERIMENT_FLAGS)}")
     runs_dir = Path(runs)
     checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
     if not checkpoint.is_dir():
@@ -147,7 +162,8 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
         if only and name not in only:
             continue
         cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", "franka", "--trials", str(trials),
-               "--seed", str(seed), "--configurations", *ABLATION_CONFIGURATIONS, *flags, "--output", str(runs_dir / name)]
+               "--seed", str(seed), "--configurations", *ABLATION_CONFIGURATIONS, *flags, "--output", str(runs_dir / name),
+               *_run_flags(workers, ray_address)]
         times[name] = _run(cmd, logs / f"{name}.log")
     return times
 
@@ -169,24 +185,31 @@ BASELINE_SPLITS = {
 
 def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 0, only: list[str] | None = None,
                             trial_scale: float = 1.0, policies: tuple[str, ...] = ("particle", "baseline"),
-                            baseline_overrides: list[str] | None = None) -> dict:
+                            baseline_overrides: list[str] | None = None, workers: int | None = None,
+                            ray_address: str | None = None) -> dict:
     """Thesis 5.4-5.5 in gym_pour: the visual baseline (``baseline_checkpoint``, e.g. LeRobot's
     ``diffusion`` trained on ``record-robot-demos``) and the main job's particle checkpoint on
     the same splits and seeds. Writes ``<runs>/visual_<split>/<policy>/report.json``.
-    ``baseline_overrides``: ``KEY=VALUE`` config overrides for the baseline (e.g. its sampler)."""
+    ``baseline_overrides``: ``KEY=VALUE`` config overrides for the baseline (e.g. its sampler).
+    ``workers`` / ``ray_address``: as ``grid-eval --workers / --ray-address``, for each evaluation."""
+    from .evaluation.grid import check_run_options
+
+    check_run_options(workers=workers, ray_address=ray_address)
+    if isinstance(trial_scale, bool) or not isinstance(trial_scale, int | float) or not trial_scale > 0:
+        raise EvaluationError(f"trial scale must be a positive number, got {trial_scale!r}")
     runs_dir = Path(runs)
     checkpoints = {"particle": runs_dir / "train" / "checkpoints" / "last" / "pretrained_model",
                    "baseline": Path(baseline_checkpoint)}
     unknown = set(policies) - set(checkpoints)
     if unknown:
-        raise ValueError(f"unknown policies {sorted(unknown)}; valid: {sorted(checkpoints)}")
+        raise EvaluationError(f"unknown policies {sorted(unknown)}; valid: {sorted(checkpoints)}")
     for name in policies:
         if not (checkpoints[name] / "config.json").is_file():
             raise FileNotFoundError(f"{checkpoints[name]}: no checkpoint (config.json); train it first "
                                     f"(docs/experiments.md)")
     unknown = set(only or []) - set(BASELINE_SPLITS)
     if unknown:
-        raise ValueError(f"unknown split(s) {sorted(unknown)}; valid: {sorted(BASELINE_SPLITS)}")
+        raise EvaluationError(f"unknown split(s) {sorted(unknown)}; valid: {sorted(BASELINE_SPLITS)}")
     logs = runs_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     particle = _exe("lerobot-particle")
@@ -198,7 +221,7 @@ def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 
             out = runs_dir / f"visual_{split}" / name
             cmd = [particle, "grid-eval", f"--policy.path={checkpoints[name]}", "--robot", "franka",
                    "--trials", str(max(1, round(trials * trial_scale))), "--seed", str(seed),
-                   "--configurations", *configs, *flags, "--output", str(out)]
+                   "--configurations", *configs, *flags, "--output", str(out), *_run_flags(workers, ray_address)]
             if name == "baseline":
                 cmd += [arg for item in baseline_overrides or [] for arg in ("--policy-override", item)]
             times[f"{split}/{name}"] = _run(cmd, logs / f"visual_{split}_{name}.log")

@@ -4,18 +4,27 @@ Every configuration of the 24-cell grid x ``trials`` seeded trials, each a full 
 observation -> LeRobot preprocessing (``preprocess_observation`` + the policy's own
 pre/post-processors, exactly as ``lerobot-eval`` runs them) -> ``select_action`` -> env.
 Trials the env reports as kinematically infeasible are not graded (thesis: asterisks).
+
+Trial k of configuration c has the seed ``seeds.trial_seed(seed, c, k)``, whatever else the
+run evaluates. ``workers`` local processes or a Ray cluster (``ray_address``) run the same
+trials with the same results (``runner.py``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .errors import EvaluationError
 from .protocol import EPISODE_STEPS, START_LIFT_M
 from .report import table_5_3, write_report
+from .runner import TIMING_FIELDS, RunSpec, TrialTask, run_trials
+from .seeds import trial_seed
 
 
 @dataclass
@@ -34,6 +43,9 @@ class GridEvalConfig:
     appearance: str = "default"  # gym_pour scene look (table, background, lighting variants)
     policy_overrides: dict = field(default_factory=dict)  # e.g. {"use_rotation_correction": False}
     device: str = "cpu"
+    workers: int | None = None  # local worker processes (None, 1: this process); Ray actors with ray_address
+    ray_address: str | None = None  # "local" (start a local Ray instance), "auto", "ray://host:10001", ...
+    torch_threads: int = 1  # torch threads per trial: a trial's numbers must not depend on the thread count
 
 
 ENV_IDS = {"franka": "gym_pour/PourFranka-v0", "kinova": "gym_pour/PourKinova-v0"}
@@ -49,6 +61,44 @@ def read_policy_config(path):
     return PreTrainedConfig.from_pretrained(path)
 
 
+def _override_value(config, key: str, value):
+    """``value`` checked against the type of the config's current value (None: anything)."""
+    current = getattr(config, key)
+    name = type(config).__name__
+    if current is None or value is None:
+        return value
+    ok = True
+    if isinstance(current, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(current, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(current, float):
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(current, str):
+        ok = isinstance(value, str)
+    elif isinstance(current, list | tuple):
+        ok = isinstance(value, list | tuple)
+        value = type(current)(value) if ok else value
+    if not ok:
+        raise EvaluationError(f"policy override {key}={value!r}: {name}.{key} is of type {type(current).__name__} "
+                              f"(the checkpoint has {current!r})")
+    return value
+
+
+def apply_policy_overrides(config, overrides: dict):
+    """Set ``overrides`` on a policy config; an unknown field or a value of the wrong type is an
+    :class:`EvaluationError` naming the field (and the closest field names)."""
+    fields = {f.name for f in dataclasses.fields(config)}
+    for key, value in overrides.items():
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), sorted(fields), n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else f"; its fields: {', '.join(sorted(fields))}"
+            raise EvaluationError(f"policy override {key!r}: {type(config).__name__} has no field {key!r}{hint}")
+        setattr(config, key, _override_value(config, key, value))
+    return config
+
+
 def load_policy(path: str, overrides: dict, device: str = "cpu"):
     """The checkpoint's policy (the particle policy or any LeRobot policy, e.g. ``diffusion``)
     and its LeRobot pre/post-processors."""
@@ -56,11 +106,7 @@ def load_policy(path: str, overrides: dict, device: str = "cpu"):
 
     from ..policy import ParticleDiffusionConfig, ParticleDiffusionPolicy
 
-    config = read_policy_config(path)
-    for key, value in overrides.items():
-        if not hasattr(config, key):
-            raise ValueError(f"policy override {key!r}: {type(config).__name__} has no such field")
-        setattr(config, key, value)
+    config = apply_policy_overrides(read_policy_config(path), overrides)
     config.device = device
     cls = ParticleDiffusionPolicy if isinstance(config, ParticleDiffusionConfig) else get_policy_class(config.type)
     policy = cls.from_pretrained(path, config=config)
@@ -86,7 +132,7 @@ def env_kwargs_for_policy(config) -> dict:
             cameras.append(key.removeprefix("observation.images."))
             size = tuple(feature.shape[-2:])  # (C, H, W)
     if not cameras:
-        raise ValueError(f"policy type {config.type!r} has no observation.images.* inputs and is not the particle "
+        raise EvaluationError(f"policy type {config.type!r} has no observation.images.* inputs and is not the particle "
                          f"policy: grid-eval cannot tell which observations it needs")
     return {"action_frame": "world", "obs_every": 1, "pixels_cameras": tuple(cameras), "image_size": size}
 
@@ -145,55 +191,122 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
     }
 
 
+def _positive_int(what: str, value, *, allow_none: bool = False) -> None:
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise EvaluationError(f"{what} must be a positive integer, got {value!r}")
+
+
+def check_run_options(*, trials=1, workers=None, ray_address=None) -> None:
+    """The options ``grid-eval``, ``experiments`` and ``baseline-eval`` share, checked before
+    anything is loaded."""
+    _positive_int("trials (per configuration)", trials)
+    _positive_int("workers", workers, allow_none=True)
+    if ray_address is not None and (not isinstance(ray_address, str) or not ray_address.strip()):
+        raise EvaluationError(f"ray address must be 'local', 'auto' or host:port, got {ray_address!r}")
+
+
+def configuration_list(names: list[str] | None) -> list[str]:
+    """Canonical configuration names ('a1-c1' -> 'A1->C1'); None: all 24. An empty list, an
+    unknown or a repeated name is an :class:`EvaluationError`."""
+    import gym_pour
+    from gym_pour.errors import PourEnvError
+
+    if names is None:
+        return gym_pour.configuration_names()
+    if not names:
+        raise EvaluationError("no configurations given (leave --configurations out for all 24)")
+    canonical = []
+    for name in names:
+        try:
+            canonical.append(gym_pour.get_configuration(name).name)
+        except PourEnvError:
+            raise EvaluationError(f"unknown configuration {name!r}; valid: {' '.join(gym_pour.configuration_names())}") from None
+    repeated = sorted({n for n in canonical if canonical.count(n) > 1})
+    if repeated:
+        raise EvaluationError(f"configuration(s) given more than once: {' '.join(repeated)} (their trials would repeat; "
+                              f"raise --trials instead)")
+    return canonical
+
+
+def trial_tasks(seed: int, names: list[str], trials: int) -> list[TrialTask]:
+    """The run's trials in the serial order: configuration by configuration, trial by trial."""
+    return [TrialTask(index=i * trials + k, configuration=name, trial=k, seed=trial_seed(seed, name, k))
+            for i, name in enumerate(names) for k in range(trials)]
+
+
+def check_grid_config(cfg: GridEvalConfig) -> list[str]:
+    """Every option checked before the policy is loaded; returns the canonical configurations."""
+    if cfg.robot not in ENV_IDS:
+        raise EvaluationError(f"robot {cfg.robot!r}: expected one of {sorted(ENV_IDS)}")
+    check_run_options(trials=cfg.trials, workers=cfg.workers, ray_address=cfg.ray_address)
+    _positive_int("episode length", cfg.episode_length)
+    _positive_int("torch threads", cfg.torch_threads)
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int):
+        raise EvaluationError(f"seed must be an integer, got {cfg.seed!r}")
+    if not isinstance(cfg.policy_overrides, dict):
+        raise EvaluationError(f"policy overrides must be a dict of field -> value, got {cfg.policy_overrides!r}")
+    return configuration_list(cfg.configurations)
+
+
+def _nan_free(x):
+    """``x`` with NaN as the string "NaN" and tuples as lists, so that equal reports compare equal."""
+    if isinstance(x, dict):
+        return {k: _nan_free(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_nan_free(v) for v in x]
+    return "NaN" if isinstance(x, float) and x != x else x
+
+
+def comparable(report: dict) -> dict:
+    """The report without what measures time or how it ran (``wall_s``, ``utc``, ``execution``,
+    the trials' ``plan_s`` / ``episode_s``, the rendered table): equal for any number of workers."""
+    meta = {k: v for k, v in report["meta"].items() if k not in ("wall_s", "utc", "execution")}
+    trials = [{k: v for k, v in t.items() if k not in TIMING_FIELDS} for t in report["trials"]]
+    rest = {k: v for k, v in report.items() if k not in ("meta", "trials", "table")}
+    return _nan_free({**rest, "meta": meta, "trials": trials})
+
+
 def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict:
     """Run the grid; write ``report.json`` + ``heatmap.png`` into ``output_dir``; return the report."""
-    import gymnasium as gym
-
-    import gym_pour
-
     from ..provenance import provenance
 
-    if cfg.robot not in ENV_IDS:
-        raise ValueError(f"robot {cfg.robot!r}: expected one of {sorted(ENV_IDS)}")
-    names = cfg.configurations or gym_pour.configuration_names()
-    for name in names:
-        gym_pour.get_configuration(name)  # unknown names fail here, listing the valid ones
+    names = check_grid_config(cfg)
     overrides = dict(cfg.policy_overrides)
-    is_particle = read_policy_config(cfg.policy_path).type == "particle"
+    config = read_policy_config(cfg.policy_path)
+    is_particle = config.type == "particle"
     if cfg.feasibility_filter and is_particle:
         overrides.setdefault("feasibility_arm", cfg.robot)
-    policy, pre, post = load_policy(cfg.policy_path, overrides, cfg.device)
-    env_kwargs = env_kwargs_for_policy(policy.config)
+    config = apply_policy_overrides(config, overrides)  # a bad override fails here, before any worker starts
+    env_kwargs = env_kwargs_for_policy(config)
+    spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device, env_id=ENV_IDS[cfg.robot],
+                   env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains,
+                               "max_episode_steps": cfg.episode_length, "start_lift_m": cfg.start_lift_m,
+                               "appearance": cfg.appearance, **env_kwargs},
+                   torch_threads=cfg.torch_threads)
+    tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(names) * cfg.trials, desc=f"grid-eval {cfg.robot}", unit="trial")
-    trials = []
+        bar = tqdm(total=len(tasks), desc=f"grid-eval {cfg.robot}", unit="trial")
     t0 = time.perf_counter()
-    for c_index, name in enumerate(names):
-        env = gym.make(ENV_IDS[cfg.robot], configuration=name, cup=cfg.cup, bottle=cfg.bottle, n_grains=cfg.n_grains,
-                       max_episode_steps=cfg.episode_length, start_lift_m=cfg.start_lift_m,
-                       appearance=cfg.appearance, **env_kwargs)
-        try:
-            for k in range(cfg.trials):
-                seed = cfg.seed * 1_000_003 + c_index * 101 + k
-                trial = run_trial(env, policy, pre, post, seed)
-                trial["configuration"] = name
-                trials.append(trial)
-                if bar:
-                    bar.update(1)
-        finally:
-            env.close()
-    if bar:
-        bar.close()
+    try:
+        trials, execution = run_trials(spec, tasks, workers=cfg.workers, ray_address=cfg.ray_address,
+                                       on_result=(lambda record: bar.update(1)) if bar else None)
+    finally:
+        if bar:
+            bar.close()
     meta = {**provenance(cfg.seed), "robot": cfg.robot, "policy_path": str(cfg.policy_path), "trials_per_cell": cfg.trials,
             "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
             "start_lift_m": cfg.start_lift_m, "appearance": cfg.appearance,
-            "policy_type": policy.config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
-                                                              for k, v in env_kwargs.items()},
+            "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
+                                                       for k, v in env_kwargs.items()},
+            "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",
+            "torch_threads": cfg.torch_threads, "execution": execution,
             "wall_s": time.perf_counter() - t0,
-            "title": f"{policy.config.type} on {cfg.robot}: success per configuration ({cfg.cup} cup, "
+            "title": f"{config.type} on {cfg.robot}: success per configuration ({cfg.cup} cup, "
                      f"{cfg.bottle} bottle, {cfg.appearance} appearance)"}
     report = write_report(trials, output_dir, meta)
     report["table"] = table_5_3(trials)

@@ -2,6 +2,8 @@
 
 A trial is a dict with at least ``configuration`` ("A1->C1"), ``seed``, ``outcome`` (one of
 perfect / near / fail / none, or ``infeasible`` / ``sim_fault`` when it was not graded).
+Every success rate comes with its 95 % Wilson score interval (``stats.py``), in the JSON and
+in the table text.
 """
 
 from __future__ import annotations
@@ -9,6 +11,8 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
+
+from .stats import format_rate, wilson_interval
 
 OUTCOMES = ("perfect", "near", "fail", "none")
 NOT_EXECUTED = ("infeasible", "sim_fault")
@@ -21,7 +25,9 @@ def split_configuration(name: str) -> tuple[str, str]:
 
 
 def summarize(trials: list[dict]) -> dict:
-    """Success rate over the executed (valid) trials, thesis 5.3: success = perfect or near."""
+    """Success rate over the executed (valid) trials, thesis 5.3: success = perfect or near;
+    also over all trials (not executed ones count as failures). Each rate has its 95 % Wilson
+    interval ``*_ci95`` = [low, high] (NaN where there are no trials to count)."""
     counts = Counter(t["outcome"] for t in trials)
     valid = sum(counts[o] for o in OUTCOMES)
     success = counts["perfect"] + counts["near"]
@@ -32,8 +38,12 @@ def summarize(trials: list[dict]) -> dict:
         "sim_faults": counts["sim_fault"],
         "success": success,
         "success_rate": success / valid if valid else float("nan"),
+        "success_ci95": list(wilson_interval(success, valid)),
         "perfect_rate": counts["perfect"] / valid if valid else float("nan"),
+        "perfect_ci95": list(wilson_interval(counts["perfect"], valid)),
         "near_rate": counts["near"] / valid if valid else float("nan"),
+        "success_rate_all_trials": success / len(trials) if trials else float("nan"),
+        "success_all_trials_ci95": list(wilson_interval(success, len(trials))),
         "counts": {o: counts[o] for o in OUTCOMES + NOT_EXECUTED},
     }
 
@@ -65,11 +75,16 @@ def table_5_3(trials: list[dict]) -> str:
         lines.append(row)
     total = summarize(trials)
     lines.append(
-        f"success {total['success']}/{total['valid_trials']} valid trials = {100 * total['success_rate']:.1f} % "
-        f"(perfect {100 * total['perfect_rate']:.1f} %, near {100 * total['near_rate']:.1f} %); "
-        f"{total['infeasible']} infeasible, {total['sim_faults']} simulation faults (marked *)"
+        f"success {total['success']}/{total['valid_trials']} valid trials = {format_rate(total['success'], total['valid_trials'])} "
+        f"(95 % Wilson interval; perfect {_pct(total['perfect_rate'])}, near {_pct(total['near_rate'])}); "
+        f"{total['infeasible']} infeasible, {total['sim_faults']} simulation faults (marked *); "
+        f"all trials {total['success']}/{total['trials']} = {format_rate(total['success'], total['trials'])}"
     )
     return "\n".join(lines)
+
+
+def _pct(x: float) -> str:
+    return "–" if x != x else f"{100 * x:.1f} %"
 
 
 def write_report(trials: list[dict], output_dir, meta: dict) -> dict:

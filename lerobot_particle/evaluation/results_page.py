@@ -3,6 +3,12 @@
 Nothing on the page is typed by hand: each row reads a ``report.json`` written by
 ``lerobot-particle grid-eval`` (with its seed, machine and commit) and sets it beside the
 thesis' real-robot figure.
+
+Every success rate carries its 95 % Wilson score interval, computed from the report's counts
+(so reports written before the intervals were stored read the same). Where the page compares
+two variants (baseline vs. particle policy, an ablation or unseen object vs. the full pipeline
+on the same configurations, the Kinova vs. the Franka), it calls a difference only where the
+two intervals do not overlap (``stats.compare_rates``).
 """
 
 from __future__ import annotations
@@ -10,7 +16,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .report import table_5_3
+from .report import summarize, table_5_3
+from .stats import compare_rates, format_rate
 
 #: experiment folder name -> (what, thesis figure as a fraction or None, thesis reference)
 EXPERIMENTS = {
@@ -60,43 +67,93 @@ def _visual_section(runs_dir: Path) -> str:
                 cells += ["–", "–"]
                 continue
             s = r["summary"]
-            cells += [f"{_pct(s['success_rate'])} ({s['success']}/{s['valid_trials']})",
-                      f"{_pct(s['success'] / s['trials'] if s['trials'] else None)} ({s['infeasible']} inf.)"]
+            cells += [_valid(s), f"{format_rate(s['success'], s['trials'])} ({s['infeasible']} inf.)"]
+        if len(reports) == 2:
+            b, p = reports["baseline"]["summary"], reports["particle"]["summary"]
+            verdict = _verdict("particle", p["success"], p["valid_trials"], b["success"], b["valid_trials"])
+        else:
+            verdict = "–"
         meta = next(iter(reports.values()))["meta"]
         commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
         base_type = reports.get("baseline", {}).get("meta", {}).get("policy_type", "–")
-        rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {_pct(thesis_base)} | {_pct(thesis_ours)} | {ref} | "
-                    f"{meta.get('seed')} | {commits} |")
+        rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {verdict} | {_pct(thesis_base)} | {_pct(thesis_ours)} | "
+                    f"{ref} | {meta.get('seed')} | {commits} |")
     if not rows:
         return ""
     return ("\n## Visual baseline vs. particle policy (thesis 5.4, 5.5)\n\n"
             "Same configurations, seeds and grading for both; the baseline is closed loop (images every step), the "
-            "particle policy plans once. 'all trials' counts infeasible trials as failures.\n\n"
+            "particle policy plans once. 'all trials' counts infeasible trials as failures. 'particle vs. baseline' "
+            "compares the success over valid trials: a difference only where the 95 % intervals do not overlap.\n\n"
             "| split | baseline | baseline success (valid) | baseline success (all trials) | particle success (valid) | "
-            "particle success (all trials) | thesis baseline | thesis particle | thesis reference | seed | commit |\n"
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+            "particle success (all trials) | particle vs. baseline | thesis baseline | thesis particle | thesis reference | "
+            "seed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
+def _valid(s: dict) -> str:
+    """Success over the executed trials with its 95 % interval and counts."""
+    return f"{format_rate(s['success'], s['valid_trials'])} ({s['success']}/{s['valid_trials']})"
 
 
 def _all(s: dict) -> str:
     """Success over every trial, infeasible ones counted as failures."""
-    return f"{_pct(s['success'] / s['trials'] if s['trials'] else None)} ({s['success']}/{s['trials']})"
+    return f"{format_rate(s['success'], s['trials'])} ({s['success']}/{s['trials']})"
+
+
+def _verdict(name: str, k_a: int, n_a: int, k_b: int, n_b: int) -> str:
+    """'<name> higher' / '<name> lower' where the 95 % intervals do not overlap, else no clear difference."""
+    result = compare_rates(k_a, n_a, k_b, n_b)
+    return f"{name} {result}" if result in ("higher", "lower") else result
 
 
 def _pct(x) -> str:
     return "–" if x is None or x != x else f"{100 * x:.1f} %"
 
 
+#: Variant -> the experiment it is compared with (same configurations and seeds, one change).
+COMPARISONS = {
+    "ablation_no_rotation": "ablation_full",
+    "ablation_single": "ablation_full",
+    "cup_white": "ablation_full",
+    "cup_green": "ablation_full",
+    "cup_yellow": "ablation_full",
+    "bottle_tall": "ablation_full",
+    "random_order": "ablation_full",
+    "kinova_row2": "franka_row2",
+}
+
+
+def _differences_section(summaries: dict[str, dict]) -> str:
+    """Each variant beside its reference; a difference only where the 95 % intervals do not overlap."""
+    rows = []
+    for variant, reference in COMPARISONS.items():
+        if variant not in summaries or reference not in summaries:
+            continue
+        a, b = summaries[variant], summaries[reference]
+        rows.append(f"| {EXPERIMENTS[variant][0]} | {EXPERIMENTS[reference][0]} | {_valid(a)} | {_valid(b)} | "
+                    f"{compare_rates(a['success'], a['valid_trials'], b['success'], b['valid_trials'])} |")
+    if not rows:
+        return ""
+    return ("\n## Differences (95 % Wilson intervals)\n\n"
+            "Each variant against the experiment it changes one thing of, success over valid trials; 'higher' or "
+            "'lower' only where the two intervals do not overlap (a conservative test: with a few trials per "
+            "variant most differences are not resolved).\n\n"
+            "| variant | reference | variant success | reference success | variant vs. reference |\n"
+            "| --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
 def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pour)") -> str:
     runs_dir = Path(runs_dir)
-    rows, sections = [], []
+    rows, sections, summaries = [], [], {}
     for name, (what, thesis, ref) in EXPERIMENTS.items():
         path = runs_dir / name / "report.json"
         if not path.is_file():
             continue
         report = json.loads(path.read_text())
         s, meta = report["summary"], report["meta"]
+        summaries[name] = s
         rows.append(
-            f"| {what} | {_pct(s['success_rate'])} ({s['success']}/{s['valid_trials']}) | {_pct(s['perfect_rate'])} | "
+            f"| {what} | {_valid(s)} | {_pct(s['perfect_rate'])} | "
             f"{s['infeasible']} | {_all(s)} | {_pct(thesis)} | {ref} | {meta.get('seed')} | `{meta.get('commit')}` |"
         )
         sections.append(f"### {what}\n\n`{name}/report.json` — "
@@ -104,15 +161,14 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
                         f"```\n{table_5_3(report['trials'])}\n```\n")
     grid = runs_dir / "franka_grid" / "report.json"
     if grid.is_file():  # thesis 5.6 compares the Kinova with the Franka on the row-2 subset
-        from .report import summarize
-
         report = json.loads(grid.read_text())
         row2 = [t for t in report["trials"] if t["configuration"].count("2") == 2]
         if row2:
             s, meta = summarize(row2), report["meta"]
             what, thesis, ref = EXPERIMENTS["franka_row2"]
+            summaries["franka_row2"] = s
             rows.append(
-                f"| {what} (subset of franka_grid) | {_pct(s['success_rate'])} ({s['success']}/{s['valid_trials']}) | "
+                f"| {what} (subset of franka_grid) | {_valid(s)} | "
                 f"{_pct(s['perfect_rate'])} | {s['infeasible']} | {_all(s)} | {_pct(thesis)} | {ref} | {meta.get('seed')} | "
                 f"`{meta.get('commit')}` |")
     if not rows:
@@ -120,12 +176,13 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
     head = (
         f"# {title}\n\nGenerated by `lerobot-particle results --runs {runs_dir}` from the grid-eval reports; do not edit.\n"
         "Success = perfect (no spill) or near (< 10 % spilled) over the executed trials; infeasible trials are not graded "
-        "(thesis 5.2); 'success, all trials' counts them as failures. The thesis figures are real-robot results with "
-        "chickpeas (Table 5.3: 51 successes of 77 executed, 96 trials).\n\n"
+        "(thesis 5.2); 'success, all trials' counts them as failures. [low–high]: the 95 % Wilson score interval of a "
+        "rate. The thesis figures are real-robot results with chickpeas (Table 5.3: 51 successes of 77 executed, "
+        "96 trials).\n\n"
         "| experiment | success | perfect | infeasible | success, all trials | thesis | thesis reference | seed | commit |\n"
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
-    return (head + "\n".join(rows) + "\n" + _visual_section(runs_dir)
+    return (head + "\n".join(rows) + "\n" + _differences_section(summaries) + _visual_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 
