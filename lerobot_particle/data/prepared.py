@@ -15,6 +15,15 @@ t = 0 and carried through the track, the frame holds:
 ``meta/particle.json`` beside LeRobot's own metadata holds what the policy and the
 planner need: N, T, object names, per-action feature statistics (μ_a, Σ_a of eq. 4.8 over
 the training split), the training/validation split, and where the data came from.
+
+The split is on disk (format 2): the LeRobotDataset at the root holds the training samples
+only, so ``lerobot-train --dataset.root=<root>`` trains on them without ``--dataset.episodes``;
+the validation samples are a second LeRobotDataset in ``<root>/validation``. Sample indices
+(``splits``) number the training samples first (= the root's episode indices), then the
+validation samples. The root's ``meta/stats.json`` keeps the min / max / mean / std of
+``action`` and the clouds over *all* samples, the range the policy's bounds are fitted to
+(as when the split lived in metadata only), so the training numerics do not depend on where
+the validation samples are stored. Format-1 datasets (every sample at the root) still load.
 """
 
 from __future__ import annotations
@@ -34,7 +43,9 @@ from .errors import ParticleDataError
 #: The action labels a of eq. 4.2, in one-hot order (also the phase labels of a demonstration).
 ACTIONS = ("pick", "pour", "place")
 PARTICLE_META_FILE = "meta/particle.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Where the validation samples live, relative to the root (a LeRobotDataset of their own).
+VALIDATION_DIR = "validation"
 
 
 def particle_key(obj: str) -> str:
@@ -128,6 +139,38 @@ def load_particle_meta(root) -> ParticleMeta:
         raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
 
 
+def _write_episodes(samples: list[PreparedSample], root: Path, repo_id: str, N: int, T: int, moving: str, target: str,
+                    fps: int):
+    """One LeRobotDataset at ``root`` (must not exist) with one single-frame episode per sample."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset.create(repo_id, fps=fps, features=prepared_features(N, T, moving, target), root=root,
+                               use_videos=False)
+    try:
+        key_m, key_t = particle_key(moving), particle_key(target)
+        for s in samples:
+            track = s.track.astype(np.float32)
+            ds.add_frame({key_m: track[0], key_t: s.target.astype(np.float32), "action": track, "task": s.action})
+            ds.save_episode()
+    except BaseException:
+        discard_partial(ds, root)  # closes the parquet writer; the caller removes the rest
+        raise
+    ds.finalize()
+    return ds
+
+
+def _split_order(n: int, splits: dict[str, list[int]] | None) -> tuple[list[int], list[int]]:
+    """(train, validation) sample indices; every sample in exactly one of them."""
+    if splits is None:
+        return list(range(n)), []
+    unknown = sorted(set(splits) - {"train", "validation"})
+    train, val = [int(i) for i in splits.get("train", [])], [int(i) for i in splits.get("validation", [])]
+    if unknown or sorted(train + val) != list(range(n)) or not train:
+        raise ParticleDataError(f"splits: expected 'train' (non-empty) and 'validation' holding each of the {n} sample "
+                                f"indices once, got keys {sorted(splits)} with {len(train)} + {len(val)} indices")
+    return train, val
+
+
 def write_prepared_dataset(
     samples: Iterable[PreparedSample],
     root,
@@ -141,12 +184,16 @@ def write_prepared_dataset(
     fps: int = 10,
     overwrite: bool = False,
 ):
-    """Write samples as a LeRobotDataset at ``root`` plus ``meta/particle.json``.
+    """Write samples as a LeRobotDataset at ``root`` (the training split) plus
+    ``<root>/validation`` (the validation split) and ``meta/particle.json`` (see module doc).
 
-    The dataset is built in ``<root>.partial`` and moved into place only when complete, so
-    an interrupted run never leaves a dataset that loads as if whole. Returns the
-    :class:`~lerobot.datasets.lerobot_dataset.LeRobotDataset`.
+    ``splits`` holds indices into ``samples``; the samples are renumbered training first,
+    keeping their order within each split. The dataset is built in ``<root>.partial`` and
+    moved into place only when complete, so an interrupted run never leaves a dataset that
+    loads as if whole. Returns the training :class:`~lerobot.datasets.lerobot_dataset.LeRobotDataset`.
     """
+    from lerobot.datasets.compute_stats import aggregate_feature_stats
+    from lerobot.datasets.io_utils import load_stats, write_stats
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root, partial = begin_write(root, overwrite)
@@ -157,26 +204,44 @@ def write_prepared_dataset(
     for i, s in enumerate(samples):
         if s.track.shape != (T, N, 3):
             raise ParticleDataError(f"sample {i}: track shape {s.track.shape}, expected {(T, N, 3)} like sample 0")
-    ds = None
+    train, val = _split_order(len(samples), splits)
+    order = train + val
     try:
-        ds = LeRobotDataset.create(repo_id, fps=fps, features=prepared_features(N, T, moving, target), root=partial,
-                                   use_videos=False)
-        key_m, key_t = particle_key(moving), particle_key(target)
-        for s in samples:
-            track = s.track.astype(np.float32)
-            ds.add_frame({key_m: track[0], key_t: s.target.astype(np.float32), "action": track, "task": s.action})
-            ds.save_episode()
-        ds.finalize()
+        _write_episodes([samples[i] for i in train], partial, repo_id, N, T, moving, target, fps)
+        if val:
+            _write_episodes([samples[i] for i in val], partial / VALIDATION_DIR, f"{repo_id}_{VALIDATION_DIR}", N, T,
+                            moving, target, fps)
+            stats, val_stats = load_stats(partial), load_stats(partial / VALIDATION_DIR)
+            for key in (particle_key(moving), particle_key(target), "action"):
+                stats[key] = aggregate_feature_stats([stats[key], val_stats[key]])
+            write_stats(stats, partial)
         meta = ParticleMeta(N=N, T=T, moving=moving, target=target, feature_stats=feature_stats,
-                            splits=splits or {"train": list(range(len(samples)))}, source=source or {})
+                            splits={"train": list(range(len(train))), "validation": list(range(len(train), len(order)))},
+                            source=source or {})
         meta_json = meta.to_json()
-        meta_json["source_episodes"] = [int(s.source_episode) for s in samples]
+        meta_json["split_datasets"] = {"train": ".", "validation": VALIDATION_DIR if val else None}
+        meta_json["source_episodes"] = [int(samples[i].source_episode) for i in order]
         (partial / PARTICLE_META_FILE).write_text(json.dumps(meta_json, indent=2))
     except BaseException:
-        discard_partial(ds, partial)
+        discard_partial(None, partial)
         raise
     finish_write(partial, root)
     return LeRobotDataset(repo_id, root=root)
+
+
+def split_roots(root) -> list[Path]:
+    """The LeRobotDatasets of a prepared dataset, in sample order: ``[root, root/validation]``
+    (format 2; the root alone when there is no validation split) or ``[root]`` (format 1,
+    every sample at the root)."""
+    root = Path(root)
+    meta = load_particle_meta(root)
+    if meta.format_version < 2 or not meta.splits.get("validation"):
+        return [root]
+    val = root / VALIDATION_DIR
+    if not (val / "meta" / "info.json").is_file():
+        raise ParticleDataError(f"{root}: meta/particle.json lists {len(meta.splits['validation'])} validation samples "
+                                f"but {val} is not a LeRobotDataset; re-run `lerobot-particle prepare`")
+    return [root, val]
 
 
 def feature_stats_table(stats: dict[str, FeatureStats]) -> str:

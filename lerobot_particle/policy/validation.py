@@ -45,13 +45,12 @@ class PreparedEpisodes:
         return list(idx)
 
 
-def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpisodes:
-    """Read every sample-episode of a prepared dataset at ``root`` into numpy arrays."""
+def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Tracks (E, T, N, 3), target clouds (E, N, 3) and labels of one LeRobotDataset, by episode."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from ..data import particle_key
 
-    meta = load_particle_meta(root)
     ds = LeRobotDataset(repo_id, root=root)
     hf = ds.hf_dataset.with_format("numpy")
     key_m, key_t = particle_key(meta.moving), particle_key(meta.target)
@@ -68,7 +67,23 @@ def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpi
     names = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
     if tracks.ndim != 4 or tracks.shape[1] != meta.T:
         raise ParticlePolicyError(f"{root}: 'action' has shape {tracks.shape[1:]}; expected ({meta.T}, N, 3) tracks")
-    return PreparedEpisodes(tracks, target, [names[int(i)] for i in task_index], meta)
+    return tracks, target, [names[int(i)] for i in task_index]
+
+
+def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpisodes:
+    """Every sample of a prepared dataset at ``root`` as numpy arrays, indexed as its splits
+    are: the training samples at the root, then those of ``<root>/validation``."""
+    from ..data.prepared import split_roots
+
+    meta = load_particle_meta(root)
+    parts = [_read_samples(r, repo_id, meta) for r in split_roots(root)]
+    tracks = np.concatenate([p[0] for p in parts])
+    target = np.concatenate([p[1] for p in parts])
+    n = sum(len(v) for v in meta.splits.values())
+    if meta.format_version >= 2 and len(tracks) != n:
+        raise ParticlePolicyError(f"{root}: {len(tracks)} samples on disk but meta/particle.json splits list {n}; "
+                                  "re-run `lerobot-particle prepare`")
+    return PreparedEpisodes(tracks, target, [t for p in parts for t in p[2]], meta)
 
 
 def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidates: int = 20, seed: int = 0,
