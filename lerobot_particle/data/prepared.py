@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import FeatureStats
+from ..provenance import provenance
 from .atomic_write import begin_write, discard_partial, finish_write
 from .errors import ParticleDataError
 
@@ -221,6 +222,7 @@ def write_prepared_dataset(
         meta_json = meta.to_json()
         meta_json["split_datasets"] = {"train": ".", "validation": VALIDATION_DIR if val else None}
         meta_json["source_episodes"] = [int(samples[i].source_episode) for i in order]
+        meta_json["written_by"] = {k: v for k, v in provenance().items() if k in ("commit", "utc")}
         (partial / PARTICLE_META_FILE).write_text(json.dumps(meta_json, indent=2))
     except BaseException:
         discard_partial(None, partial)

@@ -62,6 +62,7 @@ def test_wheel_ships_presets_and_project_urls(tmp_path):
         names = set(z.namelist())
         metadata = z.read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
     assert {f"lerobot_particle/configs/{p}.json" for p in PRESETS} <= names
+    assert "lerobot_particle/policy/model_card_template.md" in names  # the hub card's template
     urls = [line for line in metadata.splitlines() if line.startswith("Project-URL:")]
     assert any("Repository" in u for u in urls) and any("Issues" in u for u in urls), urls
 
