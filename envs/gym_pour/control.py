@@ -141,15 +141,14 @@ class SegmentInterpolator:
 
 def min_jerk_pose_path(key_poses, durations_s, dt_s: float):
     """Robot-style waypoint path: straight segments between key poses (position + slerp)
-    with minimum-jerk timing (zero velocity at every key pose). key_poses: list of (p, R).
+    with minimum-jerk timing (`min_jerk`, the human demonstrator's formula too; zero velocity at
+    every key pose). key_poses: list of (p, R).
     Returns (T, 3) positions and (T, 3, 3) rotations sampled every dt_s."""
     ps, Rs = [key_poses[0][0][None]], [key_poses[0][1][None]]
     for (p0, R0), (p1, R1), dur in zip(key_poses[:-1], key_poses[1:], durations_s):
         n = max(int(round(dur / dt_s)), 1)
         tau = np.arange(1, n + 1) / n
-        # min_jerk's polynomial grouped 6 (tau tau) instead of (6 tau) tau: the two round
-        # differently in the last bit, and the oracle's actions depend on this grouping
-        s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        s = min_jerk(tau)
         ps.append(p0[None] + s[:, None] * (p1 - p0)[None])
         sl = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([R0, R1])))
         Rs.append(sl(s).as_matrix())

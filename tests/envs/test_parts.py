@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 import gym_pour
 from gym_pour import PourEnvError, feasibility, tasks, transforms
 from gym_pour.cameras import EXTRA_CAMERAS, Camera, CameraRig
-from gym_pour.control import min_jerk
+from gym_pour.control import min_jerk, min_jerk_pose_path
 from gym_pour.drivers import ArmDriver, HumanDriver, make_driver
 
 
@@ -92,3 +92,14 @@ def test_rotation_helpers_agree_with_scipy():
 def test_min_jerk_timing():
     s = min_jerk(np.array([-0.5, 0.0, 0.5, 1.0, 2.0]))
     np.testing.assert_allclose(s, [0.0, 0.0, 0.5, 1.0, 1.0], atol=1e-15)
+
+
+def test_oracle_path_uses_the_one_min_jerk_formula():
+    """The oracle's waypoint path is timed by control.min_jerk, bit for bit."""
+    p0, p1 = np.array([0.1, -0.2, 0.3]), np.array([0.4, 0.25, 0.05])
+    R0, R1 = np.eye(3), transforms.rot_axis([1.0, 2.0, 0.5], 1.3)
+    ps, Rs = min_jerk_pose_path([(p0, R0), (p1, R1)], [0.77], 0.01)
+    tau = np.arange(1, 78) / 77
+    np.testing.assert_array_equal(ps[1:], p0[None] + min_jerk(tau)[:, None] * (p1 - p0)[None])
+    np.testing.assert_array_equal(ps[0], p0)
+    assert transforms.rotation_angle_between(Rs[-1], R1) < 1e-12
