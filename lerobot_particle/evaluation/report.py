@@ -99,6 +99,9 @@ def write_report(trials: list[dict], output_dir, meta: dict) -> dict:
 
 
 def heatmap(trials: list[dict], path, title: str = "success rate") -> None:
+    """Success rate per (bottle, cup) cell; the title is wrapped to the figure's width."""
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,8 +126,10 @@ def heatmap(trials: list[dict], path, title: str = "success rate") -> None:
         if s["infeasible"] or s["sim_faults"]:
             txt += "*"
         ax.text(POSITIONS.index(c), POSITIONS.index(b), txt, ha="center", va="center", fontsize=8)
-    ax.set_title(title)
-    fig.colorbar(im, ax=ax, fraction=0.046)
-    fig.tight_layout()
+    ax.set_title("\n".join(textwrap.wrap(title, 48)) or title, fontsize=10)
+    fig.colorbar(im, ax=ax, fraction=0.046, label="success rate (executed trials)")
+    fig.text(0.01, 0.01, "* trials not executed in the cell (infeasible or simulation fault); – no executed trial",
+             fontsize=7, color="0.3")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -147,16 +147,22 @@ def metrics_table(summary: dict, title: str = "") -> str:
     return "\n".join(lines)
 
 
-def plot_generated_vs_truth(pred, truth, cup, path, title: str = "") -> Path:
-    """Figure 5.1 analogue: generated (left) and ground-truth (right) particle trajectories, 3D, PNG."""
+def trajectory_figure(pred, truth, cup, title: str = ""):
+    """Figure 5.1 analogue: generated (left) and ground-truth (right) particle trajectories in 3D.
+
+    Particles are coloured by time step (colour bar), the black line is the moving cloud's
+    centroid path and the red points the target cloud (legend). Returns the figure."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
 
-    fig = plt.figure(figsize=(10, 4.5))
+    fig = plt.figure(figsize=(11, 4.8))
     lims = np.concatenate([pred.reshape(-1, 3), truth.reshape(-1, 3), cup])
     lo, hi = lims.min(axis=0), lims.max(axis=0)
+    axes = []
     for k, (name, trk) in enumerate((("generated", pred), ("ground truth", truth))):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         T = trk.shape[0]
@@ -168,8 +174,23 @@ def plot_generated_vs_truth(pred, truth, cup, path, title: str = "") -> Path:
         ax.set_xlim(lo[0], hi[0]); ax.set_ylim(lo[1], hi[1]); ax.set_zlim(lo[2], hi[2])  # noqa: E702
         ax.set_xlabel("x (m)"); ax.set_ylabel("y (m)"); ax.set_zlabel("z (m)")  # noqa: E702
         ax.set_title(name)
+        axes.append(ax)
+    T = pred.shape[0]
+    bar = fig.colorbar(plt.cm.ScalarMappable(norm=Normalize(0, T - 1), cmap="viridis"), ax=axes, shrink=0.7, pad=0.08)
+    bar.set_label("time step t of the moving object's particles")
+    fig.legend(handles=[Line2D([], [], color="k", lw=1, label="centroid path of the moving object"),
+                        Line2D([], [], color="tab:red", marker="o", ls="", ms=4, label="target cloud (cup frame, t = 0)")],
+               loc="lower center", ncol=2, frameon=False)
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_generated_vs_truth(pred, truth, cup, path, title: str = "") -> Path:
+    """:func:`trajectory_figure` saved as a PNG at ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = trajectory_figure(pred, truth, cup, title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
