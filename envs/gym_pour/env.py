@@ -29,13 +29,13 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from . import grading, scene
-from .cameras import Camera, CameraRig
+from . import grading, scene, tasks
+from .cameras import EXTRA_CAMERAS, Camera, CameraRig
 from .drivers import make_driver
 from .errors import PourEnvError
 from .sim import Simulation
 from .spaces import action_space, decode_action, observation_space
-from .tasks import TASK_DESCRIPTION, check_options, merge_options, task_for
+from .tasks import TASK_DESCRIPTION, merge_options, task_for
 from .transforms import make_T, mat_to_quat, transform_points
 
 SETTLE_S = 0.4  # the grains start on a loose lattice in the held bottle and settle before step 0
@@ -90,7 +90,7 @@ class PourEnv(gym.Env):
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=()):
-        if action_frame not in ("world", "absolute", "relative"):
+        if not isinstance(action_frame, str) or action_frame not in ("world", "absolute", "relative"):
             raise PourEnvError(f"unknown action_frame {action_frame!r}; valid: 'world' (= 'absolute'): the "
                                f"bottle's target pose in the world frame, or 'relative': its displacement "
                                f"since the first frame")
@@ -98,28 +98,33 @@ class PourEnv(gym.Env):
         self.task = task_for(robot).name  # raises for an unknown robot
         if render_mode not in (None, "rgb_array"):
             raise PourEnvError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array', None")
+        # every argument is checked before anything is built (tasks.py)
+        self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains,
+                             depth_noise_std=depth_noise_std, depth_dropout=depth_dropout,
+                             position_jitter_m=position_jitter_m, start_lift_m=start_lift_m, appearance=appearance)
+        self.defaults = merge_options(self.defaults, None)
+        self.n_particles = tasks.check_n_particles(n_particles)
+        self.n_substeps = tasks.check_control_hz(control_hz, scene.TIMESTEP_S)
+        image_size = tasks.check_size("image_size", image_size)
+        render_size = tasks.check_size("render_size", render_size)
+        self.obs_every = tasks.check_obs_every(obs_every)
+        self.strict_quaternion = tasks.check_bool("strict_quaternion", strict_quaternion)
+        extra_cameras = tasks.check_camera_names("extra_cameras", extra_cameras)
+        valid_pixels = {"front", *EXTRA_CAMERAS, *(c if isinstance(c, str) else getattr(c, "name", c)
+                                                   for c in extra_cameras)}
+        self.pixels_cameras = tasks.check_camera_names("pixels_cameras", pixels_cameras, valid_pixels)
         self.robot_name = robot
         self.render_mode = render_mode
-        self.n_particles = int(n_particles)
         self.control_hz = float(control_hz)
         self.metadata = dict(self.metadata, render_fps=int(round(control_hz)))
-        self.n_substeps = int(round(1.0 / (control_hz * scene.TIMESTEP_S)))
         self._driver = make_driver(robot, self.control_hz, self.n_substeps)
         self.robot = self._driver.spec  # robots.RobotSpec, None for the human
         self.camera = Camera(width=int(image_size[1]), height=int(image_size[0]))
-        self.pixels_cameras = tuple(pixels_cameras)
         extra = list(extra_cameras) + [c for c in self.pixels_cameras
                                         if c != self.camera.name and c not in extra_cameras]
         self._sim = Simulation(CameraRig(self.camera, extra, render_size))
         self.extra_cameras = self._sim.cameras.extra
         self.render_size = self._sim.cameras.render_size
-        self.obs_every = int(obs_every)
-        self.strict_quaternion = bool(strict_quaternion)
-        self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=int(n_grains),
-                             depth_noise_std=float(depth_noise_std), depth_dropout=float(depth_dropout),
-                             position_jitter_m=float(position_jitter_m), start_lift_m=float(start_lift_m),
-                             appearance=appearance)
-        check_options(self.defaults)
         self.task_description = TASK_DESCRIPTION
         self.observation_space = observation_space(self.n_particles, image_size, self.pixels_cameras)
         self.action_space = action_space(self.action_frame)
@@ -156,6 +161,7 @@ class PourEnv(gym.Env):
         self.step_count = 0
         self.time_s = 0.0
         self.sim_fault = ""
+        self._terminated = ""  # why the episode terminated ("" while it runs)
         self._obs_age = 0
         self._t_in_seg = 0.0
         info = driver.reset(sim, self.T_world_bottle_start, self.configuration, rng)
@@ -184,6 +190,9 @@ class PourEnv(gym.Env):
     def step(self, action):
         if self._obs is None:
             raise PourEnvError("call reset() before step()")
+        if self._terminated:
+            raise PourEnvError(f"step() after the episode terminated at step {self.step_count} ({self._terminated}); "
+                               f"call reset() to start a new episode")
         pos, quat, clipped = decode_action(action, self.action_frame, self.strict_quaternion, self.T_world_bottle_first)
         self._driver.command(pos, quat, clipped, self.step_count)
         self._t_in_seg = 0.0
@@ -201,6 +210,8 @@ class PourEnv(gym.Env):
             self._driver.end_of_period(self.step_count)
         self.step_count += 1
         terminated = bool(self.sim_fault) or self._driver.finished(self.time_s)
+        if terminated:
+            self._terminated = f"sim_fault {self.sim_fault}" if self.sim_fault else "the demonstration ended"
         if not self.sim_fault:
             if self.obs_every and self.step_count % self.obs_every == 0:
                 self._obs = self._observe(self.np_random)

@@ -380,10 +380,9 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
 """
 
 
-def grain_start_positions_bottle(spec: BottleSpec, n: int, rng: np.random.Generator,
-                                 radius_m: float = GRAIN_RADIUS_M) -> np.ndarray:
-    """(n, 3) grain centres (m) in the bottle frame: a loose jittered lattice filling the
-    cylindrical body from the bottom up (they settle under gravity at reset)."""
+def _grain_lattice_layers(spec: BottleSpec, radius_m: float):
+    """The start lattice of the grains, bottom layer first: (z, [(x, y), ...]) in the bottle
+    frame (m), every layer whose centres stay below the opening (z <= height - radius)."""
     spacing = 2 * radius_m + 0.0012
     r_max = spec.body_inner_radius_m - radius_m - 0.001
     k = int(r_max // spacing) + 1
@@ -391,17 +390,34 @@ def grain_start_positions_bottle(spec: BottleSpec, n: int, rng: np.random.Genera
              if math.hypot(i * spacing, j * spacing) <= r_max]
     z0 = spec.wall_m + radius_m + 0.001
     # upper layers may continue into the shoulder; shrink those layers to the local radius
-    pts = []
     layer_idx = 0
-    while len(pts) < n:
+    while True:
         z = z0 + layer_idx * spacing
-        r_here = float(spec.inner_radius_at(z)) - radius_m - 0.001
-        for x, y in layer:
-            if math.hypot(x, y) <= r_here:
-                pts.append((x, y, z))
-        layer_idx += 1
         if z > spec.height_m - radius_m:
-            raise PourEnvError(f"{n} grains of r={radius_m} m do not fit in bottle {spec.name!r}")
+            return
+        r_here = float(spec.inner_radius_at(z)) - radius_m - 0.001
+        yield z, [(x, y) for x, y in layer if math.hypot(x, y) <= r_here]
+        layer_idx += 1
+
+
+def grain_capacity(spec: BottleSpec, radius_m: float = GRAIN_RADIUS_M) -> int:
+    """How many grains the start lattice fits in the bottle (original 189, tall 153)."""
+    return sum(len(pts) for _, pts in _grain_lattice_layers(spec, radius_m))
+
+
+def grain_start_positions_bottle(spec: BottleSpec, n: int, rng: np.random.Generator,
+                                 radius_m: float = GRAIN_RADIUS_M) -> np.ndarray:
+    """(n, 3) grain centres (m) in the bottle frame: a loose jittered lattice filling the
+    cylindrical body from the bottom up (they settle under gravity at reset); at most
+    grain_capacity(spec) grains fit."""
+    pts = []
+    for z, layer in _grain_lattice_layers(spec, radius_m):
+        pts += [(x, y, z) for x, y in layer]
+        if len(pts) >= n:
+            break
+    if len(pts) < n:
+        raise PourEnvError(f"n_grains={n} grains of r={radius_m} m do not fit in bottle {spec.name!r} "
+                           f"(at most {grain_capacity(spec, radius_m)}); use fewer grains")
     pts = np.array(pts[:n], dtype=float)
     pts[:, :2] += rng.uniform(-0.0004, 0.0004, size=(n, 2))
     return pts

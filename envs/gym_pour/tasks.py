@@ -54,38 +54,172 @@ def register_tasks():
                  kwargs={"robot": t.robot})
 
 
+# ---------------------------------------------------------------------------- checking values
+# Every constructor argument and reset option is checked before anything is built; a bad value
+# raises PourEnvError naming the argument, the value, the valid range and how to fix it.
+
+def _bad(name: str, value, valid: str, fix: str):
+    raise PourEnvError(f"{name}={value!r} ({type(value).__name__}) is invalid: {valid}; {fix}")
+
+
+def is_int(v) -> bool:
+    """An int or numpy integer, not a bool (isinstance(True, int) holds)."""
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def is_real(v) -> bool:
+    """A finite int or float (numpy too), not a bool."""
+    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+            and bool(np.isfinite(v)))
+
+
+def check_int(name: str, v, lo: int, hi: int | None, fix: str, why: str = "") -> int:
+    if not is_int(v) or v < lo or (hi is not None and v > hi):
+        rng = f"{lo}..{hi}" if hi is not None else f">= {lo}"
+        _bad(name, v, f"it must be an int {rng}{why}", fix)
+    return int(v)
+
+
+def check_real(name: str, v, lo: float, hi: float, fix: str, why: str = "", hi_open: bool = False) -> float:
+    if not is_real(v) or v < lo or v > hi or (hi_open and v == hi):
+        _bad(name, v, f"it must be a number in [{lo}, {hi}{')' if hi_open else ']'}{why}", fix)
+    return float(v)
+
+
+def check_bool(name: str, v) -> bool:
+    if not isinstance(v, (bool, np.bool_)):
+        _bad(name, v, "it must be True or False", f"pass {name}=True or {name}=False")
+    return bool(v)
+
+
+def check_name(name: str, v, valid, what: str) -> str:
+    if not isinstance(v, str) or v not in valid:
+        raise PourEnvError(f"{name}={v!r} ({type(v).__name__}): unknown {what} {v!r}; valid: {sorted(valid)}; "
+                           f"pass one of these names, e.g. {name}={sorted(valid)[0]!r}")
+    return v
+
+
+# images: at least 16 px a side (below that the cup and bottle cover a handful of pixels), at
+# most 2048 (memory: a 2048 x 2048 RGB-D-segmentation observation is ~60 MB)
+MIN_IMAGE_PX, MAX_IMAGE_PX = 16, 2048
+# points per perceived cloud: sampled with replacement, so any count works; the cap bounds an
+# observation's size (100 000 points = 1.2 MB per object)
+MAX_PARTICLES = 100_000
+# control rate: a whole number of 2 ms physics steps per action, at least 2 (the fault monitor
+# checks every second physics step) and at most 500 (1 Hz)
+MIN_SUBSTEPS, MAX_SUBSTEPS = 2, 500
+
+
+def check_size(name: str, v) -> tuple:
+    """(H, W) ints in MIN_IMAGE_PX..MAX_IMAGE_PX."""
+    ok = (isinstance(v, (tuple, list, np.ndarray)) and len(v) == 2 and all(is_int(x) for x in v)
+          and all(MIN_IMAGE_PX <= x <= MAX_IMAGE_PX for x in v))
+    if not ok:
+        _bad(name, v, f"it must be (height, width) in pixels, two ints in {MIN_IMAGE_PX}..{MAX_IMAGE_PX}",
+             f"pass e.g. {name}=(120, 160)")
+    return int(v[0]), int(v[1])
+
+
+def check_control_hz(v, timestep_s: float) -> int:
+    """The number of physics steps per action for control_hz = v (Hz)."""
+    ok = is_real(v) and v > 0
+    n = 1.0 / (v * timestep_s) if ok else 0.0
+    if not ok or abs(n - round(n)) > 1e-9 * n or not MIN_SUBSTEPS <= round(n) <= MAX_SUBSTEPS:
+        hz = 1.0 / timestep_s
+        examples = [int(hz / k) for k in range(MIN_SUBSTEPS, MAX_SUBSTEPS + 1) if hz % k == 0]
+        _bad("control_hz", v, f"the control period must be a whole number k = {MIN_SUBSTEPS}..{MAX_SUBSTEPS} of "
+             f"{timestep_s * 1e3:g} ms physics steps: control_hz = {hz:g} / k Hz, e.g. {examples}",
+             "pass e.g. control_hz=10 (the default)")
+    return int(round(n))
+
+
+def check_obs_every(v) -> int:
+    return check_int("obs_every", v, 0, None, "pass obs_every=1 (an observation every step) or 0 (only at reset)")
+
+
+def check_n_particles(v) -> int:
+    return check_int("n_particles", v, 1, MAX_PARTICLES, "pass e.g. n_particles=64 (the default)")
+
+
+def check_camera_names(name: str, v, valid=None) -> tuple:
+    """A tuple or list of camera names (for extra_cameras also perception.Camera objects)."""
+    if isinstance(v, str) or not isinstance(v, (tuple, list)):
+        _bad(name, v, "it must be a tuple of camera names", f"pass e.g. {name}=('side',), not a bare string")
+    names = [c if isinstance(c, str) else getattr(c, "name", None) for c in v]
+    if len(set(names)) != len(names):
+        _bad(name, v, "camera names must be unique", "name each camera once")
+    if valid is not None:
+        unknown = [c for c in v if c not in valid]
+        if unknown:
+            _bad(name, v, f"unknown camera(s) {unknown}; valid: {sorted(valid)}",
+                 "name the observation camera 'front', a camera of extra_cameras or one of cameras.EXTRA_CAMERAS")
+    return tuple(v)
+
+
 # ---------------------------------------------------------------------------- reset options
-# a sanity cap: how many fit depends on the bottle (original 189, tall 153); beyond that
-# scene.grain_start_positions_bottle raises at reset
-MAX_GRAINS = 200
 # above any pour height: the cup rims are at most 11.5 cm high, the human demos lift 5-12 cm
 MAX_START_LIFT_M = 0.3
+# the closest bottle/cup grid points are 20 cm apart; jittering both by up to 3 cm per axis
+# keeps them 20 - 2 * sqrt(2) * 3 = 11.5 cm apart, more than the widest bottle and cup radii
+# together (3.6 + 5.6 cm): the objects never overlap
+MAX_POSITION_JITTER_M = 0.03
+# depth noise std at 1 m: 5 cm is 25 x the default (2 mm); beyond that a cloud is noise
+MAX_DEPTH_NOISE_STD_M = 0.05
+
+
+def check_n_grains(v, bottle: str) -> int:
+    cap = scene.grain_capacity(scene.bottle_spec(bottle))
+    caps = ", ".join(f"{b!r} {scene.grain_capacity(spec)}" for b, spec in scene.BOTTLE_VARIANTS.items())
+    return check_int("n_grains", v, 1, cap, f"pass an int such as n_grains={scene.DEFAULT_N_GRAINS} (the default)",
+                     f" (what fits the {bottle!r} bottle; capacities: {caps})")
 
 
 def check_options(o: dict):
-    """Raise PourEnvError naming the first invalid reset option of o."""
-    scene.cup_spec(o["cup"])
-    scene.bottle_spec(o["bottle"])
-    scene.get_configuration(o["configuration"])
-    scene.appearance_spec(o["appearance"])
-    if not (isinstance(o["n_grains"], (int, np.integer)) and 1 <= o["n_grains"] <= MAX_GRAINS):
-        raise PourEnvError(f"n_grains must be an int in 1..{MAX_GRAINS}, got {o['n_grains']!r}")
-    if o["depth_noise_std"] < 0 or not 0 <= o["depth_dropout"] < 1:
-        raise PourEnvError("depth_noise_std must be >= 0 and depth_dropout in [0, 1)")
-    if not 0.0 <= o["start_lift_m"] <= MAX_START_LIFT_M:
-        raise PourEnvError(f"start_lift_m must be in [0, {MAX_START_LIFT_M}] m, got {o['start_lift_m']!r}")
+    """Raise PourEnvError naming the first invalid reset option of o (the keys present)."""
+    if "cup" in o:
+        check_name("cup", o["cup"], scene.CUP_VARIANTS, "cup variant")
+    if "bottle" in o:
+        check_name("bottle", o["bottle"], scene.BOTTLE_VARIANTS, "bottle variant")
+    if "configuration" in o:
+        scene.get_configuration(o["configuration"])
+    if "appearance" in o:
+        check_name("appearance", o["appearance"], scene.APPEARANCES, "appearance")
+    if "n_grains" in o:
+        check_n_grains(o["n_grains"], o.get("bottle", "original"))
+    if "depth_noise_std" in o:
+        check_real("depth_noise_std", o["depth_noise_std"], 0.0, MAX_DEPTH_NOISE_STD_M,
+                   "pass e.g. depth_noise_std=0.002 (the default) or 0 for none", " m (std at 1 m depth)")
+    if "depth_dropout" in o:
+        check_real("depth_dropout", o["depth_dropout"], 0.0, 1.0, "pass e.g. depth_dropout=0.05, or 0 for none",
+                   " (the fraction of invalid depth pixels)", hi_open=True)
+    if "position_jitter_m" in o:
+        check_real("position_jitter_m", o["position_jitter_m"], 0.0, MAX_POSITION_JITTER_M,
+                   "pass e.g. position_jitter_m=0.003 (the default)",
+                   " m per axis (more would let bottle and cup overlap)")
+    if "start_lift_m" in o:
+        check_real("start_lift_m", o["start_lift_m"], 0.0, MAX_START_LIFT_M,
+                   "pass e.g. start_lift_m=0.09 (where the human pours start) or 0 (on the table)", " m")
+
+
+# the numeric options, stored as float once checked (the values are unchanged)
+REAL_OPTIONS = ("depth_noise_std", "depth_dropout", "position_jitter_m", "start_lift_m")
 
 
 def merge_options(defaults: dict, options: dict | None) -> dict:
     """The env's defaults updated with reset(options=...), checked. Keys LeRobot's evaluator
     adds for its own bookkeeping ("lerobot_*") are ignored; other unknown keys raise."""
+    if options is not None and not isinstance(options, dict):
+        _bad("options", options, "reset options must be a dict (or None)", "pass e.g. options={'configuration': 'A1->C1'}")
     opts = dict(defaults)
     if options:
         options = {k: v for k, v in options.items() if not str(k).startswith("lerobot_")}
         unknown = set(options) - set(opts)
         if unknown:
-            raise PourEnvError(f"unknown reset option(s) {sorted(unknown)}; valid: {sorted(opts)}")
+            raise PourEnvError(f"unknown reset option(s) {sorted(unknown, key=str)}; valid: {sorted(opts)}")
         opts.update(options)
-    opts["n_grains"] = int(opts["n_grains"]) if isinstance(opts["n_grains"], (int, np.integer)) else opts["n_grains"]
     check_options(opts)
+    opts["n_grains"] = int(opts["n_grains"])
+    for k in REAL_OPTIONS:
+        if k in opts:
+            opts[k] = float(opts[k])
     return opts
