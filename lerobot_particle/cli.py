@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
+
+from .errors import TRACEBACK_ENV, ParticleUsageError, is_user_error, one_line
 
 
 def _demo(args) -> int:
     from .demo import run_synthetic_demo
 
+    if args.demos < 3:  # >= 2 demonstrations fit the feature statistics, one more is held out
+        raise ParticleUsageError(f"--demos {args.demos}: the synthetic demo needs at least 3 demonstrations")
+    if args.candidates < 1:
+        raise ParticleUsageError(f"--candidates {args.candidates}: M must be at least 1")
+    if args.seed < 0:
+        raise ParticleUsageError(f"--seed {args.seed}: expected a seed >= 0")
     report = run_synthetic_demo(seed=args.seed, n_demos=args.demos, n_candidates=args.candidates)
     if args.json:
         print(json.dumps(report, indent=2))
@@ -32,16 +42,29 @@ def _demo(args) -> int:
 
 
 def _validate(args) -> int:
-    from .data import ParticleDataError
-    from .policy.errors import ParticlePolicyError
+    from .data import ACTIONS
+    from .data.dataset_files import check_lerobot_dataset_files
+    from .errors import check_checkpoint, check_output_path
     from .policy.validation import run_validation
 
-    try:
-        report = run_validation(args.policy_path, args.dataset_root, output=args.output, num_candidates=args.candidates,
-                                split=args.split, seed=args.seed, n_plots=args.plots, actions=args.actions)
-    except (ParticlePolicyError, ParticleDataError) as exc:
-        print(f"lerobot-particle validate: error: {exc}", file=sys.stderr)
-        return 2
+    if args.candidates < 1:
+        raise ParticleUsageError(f"--candidates {args.candidates}: M must be at least 1 (1 = a single sample, no selection)")
+    if args.plots < 0:
+        raise ParticleUsageError(f"--plots {args.plots}: expected 0 or more plots")
+    if args.seed < 0:
+        raise ParticleUsageError(f"--seed {args.seed}: expected a seed >= 0")
+    actions = [a.strip() for a in args.actions.split(",")]
+    if args.actions != "all" and (not all(actions) or set(actions) - set(ACTIONS)):
+        raise ParticleUsageError(f"--actions {args.actions!r}: expected 'all' or a comma-separated subset of {list(ACTIONS)}")
+    check_checkpoint(args.policy_path)
+    check_lerobot_dataset_files(args.dataset_root, kind="prepared")
+    output = Path(args.output) if args.output is not None else Path(args.policy_path) / "validation"
+    if output.exists() and not output.is_dir():
+        raise ParticleUsageError(f"--output {output}: a file, not a folder; choose another output folder")
+    check_output_path(output, inputs={"prepared dataset": args.dataset_root})
+    report = run_validation(args.policy_path, args.dataset_root, output=args.output, num_candidates=args.candidates,
+                            split=args.split, seed=args.seed, n_plots=args.plots,
+                            actions=args.actions if args.actions == "all" else ",".join(actions))
     print(report["table"])
     print(f"Wrote {report['output']}/validation.json, validation.md and {len(report['plots'])} plot(s)")
     return 0
@@ -79,14 +102,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    from .data.errors import ParticleDataError
-    from .geometry import GeometryError
+    """Run one subcommand. The error contract (docs/errors.md): argparse's own usage errors and
+    ``--help`` behave as argparse does (exit 2 / 0); a :class:`~lerobot_particle.errors.ParticleError`
+    or gym_pour's ``PourEnvError`` becomes one line on stderr and exit status 2; any other
+    exception is a bug and keeps its traceback."""
+    from .quiet import quiet_torchcodec_fallback
 
+    args = build_parser().parse_args(argv)
+    quiet_torchcodec_fallback()  # LeRobot's ~200-line notice that FFmpeg is missing is not our output
     try:
         return args.func(args)
-    except (ParticleDataError, GeometryError) as exc:
-        print(f"lerobot-particle {args.command}: error: {exc}", file=sys.stderr)
+    except Exception as exc:
+        if not is_user_error(exc) or os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
+            raise
+        print(f"lerobot-particle {args.command}: error: {one_line(exc, 2000)}", file=sys.stderr)
         return 2
 
 

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 
 def _collect(args) -> int:
+    from .data.quality import counts_table
+    from .data.raw import load_raw_meta
     from .sim.collect import CollectConfig, collect_human_demos
     from .sim.tracker import TrackerNoise
 
@@ -18,60 +19,51 @@ def _collect(args) -> int:
     rate = 60.0 * cfg.num_demos / max(stats["seconds"], 1e-9)
     print(f"Wrote {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) to {args.output} "
           f"in {stats['seconds']:.1f} s ({rate:.1f} demos/min); demonstrator outcomes {stats['outcomes']}")
+    print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
+    print(counts_table(load_raw_meta(args.output).invalid or {}, INVALID_COLUMNS))
     return 0
 
 
+#: what ingest and collect print per phase and object (quality.reading_counts)
+INVALID_COLUMNS = ("invalid_readings", "readings", "tracks_without_valid_reading", "tracks_with_invalid_readings", "tracks")
+
+
 def _ingest(args) -> int:
+    from .data.ingest import ingest_demonstrations
+    from .data.quality import counts_table
 
-    from .data.camera import CameraModel
-    from .data.phases import load_phase_file, segment_phases
-    from .data.raw import RawEpisode, write_raw_dataset
-    from .data.trackers import load_spatialtracker_uvd, load_tapip3d_npz
-
-    camera = CameraModel.from_dict(json.loads(Path(args.camera).read_text()), args.camera)
-    episodes, n_by_object = [], {}
-    for demo_dir in args.demos:
-        demo_dir = Path(demo_dir)
-        tracks, valid = {}, {}
-        for obj in args.objects:
-            path = demo_dir / f"{obj}.npz"
-            if args.format == "spatialtracker":
-                tracks[obj], valid[obj] = load_spatialtracker_uvd(path, camera)
-            else:
-                out = load_tapip3d_npz(path, camera.T_world_cam)
-                tracks[obj], valid[obj] = out["points"], out["valid"]
-            n_by_object.setdefault(obj, tracks[obj].shape[1])
-        lengths = {o: t.shape[0] for o, t in tracks.items()}
-        if len(set(lengths.values())) != 1:
-            from .data.errors import ParticleDataError
-
-            raise ParticleDataError(f"{demo_dir}: objects have different numbers of frames {lengths}; track them over the same video")
-        T = next(iter(lengths.values()))
-        phase_file = next((p for p in (demo_dir / "phases.json", demo_dir / "phases.csv") if p.is_file()), None)
-        phases = load_phase_file(phase_file, T) if phase_file else segment_phases(tracks[args.moving], valid[args.moving]).labels()
-        episodes.append(RawEpisode(tracks=tracks, valid=valid, phases=phases, info={"source": str(demo_dir)}))
-    ds = write_raw_dataset(episodes, args.output, args.repo_id, objects=n_by_object, camera=camera,
-                           source={"kind": "tracker", "tracker": args.format, "inputs": [str(d) for d in args.demos]},
-                           fps=args.fps, overwrite=args.overwrite)
+    ds, report = ingest_demonstrations(args.demos, args.output, camera_file=args.camera, fmt=args.format,
+                                       objects=args.objects, moving=args.moving, fps=args.fps, repo_id=args.repo_id,
+                                       overwrite=args.overwrite)
     print(f"Ingested {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) into {args.output}")
+    print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
+    print(counts_table(report.invalid, INVALID_COLUMNS))
     return 0
 
 
 def _prepare(args) -> int:
     from .data.prepare import prepare_dataset
+    from .data.quality import counts_table
 
     ds, report = prepare_dataset(args.raw, args.output, args.repo_id, N=args.points, T=args.timesteps,
                                  val_demos=args.val_demos, seed=args.seed, overwrite=args.overwrite)
     print(f"Prepared {report.samples} samples ({len(report.train_demos)} training / {len(report.val_demos)} "
           f"validation demonstrations) into {args.output}")
+    if report.cleaning:
+        print("Tracks kept and dropped by cleaning, per phase (stored in meta/particle.json):")
+        print(counts_table(report.cleaning, ("kept", "tracks", "invalid_depth", "median_outlier", "far_from_mean")))
     print("Feature statistics of the training split (Table 4.1 analogue):")
     print(report.table)
     return 0
 
 
 def _push(args) -> int:
-    from .data.hub import push_particle_dataset
+    from .data.dataset_files import check_lerobot_dataset_files
+    from .data.hub import dataset_kind, push_particle_dataset
+    from .errors import check_repo_id
 
+    check_repo_id(args.repo_id)
+    check_lerobot_dataset_files(args.root, kind=dataset_kind(args.root) if Path(args.root).is_dir() else None)
     kind = push_particle_dataset(args.root, args.repo_id, private=args.private)
     print(f"Pushed the {kind} particle dataset at {args.root} to {args.repo_id}")
     return 0

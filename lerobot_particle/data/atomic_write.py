@@ -10,12 +10,29 @@ from pathlib import Path
 from .errors import ParticleDataError
 
 
-def begin_write(root, overwrite: bool) -> tuple[Path, Path]:
-    """(root, partial) for an atomic dataset write: refuse an existing ``root`` unless
-    ``overwrite``, and clear a ``<root>.partial`` left by an earlier crash."""
+def check_output(root, overwrite: bool) -> Path:
+    """Raise :class:`ParticleDataError` unless a dataset may be written at ``root``: it does not
+    exist, or ``overwrite`` is given and it is an empty folder or a LeRobot dataset (never a
+    file, never a folder of something else: ``--overwrite`` replaces datasets only)."""
     root = Path(root)
-    if root.exists() and not overwrite:
-        raise ParticleDataError(f"{root}: already exists; choose another output or pass --overwrite")
+    if root.exists() or root.is_symlink():
+        if not root.is_dir():
+            raise ParticleDataError(f"{root}: exists and is not a folder; choose another output")
+        if not overwrite:
+            raise ParticleDataError(f"{root}: already exists; choose another output or pass --overwrite")
+        if any(root.iterdir()) and not (root / "meta" / "info.json").is_file():
+            raise ParticleDataError(f"{root}: exists and is not a LeRobot dataset; --overwrite only replaces a dataset, "
+                                    "so choose another output (nothing was deleted)")
+    partial = root.with_name(root.name + ".partial")
+    if partial.exists() and not partial.is_dir():
+        raise ParticleDataError(f"{partial}: a file is in the way of the temporary dataset folder; remove it")
+    return root
+
+
+def begin_write(root, overwrite: bool) -> tuple[Path, Path]:
+    """(root, partial) for an atomic dataset write: refuse what :func:`check_output` refuses,
+    and clear a ``<root>.partial`` left by an earlier crash."""
+    root = check_output(root, overwrite)
     partial = root.with_name(root.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     return root, partial

@@ -52,6 +52,25 @@ def phases_from_boundaries(num_frames: int, pour_start: int, place_start: int) -
     return ["pick"] * pour_start + ["pour"] * (place_start - pour_start) + ["place"] * (num_frames - place_start)
 
 
+#: The shortest phase preparation accepts (Savitzky-Golay (5, 2) needs 5 frames).
+MIN_PHASE_FRAMES = 5
+
+
+def check_phase_lengths(phases: list[str], where: str, how: str, min_frames: int = MIN_PHASE_FRAMES) -> None:
+    """Raise :class:`ParticleDataError` if a phase of ``phases`` has fewer than ``min_frames``
+    frames (``how`` says where the phases came from, for the message)."""
+    start = 0
+    for t in range(1, len(phases) + 1):
+        if t == len(phases) or phases[t] != phases[start]:
+            if t - start < min_frames:
+                fix = ("the bottle's motion did not segment cleanly; give a phases.json "
+                       '({"pick": [0, a], "pour": [a, b], "place": [b, T]})' if how == "automatic"
+                       else "fix the phase file")
+                raise ParticleDataError(f"{where}: {how} phases give {phases[start]!r} only {t - start} frame(s) "
+                                        f"(frames {start}-{t - 1}); each phase needs at least {min_frames}; {fix}")
+            start = t
+
+
 def load_phase_file(path, num_frames: int) -> list[str]:
     """Per-frame labels from a phase file.
 
@@ -67,7 +86,7 @@ def load_phase_file(path, num_frames: int) -> list[str]:
         else:
             with path.open() as f:
                 ranges = {row[0].strip(): (int(row[1]), int(row[2])) for row in csv.reader(f) if row and not row[0].startswith("#")}
-    except (ValueError, TypeError, IndexError, KeyError, json.JSONDecodeError) as exc:
+    except (ValueError, TypeError, IndexError, KeyError, AttributeError, UnicodeDecodeError, OSError) as exc:
         raise ParticleDataError(f"{path}: cannot read phase ranges ({exc}); expected phase -> [start, end]") from None
     if set(ranges) != set(ACTIONS):
         raise ParticleDataError(f"{path}: phases {sorted(ranges)}; expected exactly {list(ACTIONS)}")

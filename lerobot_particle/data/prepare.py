@@ -8,14 +8,17 @@ the training split only and stored in the prepared dataset's ``meta/particle.jso
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .. import geometry as g
+from ..errors import ParticleUsageError, check_output_path, check_repo_id
+from .atomic_write import check_output
 from .errors import ParticleDataError
 from .prepared import ACTIONS, PreparedSample, feature_stats_table, write_prepared_dataset
+from .quality import add_counts, cleaning_counts
 from .raw import RawEpisode, load_raw_episodes
 
 
@@ -86,6 +89,7 @@ class PrepareReport:
     train_demos: list[int]
     val_demos: list[int]
     table: str
+    cleaning: dict = field(default_factory=dict)  # {phase: {object: kept / dropped by reason}} (quality.cleaning_counts)
 
 
 def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[int], list[int]]:
@@ -101,15 +105,16 @@ def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[
 def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int = 100, val_demos: int = 9,
                     seed: int = 0, moving: str = "bottle", target: str = "cup", overwrite: bool = False):
     """Prepare every demonstration of a raw dataset; returns ``(dataset, report)``."""
-    if Path(output_root).exists() and not overwrite:
-        raise ParticleDataError(f"{output_root}: already exists; choose another output or pass --overwrite")
+    _check_prepare_arguments(raw_root, output_root, repo_id, N=N, T=T, val_demos=val_demos, seed=seed, moving=moving,
+                             target=target, overwrite=overwrite)
     meta, episodes = load_raw_episodes(raw_root)
     if meta.frame != "world":
         raise ParticleDataError(f"{raw_root}: particles are in frame {meta.frame!r}; prepare needs the z-up 'world' frame")
     rng = np.random.default_rng(seed)
     train, val = split_demonstrations(len(episodes), val_demos, seed)
-    samples, sample_demo = [], []
+    samples, sample_demo, cleaning = [], [], {}
     for i, ep in enumerate(episodes):
+        add_counts(cleaning, cleaning_counts(ep.tracks, ep.valid, ep.phases, (moving, target)))
         for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i):
             samples.append(s)
             sample_demo.append(i)
@@ -125,7 +130,28 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
         raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
     stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()})
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
-              "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}}
+              "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cleaning": cleaning}
     ds = write_prepared_dataset(samples, output_root, repo_id, feature_stats=stats, splits=split, source=source,
                                 moving=moving, target=target, overwrite=overwrite)
-    return ds, PrepareReport(samples=len(samples), train_demos=train, val_demos=val, table=feature_stats_table(stats))
+    return ds, PrepareReport(samples=len(samples), train_demos=train, val_demos=val, table=feature_stats_table(stats),
+                             cleaning=cleaning)
+
+
+def _whole(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _check_prepare_arguments(raw_root, output_root, repo_id, *, N, T, val_demos, seed, moving, target, overwrite) -> None:
+    """Input validation of :func:`prepare_dataset`, before anything is read or written."""
+    for name, flag, value, low in (("N", "--points", N, 3), ("T", "--timesteps", T, 2), ("val_demos", "--val-demos", val_demos, 0),
+                                   ("seed", "--seed", seed, 0)):
+        if not _whole(value) or value < low:
+            raise ParticleUsageError(f"{name} ({flag}) {value!r}: expected an integer >= {low}")
+    if moving == target:
+        raise ParticleUsageError(f"moving and target are both {moving!r}; they are two different objects")
+    check_repo_id(repo_id)
+    raw = Path(raw_root)
+    if not raw.is_dir():
+        raise ParticleDataError(f"{raw}: no such raw dataset folder" if not raw.exists() else f"{raw}: a file, not a raw dataset folder")
+    check_output_path(output_root, "--output", inputs={"raw dataset (--raw)": raw_root})
+    check_output(output_root, overwrite)

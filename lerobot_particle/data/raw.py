@@ -11,8 +11,10 @@ One LeRobot episode per demonstration. Per frame:
 - ``task``: the phase label of the frame (``pick``, ``pour``, ``place``).
 
 ``meta/particle_raw.json`` holds the object names, the coordinate frame, the camera
-(intrinsics, distortion, extrinsics = hand-eye calibration), and the source (simulation
-with its noise model, or a named tracker).
+(intrinsics, distortion, extrinsics = hand-eye calibration), the source (simulation
+with its noise model, or a named tracker), and ``invalid``: per phase and object, the
+invalid readings and the tracks without any / with some invalid reading, summed over the
+demonstrations (:func:`lerobot_particle.data.quality.reading_counts`).
 """
 
 from __future__ import annotations
@@ -24,10 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import check_repo_id, read_json_file
 from .atomic_write import begin_write, discard_partial, finish_write
 from .camera import CameraModel
 from .errors import ParticleDataError
 from .prepared import ACTIONS, particle_key
+from .quality import add_counts, reading_counts
 
 RAW_META_FILE = "meta/particle_raw.json"
 RAW_FORMAT_VERSION = 1
@@ -103,10 +107,14 @@ class RawMeta:
     source: dict
     fps: int
     format_version: int = RAW_FORMAT_VERSION
+    invalid: dict | None = None  # per phase and object: invalid readings and tracks (quality.reading_counts)
 
     def to_json(self) -> dict:
-        return {"format_version": self.format_version, "objects": self.objects, "frame": self.frame,
-                "camera": self.camera.to_dict() if self.camera else None, "source": self.source, "fps": self.fps}
+        out = {"format_version": self.format_version, "objects": self.objects, "frame": self.frame,
+               "camera": self.camera.to_dict() if self.camera else None, "source": self.source, "fps": self.fps}
+        if self.invalid is not None:
+            out["invalid"] = self.invalid
+        return out
 
     @classmethod
     def from_json(cls, d: dict, where: str) -> RawMeta:
@@ -114,8 +122,9 @@ class RawMeta:
             return cls(objects=list(d["objects"]), frame=str(d["frame"]),
                        camera=CameraModel.from_dict(d["camera"], where) if d.get("camera") else None,
                        source=dict(d.get("source", {})), fps=int(d["fps"]),
-                       format_version=int(d.get("format_version", RAW_FORMAT_VERSION)))
-        except (KeyError, TypeError, ValueError) as exc:
+                       format_version=int(d.get("format_version", RAW_FORMAT_VERSION)),
+                       invalid=dict(d["invalid"]) if d.get("invalid") is not None else None)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             if isinstance(exc, ParticleDataError):
                 raise
             raise ParticleDataError(f"{where}: malformed raw particle metadata ({exc!r})") from None
@@ -145,9 +154,13 @@ def write_raw_dataset(
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    check_repo_id(repo_id)
+    if int(fps) < 1:
+        raise ParticleDataError(f"fps: expected a frame rate >= 1, got {fps}")
     root, partial = begin_write(root, overwrite)
     features = raw_features(objects, camera_name=camera_name, image_hw=image_hw, with_depth=with_depth)
     count = 0
+    invalid: dict = {}
     ds = None
     try:
         ds = LeRobotDataset.create(repo_id, fps=fps, features=features, root=partial, use_videos=False)
@@ -173,13 +186,14 @@ def write_raw_dataset(
                         frame_dict[f"observation.depth.{camera_name}"] = np.asarray(ep.depth[t], dtype=np.float32)
                 ds.add_frame(frame_dict)
             ds.save_episode()
+            add_counts(invalid, reading_counts(ep.valid, ep.phases))
             count += 1
             if on_episode is not None:
                 on_episode(count)
         if count == 0:
             raise ParticleDataError("write_raw_dataset: no episodes were given")
         ds.finalize()
-        meta = RawMeta(objects=list(objects), frame=frame, camera=camera, source=source, fps=fps)
+        meta = RawMeta(objects=list(objects), frame=frame, camera=camera, source=source, fps=fps, invalid=invalid)
         (partial / RAW_META_FILE).write_text(json.dumps(meta.to_json(), indent=2))
     except BaseException:
         discard_partial(ds, partial)
@@ -193,18 +207,16 @@ def load_raw_meta(root) -> RawMeta:
     if not path.is_file():
         raise ParticleDataError(f"{path}: not found; {root} is not a raw particle-track dataset "
                                 "(make one with `lerobot-particle collect` or `lerobot-particle ingest`)")
-    try:
-        return RawMeta.from_json(json.loads(path.read_text()), str(path))
-    except json.JSONDecodeError as exc:
-        raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
+    return RawMeta.from_json(read_json_file(path, "raw particle metadata", ParticleDataError,
+                                            "; write the dataset again with `lerobot-particle collect` or `ingest`"), str(path))
 
 
 def load_raw_episodes(root, repo_id: str = "local/raw") -> tuple[RawMeta, list[RawEpisode]]:
     """Read every episode of a raw dataset (particles, validity and phases; no images)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from .dataset_files import open_lerobot_dataset
 
     meta = load_raw_meta(root)
-    ds = LeRobotDataset(repo_id, root=root)
+    ds = open_lerobot_dataset(repo_id, root, kind="raw")
     missing = [k for o in meta.objects for k in (particle_key(o), valid_key(o)) if k not in ds.features]
     if missing:
         raise ParticleDataError(f"{root}: raw dataset lacks features {missing}; it was not written by write_raw_dataset")

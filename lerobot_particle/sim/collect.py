@@ -13,10 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..data.atomic_write import check_output
 from ..data.camera import CameraModel
 from ..data.errors import ParticleDataError
 from ..data.perception import LabelSegmenter, seed_particles
 from ..data.raw import RawEpisode, write_raw_dataset
+from ..errors import check_repo_id
 from .tracker import SimulatedTracker, TrackerNoise
 
 OBJECTS = ("bottle", "cup")
@@ -33,6 +35,27 @@ class CollectConfig:
     bottle: str = "original"
     configurations: list | None = None  # names or indices; None: all 24
     noise: TrackerNoise = field(default_factory=TrackerNoise)
+
+    def __post_init__(self):
+        def whole(v) -> bool:
+            return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+        if not whole(self.num_demos) or self.num_demos < 1:
+            raise ParticleDataError(f"num_demos (--demos) {self.num_demos!r}: expected at least 1")
+        if not whole(self.seed) or self.seed < 0:
+            raise ParticleDataError(f"seed (--seed) {self.seed!r}: expected an integer >= 0")
+        if not whole(self.n_grains) or self.n_grains < 1:
+            raise ParticleDataError(f"n_grains (--grains) {self.n_grains!r}: expected an integer >= 1")
+        if not isinstance(self.particles, dict) or set(self.particles) != set(OBJECTS) or not all(
+                whole(n) and n >= 3 for n in self.particles.values()):
+            raise ParticleDataError(f"particles {self.particles!r}: expected {{'bottle': n, 'cup': m}} with n, m >= 3")
+        if len(self.image_hw) != 2 or not all(whole(v) and v >= 8 for v in self.image_hw):
+            raise ParticleDataError(f"image_hw {self.image_hw!r}: expected (height, width) of at least 8 pixels each")
+        if self.configurations is not None and len(self.configurations) == 0:
+            raise ParticleDataError("configurations (--configurations): an empty list; name at least one (e.g. A1->C1) "
+                                    "or leave the option out for all 24")
+        if not isinstance(self.noise, TrackerNoise):
+            raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
 
 
 def camera_model(env) -> CameraModel:
@@ -91,8 +114,14 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
 
     import gym_pour
 
-    if cfg.num_demos < 1:
-        raise ParticleDataError(f"num_demos: expected at least 1, got {cfg.num_demos}")
+    # everything checkable is checked before the simulator starts
+    check_repo_id(repo_id)
+    check_output(output, overwrite)
+    for name in cfg.configurations or ():
+        gym_pour.get_configuration(name)  # PourEnvError listing the valid names
+    for what, name, valid in (("cup", cfg.cup, gym_pour.CUP_VARIANTS), ("bottle", cfg.bottle, gym_pour.BOTTLE_VARIANTS)):
+        if name not in valid:
+            raise ParticleDataError(f"{what} (--{what}) {name!r}: unknown; valid: {sorted(valid)}")
     configs = cfg.configurations or gym_pour.configuration_names()
     env = gym.make("gym_pour/PourHuman-v0", image_size=tuple(cfg.image_hw), obs_every=0)
     rng = np.random.default_rng(cfg.seed)

@@ -20,11 +20,23 @@ carried by the object's true pose, corrupted by:
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from ..data.camera import CameraModel, lift_uvd, project_points
+from ..data.errors import ParticleDataError
+
+#: field -> (upper bound, command-line flag): noise magnitudes in metres, probabilities in [0, 1]
+NOISE_LIMITS = {
+    "depth_std_at_1m_m": (0.1, "--depth-noise"),
+    "lateral_std_m": (0.1, ""),
+    "drift_std_m": (0.05, "--drift"),
+    "invalid_depth_prob": (1.0, ""),
+    "lost_track_fraction": (1.0, "--lost-tracks"),
+    "occlusion_margin_m": (0.5, ""),
+}
 
 
 @dataclass(frozen=True)
@@ -35,6 +47,19 @@ class TrackerNoise:
     invalid_depth_prob: float = 0.002
     lost_track_fraction: float = 0.03
     occlusion_margin_m: float = 0.01
+
+    def __post_init__(self):
+        for name, (hi, flag) in NOISE_LIMITS.items():
+            value = getattr(self, name)
+            number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+            if number and math.isfinite(float(value)) and 0.0 <= float(value) <= hi:
+                continue
+            what = f"{name} ({flag})" if flag else name
+            expected = "a fraction in [0, 1]" if hi == 1.0 else f"metres in [0, {hi}]"
+            hint = ""
+            if hi != 1.0 and number and math.isfinite(float(value)) and float(value) > hi:
+                hint = f" (millimetres? {float(value):g} mm is {float(value) / 1000:g} m)"
+            raise ParticleDataError(f"{what} {value!r}: expected {expected}{hint}")
 
     def to_dict(self) -> dict:
         return asdict(self)
