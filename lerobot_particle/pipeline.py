@@ -88,10 +88,13 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         from .data import load_particle_meta
 
         shutil.rmtree(train, ignore_errors=True)
-        train_episodes = load_particle_meta(prepared).splits["train"]  # the validation split stays unseen
+        meta = load_particle_meta(prepared)
+        # format 2 keeps the validation split in <prepared>/validation, out of lerobot-train's sight;
+        # older datasets hold both, so the training episodes are named
+        episodes = [] if meta.format_version >= 2 else [f"--dataset.episodes={json.dumps(meta.splits['train'])}"]
         times["train_s"] = _run([
             _exe("lerobot-train"), "--policy.type=particle", "--dataset.repo_id=local/pour_prepared",
-            f"--dataset.root={prepared}", f"--dataset.episodes={json.dumps(train_episodes)}",
+            f"--dataset.root={prepared}", *episodes,
             "--dataset.video_backend=pyav", "--policy.device=cpu", "--num_workers=0",
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",

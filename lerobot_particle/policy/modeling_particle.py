@@ -114,6 +114,12 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     def get_optim_params(self):
         return self.model.parameters()
 
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """The plugin's own model card (install line, env, formats, measured results) for ``push_to_hub``."""
+        from .card import particle_model_card
+
+        return particle_model_card(self, dataset_repo_id, license=license, tags=tags, cfg=cfg)
+
     @torch.no_grad()
     def update(self) -> None:
         """After an optimiser step (LeRobot calls it): move the averaged weights towards the model's."""

@@ -8,8 +8,9 @@ from demo_factory import synthetic_demo
 from lerobot_particle import geometry as g
 from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key
 from lerobot_particle.data.phases import load_phase_file, phases_from_boundaries, segment_phases
-from lerobot_particle.data.prepare import order_cloud, phase_ranges, prepare_dataset, prepare_episode
+from lerobot_particle.data.prepare import phase_ranges, prepare_dataset, prepare_episode
 from lerobot_particle.data.raw import load_raw_episodes, load_raw_meta, write_raw_dataset
+from lerobot_particle.geometry import order_cloud
 
 OBJECTS = {"bottle": 60, "cup": 40}
 
@@ -113,7 +114,7 @@ def test_prepare_dataset_end_to_end(tmp_path, camera):
     write_demos(tmp_path / "raw", camera, 6)
     ds, report = prepare_dataset(tmp_path / "raw", tmp_path / "prepared", "local/prepared", val_demos=2, seed=1)
     assert report.samples == 18 and len(report.val_demos) == 2
-    assert ds.meta.total_episodes == 18 and len(ds) == 18  # one frame per sample
+    assert ds.meta.total_episodes == 12 and len(ds) == 12  # one frame per sample; the root holds the training split
     meta = load_particle_meta(tmp_path / "prepared")
     assert sorted(meta.splits["train"] + meta.splits["validation"]) == list(range(18))
     assert len(meta.splits["validation"]) == 6

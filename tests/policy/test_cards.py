@@ -80,9 +80,6 @@ def test_a_foreign_result_file_is_a_clear_error(trained_checkpoint, tmp_path):
         particle_model_card(ParticleDiffusionPolicy.from_pretrained(trained_checkpoint), results=[bad])
 
 
-@pytest.mark.xfail(ParticleDiffusionPolicy.generate_model_card.__qualname__.startswith("PreTrainedPolicy"), strict=True,
-                   reason="needs ParticleDiffusionPolicy.generate_model_card -> policy.card.particle_model_card "
-                          "(modeling_particle.py, issue 15)")
 def test_lerobots_own_push_uses_the_plugin_card(checkpoint_with_results, monkeypatch):
     """``push_model_to_hub`` (what ``lerobot-train --policy.push_to_hub=true`` calls) writes this card."""
     from huggingface_hub import RepoCard
