@@ -56,7 +56,7 @@ def _validate(args) -> int:
     actions = [a.strip() for a in args.actions.split(",")]
     if args.actions != "all" and (not all(actions) or set(actions) - set(ACTIONS)):
         raise ParticleUsageError(f"--actions {args.actions!r}: expected 'all' or a comma-separated subset of {list(ACTIONS)}")
-    check_checkpoint(args.policy_path)
+    check_checkpoint(args.policy_path, policy_type="particle")
     check_lerobot_dataset_files(args.dataset_root, kind="prepared")
     output = Path(args.output) if args.output is not None else Path(args.policy_path) / "validation"
     if output.exists() and not output.is_dir():

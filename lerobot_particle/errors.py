@@ -138,16 +138,17 @@ def check_repo_id(repo_id: str, flag: str = "--repo-id") -> str:
 CHECKPOINT_FIX = "; pass a checkpoint folder written by lerobot-train (.../checkpoints/<step>/pretrained_model)"
 
 
-def check_checkpoint(path, *, processors: bool = False, parse_config: bool = True) -> Path | str:
+def check_checkpoint(path, *, processors: bool = False, parse_config: bool = True,
+                     policy_type: str | None = None) -> Path | str:
     """Check a policy checkpoint the user named (``--policy.path``) before anything loads it.
 
     A local folder must hold a JSON ``config.json`` with a policy ``type`` that LeRobot can
     parse (``parse_config``: through ``PreTrainedConfig.from_pretrained``, which imports
     LeRobot) and a complete ``model.safetensors`` (and, with ``processors``, LeRobot's
-    ``policy_preprocessor.json`` and ``policy_postprocessor.json``). A path that is no local
-    folder is accepted only as a well-formed hub id (``namespace/name``) that can be fetched:
-    online, or found in the local cache when ``HF_HUB_OFFLINE`` is set. Raises
-    ``ParticlePolicyError``.
+    ``policy_preprocessor.json`` and ``policy_postprocessor.json``; with ``policy_type``, the
+    config's type must be that one). A path that is no local folder is accepted only as a
+    well-formed hub id (``namespace/name``) that can be fetched: online, or found in the
+    local cache when ``HF_HUB_OFFLINE`` is set. Raises ``ParticlePolicyError``.
     """
     from .policy.errors import ParticlePolicyError
 
@@ -158,6 +159,9 @@ def check_checkpoint(path, *, processors: bool = False, parse_config: bool = Tru
         config = read_json_file(p / "config.json", "policy config", ParticlePolicyError, CHECKPOINT_FIX)
         if not isinstance(config, dict) or not isinstance(config.get("type"), str):
             raise ParticlePolicyError(f"{p / 'config.json'}: no policy 'type' field; not a LeRobot policy config{CHECKPOINT_FIX}")
+        if policy_type is not None and config["type"] != policy_type:
+            raise ParticlePolicyError(f"{p / 'config.json'}: a checkpoint of policy type {config['type']!r}, not {policy_type!r}"
+                                      f"{CHECKPOINT_FIX}")
         if parse_config:
             import lerobot.policies.factory  # noqa: F401  (registers LeRobot's policy types)
             from lerobot.configs.policies import PreTrainedConfig
