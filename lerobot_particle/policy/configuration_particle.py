@@ -18,6 +18,7 @@ TASK = "task"
 BACKBONES = ("unet2d", "unet1d")
 NOISE_SCHEDULERS = ("DDIM", "DDPM", "DPMSolver")
 ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
+TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
 
 _PLANNER = PlannerConfig()
@@ -46,6 +47,12 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             float32 7-vector [x, y, z, qw, qx, qy, qz] = the rigid displacement D_t of the
             held object since the plan's first frame, in the world frame (metres, unit
             quaternion, scalar first): T_world_obj(t) = D_t · T_world_obj(0).
+
+    What is generated: trajectory_representation ``"points"`` is the thesis' free-point
+        trajectory X (3 x N x T); ``"rigid"`` generates the held object's rigid motion (centroid
+        displacement + 6-D rotation per frame, 9 x T) and applies it to the observed cloud, so
+        every candidate is rigid and starts exactly on the observation (beyond the thesis,
+        which lists non-rigid clouds as a weakness in 5.3).
 
     Backbone (one code path, two sizes):
         backbone: ``"unet2d"`` = diffusers ``UNet2DConditionModel`` on the 3×N×T "image",
@@ -110,6 +117,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     )
     # Each sample is a one-frame episode whose ``action`` is the whole (T, N, 3) track.
     drop_n_last_frames: int = 0
+
+    # What the model generates: "points" (the thesis' 3 x N x T) or "rigid" (the object's rigid
+    # motion, 9 x T, applied to the observed cloud; see policy/rigid_motion.py).
+    trajectory_representation: str = "points"
 
     # Backbone.
     backbone: str = "unet1d"
@@ -211,6 +222,12 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             raise ParticlePolicyError(f"pose_reference: expected 'previous' (thesis) or 'first', got {self.pose_reference!r}")
         if not 0.0 <= self.start_anchor_fraction <= 1.0:
             raise ParticlePolicyError(f"start_anchor_fraction: expected [0, 1], got {self.start_anchor_fraction}")
+        if self.trajectory_representation not in TRAJECTORY_REPRESENTATIONS:
+            raise ParticlePolicyError(f"trajectory_representation: expected one of {TRAJECTORY_REPRESENTATIONS}, "
+                                      f"got {self.trajectory_representation!r}")
+        if self.trajectory_representation == "rigid" and self.backbone != "unet1d":
+            raise ParticlePolicyError("trajectory_representation='rigid' needs backbone='unet1d' (a 9 x T sample has no "
+                                      "particle axis for the 2D UNet)")
         if self.backbone not in BACKBONES:
             raise ParticlePolicyError(f"backbone: expected one of {BACKBONES}, got {self.backbone!r}")
         if self.noise_scheduler_type not in NOISE_SCHEDULERS:

@@ -34,6 +34,7 @@ from .. import geometry as g
 from ..geometry import FeatureStats
 from ..planning import ArmState, Planner, PlannerConfig, PlanResult
 from . import augmentation as aug
+from . import rigid_motion
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .statistics import ParticleStatistics, as_numpy
@@ -169,7 +170,11 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if cfg.random_point_order:
             traj, moving, target = aug.shuffle_point_order(traj, moving, target)
         normalize = self.statistics.normalize
-        loss = self.model.compute_loss(track_to_image(normalize(traj)), normalize(moving), normalize(target), labels)
+        if cfg.trajectory_representation == "rigid":
+            x0 = rigid_motion.motion_from_track(traj, self._translation_scale(traj))
+        else:
+            x0 = track_to_image(normalize(traj))
+        loss = self.model.compute_loss(x0, normalize(moving), normalize(target), labels)
         return loss, {"loss": float(loss.detach())}
 
     @torch.no_grad()
@@ -192,8 +197,16 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         moving_m, target_m = (normalize(x).repeat_interleave(M, dim=0) for x in (moving, target))
         sampler = self.ema_model if self.ema_model is not None else self.model
         image = sampler.sample(moving_m, target_m, labels.repeat_interleave(M, dim=0), generator=generator)
-        tracks = self.statistics.denormalize(image_to_track(image))
+        if cfg.trajectory_representation == "rigid":
+            tracks = rigid_motion.track_from_motion(image, self._translation_scale(image), moving.repeat_interleave(M, dim=0))
+        else:
+            tracks = self.statistics.denormalize(image_to_track(image))
         return tracks.reshape(B, M, cfg.horizon, cfg.n_particles, 3)
+
+    def _translation_scale(self, like: Tensor) -> Tensor:
+        """Metres per unit of a rigid sample's displacement: the normalisation span per axis (no
+        displacement inside the bounds exceeds it, so samples stay within the clip range)."""
+        return (self.statistics.bounds_high - self.statistics.bounds_low).to(like)
 
     def prepare_observation(self, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Env clouds (B, n ≥ 3, 3) world frame → model inputs (B, N, 3) cup frame + cup centres (B, 3).
@@ -323,6 +336,9 @@ class ParticleDiffusionModel(nn.Module):
         super().__init__()
         self.config = config
         N, L = config.n_particles, len(config.action_labels)
+        # the sample's (channels, rows) per timestep: x, y, z of N particles, or one rigid motion
+        self.sample_channels, self.sample_rows = (
+            (rigid_motion.RIGID_CHANNELS, 1) if config.trajectory_representation == "rigid" else (3, N))
         d_in = 2 * 3 * N + L + (1 if config.condition_on_timestep else 0)
         self.condition_projection = nn.Linear(d_in, config.condition_dim)  # φ
         if config.backbone == "unet2d":
@@ -334,7 +350,7 @@ class ParticleDiffusionModel(nn.Module):
                 attention_head_dim=config.attention_head_dim, norm_num_groups=config.norm_num_groups)
         else:
             self.unet = ConditionalUnet1D(
-                input_dim=3 * N, cond_dim=config.condition_dim, down_dims=tuple(config.unet1d_down_dims),
+                input_dim=self.sample_channels * self.sample_rows, cond_dim=config.condition_dim, down_dims=tuple(config.unet1d_down_dims),
                 kernel_size=config.unet1d_kernel_size, n_groups=config.unet1d_n_groups,
                 step_embed_dim=config.unet1d_step_embed_dim, film_scale=config.unet1d_film_scale)
         self.noise_scheduler = make_noise_scheduler(config)
@@ -376,12 +392,14 @@ class ParticleDiffusionModel(nn.Module):
 
     @torch.no_grad()
     def sample(self, moving: Tensor, target: Tensor, labels: Tensor, generator: torch.Generator | None = None) -> Tensor:
-        """Reverse process (eq. 4.6, 4.7) from X_K ~ N(0, I): images (B, 3, N, T) in [-1, 1]."""
+        """Reverse process (eq. 4.6, 4.7) from X_K ~ N(0, I): samples (B, C, rows, T) in [-1, 1]
+        (the image (B, 3, N, T) of the thesis, or (B, 9, 1, T) rigid motions)."""
         cfg = self.config
         B = moving.shape[0]
         dtype = self.condition_projection.weight.dtype
         device = self.condition_projection.weight.device
-        x = torch.randn((B, 3, cfg.n_particles, cfg.horizon), generator=generator, dtype=dtype, device=device)
+        x = torch.randn((B, self.sample_channels, self.sample_rows, cfg.horizon), generator=generator, dtype=dtype,
+                        device=device)
         scheduler = self.noise_scheduler
         scheduler.set_timesteps(cfg.num_inference_steps)
         guided = cfg.guidance_scale != 1.0

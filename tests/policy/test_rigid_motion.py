@@ -1,0 +1,75 @@
+"""Rigid-motion samples (trajectory_representation="rigid"): known answers, round trips, the policy path."""
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_particle import geometry as g
+from lerobot_particle.policy import rigid_motion as rm
+
+
+def _rigid_track(rng, T=30, N=25):
+    cloud = rng.normal(scale=0.04, size=(N, 3)) + [0.2, -0.1, 0.05]
+    angles = np.linspace(0, 2.2, T)
+    axis = np.array([0.3, 1.0, 0.1])
+    R = np.stack([g.axis_angle_matrix(axis, a) for a in angles])
+    d = np.linspace(0, 1, T)[:, None] * [-0.15, 0.05, 0.1]
+    c = cloud.mean(axis=0)
+    return np.einsum("tij,nj->tni", R, cloud - c) + c + d[:, None], R, d
+
+
+def test_kabsch_and_6d_recover_known_rotations():
+    rng = np.random.default_rng(0)
+    track, R, _ = _rigid_track(rng)
+    t = torch.as_tensor(track)
+    est = rm.kabsch_rotations(t[:1].expand_as(t), t)
+    torch.testing.assert_close(est, torch.as_tensor(R), atol=1e-9, rtol=0)
+    six = torch.cat([est[..., :, 0], est[..., :, 1]], dim=-1)
+    torch.testing.assert_close(rm.rotation_from_6d(six), est, atol=1e-9, rtol=0)
+    # Gram-Schmidt turns any two non-parallel columns into a proper rotation
+    Q = rm.rotation_from_6d(torch.as_tensor(rng.normal(size=(50, 6))))
+    torch.testing.assert_close(Q @ Q.transpose(-1, -2), torch.eye(3, dtype=Q.dtype).expand(50, 3, 3), atol=1e-9, rtol=0)
+    assert torch.allclose(torch.linalg.det(Q), torch.ones(50, dtype=Q.dtype))
+
+
+def test_motion_round_trip_rebuilds_a_rigid_track_from_its_first_cloud():
+    rng = np.random.default_rng(1)
+    track, _, d = _rigid_track(rng)
+    scale = torch.tensor([0.5, 0.4, 0.3], dtype=torch.float64)
+    motion = rm.motion_from_track(torch.as_tensor(track)[None], scale)
+    assert motion.shape == (1, rm.RIGID_CHANNELS, 1, 30)
+    np.testing.assert_allclose(motion[0, :3, 0].T.numpy() * scale.numpy(), d, atol=1e-12)
+    rebuilt = rm.track_from_motion(motion, scale, torch.as_tensor(track[:1]))[0].numpy()
+    np.testing.assert_allclose(rebuilt, track, atol=1e-9)
+    # any sample, even noise, gives a rigid track that starts exactly on the observed cloud
+    noisy = rm.track_from_motion(torch.randn(2, 9, 1, 30, dtype=torch.float64), scale, torch.as_tensor(track[:1]).repeat(2, 1, 1))
+    np.testing.assert_allclose(noisy[:, 0].numpy(), np.repeat(track[:1], 2, 0), atol=1e-12)
+    for k in (0, 1):
+        P = g.poses_from_track(noisy[k].numpy(), "first")
+        np.testing.assert_allclose(g.apply_poses(noisy[k, 0].numpy(), P), noisy[k].numpy(), atol=1e-9)
+
+
+def test_a_rigid_policy_trains_and_plans_rigid_candidates(tiny_meta):
+    from policy_helpers import make_tiny_policy
+    from test_policy import _batch
+
+    from lerobot_particle.policy import ParticlePolicyError
+
+    policy = make_tiny_policy(tiny_meta, trajectory_representation="rigid", num_candidates=3)
+    policy.train()
+    loss, _ = policy.forward(_batch(tiny_meta, (0, 1, 2)))
+    loss.backward()
+    assert torch.isfinite(loss)
+    policy.eval()
+    batch = _batch(tiny_meta, (3,))
+    moving, target = batch["observation.particles.bottle"], batch["observation.particles.cup"]
+    tracks = policy.generate_tracks(moving, target, batch["task"], 3, generator=torch.Generator().manual_seed(0))
+    assert tracks.shape == (1, 3, 100, 25, 3)
+    torch.testing.assert_close(tracks[0, :, 0], moving.expand(3, 25, 3).to(tracks), atol=1e-5, rtol=0)
+    # rigid: pairwise distances inside the cloud never change
+    dist = torch.cdist(tracks[0], tracks[0])
+    torch.testing.assert_close(dist, dist[:, :1].expand_as(dist), atol=1e-4, rtol=0)
+    plan = policy.plan(moving + 0.3, target + 0.3, batch["task"], generator=torch.Generator().manual_seed(0))[0]
+    assert np.isfinite(plan.actions).all()
+    with pytest.raises(ParticlePolicyError, match="unet1d"):
+        make_tiny_policy(tiny_meta, trajectory_representation="rigid", backbone="unet2d")
