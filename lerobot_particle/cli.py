@@ -98,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_baseline import register as register_baseline_commands
 
     register_baseline_commands(sub)
+    from .cli_view import register as register_view_command
+
+    register_view_command(sub)
     return parser
 
 

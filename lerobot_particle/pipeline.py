@@ -35,6 +35,18 @@ class PipelineConfig:
     kinova_configurations: list | None = None  # None: row 2 (thesis 5.6)
     resume: bool = False  # keep the steps whose outputs already exist
 
+    def __post_init__(self):
+        checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
+                  "--val-demos": (self.val_demos, 0 <= self.val_demos < self.demos, f"between 0 and {self.demos - 1}"),
+                  "--train-steps": (self.train_steps, self.train_steps >= 1, "at least 1"),
+                  "--trials": (self.trials, self.trials >= 1, "at least 1"),
+                  "--grains": (self.grains, self.grains >= 1, "at least 1"),
+                  "--seed": (self.seed, self.seed >= 0, "0 or more"),
+                  "--batch-size": (self.batch_size, self.batch_size >= 1, "at least 1")}
+        for flag, (value, ok, expected) in checks.items():
+            if not ok:
+                raise EvaluationError(f"{flag} {value}: must be {expected}")
+
 
 def _exe(name: str) -> str:
     here = Path(sys.executable).with_name(name)
@@ -156,7 +168,7 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     runs_dir = Path(runs)
     checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
     if not checkpoint.is_dir():
-        raise FileNotFoundError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
+        raise EvaluationError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
     logs = runs_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     particle = _exe("lerobot-particle")
@@ -208,7 +220,7 @@ def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 
         raise EvaluationError(f"unknown policies {sorted(unknown)}; valid: {sorted(checkpoints)}")
     for name in policies:
         if not (checkpoints[name] / "config.json").is_file():
-            raise FileNotFoundError(f"{checkpoints[name]}: no checkpoint (config.json); train it first "
+            raise EvaluationError(f"{checkpoints[name]}: no checkpoint (config.json); train it first "
                                     f"(docs/experiments.md)")
     unknown = set(only or []) - set(BASELINE_SPLITS)
     if unknown:

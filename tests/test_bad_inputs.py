@@ -350,24 +350,8 @@ GRID = ["grid-eval", "--policy.path={ckpt}", "--configurations", "A1->C1", "--tr
         "--output", "{out}"]
 
 #: Cases of commands owned elsewhere that fail today: id -> the fix they need (also in the report).
-XFAIL = {
-    "grid-nonexistent-ckpt": "evaluation/grid.py: call lerobot_particle.errors.check_checkpoint(cfg.policy_path, "
-                             "processors=True) at the top of grid_eval (HFValidationError today)",
-    "grid-truncated-safetensors": "evaluation/grid.py: check_checkpoint(cfg.policy_path, processors=True) before "
-                                  "load_policy (SafetensorError today)",
-    "grid-no-processors": "evaluation/grid.py: check_checkpoint(cfg.policy_path, processors=True) "
-                          "(FileNotFoundError from LeRobot's processor loader today)",
-    "grid-output-is-file": "evaluation/grid.py: refuse an --output that exists and is not a folder before loading "
-                           "the policy (NotADirectoryError / FileExistsError at the end of the run today)",
-    "results-missing-runs": "evaluation/results_page.py: raise EvaluationError instead of FileNotFoundError",
-    "experiments-missing-runs": "pipeline.run_experiments: raise EvaluationError (not FileNotFoundError) for a "
-                                "missing checkpoint",
-    "baseline-eval-missing": "pipeline.run_baseline_comparison: raise EvaluationError (not FileNotFoundError)",
-    "pipeline-train-steps-0": "pipeline.PipelineConfig.__post_init__: demos >= 1, 0 <= val_demos < demos, "
-                              "train_steps >= 1, trials >= 1, grains >= 1, seed >= 0, raising EvaluationError before "
-                              "any folder is made",
-    "pipeline-val-demos": "the same PipelineConfig.__post_init__ check (0 <= val_demos < demos)",
-}
+#: case id -> the fix it still needs (strict xfail); empty when every case passes.
+XFAIL: dict[str, str] = {}
 
 CASES = [
     # --- argparse itself: usage errors exit 2, --help exits 0
@@ -857,12 +841,6 @@ TRAIN_CASES = [
     ("train-num-candidates-0", "--policy.num_candidates=0", "num_candidates"),
     ("train-backbone-unknown", "--policy.backbone=transformer9000", "backbone"),
 ]
-TRAIN_NAMES_FIX = ("policy/configuration_particle.py: draccus rewraps a ValueError raised in __post_init__ as "
-                   "\"Couldn't instantiate class ParticleDiffusionConfig\" and drops its message, so lerobot-train never "
-                   "names the field; log the ParticlePolicyError message (logging.getLogger('lerobot_particle').error) "
-                   "just before raising it in __post_init__")
-
-
 def _lerobot_train(fx, out: Path, flag: str) -> subprocess.CompletedProcess:
     from policy_helpers import cli_env, lerobot_train_exe
 
@@ -882,7 +860,6 @@ def test_lerobot_train_stops_before_writing_on_a_bad_policy_field(fx, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=TRAIN_NAMES_FIX)
 @pytest.mark.parametrize("flag, name", [pytest.param(f, n, id=i) for i, f, n in TRAIN_CASES])
 def test_lerobot_train_names_the_bad_policy_field(flag, name, fx, tmp_path):
     proc = _lerobot_train(fx, tmp_path / "train", flag)

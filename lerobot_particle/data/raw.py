@@ -164,6 +164,9 @@ def write_raw_dataset(
     ds = None
     try:
         ds = LeRobotDataset.create(repo_id, fps=fps, features=features, root=partial, use_videos=False)
+        # LeRobot numbers a new episode's tasks in the order of a set (hash-randomised per process):
+        # registering the phase labels first keeps task_index, and so the files, reproducible
+        ds.meta.save_episode_tasks(list(ACTIONS))
         for i, ep in enumerate(episodes):
             ep.check(f"episode {i}")
             if set(ep.tracks) != set(objects):

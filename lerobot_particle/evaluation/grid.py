@@ -270,9 +270,14 @@ def comparable(report: dict) -> dict:
 
 def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict:
     """Run the grid; write ``report.json`` + ``heatmap.png`` into ``output_dir``; return the report."""
+    from ..errors import check_checkpoint
     from ..provenance import provenance
 
     names = check_grid_config(cfg)
+    out = Path(output_dir)
+    if out.exists() and not out.is_dir():
+        raise EvaluationError(f"--output {output_dir}: exists and is not a folder; name a folder for report.json")
+    check_checkpoint(cfg.policy_path, processors=True)  # a missing or broken checkpoint fails before any trial
     overrides = dict(cfg.policy_overrides)
     config = read_policy_config(cfg.policy_path)
     is_particle = config.type == "particle"

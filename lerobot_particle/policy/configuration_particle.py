@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -202,6 +203,16 @@ class ParticleDiffusionConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        try:
+            self._check()
+        except ParticlePolicyError as exc:
+            # lerobot-train's parser (draccus) re-raises this as "Couldn't instantiate class" and
+            # drops the message: say it here, so the user learns which field is wrong
+            logging.getLogger("lerobot_particle").error("--policy: %s", exc)
+            raise
+
+    def _check(self) -> None:
+        """Normalise the tuple fields and refuse inconsistent values (:class:`ParticlePolicyError`)."""
         self.action_labels = tuple(self.action_labels)
         self.plan_chains = {str(k): tuple(v) for k, v in dict(self.plan_chains).items()}
         for key, chain in self.plan_chains.items():

@@ -1,5 +1,6 @@
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +142,22 @@ def test_a_failed_overwrite_keeps_the_old_dataset(tmp_path, camera):
                           fps=20, overwrite=True)
     meta, eps = load_raw_episodes(tmp_path / "raw")  # the first dataset is intact
     assert len(eps) == 1 and meta.source == {"kind": "synthetic"}
+
+
+def test_raw_task_indices_do_not_depend_on_the_process(tmp_path, camera):
+    """LeRobot orders an episode's new tasks through a set; the phase labels are registered first."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.path.insert(0, {tests!r}); from test_raw_and_prepare import write_demos; "
+            "from lerobot_particle.data.camera import CameraModel; import json; "
+            "write_demos(sys.argv[1], CameraModel.from_dict(json.loads(sys.argv[2])), 1)")
+    tables = []
+    for k, hash_seed in enumerate(("1", "2", "3")):
+        root = tmp_path / f"raw{k}"
+        env = {**__import__("os").environ, "PYTHONHASHSEED": hash_seed}
+        proc = subprocess.run([sys.executable, "-c", code.format(tests=str(Path(__file__).parent)), str(root),
+                               json.dumps(camera.to_dict())], env=env, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        tables.append([(root / f).read_bytes() for f in ("meta/tasks.parquet", "data/chunk-000/file-000.parquet")])
+    assert tables[0] == tables[1] == tables[2]

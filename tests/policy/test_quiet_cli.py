@@ -1,15 +1,12 @@
 """Our commands print our messages: LeRobot's ~200-line torchcodec fallback notice (torchcodec
 installed, FFmpeg's libraries missing) is dropped at its logger, nothing else is."""
 
-import inspect
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 from policy_helpers import cli_env
-
-import lerobot_particle.cli
 
 NOTICE = "'torchcodec' is installed but cannot be loaded"
 OPEN = """
@@ -45,8 +42,6 @@ def test_without_the_filter_lerobot_prints_the_notice(tiny_dataset):
     assert NOTICE in proc.stderr and proc.stderr.count("\n") > 100  # the ~200 lines the filter removes
 
 
-@pytest.mark.xfail("quiet_torchcodec_fallback" not in inspect.getsource(lerobot_particle.cli.main), strict=True,
-                   reason="lerobot_particle/cli.py main() must call quiet_torchcodec_fallback() (issue 15 report)")
 def test_lerobot_particle_validate_prints_no_torchcodec_notice(trained_checkpoint, tiny_dataset, tmp_path):
     exe = str(Path(sys.executable).with_name("lerobot-particle"))
     proc = subprocess.run([exe, "validate", f"--policy.path={trained_checkpoint}", f"--dataset.root={tiny_dataset}",
