@@ -10,6 +10,9 @@ from .evaluation.protocol import START_LIFT_M
 
 def _record(args) -> int:
     from .baseline.record import RecordConfig, record_robot_demos
+    from .errors import check_repo_id
+
+    check_repo_id(args.repo_id)
 
     cfg = RecordConfig(num_demos=args.demos, seed=args.seed, configurations=args.configurations,
                        image_size=args.image_size, appearance=args.appearance, start_lift_m=args.start_lift,

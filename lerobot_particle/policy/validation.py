@@ -47,11 +47,10 @@ class PreparedEpisodes:
 
 def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Tracks (E, T, N, 3), target clouds (E, N, 3) and labels of one LeRobotDataset, by episode."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
     from ..data import particle_key
+    from ..data.dataset_files import open_lerobot_dataset
 
-    ds = LeRobotDataset(repo_id, root=root)
+    ds = open_lerobot_dataset(repo_id, root)
     hf = ds.hf_dataset.with_format("numpy")
     key_m, key_t = particle_key(meta.moving), particle_key(meta.target)
     for key in (key_m, key_t):
@@ -211,16 +210,17 @@ def load_particle_policy(path, device: str = "cpu"):
     A checkpoint of another policy type is a :class:`ParticlePolicyError`."""
     from lerobot.configs.policies import PreTrainedConfig
 
+    from ..errors import check_checkpoint, reading
     from .modeling_particle import ParticleDiffusionPolicy
 
-    try:
+    check_checkpoint(path, policy_type="particle")
+    with reading(path, "not a readable policy checkpoint", ParticlePolicyError,
+                 "re-save it with save_pretrained or train it again"):
         config = PreTrainedConfig.from_pretrained(path)
-    except FileNotFoundError as exc:
-        raise ParticlePolicyError(f"{path}: no policy checkpoint ({exc})") from None
-    if config.type != "particle":
-        raise ParticlePolicyError(f"{path}: a checkpoint of policy type {config.type!r}, not 'particle'")
-    config.device = device
-    policy = ParticleDiffusionPolicy.from_pretrained(path, config=config)
+        if config.type != "particle":
+            raise ParticlePolicyError(f"{path}: a checkpoint of policy type {config.type!r}, not 'particle'")
+        config.device = device
+        policy = ParticleDiffusionPolicy.from_pretrained(path, config=config)
     policy.to(device)
     policy.eval()
     return policy
