@@ -90,7 +90,8 @@ def scene_from_prepared(root, sample: int = 0) -> ParticleScene:
 def scene_from_plan(policy, root, sample: int = 0, *, num_candidates: int | None = None, seed: int = 0,
                     show_candidates: int = 5) -> ParticleScene:
     """The policy's plan for a prepared sample's frame-0 clouds: candidates, the selected (and
-    corrected) track, its rigid poses, the ground truth and the cup, all in the cup frame."""
+    corrected) track, its rigid poses (PCA + Kabsch-Umeyama), the ground truth and the cup, all
+    in the sample's cup frame, frame by frame."""
     import torch
 
     from .policy.validation import load_prepared_episodes
@@ -105,7 +106,9 @@ def scene_from_plan(policy, root, sample: int = 0, *, num_candidates: int | None
     moving = {f"candidates/{k}": cand + c for k, cand in enumerate(res.candidates[:show_candidates])}
     moving["selected"] = res.plan.track + c
     moving["ground truth"] = eps.tracks[sample]
-    poses = res.poses_world
+    # the selected track's rigid poses, on the tracks' timeline (the executed ones are anchored and retimed)
+    poses = res.plan.poses.copy()
+    poses[:, :3, 3] += c
     scores = res.plan.scores
     title = (f"plan for sample {sample} ({task}): candidate {res.plan.index} of {len(res.candidates)} selected, "
              f"D_M^2 = {scores[res.plan.index]:.2f} (cup frame)")

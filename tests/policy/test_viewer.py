@@ -44,7 +44,7 @@ def test_a_plan_shows_candidates_selection_and_poses(tiny_meta, tiny_dataset, tm
     policy = make_tiny_policy(tiny_meta, num_candidates=4).eval()
     scene = viewer.scene_from_plan(policy, tiny_dataset, 0, seed=0, show_candidates=3)
     assert {"candidates/0", "candidates/2", "selected", "ground truth"} <= set(scene.moving)
-    assert "bottle pose" in scene.poses and scene.num_frames == len(scene.poses["bottle pose"])
+    assert "bottle pose" in scene.poses and scene.num_frames == len(scene.poses["bottle pose"]) == 100
     back = viewer.read_rrd_points(viewer.write_rrd(scene, tmp_path / "plan.rrd"))
     np.testing.assert_allclose(back["/world/selected"][0], scene.moving["selected"][0], atol=1e-6)
     png = viewer.render_png(scene, tmp_path / "plan.png", frames=3)
