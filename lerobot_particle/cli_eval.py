@@ -70,7 +70,7 @@ def _grid_eval(args) -> int:
 def _results(args) -> int:
     from .evaluation.results_page import write_results_page
 
-    path = write_results_page(args.runs, args.output)
+    path = write_results_page(args.runs, args.output, validation=args.validation)
     print(f"wrote {path}")
     if args.archive:  # keep the reports the page was made from beside it, so it can be regenerated
         import shutil
@@ -165,6 +165,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")
     p.add_argument("--output", default="docs/results.md")
     p.add_argument("--archive", default=None, help="also copy the reports here (e.g. docs/results/grid)")
+    p.add_argument("--validation", default=None,
+                   help="a validate run's validation.json (default: <runs>/validation/ or <runs>/../validation/)")
     p.set_defaults(func=_results)
 
     p = sub.add_parser("grid-eval", help="evaluate a checkpoint on the 24-configuration pouring grid (Table 5.3)")

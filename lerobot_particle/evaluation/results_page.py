@@ -143,8 +143,43 @@ def _differences_section(summaries: dict[str, dict]) -> str:
             "| --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
-def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pour)") -> str:
+#: Thesis Table 5.1 (single sample, baseline model) and Table 5.2 (with Mahalanobis selection).
+THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_error_m": (0.0640, 0.0395),
+                     "centroid_trajectory_error_m": (0.0050, 0.0052), "chamfer_distance_m": (0.0396, 0.0447),
+                     "mahalanobis_sq": (5.2226, 1.8902)}
+
+
+def _validation_section(path: Path | None) -> str:
+    """Table 5.1 / 5.2 analogue from a ``validate`` run's ``validation.json``, the thesis beside it."""
+    if path is None or not path.is_file():
+        return ""
+    v = json.loads(path.read_text())
+    meta, variants = v.get("meta", {}), v.get("variants", [])
+    lines = [f"\n## Validation (thesis 5.1, Tables 5.1 / 5.2)\n\n`{path}`: {v.get('count')} held-out samples, "
+             f"M = {v.get('num_candidates')}, seed {meta.get('seed')}, {meta.get('machine')}, commit `{meta.get('commit')}`. "
+             "Thesis: 9 held-out pours, real data.\n",
+             "| metric | " + " | ".join(variants) + " | thesis single | thesis selected |",
+             "| --- |" + " --- |" * (len(variants) + 2)]
+    for key, (single, selected) in THESIS_VALIDATION.items():
+        vals = " | ".join(f"{v['mean'][var].get(key, float('nan')):.4f}" for var in variants)
+        lines.append(f"| {key} | {vals} | {single:.4f} | {selected:.4f} |")
+    floor = v.get("demonstration_mahalanobis_sq")
+    if floor is not None:
+        lines.append(f"| mahalanobis_sq of the held-out demonstrations themselves (the floor) | {floor:.4f} |"
+                     + " |" * (len(variants) + 1))
+    lines += ["", "Per action, mahalanobis_sq: " + "; ".join(
+        f"{a} " + " → ".join(f"{b['mean'][var].get('mahalanobis_sq', float('nan')):.1f}" for var in variants)
+        for a, b in v.get("by_action", {}).items()), ""]
+    return "\n".join(lines) + "\n"
+
+
+def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pour)", validation=None) -> str:
+    """The page from ``<runs_dir>/<experiment>/report.json`` files and, when found, a
+    ``validation.json`` (``validation``, or ``<runs_dir>/validation/`` or its sibling ``validation/``)."""
     runs_dir = Path(runs_dir)
+    if validation is None:
+        validation = next((p for p in (runs_dir / "validation" / "validation.json",
+                                       runs_dir.parent / "validation" / "validation.json") if p.is_file()), None)
     rows, sections, summaries = [], [], {}
     for name, (what, thesis, ref) in EXPERIMENTS.items():
         path = runs_dir / name / "report.json"
@@ -183,12 +218,13 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| experiment | success | perfect | infeasible | success, all trials | thesis | thesis reference | seed | commit |\n"
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
-    return (head + "\n".join(rows) + "\n" + _differences_section(summaries) + _visual_section(runs_dir)
+    return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
+            + _differences_section(summaries) + _visual_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 
-def write_results_page(runs_dir, output) -> Path:
+def write_results_page(runs_dir, output, validation=None) -> Path:
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    output.write_text(build_results_page(runs_dir))
+    output.write_text(build_results_page(runs_dir, validation=validation))
     return output

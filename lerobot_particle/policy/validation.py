@@ -107,7 +107,10 @@ def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidat
         for j, i in enumerate(chunk):
             truth, cup, label = episodes.tracks[i], episodes.targets[i], tasks[j]
             stats = policy.feature_stats(label)
-            row = {"index": int(i), "action": label, "tracks": {"single": cands[j, 0]}}
+            row = {"index": int(i), "action": label, "tracks": {"single": cands[j, 0]},
+                   # the floor for D²: the held-out demonstration itself against the training statistics
+                   "demonstration_mahalanobis_sq": float(g.mahalanobis_sq(g.trajectory_features(truth, cup)[None],
+                                                                          stats.mean, stats.cov)[0])}
             if num_candidates > 1:
                 sel = plan_from_candidates(cands[j], cup, stats, select=True, correct=False)
                 cor = plan_from_candidates(cands[j], cup, stats, select=True, correct=True,
@@ -131,9 +134,15 @@ def summarize(results: list[dict]) -> dict:
     by_action = {}
     for a in sorted({r["action"] for r in results}):
         rows = [r for r in results if r["action"] == a]
-        by_action[a] = {"count": len(rows), "mean": {v: _mean(rows, v) for v in variants}}
+        by_action[a] = {"count": len(rows), "mean": {v: _mean(rows, v) for v in variants},
+                        "demonstration_mahalanobis_sq": _demo_d2(rows)}
     return {"count": len(results), "variants": variants, "mean": {v: _mean(results, v) for v in variants},
-            "by_action": by_action, "per_sample": results}
+            "demonstration_mahalanobis_sq": _demo_d2(results), "by_action": by_action, "per_sample": results}
+
+
+def _demo_d2(rows: list[dict]) -> float:
+    vals = [r["demonstration_mahalanobis_sq"] for r in rows if "demonstration_mahalanobis_sq" in r]
+    return float(np.mean(vals)) if vals else math.nan
 
 
 def metrics_table(summary: dict, title: str = "") -> str:
@@ -143,6 +152,9 @@ def metrics_table(summary: dict, title: str = "") -> str:
     lines += ["| metric | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
     for k in g.METRIC_NAMES:
         lines.append(f"| {k} | " + " | ".join(f"{summary['mean'][v].get(k, math.nan):.4f}" for v in variants) + " |")
+    if "demonstration_mahalanobis_sq" in summary:
+        lines.append(f"\nmahalanobis_sq of the held-out demonstrations themselves (the floor): "
+                     f"{summary['demonstration_mahalanobis_sq']:.4f}")
     return "\n".join(lines)
 
 

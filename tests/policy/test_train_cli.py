@@ -43,6 +43,14 @@ def test_validate_command_writes_tables_and_plots(trained_checkpoint, tiny_datas
     assert set(report["mean"]["selected"]) >= {"endpoint_error_m", "chamfer_distance_m", "mahalanobis_sq"}
     # Selection picks the smallest D_M^2 among the candidates, so on average it is no worse than one sample.
     assert report["mean"]["selected"]["mahalanobis_sq"] <= report["mean"]["single"]["mahalanobis_sq"] + 1e-9
+    # the floor: the held-out demonstrations' own D² against the training statistics
+    per_sample = [r["demonstration_mahalanobis_sq"] for r in report["per_sample"]]
+    assert len(per_sample) == 3 and report["demonstration_mahalanobis_sq"] == pytest.approx(np.mean(per_sample))
+    # and the results page sets the validation table beside the thesis' Tables 5.1 / 5.2
+    from lerobot_particle.evaluation.results_page import _validation_section
+
+    section = _validation_section(tmp_path / "val" / "validation.json")
+    assert "| mahalanobis_sq |" in section and "5.2226 | 1.8902 |" in section and "the floor" in section
     assert (tmp_path / "val" / "validation.md").is_file()
     pngs = list((tmp_path / "val").glob("*.png"))
     assert len(pngs) == 1 and pngs[0].read_bytes()[:4] == b"\x89PNG"
