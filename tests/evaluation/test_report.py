@@ -62,9 +62,10 @@ def test_results_page_is_generated_from_reports(tmp_path):
 def test_results_page_without_reports_is_an_error(tmp_path):
     import pytest
 
+    from lerobot_particle.evaluation.errors import EvaluationError
     from lerobot_particle.evaluation.results_page import build_results_page
 
-    with pytest.raises(FileNotFoundError, match="no <experiment>/report.json"):
+    with pytest.raises(EvaluationError, match="no <experiment>/report.json"):
         build_results_page(tmp_path)
 
 
