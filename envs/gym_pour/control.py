@@ -1,4 +1,5 @@
-"""Operational-space control at the physics rate (500 Hz), waypoint splines, minimum-jerk timing.
+"""Operational-space control at the physics rate (500 Hz), waypoint splines, the arm's Cartesian
+motion limits, minimum-jerk timing.
 
 OSC (Khatib): Lambda = (J M^-1 J^T)^-1, tau = J^T Lambda (a_ff + Kp e + Kd (v_des - v)) + bias
 + N^T tau_posture, with the dynamically consistent null-space projector N^T = I - J^T Lambda J M^-1.
@@ -10,6 +11,8 @@ counterpart.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -19,7 +22,7 @@ class OperationalSpaceController:
     """Tracks a site pose with torques on the first `n_arm` dofs (the arm comes first)."""
 
     def __init__(self, model: mujoco.MjModel, site_name: str, n_arm: int, torque_limits_nm,
-                 kp_pos: float = 400.0, kp_rot: float = 300.0, kp_null: float = 20.0):
+                 kp_pos: float = 400.0, kp_rot: float = 300.0, kp_null: float = 20.0, joint_speed_limits=None):
         self.m = model
         self.site = model.site(site_name).id
         self.n = n_arm
@@ -28,6 +31,11 @@ class OperationalSpaceController:
         self.kp_null = kp_null
         self.kd_null = 2.0 * np.sqrt(kp_null)
         self.tau_max = np.asarray(torque_limits_nm, dtype=float)
+        # joint speeds (rad/s) the torques must not drive the arm beyond (None: no limit)
+        self.qd_max = None if joint_speed_limits is None else np.asarray(joint_speed_limits, dtype=float)
+        self.joint_limited = False  # the last torque() call held a joint to its speed limit
+        self.joint_speed_ratio = 0.0  # the last reference twist's joint speeds / their limits (max)
+        self._dls_damping = self.JOINT_SPEED_DLS_DAMPING ** 2 * np.eye(6)
         nv = model.nv
         self._jac = np.zeros((6, nv))
         self._minv_jt = np.zeros((6, nv))
@@ -74,7 +82,41 @@ class OperationalSpaceController:
             mujoco.mj_mulM(m, d, self._res, self._vec)
             tau_null = self._res[:n]
             tau += tau_null - J.T @ (lam @ (JMinv @ tau_null))
+        self.joint_limited = False
+        if self.qd_max is not None:
+            self.joint_speed_ratio = self._joint_speed_ratio(J, v_des)
+            tau = self._hold_joint_speeds(d, tau, qd)
         return np.clip(tau, -self.tau_max, self.tau_max)
+
+    JOINT_SPEED_MARGIN = 0.8  # the reference asks at most 80 % of a joint speed limit: headroom for the feedback
+    JOINT_SPEED_DLS_DAMPING = 0.01  # damped least squares: bounded joint speeds next to singularities
+
+    def _joint_speed_ratio(self, J, twist) -> float:
+        """max_i |qd_i| / qd_max_i for the joint speeds qd that move the site at `twist` (linear,
+        angular; damped least squares): > 1 when the reference asks more than the joints give."""
+        if not twist.any():
+            return 0.0
+        qd = J.T @ np.linalg.solve(J @ J.T + self._dls_damping, twist)
+        return float(np.max(np.abs(qd) / (self.JOINT_SPEED_MARGIN * self.qd_max)))
+
+    def _hold_joint_speeds(self, d: mujoco.MjData, tau, qd):
+        """tau changed so that no joint's speed after this physics step exceeds qd_max, as far as
+        the joint-space dynamics without contacts predict it (qdd = M^-1 (tau - bias)); joints
+        within their limits are not touched and tau is returned unchanged when none would
+        exceed them."""
+        m, n, dt = self.m, self.n, self.m.opt.timestep
+        self._vec[:] = 0.0
+        self._vec[:n] = tau - d.qfrc_bias[:n]
+        mujoco.mj_solveM(m, d, self._res[None], self._vec[None])
+        qd_next = qd + dt * self._res[:n]
+        held = np.clip(qd_next, -self.qd_max, self.qd_max)
+        if np.array_equal(held, qd_next):
+            return tau
+        self.joint_limited = True
+        self._vec[:] = 0.0
+        self._vec[:n] = (held - qd_next) / dt
+        mujoco.mj_mulM(m, d, self._res, self._vec)
+        return tau + self._res[:n]
 
 
 # --------------------------------------------------------------------------- splines
@@ -153,3 +195,119 @@ def min_jerk_pose_path(key_poses, durations_s, dt_s: float):
         sl = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([R0, R1])))
         Rs.append(sl(s).as_matrix())
     return np.concatenate(ps), np.concatenate(Rs)
+
+
+# --------------------------------------------------------------------------- motion limits
+class MotionLimiter:
+    """Holds the reference the OSC tracks to the arm's Cartesian limits: the norms of the
+    TCP's linear velocity (v_max, m/s) and acceleration (a_max, m/s^2), angular velocity
+    (w_max, rad/s) and angular acceleration (alpha_max, rad/s^2), as the arm's own motion
+    generator does (libfranka's rate limiter; Kinova's Cartesian speed limit).
+
+    A reference sample within the limits, with the limiter on the reference, passes unchanged
+    (bit for bit). Otherwise the limited reference chases the spline as fast as the limits
+    allow: a closing speed of sqrt(2 * 0.9 a_max * distance) (braking at 90 % of a_max), capped
+    at v_max, on top of the spline's own velocity; it rejoins the spline once within
+    SYNC_* of it. The target itself is never changed: a fast command arrives late."""
+
+    SYNC_POS_M = 1e-5
+    SYNC_VEL_M_S = 1e-4
+    SYNC_ROT_RAD = 1e-4
+    SYNC_W_RAD_S = 1e-3
+    BRAKE_MARGIN = 0.9
+
+    def __init__(self, v_max: float, a_max: float, w_max: float, alpha_max: float, dt_s: float):
+        self.v_max, self.a_max, self.w_max, self.alpha_max, self.dt = v_max, a_max, w_max, alpha_max, dt_s
+        self._sq = (v_max * v_max, a_max * a_max, w_max * w_max, alpha_max * alpha_max)
+        self._q = np.zeros((2, 4))
+        self._e = np.zeros(3)
+        self.reset(np.zeros(3), np.eye(3))
+
+    def reset(self, p, R):
+        """At rest at (p m, R) and on the reference."""
+        self.p = np.asarray(p, dtype=float).copy()
+        self.R = np.asarray(R, dtype=float).copy()
+        self.v = np.zeros(3)
+        self.w = np.zeros(3)
+        self.synced = True
+        self.v_cap, self.w_cap = self.v_max, self.w_max  # this step's speed caps (slow_for_joints)
+
+    STEP_TOLERANCE = 1.05  # a sample's step from the last one may exceed max speed x dt by 5 % (spline curvature)
+
+    def within(self, p, v, a, R, w, al) -> bool:
+        """The sample's velocities and accelerations are within the limits, and so is its step
+        from the last reference (p m, R)."""
+        sv, sa, sw, sal = self._sq
+        if not (v @ v <= sv and a @ a <= sa and w @ w <= sw and al @ al <= sal):
+            return False
+        dp = p - self.p
+        step = self.STEP_TOLERANCE * self.dt
+        if dp @ dp > sv * step * step:
+            return False
+        cos_angle = 0.5 * (float(np.sum(R * self.R)) - 1.0)  # trace(R R_last^T)
+        return cos_angle >= math.cos(min(self.w_max * step, math.pi))
+
+    def _chase(self, e, v, v_d, v_max, a_max):
+        """(velocity, acceleration) after one step chasing the error e (moving at v_d) from velocity v."""
+        dt = self.dt
+        n = math.sqrt(e @ e)
+        goal = v_d.copy()
+        if n > 0:
+            goal += e * (min(math.sqrt(2.0 * self.BRAKE_MARGIN * a_max * n), n / dt) / n)
+        g = math.sqrt(goal @ goal)
+        if g > v_max:
+            goal *= v_max / g
+        dv = goal - v
+        m = math.sqrt(dv @ dv)
+        if m > a_max * dt:
+            dv *= a_max * dt / m
+        return v + dv, dv / dt
+
+    def _rotation_to(self, R_to, R_from):
+        """World-frame rotation vector (rad) turning R_from into R_to (any angle up to pi)."""
+        q_to, q_from, e = self._q[0], self._q[1], self._e
+        mujoco.mju_mat2Quat(q_to, np.ascontiguousarray(R_to).reshape(9))
+        mujoco.mju_mat2Quat(q_from, np.ascontiguousarray(R_from).reshape(9))
+        mujoco.mju_subQuat(e, q_to, q_from)  # q_from * exp(e) = q_to: e in R_from's frame
+        return R_from @ e
+
+    def _turn(self, R, w, dt):
+        """exp(w dt) R: R turned at the world-frame angular velocity w (rad/s) for dt."""
+        q, out = self._q[0], np.empty(9)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).reshape(9))
+        mujoco.mju_quatIntegrate(q, R.T @ w, dt)
+        mujoco.mju_quat2Mat(out, q)
+        return out.reshape(3, 3)
+
+    def slow_for_joints(self, ratio: float):
+        """The joints need `ratio` times their speed limits for the current reference twist
+        (OperationalSpaceController.joint_speed_ratio): above 1, the next steps' speed caps
+        are the current speeds / ratio (the reference slows down along its path, as far as
+        the acceleration limits let it); at most 1, the caps are the arm's limits again."""
+        if ratio > 1.0:
+            self.v_cap = min(self.v_max, float(np.linalg.norm(self.v)) / ratio)
+            self.w_cap = min(self.w_max, float(np.linalg.norm(self.w)) / ratio)
+        else:
+            self.v_cap, self.w_cap = self.v_max, self.w_max
+
+    def filter(self, p_d, v_d, a_d, R_d, w_d, al_d):
+        """The reference for this physics step: (p, v, a, R, w, alpha, limited) from the spline
+        sample (p_d m, v_d m/s, a_d m/s^2, R_d, w_d rad/s, al_d rad/s^2)."""
+        capped = self.v_cap < self.v_max or self.w_cap < self.w_max
+        if self.synced and not capped and self.within(p_d, v_d, a_d, R_d, w_d, al_d):
+            self.p, self.v, self.R, self.w = p_d, v_d, R_d, w_d
+            return p_d, v_d, a_d, R_d, w_d, al_d, False
+        self.synced = False
+        v, a = self._chase(p_d - self.p, self.v, v_d, self.v_cap, self.a_max)
+        p = self.p + v * self.dt
+        w, al = self._chase(self._rotation_to(R_d, self.R), self.w, w_d, self.w_cap, self.alpha_max)
+        R = self._turn(self.R, w, self.dt)
+        self.p, self.v, self.R, self.w = p, v, R, w
+
+        def small(x, tol):
+            return x @ x < tol * tol
+
+        self.synced = bool(small(p - p_d, self.SYNC_POS_M) and small(v - v_d, self.SYNC_VEL_M_S)
+                           and small(self._rotation_to(R_d, R), self.SYNC_ROT_RAD)
+                           and small(w - w_d, self.SYNC_W_RAD_S))
+        return p, v, a, R, w, al, True

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from . import robots, scene
-from .control import OperationalSpaceController, SegmentInterpolator
+from .control import MotionLimiter, OperationalSpaceController, SegmentInterpolator
 from .errors import PourEnvError
 from .feasibility import FeasibilityMonitor, limit_margin_rad
 from .human import plan_human_demo
@@ -161,7 +161,10 @@ class ArmDriver(AgentDriver):
     def bind(self, sim):
         m = self.model = sim.model
         self.data, self.scratch, self.bottle_body = sim.data, sim.scratch, sim.bottle_body
-        self.osc = OperationalSpaceController(m, "tcp", 7, self.spec.torque_limits_nm)
+        self.osc = OperationalSpaceController(m, "tcp", 7, self.spec.torque_limits_nm,
+                                              joint_speed_limits=self.spec.joint_speed_limits_rad_s)
+        lim = self.spec.motion_limits
+        self.limiter = MotionLimiter(lim.v_m_s, lim.a_m_s2, lim.w_rad_s, lim.alpha_rad_s2, scene.TIMESTEP_S)
         self.tcp_site = m.site("tcp").id
         self.limits = robots.limits_array(self.spec)
         self.feasibility = FeasibilityMonitor(m, sim.scratch, self.spec, self.tcp_site, self.limits, sim.bottle_body,
@@ -224,9 +227,12 @@ class ArmDriver(AgentDriver):
         mujoco.mj_forward(m, d)
         T_ref = self.T_world_tcp() if q is None else T_world_tcp
         self._interp = SegmentInterpolator(T_ref[:3, 3], T_ref[:3, :3])
+        self.limiter.reset(T_ref[:3, 3], T_ref[:3, :3])
+        self.limited_now = self.joint_limited_now = self._counted = False
+        self.limited_steps = 0
         if q is None:
             self.feasibility.flag("start_pose_unreachable", 0)
-        return {}
+        return {"motion_limits": self.spec.motion_limits.as_dict()}
 
     def command(self, pos, quat, clipped, step):
         if clipped:
@@ -234,6 +240,8 @@ class ArmDriver(AgentDriver):
         T_target = make_T(quat_to_mat(quat), pos) @ self.T_bottle_tcp
         self._pending = self.feasibility.predict(self.data, T_target)
         self._interp.set_target(T_target[:3, 3], T_target[:3, :3], 1.0 / self.control_hz, self.n_substeps)
+        self.limited_now = self.joint_limited_now = False
+        self._counted = False
 
     def physics_step(self, time_s, t_in_period_s, hold):
         m, d = self.model, self.data
@@ -242,8 +250,15 @@ class ArmDriver(AgentDriver):
             z = np.zeros(3)
             p, v, a, R, w, al = self._interp.p_new, z, z, self._interp.R_new, z, z
         else:
-            p, v, a, R, w, al = self._interp.at(t_in_period_s)
+            p, v, a, R, w, al, limited = self.limiter.filter(*self._interp.at(t_in_period_s))
+            self.limited_now |= limited
         d.ctrl[:7] = self.osc.torque(d, p, R, v, w, self.q_posture, a, al)
+        if not hold:
+            self.limiter.slow_for_joints(self.osc.joint_speed_ratio)
+            self.joint_limited_now |= self.osc.joint_limited
+            if (self.limited_now or self.joint_limited_now) and not self._counted:
+                self._counted = True
+                self.limited_steps += 1
         mujoco.mj_step2(m, d)
         self._last_ref = (p, R)
 
@@ -263,7 +278,9 @@ class ArmDriver(AgentDriver):
     def info(self, time_s):
         f = self.feasibility
         return {"infeasible": f.infeasible, "infeasible_step": f.infeasible_step, "feasible": not f.infeasible,
-                "collision": f.collision, "T_world_tcp": self.T_world_tcp(), "q": self.data.qpos[:7].copy()}
+                "collision": f.collision, "T_world_tcp": self.T_world_tcp(), "q": self.data.qpos[:7].copy(),
+                "speed_limited": bool(self.limited_now), "joint_speed_limited": bool(self.joint_limited_now),
+                "speed_limited_steps": int(self.limited_steps)}
 
 
 def make_driver(robot: str | None, control_hz: float, n_substeps: int) -> AgentDriver:

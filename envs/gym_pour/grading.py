@@ -70,8 +70,12 @@ def is_success(outcome_name: str) -> bool:
 
 class FaultMonitor:
     """Detects simulation faults that must not be graded: NaN state, grains that leave a
-    container through its wall (deep inside at one check, outside the outer wall below the
-    rim at the next), grains through the table or out of the world.
+    container through its wall or bottom, grains through the table or out of the world.
+
+    A grain seen inside a container's cavity (cup or bottle, in the container's frame) and
+    later outside its wall (centre beyond the local outer radius + one grain radius, below the
+    rim) without having been seen near the opening in between (centre above the rim minus two
+    radii) went through the wall: grains leave a container through its opening only.
 
     Call `check()` every few physics steps (>= every 4 ms) with grain centres in metres.
     """
@@ -82,20 +86,32 @@ class FaultMonitor:
         self.table_half = np.asarray(table_half_extent)
         self.table_c = np.asarray(table_center_xy)
         self.floor_z = floor_z
-        self.prev_deep_cup = None
-        self.prev_deep_bottle = None
-        self.fault = ""
+        self.reset()
 
     def reset(self):
-        self.prev_deep_cup = self.prev_deep_bottle = None
+        """Forget the grains' history (after teleporting them) and any fault."""
+        self._seen_inside = {}  # container -> (n,) bool: inside since it last left by the opening
+        self._at_opening = {}  # container -> (n,) bool: near the opening since it was last inside
         self.fault = ""
 
-    def _deep_and_outside(self, p, r_inner_fn, z_lo, z_hi, r_outer):
-        r = np.hypot(p[:, 0], p[:, 1])
-        deep = (p[:, 2] > z_lo + 0.5 * self.r) & (p[:, 2] < z_hi - 2 * self.r) & (r < r_inner_fn(p[:, 2]) - 0.5 * self.r)
-        outside = (p[:, 2] > z_lo) & (p[:, 2] < z_hi - 2 * self.r) & (r > r_outer + self.r)
-        below = (p[:, 2] < -self.r) & (r < r_outer - self.r) & (p[:, 2] > -0.05)
-        return deep, outside | below
+    def _escaped(self, key: str, p, r_inner_fn, z_bottom: float, z_rim: float, wall: float) -> np.ndarray:
+        """(n,) bool: grains (container frame, m) out through the wall or the bottom of the container."""
+        R = self.r
+        r, z = np.hypot(p[:, 0], p[:, 1]), p[:, 2]
+        r_in = r_inner_fn(z)
+        inside = (r < r_in) & (z > z_bottom) & (z < z_rim - R)
+        if key not in self._seen_inside:
+            self._seen_inside[key] = np.zeros(len(p), bool)
+            self._at_opening[key] = np.zeros(len(p), bool)
+        seen, opening = self._seen_inside[key], self._at_opening[key]
+        seen |= inside
+        opening &= ~inside
+        opening |= ~inside & (z > z_rim - 2 * R)
+        outside = (r > r_in + wall + R) & (z > -R) & (z < z_rim - 2 * R)
+        below = (z < -R) & (z > -0.05) & (r < r_in)
+        escaped = seen & ~opening & (outside | below)
+        seen &= ~escaped
+        return escaped
 
     def check(self, grain_pos, T_world_cup, T_world_bottle, state_finite: bool = True) -> str:
         """Returns the (sticky) fault description, '' when none."""
@@ -115,19 +131,13 @@ class FaultMonitor:
         if lost.any():
             self.fault = f"grain_left_world:{int(np.argmax(lost))}"
             return self.fault
-        pc = transform_points(inv_T(T_world_cup), grain_pos)
-        deep_c, out_c = self._deep_and_outside(pc, self.cup.inner_radius_at, self.cup.wall_m,
-                                               self.cup.height_m, self.cup.outer_radius_m)
-        pb = transform_points(inv_T(T_world_bottle), grain_pos)
-        b = self.bottle
-        deep_b, out_b = self._deep_and_outside(pb, b.inner_radius_at, b.wall_m, b.shoulder_start_m,
-                                               b.body_outer_radius_m)
-        if self.prev_deep_cup is not None:
-            esc_c = self.prev_deep_cup & out_c
-            esc_b = self.prev_deep_bottle & out_b
-            if esc_c.any():
-                self.fault = f"grain_through_cup_wall:{int(np.argmax(esc_c))}"
-            elif esc_b.any():
-                self.fault = f"grain_through_bottle_wall:{int(np.argmax(esc_b))}"
-        self.prev_deep_cup, self.prev_deep_bottle = deep_c, deep_b
+        c, b = self.cup, self.bottle
+        esc_c = self._escaped("cup", transform_points(inv_T(T_world_cup), grain_pos), c.inner_radius_at, c.wall_m,
+                              c.height_m, c.wall_m)
+        esc_b = self._escaped("bottle", transform_points(inv_T(T_world_bottle), grain_pos), b.inner_radius_at,
+                              b.wall_m, b.height_m, b.wall_m)
+        if esc_c.any():
+            self.fault = f"grain_through_cup_wall:{int(np.argmax(esc_c))}"
+        elif esc_b.any():
+            self.fault = f"grain_through_bottle_wall:{int(np.argmax(esc_b))}"
         return self.fault

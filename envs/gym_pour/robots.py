@@ -24,6 +24,38 @@ PI = math.pi
 
 
 @dataclasses.dataclass(frozen=True)
+class MotionLimits:
+    """Cartesian limits of the TCP that the arm's motion generator holds the reference to
+    (norms of the linear / angular velocity and acceleration; control.MotionLimiter), with
+    where they come from."""
+
+    v_m_s: float
+    a_m_s2: float
+    w_rad_s: float
+    alpha_rad_s2: float
+    source: str
+
+    def as_dict(self) -> dict:
+        return {"v_m_s": self.v_m_s, "a_m_s2": self.a_m_s2, "w_rad_s": self.w_rad_s,
+                "alpha_rad_s2": self.alpha_rad_s2, "source": self.source}
+
+
+# Franka Control Interface documentation, "Robot and interface specifications" (Panda):
+# Cartesian translation 1.7 m/s, 13 m/s^2; rotation 2.5 rad/s, 25 rad/s^2 (the limits
+# libfranka's rate limiter holds commands to). Joint speeds 2.175 (1-4) / 2.61 (5-7) rad/s.
+PANDA_LIMITS = MotionLimits(1.7, 13.0, 2.5, 25.0, "Franka FCI 'Limits for Panda': Cartesian 1.7 m/s, 13 m/s^2, "
+                                                  "2.5 rad/s, 25 rad/s^2")
+# Kinova Gen3: maximum Cartesian translation speed 0.5 m/s (Gen3 specifications). Kinova
+# publishes no Cartesian angular speed or acceleration limit we could source: the angular
+# speed is held to the small actuators' joint speed 70 deg/s = 1.2218 rad/s (joints 5-7,
+# Kinova's ros_kortex gen3 description; the grasp from behind makes the pouring tilt a
+# rotation of joint 7 alone), the accelerations to the Panda's.
+GEN3_LIMITS = MotionLimits(0.5, 13.0, 1.2218, 25.0, "Kinova Gen3: Cartesian translation 0.5 m/s; angular speed = "
+                                                     "joint 5-7 speed 1.2218 rad/s (ros_kortex); accelerations: "
+                                                     "the Panda's")
+
+
+@dataclasses.dataclass(frozen=True)
 class RobotSpec:
     name: str
     convention: str  # "modified" (Craig) or "classic"
@@ -39,6 +71,8 @@ class RobotSpec:
     hand_mass_kg: float
     home_rad: tuple  # a comfortable posture, used to seed IK
     grasp: str  # "side" or "behind"
+    motion_limits: MotionLimits  # the TCP's Cartesian limits (control.MotionLimiter)
+    joint_speed_limits_rad_s: tuple  # the makers' joint speed limits (control.OperationalSpaceController)
 
 
 PANDA = RobotSpec(
@@ -58,6 +92,9 @@ PANDA = RobotSpec(
     hand_mass_kg=0.73,
     home_rad=(0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785),
     grasp="side",
+    motion_limits=PANDA_LIMITS,
+    # Franka FCI "Limits for Panda": joints 1-4 2.175 rad/s, 5-7 2.61 rad/s
+    joint_speed_limits_rad_s=(2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61),
 )
 
 GEN3 = RobotSpec(
@@ -77,6 +114,10 @@ GEN3 = RobotSpec(
     hand_mass_kg=0.92,
     home_rad=(0.0, 0.26, PI, -2.27, 0.0, 0.96, PI / 2),
     grasp="behind",
+    motion_limits=GEN3_LIMITS,
+    # Kinova ros_kortex gen3 description: large actuators (joints 1-4) 1.3963 rad/s = 80 deg/s,
+    # small actuators (5-7) 1.2218 rad/s = 70 deg/s
+    joint_speed_limits_rad_s=(1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218),
 )
 
 ROBOTS = {"franka": PANDA, "kinova": GEN3}

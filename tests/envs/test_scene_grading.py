@@ -118,6 +118,28 @@ def test_fault_monitor_detects_wall_tunnelling_and_nan():
     assert mon.check(np.array([[0.52, -0.2, 0.03]]), T_CUP, T_BOTTLE) == ""
 
 
+def test_fault_monitor_follows_grains_across_checks():
+    """Through the wall over several checks is a fault; out by the opening and down the outside is not."""
+    c = T_CUP[:3, 3]
+    rim, r_out = CUP.height_m, CUP.inner_radius_rim_m + CUP.wall_m
+    slow = [c + [0.0, 0.0, 0.04], c + [CUP.inner_radius_rim_m + 0.002, 0, 0.04], c + [r_out + 0.002, 0, 0.04],
+            c + [r_out + 0.007, 0, 0.04]]  # inside, in the wall, just outside it, clear of it
+    mon = _monitor()
+    out = [mon.check(p[None], T_CUP, T_BOTTLE) for p in slow]
+    assert out[:3] == ["", "", ""] and out[3] == "grain_through_cup_wall:0", out
+    legit = [c + [0.0, 0.0, 0.04], c + [0.0, 0.0, rim - 0.006], c + [0.02, 0.0, rim + 0.01],
+             c + [r_out + 0.01, 0.0, rim + 0.005], c + [r_out + 0.01, 0.0, 0.04], c + [r_out + 0.01, 0.0, 0.005]]
+    mon = _monitor()
+    assert [mon.check(p[None], T_CUP, T_BOTTLE) for p in legit] == [""] * 6  # up, over the rim, down outside
+    # back in, then through the bottom of a lifted bottle
+    T_up = T_BOTTLE.copy()
+    T_up[2, 3] = 0.2
+    b = T_up[:3, 3]
+    mon = _monitor()
+    assert mon.check((b + [0.0, 0.0, 0.03])[None], T_CUP, T_up) == ""
+    assert mon.check((b + [0.0, 0.0, -0.01])[None], T_CUP, T_up) == "grain_through_bottle_wall:0"
+
+
 def test_grain_start_lattice_fits_in_bottle():
     for spec in scene.BOTTLE_VARIANTS.values():
         pts = scene.grain_start_positions_bottle(spec, 60, np.random.default_rng(1))
