@@ -29,7 +29,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from . import grading, scene, tasks
+from . import grading, perturbations, scene, tasks
 from .cameras import EXTRA_CAMERAS, Camera, CameraRig
 from .drivers import make_driver
 from .errors import PourEnvError
@@ -101,7 +101,8 @@ class PourEnv(gym.Env):
         # every argument is checked before anything is built (tasks.py)
         self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains,
                              depth_noise_std=depth_noise_std, depth_dropout=depth_dropout,
-                             position_jitter_m=position_jitter_m, start_lift_m=start_lift_m, appearance=appearance)
+                             position_jitter_m=position_jitter_m, start_lift_m=start_lift_m, appearance=appearance,
+                             **dict.fromkeys(perturbations.NAMES))  # perturbations: reset options only
         self.defaults = merge_options(self.defaults, None)
         self.n_particles = tasks.check_n_particles(n_particles)
         self.n_substeps = tasks.check_control_hz(control_hz, scene.TIMESTEP_S)
@@ -147,13 +148,16 @@ class PourEnv(gym.Env):
         opts = self.options = merge_options(self.defaults, options)
         self.configuration = scene.get_configuration(opts["configuration"])
         sim, driver = self._sim, self._driver
-        if sim.build(driver, opts["cup"], opts["bottle"], opts["n_grains"], opts["appearance"]):
+        perturb = self._perturb = perturbations.EpisodePerturbations(opts, sim, driver, self.robot is not None)
+        if sim.build(driver, opts["cup"], opts["bottle"], opts["n_grains"], opts["appearance"],
+                     movable_cup=opts["cup_shift"] is not None):
             driver.bind(sim)
         rng = self.np_random
         sim.reset_episode()
         jit = opts["position_jitter_m"]
         cup_xy = self.configuration.cup_xy_m + rng.uniform(-jit, jit, 2)
         bottle_xy = self.configuration.bottle_xy_m + rng.uniform(-jit, jit, 2)
+        perturb.place_cup(cup_xy)
         sim.place_cup(cup_xy)
         lift = float(opts["start_lift_m"])
         driver.check_start_lift(lift)
@@ -174,7 +178,7 @@ class PourEnv(gym.Env):
             self._physics_step(hold=True)
         sim.data.time = 0.0
         self.T_world_bottle_first = sim.T_world_bottle()  # the frame "relative" actions start from
-        self._obs = self._observe(rng)
+        self._obs = self._observe(rng, perturb.fired_first_frame(opts["depth_noise_std"]))
         info.update(self._info())
         info["configuration"] = self.configuration.name
         info["camera"] = self.camera_info()
@@ -182,6 +186,8 @@ class PourEnv(gym.Env):
 
     # ------------------------------------------------------------------ stepping
     def _physics_step(self, hold=False):
+        if self._perturb.active:
+            self._perturb.before_physics_step(self.step_count, self._t_in_seg == 0.0, self.time_s, hold)
         self._driver.physics_step(self.time_s, self._t_in_seg, hold)
         if not hold:
             self.time_s += scene.TIMESTEP_S
@@ -223,9 +229,9 @@ class PourEnv(gym.Env):
         return obs, 1.0 if info["is_success"] else 0.0, terminated, False, info
 
     # ------------------------------------------------------------------ observation / info
-    def _observe(self, rng):
-        obs, rgb = self._sim.observe_clouds(rng, self.n_particles, self.options["depth_noise_std"],
-                                            self.options["depth_dropout"])
+    def _observe(self, rng, depth_noise_std=None):
+        std = self.options["depth_noise_std"] if depth_noise_std is None else depth_noise_std
+        obs, rgb = self._sim.observe_clouds(rng, self.n_particles, std, self.options["depth_dropout"])
         obs["pixels"] = rgb
         if self.pixels_cameras:
             size = (self.camera.height, self.camera.width)
@@ -252,6 +258,8 @@ class PourEnv(gym.Env):
             info.update(grains=g, outcome=out, settled=bool(settled),
                         is_success=bool(grading.is_success(out) and settled))
         info.update(self._driver.info(self.time_s))
+        if self._perturb.active:
+            info["perturbations"] = self._perturb.info()
         return info
 
     # ------------------------------------------------------------------ public helpers

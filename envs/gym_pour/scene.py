@@ -231,10 +231,15 @@ def ring_wall_geoms(prefix: str, r0: float, r1: float, z0: float, z1: float, wal
     return out
 
 
-def cup_body_xml(spec: CupSpec, pos, yaw: float = 0.0, name: str = "cup") -> str:
-    """A static hollow cup (walls as a box ring, 6 mm) standing at `pos` (m)."""
+def cup_body_xml(spec: CupSpec, pos, yaw: float = 0.0, name: str = "cup", slide_armature_kg: float | None = None) -> str:
+    """A static hollow cup (walls as a box ring, 6 mm) standing at `pos` (m). With
+    slide_armature_kg, the cup has two slide joints (world x, y: `{name}_x`, `{name}_y`) with
+    that armature, to be driven kinematically (perturbations.py: cup_shift)."""
     attrs = f'rgba="{_fmt(spec.rgba)}" class="solid"'
-    geoms = [f'<geom name="{name}_bottom" type="cylinder" size="{spec.inner_radius_bottom_m + spec.wall_m:.6g} '
+    geoms = [] if slide_armature_kg is None else [
+        f'<joint name="{name}_{ax}" type="slide" axis="{axis}" armature="{slide_armature_kg:g}"/>'
+        for ax, axis in (("x", "1 0 0"), ("y", "0 1 0"))]
+    geoms += [f'<geom name="{name}_bottom" type="cylinder" size="{spec.inner_radius_bottom_m + spec.wall_m:.6g} '
              f'{spec.wall_m / 2:.6g}" pos="0 0 {spec.wall_m / 2:.6g}" {attrs}/>']
     geoms += ring_wall_geoms(f"{name}_wall", spec.inner_radius_bottom_m, spec.inner_radius_rim_m,
                              spec.wall_m, spec.height_m, spec.wall_m, spec.n_wall_boxes, attrs)
@@ -331,13 +336,16 @@ def appearance_spec(name: str) -> Appearance:
 
 def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, robot_xml: str = "",
               extra_worldbody: str = "", extra: str = "", cup_pos=(0.5, 0.0, 0.0), cup_yaw: float = 0.0,
-              robot_defaults: str = "", offscreen=(640, 480), appearance: str = "default") -> str:
+              robot_defaults: str = "", offscreen=(640, 480), appearance: str = "default",
+              cup_slide_armature_kg: float | None = None) -> str:
     """The full MJCF: physics options, defaults, table, floor, cup, bottle, grains, camera.
 
     The robot (if any) comes first in the worldbody so that its joints are dofs 0..6.
     `offscreen` = (width, height) of the offscreen buffer: at least the largest rendered
     image; rendering without MSAA or shadows (they dominate the render cost on a CPU).
     `appearance`: a name in APPEARANCES (visual only; "default" is the original scene).
+    `cup_slide_armature_kg`: a movable cup (cup_body_xml; it does not touch the table it is
+    driven along), None: the static cup.
     """
     look = appearance_spec(appearance)
     tx, ty = TABLE_CENTER_XY_M
@@ -370,12 +378,12 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
           {look.table_attrs()} class="solid"/>
     {camera_xml}
     {robot_xml}
-    {cup_body_xml(cup, cup_pos, cup_yaw)}
+    {cup_body_xml(cup, cup_pos, cup_yaw, slide_armature_kg=cup_slide_armature_kg)}
     {bottle_body}
     {extra_worldbody}
     {grain_bodies_xml(n_grains)}
   </worldbody>
-  {extra}
+  {extra}{'' if cup_slide_armature_kg is None else '<contact><exclude body1="cup" body2="world"/></contact>'}
 </mujoco>
 """
 

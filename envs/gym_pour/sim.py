@@ -12,6 +12,7 @@ from . import scene
 from .cameras import Camera, CameraRig
 from .errors import PourEnvError
 from .perception import noisy_depth, object_points
+from .perturbations import CUP_SLIDE_ARMATURE_KG
 from .spaces import POINTS_HIGH_M, POINTS_LOW_M
 from .transforms import make_T
 
@@ -30,14 +31,17 @@ class Simulation:
         self.visible = {}  # object -> visible pixel count at the last observation
 
     # ------------------------------------------------------------------ model
-    def build(self, driver, cup_name: str, bottle_name: str, n_grains: int, appearance: str) -> bool:
-        """Make the scene variant current (new MjData); False if it already was."""
-        key = (cup_name, bottle_name, n_grains, appearance)
+    def build(self, driver, cup_name: str, bottle_name: str, n_grains: int, appearance: str,
+              movable_cup: bool = False) -> bool:
+        """Make the scene variant current (new MjData); False if it already was. movable_cup: the
+        cup on two slide joints (perturbations.py: cup_shift), else static."""
+        key = (cup_name, bottle_name, n_grains, appearance) + (("movable_cup",) if movable_cup else ())
         if key == self._key:
             return False
         if key not in self._models:
             xml = scene.scene_xml(scene.cup_spec(cup_name), n_grains=n_grains, camera_xml=self.cameras.mjcf(),
                                   offscreen=self.cameras.offscreen(), appearance=appearance,
+                                  cup_slide_armature_kg=CUP_SLIDE_ARMATURE_KG if movable_cup else None,
                                   **driver.scene_parts(scene.bottle_spec(bottle_name)))
             self._models[key] = mujoco.MjModel.from_xml_string(xml)
         m = self.model = self._models[key]
@@ -51,6 +55,9 @@ class Simulation:
         self.grain_vadr = np.array([m.jnt_dofadr[m.joint(f"grain{i}").id] for i in range(n_grains)])
         self.bottle_body = m.body("bottle").id
         self.cup_body = m.body("cup").id
+        cup_joints = [m.joint(f"cup_{ax}").id for ax in "xy"] if movable_cup else []
+        self.cup_qadr = np.array([m.jnt_qposadr[j] for j in cup_joints], dtype=int)  # empty: static cup
+        self.cup_vadr = np.array([m.jnt_dofadr[j] for j in cup_joints], dtype=int)
         self.geom_label = self._geom_labels(driver.hand_label)
         self.close()
         return True

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 from gymnasium.envs.registration import register
 
-from . import scene
+from . import perturbations, scene
 from .errors import PourEnvError
 
 TASK_DESCRIPTION = "Pour the grains from the bottle into the cup."
@@ -218,6 +218,8 @@ def merge_options(defaults: dict, options: dict | None) -> dict:
             raise PourEnvError(f"unknown reset option(s) {sorted(unknown, key=str)}; valid: {sorted(opts)}")
         opts.update(options)
     check_options(opts)
+    if any(k in opts for k in perturbations.NAMES):
+        opts.update(perturbations.check(opts))
     opts["n_grains"] = int(opts["n_grains"])
     for k in REAL_OPTIONS:
         if k in opts:

@@ -99,6 +99,44 @@ BAD_OPTIONS = [(n, v, p) for n, v, p in BAD_KWARGS if n in (
     "start_lift_m", "appearance")]
 
 
+CS, GS = "cup_shift", "grasp_slip"
+BAD_PERTURBATIONS = [
+    (CS, (0.05, 0.0), "must be a dict"), (CS, {"offset_m": (0.05, 0.0)}, r"missing \['at'\]"),
+    (CS, {"offset_m": (0.05, 0.0), "at": 3, "speed": 1}, r"unknown \['speed'\]"),
+    (CS, {"offset_m": 0.05, "at": 3}, "2 or 3 finite numbers"), (CS, {"offset_m": (0.05,), "at": 3}, "2 or 3"),
+    (CS, {"offset_m": (0.05, math.nan), "at": 3}, "finite"), (CS, {"offset_m": (True, 0.0), "at": 3}, "finite numbers"),
+    (CS, {"offset_m": (0.05, 0.0, 0.01), "at": 3}, "z offset must be 0"),
+    (CS, {"offset_m": (0.12, 0.12), "at": 3}, "at most 0.15 m"),
+    (CS, {"offset_m": (0.05, 0.0), "at": -1}, "step index"), (CS, {"offset_m": (0.05, 0.0), "at": 2.0}, "step index"),
+    (CS, {"offset_m": (0.05, 0.0), "at": True}, "step index"), (CS, {"offset_m": (0.05, 0.0), "at": "pour"}, "tilt_onset"),
+    (CS, {"offset_m": (0.05, 0.0), "at": 3, "duration_s": 0}, r"\[0.002, 2.0\]"),
+    (CS, {"offset_m": (0.05, 0.0), "at": 3, "duration_s": 5.0}, r"\[0.002, 2.0\]"),
+    (CS, {"offset_m": (0.05, 0.0), "at": "tilt_onset", "tilt_deg": 90}, r"\(0, 90\)"),
+    (CS, {"offset_m": (0.05, 0.0), "at": 3, "tilt_deg": 20}, "at='tilt_onset' only"),
+    (GS, [("at", 3)], "must be a dict"), (GS, {"offset_m": (0, 0, -0.02)}, r"missing \['at'\]"),
+    (GS, {"at": 3, "offset_m": (0.0, -0.02)}, "3 finite numbers"), (GS, {"at": 3, "offset_m": (0, 0, 0.06)}, "at most 0.05 m"),
+    (GS, {"at": 3, "rotation_deg": 10}, "3 finite numbers"), (GS, {"at": 3, "rotation_deg": (0, 50, 0)}, "at most 45 deg"),
+    (GS, {"at": "now"}, "step index"), (GS, {"at": 3, "slip": 1}, r"unknown \['slip'\]"),
+    ("first_frame_noise", -1.0, r"\[0, 100\]"), ("first_frame_noise", 101, r"\[0, 100\]"),
+    ("first_frame_noise", True, r"\[0, 100\]"), ("first_frame_noise", "5", r"\[0, 100\]"),
+    ("first_frame_noise", 30.0, "exceeds 0.05 m"),
+]
+
+
+@pytest.fixture(scope="module")
+def franka():
+    env = gym.make("gym_pour/PourFranka-v0", n_grains=4, obs_every=0, image_size=(32, 32))
+    yield env
+    env.close()
+
+
+@pytest.mark.parametrize("name, value, pattern", BAD_PERTURBATIONS, ids=[f"{n}={v!r}" for n, v, _ in BAD_PERTURBATIONS])
+def test_bad_perturbation_option_raises_naming_it(franka, name, value, pattern):
+    with pytest.raises(PourEnvError) as exc:
+        franka.reset(seed=0, options={name: value})
+    _check_message(exc.value, name, pattern)
+
+
 @pytest.fixture(scope="module")
 def human():
     env = gym.make("gym_pour/PourHuman-v0", n_grains=4, obs_every=0, image_size=(32, 32))
