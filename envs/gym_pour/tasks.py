@@ -99,9 +99,9 @@ def check_name(name: str, v, valid, what: str) -> str:
     return v
 
 
-# images: at least 16 px a side (below that the cup and bottle cover a handful of pixels), at
-# most 2048 (memory: a 2048 x 2048 RGB-D-segmentation observation is ~60 MB)
-MIN_IMAGE_PX, MAX_IMAGE_PX = 16, 2048
+# images: at least 8 px a side (below that the cup and bottle cover a pixel or none; record-robot-demos
+# accepts 8..480), at most 2048 (memory: a 2048 x 2048 RGB-D-segmentation observation is ~60 MB)
+MIN_IMAGE_PX, MAX_IMAGE_PX = 8, 2048
 # points per perceived cloud: sampled with replacement, so any count works; the cap bounds an
 # observation's size (100 000 points = 1.2 MB per object)
 MAX_PARTICLES = 100_000

@@ -27,10 +27,10 @@ BAD_KWARGS = [
     ("control_hz", 0, "whole number"), ("control_hz", -10, "whole number"), ("control_hz", 7, "whole number"),
     ("control_hz", 500, "k = 2..500"), ("control_hz", 0.5, "k = 2..500"), ("control_hz", True, r"\(bool\)"),
     ("control_hz", "10", "whole number"), ("control_hz", math.nan, "whole number"), ("control_hz", math.inf, "Hz"),
-    ("image_size", (0, 0), "16..2048"), ("image_size", (120,), "height, width"), ("image_size", (120, 160, 3), "two ints"),
-    ("image_size", (15, 160), "16..2048"), ("image_size", (120.0, 160.0), "ints"), ("image_size", (True, 160), "ints"),
-    ("image_size", "120x160", "ints"), ("image_size", 120, "ints"), ("image_size", (3000, 160), "16..2048"),
-    ("render_size", (0, 0), "16..2048"), ("render_size", (240,), "height, width"), ("render_size", None, "ints"),
+    ("image_size", (0, 0), "8..2048"), ("image_size", (120,), "height, width"), ("image_size", (120, 160, 3), "two ints"),
+    ("image_size", (7, 160), "8..2048"), ("image_size", (120.0, 160.0), "ints"), ("image_size", (True, 160), "ints"),
+    ("image_size", "120x160", "ints"), ("image_size", 120, "ints"), ("image_size", (3000, 160), "8..2048"),
+    ("render_size", (0, 0), "8..2048"), ("render_size", (240,), "height, width"), ("render_size", None, "ints"),
     ("depth_noise_std", -0.001, r"\[0.0, 0.05\]"), ("depth_noise_std", 0.06, r"\[0.0, 0.05\]"),
     ("depth_noise_std", True, r"\(bool\)"), ("depth_noise_std", "0.002", "number"),
     ("depth_noise_std", math.nan, "number"), ("depth_noise_std", None, "number"),
@@ -164,7 +164,7 @@ def test_reset_option_combinations_unknown_keys_and_recovery(human):
 
 
 def test_valid_edge_values_are_accepted():
-    env = PourEnv(robot="kinova", control_hz=250, image_size=[16, 2048], n_particles=1, obs_every=0,
+    env = PourEnv(robot="kinova", control_hz=250, image_size=[8, 2048], n_particles=1, obs_every=0,
                   position_jitter_m=0.03, depth_dropout=0.99, depth_noise_std=0.05, strict_quaternion=np.bool_(True))
     assert env.n_substeps == 2 and env.camera.width == 2048
     assert PourEnv(control_hz=1).n_substeps == 500 and PourEnv(control_hz=2.5).n_substeps == 200
