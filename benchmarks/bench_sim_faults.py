@@ -1,4 +1,4 @@
-"""Simulation faults under random actions, and the simulation speed (issue 15).
+"""Simulation faults under random actions, and the simulation speed.
 
     MUJOCO_GL=egl python benchmarks/bench_sim_faults.py --episodes 200 --steps 50 \\
         --out docs/results/sim_faults.json [--arms franka kinova] [--before OLD.json]

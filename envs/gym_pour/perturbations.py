@@ -1,4 +1,4 @@
-"""Perturbations of an episode, as reset options (issue 14): any policy can be tested on them,
+"""Perturbations of an episode, as reset options: any policy can be tested on them,
 and they are physical and graded as usual.
 
 - ``cup_shift``: the cup slides on the table by ``offset_m`` (m, world x, y) over
