@@ -14,7 +14,7 @@ import torch
 # whenever another process holds a core.
 torch.set_num_threads(1)
 
-from policy_helpers import REPO, TINY, cli_env, lerobot_train_exe, make_tiny_policy  # noqa: E402,F401
+from policy_helpers import REPO, TINY, cli_env, lerobot_train_exe, make_tiny_policy, tiny_train_command  # noqa: E402,F401
 
 
 @pytest.fixture(scope="session")
@@ -37,11 +37,7 @@ def tiny_meta(tiny_dataset):
 def trained_checkpoint(tiny_dataset, tmp_path_factory) -> Path:
     """A 2-step ``lerobot-train --policy.type=particle`` run through the real CLI."""
     out = tmp_path_factory.mktemp("train") / "run"
-    cmd = [lerobot_train_exe(), "--policy.type=particle", "--dataset.repo_id=local/tiny", f"--dataset.root={tiny_dataset}",
-           "--policy.device=cpu", "--num_workers=0", "--policy.push_to_hub=false", "--steps=2", "--batch_size=4",
-           f"--output_dir={out}", "--dataset.video_backend=pyav", "--save_freq=2", "--log_freq=1",
-           "--policy.unet1d_down_dims=[16,32,64]", "--policy.num_inference_steps=3", "--policy.condition_dim=32",
-           "--policy.unet1d_step_embed_dim=32"]
+    cmd = tiny_train_command(tiny_dataset, out, 2, "--log_freq=1")
     proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     ckpt = out / "checkpoints" / "000002" / "pretrained_model"

@@ -22,6 +22,15 @@ def cli_env() -> dict:
     return env
 
 
+def tiny_train_command(dataset_root, output_dir, steps: int, *extra: str) -> list[str]:
+    """``lerobot-train`` of the tiny policy (the TINY sizes) on a local dataset, saving at the last step."""
+    return [lerobot_train_exe(), "--policy.type=particle", "--dataset.repo_id=local/tiny", f"--dataset.root={dataset_root}",
+            "--policy.device=cpu", "--num_workers=0", "--policy.push_to_hub=false", f"--steps={steps}", "--batch_size=4",
+            f"--output_dir={output_dir}", "--dataset.video_backend=pyav", f"--save_freq={steps}",
+            "--policy.unet1d_down_dims=[16,32,64]", "--policy.num_inference_steps=3", "--policy.condition_dim=32",
+            "--policy.unet1d_step_embed_dim=32", *extra]
+
+
 def make_tiny_policy(meta, **overrides):
     import torch
     from lerobot.policies.factory import make_policy
