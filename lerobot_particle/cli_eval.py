@@ -56,11 +56,15 @@ def _grid_eval(args) -> int:
             overrides[key] = json.loads(value)
         except json.JSONDecodeError:
             overrides[key] = value  # a bare string
+    from .lerobot_env import perturbation_kwargs
+
+    perturbations = perturbation_kwargs(args.cup_shift, args.grasp_slip, args.first_frame_noise)
     cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, configurations=args.configurations,
                          trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
                          episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
-                         policy_overrides=overrides, torch_threads=args.torch_threads, **_run_options(args))
+                         policy_overrides=overrides, torch_threads=args.torch_threads, perturbations=perturbations,
+                         **_run_options(args))
     report = grid_eval(cfg, args.output)
     print(report["table"])
     print(f"report: {args.output}/report.json, heat map: {args.output}/heatmap.png")
@@ -194,6 +198,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="plan without the arm's kinematics (the thesis' planner; infeasible plans are then not executed)")
     p.add_argument("--policy-override", action="append", metavar="KEY=VALUE",
                    help="override a ParticleDiffusionConfig field for this evaluation (VALUE in JSON); repeatable")
+    p.add_argument("--cup-shift", default=None, metavar="JSON",
+                   help='perturbation: the cup slides, e.g. \'{"offset_m": [0.05, 0], "at": "tilt_onset"}\' (docs/gym_pour.md)')
+    p.add_argument("--grasp-slip", default=None, metavar="JSON",
+                   help='perturbation: the bottle slips in the hand, e.g. '
+                        '\'{"offset_m": [0, 0, -0.015], "rotation_deg": [0, 10, 0], "at": 30}\'')
+    p.add_argument("--first-frame-noise", type=float, default=None, metavar="FACTOR",
+                   help="perturbation: the first observation's depth noise times FACTOR (e.g. 5)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch threads per trial, in every worker alike (a trial's numbers must not depend on how it ran)")
     _add_run_options(p)

@@ -12,6 +12,7 @@ the particle policy plans; ``"absolute"``: a world pose), xyz + quaternion wxyz.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
 from lerobot.configs.types import FeatureType, PolicyFeature
@@ -44,6 +45,11 @@ class PourEnvConfig(EnvConfig):
     # visual policies: e.g. ["front", "side"] -> observation.images.front / .side (the cameras
     # record-robot-demos records; set observation_height/width to the recorded size)
     cameras: list[str] = field(default_factory=list)
+    # perturbations of every episode (gym_pour/perturbations.py, docs/gym_pour.md), as JSON, e.g.
+    # --env.cup_shift='{"offset_m": [0.05, 0], "at": "tilt_onset"}' --env.first_frame_noise=5
+    cup_shift: str | None = None
+    grasp_slip: str | None = None
+    first_frame_noise: float | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -85,4 +91,32 @@ class PourEnvConfig(EnvConfig):
             "appearance": self.appearance,
             "pixels_cameras": tuple(self.cameras),
             "max_episode_steps": self.episode_length,
+            **perturbation_kwargs(self.cup_shift, self.grasp_slip, self.first_frame_noise),
         }
+
+
+def perturbation_kwargs(cup_shift: str | dict | None, grasp_slip: str | dict | None,
+                        first_frame_noise: float | None) -> dict:
+    """The env's perturbation arguments from JSON text (or dicts); only those that are set.
+    Bad JSON is a :class:`~lerobot_particle.errors.ParticleError` naming the option; the env
+    checks the values themselves."""
+    from .errors import ParticleError
+
+    out = {}
+    for name, value in (("cup_shift", cup_shift), ("grasp_slip", grasp_slip)):
+        if value is None:
+            continue
+        if isinstance(value, str):
+            try:
+                value = json.loads(value)
+            except json.JSONDecodeError as exc:
+                raise ParticleError(f"{name}={value!r} is not JSON ({exc}); pass e.g. "
+                                    f"{name}='{PERTURBATION_EXAMPLES[name]}'") from None
+        out[name] = value
+    if first_frame_noise is not None:
+        out["first_frame_noise"] = first_frame_noise
+    return out
+
+
+PERTURBATION_EXAMPLES = {"cup_shift": '{"offset_m": [0.05, 0.0], "at": "tilt_onset"}',
+                         "grasp_slip": '{"offset_m": [0.0, 0.0, -0.015], "rotation_deg": [0.0, 10.0, 0.0], "at": 30}'}

@@ -68,6 +68,9 @@ class PourEnv(gym.Env):
         "table_texture", "background", "lighting"); physics is the same for all.
       extra_cameras: additional fixed RGB cameras (names in cameras.EXTRA_CAMERAS, e.g.
         "side", or Camera objects), rendered on demand with render_rgb(); not in the obs.
+      cup_shift*, grasp_slip*, first_frame_noise*: perturbations of every episode (default None:
+        none); see perturbations.py. As constructor arguments they reach ``lerobot-eval``
+        (``--env.cup_shift=...``), as reset options a single episode.
       pixels_cameras: e.g. ("front", "side"): observation "pixels" becomes a dict of these
         cameras' RGB images at image_size (LeRobot: observation.images.<name>), for visual
         policies; named extra cameras are added. Default (): "pixels" is the front camera's image.
@@ -89,7 +92,8 @@ class PourEnv(gym.Env):
                  n_grains=scene.DEFAULT_N_GRAINS, n_particles=64, control_hz=10, image_size=(120, 160),
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
-                 action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=()):
+                 action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
+                 grasp_slip=None, first_frame_noise=None):
         if not isinstance(action_frame, str) or action_frame not in ("world", "absolute", "relative"):
             raise PourEnvError(f"unknown action_frame {action_frame!r}; valid: 'world' (= 'absolute'): the "
                                f"bottle's target pose in the world frame, or 'relative': its displacement "
@@ -102,7 +106,7 @@ class PourEnv(gym.Env):
         self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains,
                              depth_noise_std=depth_noise_std, depth_dropout=depth_dropout,
                              position_jitter_m=position_jitter_m, start_lift_m=start_lift_m, appearance=appearance,
-                             **dict.fromkeys(perturbations.NAMES))  # perturbations: reset options only
+                             cup_shift=cup_shift, grasp_slip=grasp_slip, first_frame_noise=first_frame_noise)
         self.defaults = merge_options(self.defaults, None)
         self.n_particles = tasks.check_n_particles(n_particles)
         self.n_substeps = tasks.check_control_hz(control_hz, scene.TIMESTEP_S)

@@ -46,6 +46,8 @@ class GridEvalConfig:
     workers: int | None = None  # local worker processes (None, 1: this process); Ray actors with ray_address
     ray_address: str | None = None  # "local" (start a local Ray instance), "auto", "ray://host:10001", ...
     torch_threads: int = 1  # torch threads per trial: a trial's numbers must not depend on the thread count
+    # gym_pour perturbations of every trial: {"cup_shift": {...}, "grasp_slip": {...}, "first_frame_noise": 5.0}
+    perturbations: dict = field(default_factory=dict)
 
 
 ENV_IDS = {"franka": "gym_pour/PourFranka-v0", "kinova": "gym_pour/PourKinova-v0"}
@@ -119,13 +121,16 @@ def load_policy(path: str, overrides: dict, device: str = "cpu"):
 def env_kwargs_for_policy(config) -> dict:
     """The env observation/action interface a policy was trained on.
 
-    The particle policy plans once from the first observation (``obs_every=0``) and acts in
-    the held object's displacement (``action_frame="relative"``). A visual policy trained on
+    The particle policy plans once from the first observation and acts in the held object's
+    displacement (``action_frame="relative"``); open loop it needs no later observation
+    (``obs_every=0``), closed loop one every ``control_hz / replan_hz`` steps. A visual policy trained on
     ``record-robot-demos`` data sees ``observation.images.<camera>`` at its trained size every
     step and acts in world poses.
     """
     if getattr(config, "type", None) == "particle":
-        return {"action_frame": "relative", "obs_every": 0}
+        replan_hz = getattr(config, "replan_hz", 0.0)
+        return {"action_frame": "relative",
+                "obs_every": max(1, round(config.control_hz / replan_hz)) if replan_hz > 0 else 0}
     cameras, size = [], None
     for key, feature in config.input_features.items():
         if key.startswith("observation.images."):
@@ -169,6 +174,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         steps += 1
         if info.get("infeasible") or terminated or truncated:
             break
+    servos = getattr(policy, "servos", None)  # the particle policy's closed loop
     outcome = info.get("outcome", "none")
     if info.get("infeasible"):
         outcome = "infeasible"
@@ -187,7 +193,12 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         "planner_feasible": None if feasibility is None else feasibility.feasible,
         "candidates_tried": None if feasibility is None else feasibility.tried,
         "spin_deg": None if feasibility is None else feasibility.spin_deg,
+        # closed loop: control steps the plan waited for its corrections (per scene; one here)
+        **({"servo_waited_steps": servos[0].waited} if servos else {}),
         "episode_s": time.perf_counter() - t0,
+        # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
+        **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}
+                              for name, p in info["perturbations"].items()}} if "perturbations" in info else {}),
     }
 
 
@@ -236,6 +247,24 @@ def trial_tasks(seed: int, names: list[str], trials: int) -> list[TrialTask]:
             for i, name in enumerate(names) for k in range(trials)]
 
 
+def check_perturbations(perturbations: dict, depth_noise_std: float = 0.002) -> dict:
+    """gym_pour perturbation options, checked by the env's own checks before any trial runs
+    (an :class:`EvaluationError` naming the option, the valid values and the fix)."""
+    from gym_pour import perturbations as gp
+    from gym_pour.errors import PourEnvError
+
+    if not isinstance(perturbations, dict):
+        raise EvaluationError(f"perturbations must be a dict of name -> option, got {perturbations!r}")
+    unknown = sorted(set(perturbations) - set(gp.NAMES), key=str)
+    if unknown:
+        raise EvaluationError(f"unknown perturbation(s) {unknown}; valid: {list(gp.NAMES)}")
+    try:
+        gp.check({**dict.fromkeys(gp.NAMES), "depth_noise_std": depth_noise_std, **perturbations})
+    except PourEnvError as exc:
+        raise EvaluationError(str(exc)) from None
+    return {k: v for k, v in perturbations.items() if v is not None}
+
+
 def check_grid_config(cfg: GridEvalConfig) -> list[str]:
     """Every option checked before the policy is loaded; returns the canonical configurations."""
     if cfg.robot not in ENV_IDS:
@@ -247,6 +276,7 @@ def check_grid_config(cfg: GridEvalConfig) -> list[str]:
         raise EvaluationError(f"seed must be an integer, got {cfg.seed!r}")
     if not isinstance(cfg.policy_overrides, dict):
         raise EvaluationError(f"policy overrides must be a dict of field -> value, got {cfg.policy_overrides!r}")
+    check_perturbations(cfg.perturbations)
     return configuration_list(cfg.configurations)
 
 
@@ -288,7 +318,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device, env_id=ENV_IDS[cfg.robot],
                    env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains,
                                "max_episode_steps": cfg.episode_length, "start_lift_m": cfg.start_lift_m,
-                               "appearance": cfg.appearance, **env_kwargs},
+                               "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations)},
                    torch_threads=cfg.torch_threads)
     tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
@@ -305,7 +335,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
             bar.close()
     meta = {**provenance(cfg.seed), "robot": cfg.robot, "policy_path": str(cfg.policy_path), "trials_per_cell": cfg.trials,
             "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
-            "start_lift_m": cfg.start_lift_m, "appearance": cfg.appearance,
+            "start_lift_m": cfg.start_lift_m, "appearance": cfg.appearance, "perturbations": cfg.perturbations,
             "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",

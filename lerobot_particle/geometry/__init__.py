@@ -61,6 +61,7 @@ from .rigid import (
     principal_axes,
     retime_poses,
     rotation_angle,
+    round_object_axis,
     spin_about_axis,
     vertical_axis_xy,
 )
@@ -110,6 +111,7 @@ __all__ = [
     "resample_time",
     "retime_poses",
     "rotation_angle",
+    "round_object_axis",
     "savgol_smooth",
     "similarity_about",
     "spin_about_axis",

@@ -254,3 +254,29 @@ def retime_poses(poses, max_rotation_step_rad: float, max_translation_step_m: fl
     for k in range(3):
         out[:, k, 3] = np.interp(samples, s, P[:, k, 3])
     return out
+
+
+def round_object_axis(points, top_quantile: float = 0.95) -> tuple[np.ndarray, np.ndarray, float]:
+    """The symmetry axis of a round, roughly upright object (a bottle) from points on its
+    visible surface (N >= 8, 3), metres: ``(point, direction, top_z)``.
+
+    Circles are fitted (:func:`vertical_axis_xy`) to the lower and the upper half of the
+    points by height; the axis runs through their centres (``direction`` a unit vector,
+    pointing up) and ``point`` is where it crosses the points' mean height. ``top_z`` is the
+    ``top_quantile`` of the heights (the opening, robust to a few stray points). A camera sees
+    only the near half of the object; circle fits are not biased by that, centroids are.
+    """
+    pts = _checks.points(points, "points", min_points=8)
+    order = np.argsort(pts[:, 2], kind="stable")
+    low, high = pts[order[: len(pts) // 2]], pts[order[len(pts) // 2:]]
+    c_low, _ = vertical_axis_xy(low)
+    c_high, _ = vertical_axis_xy(high)
+    z_low, z_high = float(low[:, 2].mean()), float(high[:, 2].mean())
+    if z_high - z_low < 1e-6:
+        raise GeometryError("points: no height spread; the axis of a flat cloud is undefined")
+    direction = np.array([*(c_high - c_low), z_high - z_low])
+    direction /= np.linalg.norm(direction)
+    z_mid = float(pts[:, 2].mean())
+    s = (z_mid - z_low) / (z_high - z_low)
+    point = np.array([*(c_low + s * (c_high - c_low)), z_mid])
+    return point, direction, float(np.quantile(pts[:, 2], top_quantile))

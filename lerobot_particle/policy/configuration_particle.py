@@ -91,6 +91,12 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         smoothing, anchoring, retiming, pose reference, the arm's feasibility search), and
         plan_chains.
 
+    Closed loop (beyond the thesis, its 6.3): replan_hz > 0 re-reads the clouds and the arm
+        state that often while the plan runs and corrects its execution for the cup's and the
+        bottle's observed motion (:mod:`~lerobot_particle.planning.closed_loop`); 0 is the
+        thesis' open loop. control_hz is the env's action rate, so that the policy knows which
+        steps bring a fresh observation.
+
     Augmentation inside the training step (4.3.1, 5.1): augment, observation_volume_range,
         observation_noise_fraction, trajectory_angle_range (radians), trajectory_scale_range;
         random_point_order shuffles the particle order of every training sample and skips
@@ -182,6 +188,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
     # the table. Off by default: with the bottle starting in the hand the pour alone does better.
     plan_chains: dict = field(default_factory=dict)
+    # Closed loop (beyond the thesis; planning/closed_loop.py): replan_hz > 0 re-reads the
+    # observation at this rate while the plan runs and servos it on the cup's and the bottle's
+    # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
+    replan_hz: float = 0.0
+    control_hz: float = 10.0
 
     # Augmentation (training only) and normalisation.
     augment: bool = True
@@ -257,6 +268,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             raise ParticlePolicyError(f"ema_decay: expected [0, 1) (0 disables the weight average), got {self.ema_decay}")
         if not 0.0 <= self.condition_dropout_prob < 1.0:
             raise ParticlePolicyError(f"condition_dropout_prob: expected [0, 1), got {self.condition_dropout_prob}")
+        if not (math.isfinite(self.control_hz) and self.control_hz > 0):
+            raise ParticlePolicyError(f"control_hz: expected the env's action rate in Hz (> 0, gym_pour: 10), got {self.control_hz}")
+        if not (math.isfinite(self.replan_hz) and 0.0 <= self.replan_hz <= self.control_hz):
+            raise ParticlePolicyError(f"replan_hz: expected 0 (open loop) up to control_hz={self.control_hz} (observe every step), "
+                                      f"got {self.replan_hz}")
         if self.num_candidates < 1 or self.num_inference_steps < 1:
             raise ParticlePolicyError("num_candidates and num_inference_steps must be >= 1")
         if self.backbone == "unet1d":

@@ -33,6 +33,7 @@ from torch import Tensor, nn
 from .. import geometry as g
 from ..geometry import FeatureStats
 from ..planning import ArmState, Planner, PlannerConfig, PlanResult
+from ..planning.closed_loop import PlanServo
 from . import augmentation as aug
 from . import rigid_motion
 from .configuration_particle import TASK, ParticleDiffusionConfig
@@ -139,6 +140,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         self._plan_actions: Tensor | None = None  # (B, K, 7)
         self._plan_step = 0
         self.last_plans: list[PlanResult] | None = None
+        self.servos: list[PlanServo] | None = None  # closed loop: one per scene
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a (eq. 4.8) of an action label or a task sentence naming one."""
@@ -302,15 +304,62 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The next step's action (B, 7) (``relative_pose_wxyz``).
 
-        The first call after :meth:`reset` plans from the observation; call i (0-based)
-        returns D_{min(i+1, K-1)}, the displacement to reach the plan's frame i + 1, and
-        after the plan's last frame the final displacement is held.
+        The first call after :meth:`reset` plans from the observation. Open loop
+        (``replan_hz`` = 0), call i (0-based) returns D_{min(i+1, K-1)}, the displacement to
+        reach the plan's frame i + 1; after the plan's last frame the final displacement is held.
+        Closed loop, every ``control_hz / replan_hz`` calls the observation corrects what is
+        executed (:class:`~lerobot_particle.planning.closed_loop.PlanServo`).
         """
+        cfg = self.config
         if self._plan_actions is None:
             self._plan_actions = self.predict_action_chunk(batch, **kwargs)
             self._plan_step = 0
+            if cfg.replan_hz > 0:
+                self.servos = self._start_servos(batch)
         self._plan_step += 1
-        return self._plan_actions[:, min(self._plan_step, self._plan_actions.shape[1] - 1)]
+        if self.servos is None:
+            return self._plan_actions[:, min(self._plan_step, self._plan_actions.shape[1] - 1)]
+        call = self._plan_step - 1
+        if call > 0 and call % self.observation_period == 0:
+            clouds = self._world_clouds(batch)
+            tools = self._tool_poses(batch, len(self.servos))
+            for servo, cup, bottle, tool in zip(self.servos, clouds[1], clouds[0], tools):
+                servo.observe(cup, bottle, tool)
+        actions = np.stack([servo.next_action() for servo in self.servos])
+        return torch.as_tensor(actions, device=self._plan_actions.device)
+
+    @property
+    def observation_period(self) -> int:
+        """Control steps between the observations the closed loop reads (``control_hz / replan_hz``)."""
+        return max(1, round(self.config.control_hz / self.config.replan_hz)) if self.config.replan_hz > 0 else 0
+
+    def _world_clouds(self, batch) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.config
+        for key in (cfg.moving_key, cfg.target_key):
+            if key not in batch:
+                raise ParticlePolicyError(f"closed loop (replan_hz={cfg.replan_hz}): observation {key!r} missing (have "
+                                          f"{sorted(batch)})")
+        return (as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key)),
+                as_numpy(as_cloud_batch(batch[cfg.target_key], cfg.target_key)))
+
+    @staticmethod
+    def _tool_poses(batch, batch_size: int) -> list[np.ndarray | None]:
+        """The hand's world pose per scene from ``observation.state``; None without an arm (no
+        state, or the human env's zeros)."""
+        state = batch.get(OBS_STATE)
+        if state is None:
+            return [None] * batch_size
+        state = as_numpy(state).reshape(batch_size, -1)
+        if state.shape[1] < 14:
+            return [None] * batch_size
+        return [ArmState.from_observation_state(s[:14]).T_base_tool
+                if np.all(np.isfinite(s[:7])) and np.linalg.norm(s[3:7]) > 0.5 else None for s in state]
+
+    def _start_servos(self, batch) -> list[PlanServo]:
+        moving, target = self._world_clouds(batch)
+        tools = self._tool_poses(batch, len(moving))
+        return [PlanServo(plan.actions, cup, bottle, tool)
+                for plan, cup, bottle, tool in zip(self.last_plans, target, moving, tools)]
 
 
 # ---------------------------------------------------------------------------------------

@@ -1,0 +1,168 @@
+"""The closed-loop servo (planning/closed_loop.py): estimators with known answers, the
+corrections it applies, its deadbands and its waiting."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lerobot_particle import geometry as g
+from lerobot_particle.geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_quaternion
+from lerobot_particle.planning.closed_loop import PlanServo, ServoConfig, slip_transform
+
+
+def _half_cylinder(rng, n=64, radius=0.03, height=0.15, base=(0.5, 0.1, 0.0)):
+    return g.cylinder_surface_points(n, rng, radius_m=radius, height_m=height, base=base, front_only=True)
+
+
+def _turned(points, R, about):
+    return (points - about) @ R.T + about
+
+
+def _plan(K=40, lift_m=0.2):
+    """Relative actions (K, 7): a straight lift, no rotation."""
+    out = np.zeros((K, 7), dtype=np.float32)
+    out[:, 2] = np.linspace(0.0, lift_m, K)
+    out[:, 3] = 1.0
+    return out
+
+
+def _matrix(action):
+    return pose_from_position_quaternion(action[:3], action[3:7])
+
+
+def test_round_object_axis_upright_half_shell():
+    pts = _half_cylinder(np.random.default_rng(0), n=400)
+    point, direction, top = g.round_object_axis(pts)
+    np.testing.assert_allclose(point[:2], [0.5, 0.1], atol=1e-9)  # the axis, not the half-shell's centroid
+    np.testing.assert_allclose(direction, [0, 0, 1], atol=1e-9)
+    assert 0.14 < top <= 0.15
+
+
+def test_round_object_axis_tilted():
+    pts = _half_cylinder(np.random.default_rng(1), n=2000)
+    R = g.axis_angle_matrix([0, 1, 0], math.radians(10))
+    base = np.array([0.5, 0.1, 0.0])
+    _, direction, _ = g.round_object_axis(_turned(pts, R, base))
+    # the slice fits see the tilted cylinder's horizontal sections (ellipses): close to the truth
+    assert math.degrees(math.acos(direction @ R[:, 2])) < 1.5
+
+
+def test_round_object_axis_rejects_flat_or_tiny_clouds():
+    with pytest.raises(g.GeometryError):
+        g.round_object_axis(np.zeros((4, 3)))
+    flat = np.c_[np.random.default_rng(0).random((20, 2)), np.zeros(20)]
+    with pytest.raises(g.GeometryError):
+        g.round_object_axis(flat)
+
+
+def test_slip_transform_identity_and_known_motion():
+    ref = (np.array([0.5, 0.1, 0.07]), np.array([0.0, 0.0, 1.0]), 0.15)
+    np.testing.assert_allclose(slip_transform(ref, ref), np.eye(4), atol=1e-12)
+    moved = (ref[0] + [0.01, 0.0, -0.015], ref[1], ref[2] - 0.015)
+    W = slip_transform(ref, moved)
+    np.testing.assert_allclose(W[:3, :3], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(W[:3, 3], [0.01, 0.0, -0.015], atol=1e-12)
+    # a turned axis: the top point goes to the current top point
+    u = np.array([math.sin(0.2), 0.0, math.cos(0.2)])
+    turned = (ref[0], u, 0.14)
+    W = slip_transform(ref, turned)
+    top0 = np.array([0.5, 0.1, 0.15])
+    top1 = ref[0] + u * (0.14 - ref[0][2]) / u[2]
+    np.testing.assert_allclose(W[:3, :3] @ top0 + W[:3, 3], top1, atol=1e-12)
+    np.testing.assert_allclose(W[:3, :3] @ [0, 0, 1], u, atol=1e-12)
+
+
+def test_servo_without_observations_replays_the_plan():
+    rng = np.random.default_rng(0)
+    plan = _plan()
+    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), np.eye(4))
+    got = np.stack([servo.next_action() for _ in range(len(plan) + 5)])
+    np.testing.assert_allclose(got[: len(plan) - 1], plan[1:], atol=1e-6)
+    np.testing.assert_allclose(got[-1], plan[-1], atol=1e-6)  # the last frame is held
+    assert servo.finished and servo.waited == 0
+
+
+def test_servo_follows_a_moved_cup_ramped_and_waits():
+    rng = np.random.default_rng(0)
+    plan = _plan()
+    cup0 = _half_cylinder(rng, n=64, radius=0.04, height=0.1, base=(0.7, 0.0, 0.0))
+    servo = PlanServo(plan, cup0, _half_cylinder(rng), np.eye(4))
+    for _ in range(5):
+        servo.next_action()
+    shift = np.array([0.05, -0.02, 0.0])
+    servo.observe(cup0 + shift, _half_cylinder(rng), np.eye(4))
+    np.testing.assert_allclose(servo.cup_target[:3, 3], shift, atol=1e-9)
+    steps = [servo.next_action() for _ in range(12)]
+    moves = np.diff(np.stack([s[:3] for s in steps]), axis=0)
+    assert np.linalg.norm(moves[:, :2], axis=1).max() <= ServoConfig().ramp_m_per_step + 1e-6  # ramped
+    np.testing.assert_allclose(steps[-1][:2], shift[:2], atol=1e-6)  # then fully applied
+    assert servo.waited >= 4  # the plan waited while most of the 5.4 cm was still to come
+    np.testing.assert_allclose(steps[-1][2], plan[5 + 12 - servo.waited, 2], atol=1e-6)
+
+
+def test_servo_ignores_what_perception_noise_reaches():
+    rng = np.random.default_rng(0)
+    plan = _plan()
+    cup0 = _half_cylinder(rng, radius=0.04, height=0.1, base=(0.7, 0.0, 0.0))
+    servo = PlanServo(plan, cup0, _half_cylinder(rng), np.eye(4))
+    servo.observe(cup0 + [0.003, 0.0, 0.0], _half_cylinder(rng), np.eye(4))
+    np.testing.assert_allclose(servo.cup_target, np.eye(4))
+    np.testing.assert_allclose(servo.slip_target, np.eye(4), atol=1e-12)
+
+
+def test_servo_corrects_a_slip_in_the_hand():
+    """A bottle that slipped 1.5 cm down and turned 10 deg is put back where the plan wants it:
+    the corrected action applied to the slipped bottle gives the planned bottle."""
+    rng = np.random.default_rng(3)
+    plan = _plan()
+    bottle0 = _half_cylinder(rng, n=600)
+    T_tool0 = np.eye(4)
+    T_tool0[:3, 3] = [0.5, 0.16, 0.08]  # the hand at the grasp point, behind the bottle
+    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, T_tool0)
+    grasp = T_tool0[:3, 3]
+    R = g.axis_angle_matrix([0, 1, 0], math.radians(10))
+    S = np.eye(4)
+    S[:3, :3] = R
+    S[:3, 3] = grasp - R @ grasp + [0.0, 0.0, -0.015]  # world frame, at the first frame's pose
+    for k in range(servo.config.slip_window):
+        D = _matrix(plan[k + 1])  # the hand has lifted a little
+        seen = (S[:3, :3] @ _half_cylinder(rng, n=600).T).T + S[:3, 3]
+        servo.observe(_half_cylinder(rng, base=(0.7, 0.0, 0.0)), seen @ D[:3, :3].T + D[:3, 3], D @ T_tool0)
+    W_inv = servo.slip_target
+    top = np.array([0.5, 0.1, 0.15])
+    # the corrected displacement moves the slipped bottle's top where the plan moves the unslipped one
+    for k in (10, 30):
+        A = _matrix(plan[k])
+        corrected = A @ W_inv
+        slipped_top = S[:3, :3] @ top + S[:3, 3]
+        np.testing.assert_allclose(corrected[:3, :3] @ slipped_top + corrected[:3, 3], A[:3, :3] @ top + A[:3, 3],
+                                   atol=0.003)
+    assert math.degrees(g.rotation_angle(W_inv[:3, :3])) == pytest.approx(10, abs=1.5)
+
+
+def test_servo_keeps_the_slip_once_the_hand_turns():
+    rng = np.random.default_rng(0)
+    plan = _plan()
+    bottle0 = _half_cylinder(rng, n=300)
+    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, np.eye(4))
+    turned = np.eye(4)
+    turned[:3, :3] = g.axis_angle_matrix([1, 0, 0], math.radians(60))
+    servo.observe(_half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0 + [0.0, 0.0, 0.03], turned)
+    np.testing.assert_allclose(servo.slip_target, np.eye(4))  # not estimated: the camera sees another side
+
+
+def test_servo_without_an_arm_has_no_slip_estimate():
+    rng = np.random.default_rng(0)
+    servo = PlanServo(_plan(), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), None)
+    servo.observe(_half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng) + 0.05, None)
+    np.testing.assert_allclose(servo.slip_target, np.eye(4))
+
+
+def test_servo_action_format():
+    rng = np.random.default_rng(0)
+    servo = PlanServo(_plan(), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), np.eye(4))
+    a = servo.next_action()
+    assert a.shape == (7,) and a.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(a[3:]), 1.0, atol=1e-6)
+    np.testing.assert_allclose(a[3:], matrix_to_quaternion_wxyz(np.eye(3)), atol=1e-6)
