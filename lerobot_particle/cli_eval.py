@@ -81,7 +81,8 @@ def _results(args) -> int:
         from pathlib import Path
 
         runs = Path(args.runs)
-        for report in sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json")]):
+        for report in sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json"),
+                              *runs.glob("loop_*/*/report.json")]):
             dest = Path(args.archive) / report.parent.relative_to(runs)
             dest.mkdir(parents=True, exist_ok=True)
             shutil.copy2(report, dest / "report.json")
@@ -106,6 +107,16 @@ def _experiments(args) -> int:
     from .pipeline import run_experiments
 
     times = run_experiments(args.runs, seed=args.seed, trials=args.trials, only=args.only, **_run_options(args))
+    print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
+    return 0
+
+
+@_reports_errors
+def _closed_loop_eval(args) -> int:
+    from .pipeline import run_closed_loop_comparison
+
+    times = run_closed_loop_comparison(args.runs, seed=args.seed, trials=args.trials, only=args.only,
+                                       modes=tuple(args.modes), replan_hz=args.replan_hz, **_run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 
@@ -152,6 +163,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--only", nargs="*", default=None, help="a subset of the experiment names")
     _add_run_options(p)
     p.set_defaults(func=_experiments)
+
+    p = sub.add_parser("closed-loop-eval", help="open vs. closed loop on the main grid, the perturbations (cup shift, "
+                                                "grasp slip, first-frame noise) and the unseen cup and bottle")
+    p.add_argument("--runs", default="runs/main", help="the main job's output folder (its particle checkpoint)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--only", nargs="*", default=None, help="a subset of the splits (main, cup_shift, grasp_slip, ...)")
+    p.add_argument("--modes", nargs="+", default=["open", "closed"], choices=["open", "closed"])
+    p.add_argument("--replan-hz", type=float, default=5.0, help="the closed loop's rate (Hz; the env acts at 10 Hz)")
+    _add_run_options(p)
+    p.set_defaults(func=_closed_loop_eval)
 
     p = sub.add_parser("pipeline", help="the main job: collect -> prepare -> lerobot-train -> grid-eval Franka + Kinova")
     p.add_argument("--output", default="runs/main")

@@ -183,6 +183,62 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     return times
 
 
+#: Closed loop against open loop (beyond the thesis; its 6.3): split -> (configurations, grid-eval
+#: flags). The perturbations are gym_pour's (docs/gym_pour.md); the main grid checks that the
+#: closed loop is no worse where nothing is perturbed.
+LOOP_SPLITS = {
+    "main": (None, []),  # all 24
+    "cup_shift": (list(BASELINE_CONFIGURATIONS), ["--cup-shift", '{"offset_m": [0.05, 0.0], "at": "tilt_onset"}']),
+    "grasp_slip": (list(BASELINE_CONFIGURATIONS),
+                   ["--grasp-slip", '{"offset_m": [0.0, 0.0, -0.015], "rotation_deg": [0.0, 10.0, 0.0], "at": 5}']),
+    "first_frame_noise": (list(BASELINE_CONFIGURATIONS), ["--first-frame-noise", "5"]),
+    "cup_yellow": (list(BASELINE_CONFIGURATIONS), ["--cup", "yellow"]),
+    "bottle_tall": (list(BASELINE_CONFIGURATIONS), ["--bottle", "tall"]),
+}
+#: the closed loop's rate in these runs (Hz; the env acts at 10 Hz)
+LOOP_REPLAN_HZ = 5.0
+
+
+def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
+                               modes: tuple[str, ...] = ("open", "closed"), replan_hz: float = LOOP_REPLAN_HZ,
+                               workers: int | None = None, ray_address: str | None = None) -> dict:
+    """The main job's particle checkpoint open loop (the thesis) and closed loop
+    (``replan_hz``) on the same splits and seeds, Franka. Writes
+    ``<runs>/loop_<split>/<open|closed>/report.json``; then ``lerobot-particle results``."""
+    from .evaluation.grid import check_run_options
+
+    check_run_options(trials=trials, workers=workers, ray_address=ray_address)
+    unknown = set(only or []) - set(LOOP_SPLITS)
+    if unknown:
+        raise EvaluationError(f"unknown split(s) {sorted(unknown)}; valid: {sorted(LOOP_SPLITS)}")
+    unknown = set(modes) - {"open", "closed"}
+    if unknown or not modes:
+        raise EvaluationError(f"modes {list(modes)}: expected 'open' and/or 'closed'")
+    if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
+        raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
+    runs_dir = Path(runs)
+    checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
+    if not checkpoint.is_dir():
+        raise EvaluationError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
+    logs = runs_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    particle = _exe("lerobot-particle")
+    times = {}
+    for split, (configs, flags) in LOOP_SPLITS.items():
+        if only and split not in only:
+            continue
+        for mode in modes:
+            cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", "franka", "--trials", str(trials),
+                   "--seed", str(seed), *flags, "--output", str(runs_dir / f"loop_{split}" / mode),
+                   *_run_flags(workers, ray_address)]
+            if configs:
+                cmd += ["--configurations", *configs]
+            if mode == "closed":
+                cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
+            times[f"{split}/{mode}"] = _run(cmd, logs / f"loop_{split}_{mode}.log")
+    return times
+
+
 #: Thesis 5.4-5.5: the visual baseline and the particle policy on identical seeds. Split ->
 #: (configurations, grid-eval flags, trials per configuration).
 BASELINE_SPLITS = {

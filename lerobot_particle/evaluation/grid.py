@@ -98,6 +98,12 @@ def apply_policy_overrides(config, overrides: dict):
             hint = f"; did you mean {', '.join(close)}?" if close else f"; its fields: {', '.join(sorted(fields))}"
             raise EvaluationError(f"policy override {key!r}: {type(config).__name__} has no field {key!r}{hint}")
         setattr(config, key, _override_value(config, key, value))
+    check_values = getattr(config, "check_values", None)  # the particle config's own value checks
+    if overrides and callable(check_values):
+        try:
+            check_values()
+        except ValueError as exc:
+            raise EvaluationError(f"policy overrides {overrides}: {exc}") from None
     return config
 
 

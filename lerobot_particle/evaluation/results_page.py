@@ -91,6 +91,51 @@ def _visual_section(runs_dir: Path) -> str:
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
+#: closed-loop split -> (what, the issue's target for the closed loop's success over all trials)
+LOOP_SPLITS = {
+    "main": ("main grid, 24 configurations x 4", None),
+    "cup_shift": ("cup shifted 5 cm at tilt onset, 12 x 4", 0.80),
+    "grasp_slip": ("bottle slips 1.5 cm / 10 deg mid-transport (step 5), 12 x 4", 0.80),
+    "first_frame_noise": ("first frame 5x noisier, 12 x 4", 0.80),
+    "cup_yellow": ("unseen yellow cup (7.2 cm), 12 x 4", 0.70),
+    "bottle_tall": ("unseen tall bottle, 12 x 4", 0.70),
+}
+
+
+def _closed_loop_section(runs_dir: Path) -> str:
+    """Open loop (the thesis) and closed loop on the same splits and seeds (``closed-loop-eval``)."""
+    rows = []
+    for split, (what, target) in LOOP_SPLITS.items():
+        reports = {m: json.loads(p.read_text()) for m in ("open", "closed")
+                   if (p := runs_dir / f"loop_{split}" / m / "report.json").is_file()}
+        if not reports:
+            continue
+        cells = []
+        for mode in ("open", "closed"):
+            r = reports.get(mode)
+            cells += ["–", "–"] if r is None else [_all(r["summary"]), str(r["summary"]["infeasible"])]
+        verdict = "–"
+        if len(reports) == 2:
+            o, c = reports["open"]["summary"], reports["closed"]["summary"]
+            verdict = _verdict("closed", c["success"], c["trials"], o["success"], o["trials"])
+        closed_meta = reports.get("closed", {}).get("meta", {})
+        hz = closed_meta.get("policy_overrides", {}).get("replan_hz", "–")
+        commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
+        seed = next(iter(reports.values()))["meta"].get("seed")
+        rows.append(f"| {what} | {' | '.join(cells)} | {verdict} | {_pct(target)} | {hz} | {seed} | {commits} |")
+    if not rows:
+        return ""
+    return ("\n## Closed loop vs. open loop (beyond the thesis, its 6.3)\n\n"
+            "The same checkpoint and seeds, Franka; open loop plans once from the first frame (the thesis), closed loop "
+            "re-plans at its first observation tick and then servos the plan on the observed cup and bottle "
+            "(`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted as failures; "
+            "'closed vs. open': a difference only where the 95 % intervals do not overlap. Produced by "
+            "`lerobot-particle closed-loop-eval`.\n\n"
+            "| split | open loop | infeasible | closed loop | infeasible | closed vs. open | target (closed) | replan_hz | "
+            "seed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
 def _valid(s: dict) -> str:
     """Success over the executed trials with its 95 % interval and counts."""
     return f"{format_rate(s['success'], s['valid_trials'])} ({s['success']}/{s['valid_trials']})"
@@ -219,7 +264,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
     return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
-            + _differences_section(summaries) + _visual_section(runs_dir)
+            + _differences_section(summaries) + _visual_section(runs_dir) + _closed_loop_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 

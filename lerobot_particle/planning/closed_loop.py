@@ -113,11 +113,16 @@ class PlanServo:
     ``actions`` (K, 7) ``relative_pose_wxyz`` of the plan; ``cup_cloud0`` / ``bottle_cloud0``
     (n, 3) world-frame clouds of the first frame (the one the plan was made from);
     ``T_tool0`` (4, 4) the hand's pose then, or None without an arm (no slip estimate).
+    ``start_displacement`` (4, 4): where that frame's object is relative to the env's first frame
+    (identity when the plan was made from the first frame; after a re-plan, the motion executed
+    until then); the actions returned are relative to the env's first frame.
     """
 
-    def __init__(self, actions, cup_cloud0, bottle_cloud0, T_tool0=None, config: ServoConfig | None = None):
+    def __init__(self, actions, cup_cloud0, bottle_cloud0, T_tool0=None, config: ServoConfig | None = None,
+                 start_displacement=None):
         self.config = config or ServoConfig()
         self._D = _matrices(actions)
+        self._start = np.eye(4) if start_displacement is None else np.asarray(start_displacement, dtype=np.float64)
         self._cup0 = g.vertical_axis_xy(cup_cloud0)[0]
         self._T_tool0 = None if T_tool0 is None else np.asarray(T_tool0, dtype=np.float64)
         self._bottle0 = None
@@ -133,6 +138,7 @@ class PlanServo:
         self.slip_applied = np.eye(4)
         self._slips: list[np.ndarray] = []
         self.waited = 0  # control steps the plan waited for a correction
+        self.last_command = self._start.copy()  # the displacement (4, 4) last returned
 
     @property
     def finished(self) -> bool:
@@ -185,5 +191,5 @@ class PlanServo:
             self.waited += 1
         else:
             self.step = min(self.step + 1, len(self._D) - 1)
-        A = self.cup_applied @ self._D[self.step] @ self.slip_applied
+        A = self.last_command = self.cup_applied @ self._D[self.step] @ self.slip_applied @ self._start
         return np.concatenate([A[:3, 3], matrix_to_quaternion_wxyz(A[:3, :3])]).astype(np.float32)

@@ -95,7 +95,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         state that often while the plan runs and corrects its execution for the cup's and the
         bottle's observed motion (:mod:`~lerobot_particle.planning.closed_loop`); 0 is the
         thesis' open loop. control_hz is the env's action rate, so that the policy knows which
-        steps bring a fresh observation.
+        steps bring a fresh observation. replan_first_tick: the first tick plans again from its
+        fresh frame and executes that plan from where the object is.
 
     Augmentation inside the training step (4.3.1, 5.1): augment, observation_volume_range,
         observation_noise_fraction, trajectory_angle_range (radians), trajectory_scale_range;
@@ -193,6 +194,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
     replan_hz: float = 0.0
     control_hz: float = 10.0
+    # closed loop: at the first observation tick plan again from that fresh frame (the bottle has
+    # barely moved), so that one bad first frame does not decide the episode
+    replan_first_tick: bool = True
 
     # Augmentation (training only) and normalisation.
     augment: bool = True
@@ -215,14 +219,14 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         try:
-            self._check()
+            self.check_values()
         except ParticlePolicyError as exc:
             # lerobot-train's parser (draccus) re-raises this as "Couldn't instantiate class" and
             # drops the message: say it here, so the user learns which field is wrong
             logging.getLogger("lerobot_particle").error("--policy: %s", exc)
             raise
 
-    def _check(self) -> None:
+    def check_values(self) -> None:
         """Normalise the tuple fields and refuse inconsistent values (:class:`ParticlePolicyError`)."""
         self.action_labels = tuple(self.action_labels)
         self.plan_chains = {str(k): tuple(v) for k, v in dict(self.plan_chains).items()}

@@ -141,6 +141,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         self._plan_step = 0
         self.last_plans: list[PlanResult] | None = None
         self.servos: list[PlanServo] | None = None  # closed loop: one per scene
+        self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a (eq. 4.8) of an action label or a task sentence naming one."""
@@ -321,10 +322,13 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             return self._plan_actions[:, min(self._plan_step, self._plan_actions.shape[1] - 1)]
         call = self._plan_step - 1
         if call > 0 and call % self.observation_period == 0:
-            clouds = self._world_clouds(batch)
-            tools = self._tool_poses(batch, len(self.servos))
-            for servo, cup, bottle, tool in zip(self.servos, clouds[1], clouds[0], tools):
-                servo.observe(cup, bottle, tool)
+            if cfg.replan_first_tick and call == self.observation_period:
+                self.servos = self._start_servos(batch, replan=True, **kwargs)
+            else:
+                moving, target = self._world_clouds(batch)
+                tools = self._tool_poses(batch, len(self.servos))
+                for servo, cup, bottle, tool in zip(self.servos, target, moving, tools):
+                    servo.observe(cup, bottle, tool)
         actions = np.stack([servo.next_action() for servo in self.servos])
         return torch.as_tensor(actions, device=self._plan_actions.device)
 
@@ -355,11 +359,22 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return [ArmState.from_observation_state(s[:14]).T_base_tool
                 if np.all(np.isfinite(s[:7])) and np.linalg.norm(s[3:7]) > 0.5 else None for s in state]
 
-    def _start_servos(self, batch) -> list[PlanServo]:
+    def _start_servos(self, batch, replan: bool = False, **kwargs) -> list[PlanServo]:
+        """One servo per scene for the plan just made from this observation. ``replan``: first
+        plan again from it; the new plan starts where the object is now (the motion executed
+        since the first frame: the hand's observed motion, or the last command without an arm)."""
         moving, target = self._world_clouds(batch)
         tools = self._tool_poses(batch, len(moving))
-        return [PlanServo(plan.actions, cup, bottle, tool)
-                for plan, cup, bottle, tool in zip(self.last_plans, target, moving, tools)]
+        starts = [None] * len(moving)
+        if replan:
+            self.last_plans = self.plan(moving, target, batch.get(TASK), generator=kwargs.get("generator"),
+                                        robot_state=batch.get(OBS_STATE))
+            starts = [tool @ np.linalg.inv(first) if tool is not None and first is not None else servo.last_command
+                      for tool, first, servo in zip(tools, self._first_tools, self.servos)]
+        else:
+            self._first_tools = tools
+        return [PlanServo(plan.actions, cup, bottle, tool, start_displacement=start)
+                for plan, cup, bottle, tool, start in zip(self.last_plans, target, moving, tools, starts)]
 
 
 # ---------------------------------------------------------------------------------------

@@ -20,6 +20,14 @@ from lerobot_particle.evaluation.grid import GridEvalConfig, check_grid_config
     (["--workers", "0"], "workers must be a positive integer, got 0"),
     (["--workers", "-2"], "workers must be a positive integer, got -2"),
     (["--episode-length", "0"], "episode length must be a positive integer"),
+    (["--cup-shift", "{offset"], "cup_shift='{offset' is not JSON"),
+    (["--cup-shift", '{"offset_m": [0.5, 0], "at": "tilt_onset"}'], "the shift must be at most 0.15 m long"),
+    (["--cup-shift", '{"offset_m": [0.05, 0]}'], "missing ['at']"),
+    (["--grasp-slip", '{"offset_m": [0, 0, 0.1], "rotation_deg": [0, 0, 0], "at": 5}'], "grasp_slip['offset_m']"),
+    (["--grasp-slip", '{"offset_m": [0, 0, 0], "rotation_deg": [0, 0, 0], "at": -1}'], "it must be a step index"),
+    (["--first-frame-noise", "-1"], "first_frame_noise=-1.0 is invalid"),
+    (["--policy-override", "replan_hz=-2"], "replan_hz: expected 0 (open loop) up to control_hz"),
+    (["--policy-override", "replan_hz=50"], "replan_hz: expected 0 (open loop) up to control_hz"),
 ])
 def test_grid_eval_rejects_bad_input(eval_checkpoint, tmp_path, capsys, args, message):
     out = tmp_path / "out"

@@ -22,3 +22,18 @@ def test_lerobot_eval_runs_the_particle_policy_on_the_pour_env(trained_checkpoin
     assert info["overall"]["n_episodes"] == 1
     videos = list((out / "videos").rglob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000  # LeRobot's own episode video
+
+
+def test_lerobot_eval_runs_the_closed_loop_on_a_perturbed_env(trained_checkpoint, tmp_path):
+    """The closed-loop policy (``--policy.replan_hz``) and a perturbation of every episode
+    (``--env.cup_shift``, JSON) go through the real CLI unchanged."""
+    exe = str(Path(sys.executable).with_name("lerobot-eval"))
+    out = tmp_path / "eval"
+    cmd = [exe, f"--policy.path={trained_checkpoint}", "--policy.replan_hz=5", "--env.type=pour",
+           "--env.task=PourFranka-v0", "--env.configuration=A2->C2", "--env.n_grains=8", "--env.episode_length=8",
+           '--env.cup_shift={"offset_m": [0.05, 0.0], "at": 2}', "--env.first_frame_noise=5", "--eval.n_episodes=1",
+           "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={out}"]
+    env = {**cli_env(), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 1

@@ -1,0 +1,31 @@
+"""grid-eval runs the closed-loop particle policy and the perturbations: observations at the
+loop's rate, the servo's record, the perturbation's firing, the same report from the same seed."""
+
+from lerobot_particle.evaluation.grid import GridEvalConfig, comparable, env_kwargs_for_policy, grid_eval, read_policy_config
+
+GRID = {"configurations": ["A1->C1"], "trials": 1, "n_grains": 6, "episode_length": 12,
+        "perturbations": {"cup_shift": {"offset_m": [0.05, 0.0], "at": 3}}}
+
+
+def test_the_loop_rate_sets_the_observation_rate(eval_checkpoint):
+    config = read_policy_config(eval_checkpoint)
+    assert env_kwargs_for_policy(config)["obs_every"] == 0  # open loop: the first frame only
+    config.replan_hz = 5.0
+    assert env_kwargs_for_policy(config)["obs_every"] == 2  # 10 Hz control, 5 Hz loop
+
+
+def test_grid_eval_closed_loop_with_a_cup_shift(eval_checkpoint, tmp_path):
+    cfg = GridEvalConfig(policy_path=str(eval_checkpoint), policy_overrides={"replan_hz": 10.0}, **GRID)
+    report = grid_eval(cfg, tmp_path / "a", progress=False)
+    assert report["meta"]["env_kwargs"]["obs_every"] == 1
+    assert report["meta"]["perturbations"] == GRID["perturbations"]
+    trial = report["trials"][0]
+    assert trial["perturbations"]["cup_shift"] == {"step": 3, "trigger": "step 3"}
+    assert isinstance(trial["servo_waited_steps"], int)
+    again = grid_eval(cfg, tmp_path / "b", progress=False)
+    assert comparable(again) == comparable(report)  # seeded: the closed loop replays exactly
+
+
+def test_open_loop_records_no_servo(eval_checkpoint, tmp_path):
+    report = grid_eval(GridEvalConfig(policy_path=str(eval_checkpoint), **GRID), tmp_path, progress=False)
+    assert "servo_waited_steps" not in report["trials"][0]
