@@ -162,7 +162,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
     policy.reset()
     torch.manual_seed(seed)  # the diffusion samples: a trial replays exactly from its seed
     t0 = time.perf_counter()
-    plan_s = None
+    plan_s = 0.0  # the longest select_action call: the one that plans
     steps = 0
     while True:
         batch = preprocess_observation(_batched(obs))
@@ -171,15 +171,14 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         t_plan = time.perf_counter()
         with torch.inference_mode():
             action = policy.select_action(batch)
-        if plan_s is None:
-            plan_s = time.perf_counter() - t_plan
-            plans = getattr(policy, "last_plans", None)  # the particle policy's PlanResult list
-            feasibility = plans[0].feasibility if plans else None
+        plan_s = max(plan_s, time.perf_counter() - t_plan)
         action = postprocessor(action)
         obs, _, terminated, truncated, info = env.step(action[0].cpu().numpy().astype(np.float32))
         steps += 1
         if info.get("infeasible") or terminated or truncated:
             break
+    plans = getattr(policy, "last_plans", None)  # the particle policy's PlanResult list
+    feasibility = plans[0].feasibility if plans else None
     servos = getattr(policy, "servos", None)  # the particle policy's closed loop
     outcome = info.get("outcome", "none")
     if info.get("infeasible"):

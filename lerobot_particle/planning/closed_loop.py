@@ -10,7 +10,8 @@ corrects what is executed, for the two ways the world can differ from the first 
   ``A'_k = Tr(Δ) A_k``. The cup's position is the axis of a circle fitted to its cloud
   (:func:`~lerobot_particle.geometry.vertical_axis_xy`). The cloud's centroid would be wrong
   by up to 16 mm while the bottle hides part of the cup, the fitted axis by less than 1.5 mm.
-- **The bottle moved in the hand.** Its axis and top (:func:`~lerobot_particle.geometry.
+- **The bottle moved in the hand** (optional, ``ServoConfig.correct_slip``; off by default, its
+  estimate is too noisy here, see :class:`ServoConfig`). Its axis and top (:func:`~lerobot_particle.geometry.
   round_object_axis`) are compared with the first frame's. First the cloud is brought back by
   the hand's own motion since the first frame (``observation.state``). That gives the slip
   ``W`` (world frame, at the first frame's hand pose), and ``A'_k = A_k W⁻¹`` puts the slipped
@@ -42,12 +43,17 @@ class ServoConfig:
     """Deadbands (what perception noise reaches), ramp rates (per control step) and when the
     plan waits; metres and degrees.
 
-    The deadbands are measured: on oracle pours in gym_pour (2 mm depth noise at 1 m), the cup
-    axis estimate stays within 1.5 mm of the truth, even while the bottle hides part of the cup.
-    The bottle's in-hand estimate wanders by up to about 5 mm and 4 degrees between frames, because
-    the hand hides part of the bottle.
+    Measured on oracle pours in gym_pour (2 mm depth noise at 1 m): the cup axis estimate stays
+    within 1.5 mm of the truth, even while the bottle hides part of the cup. The bottle's in-hand
+    estimate is much noisier, because the hand hides part of the bottle. Over 4 pours with no
+    slip, before the tilt, the median / 90th percentile / largest error were 4 / 9 / 11 mm
+    sideways, 6 / 15 / 25 mm along the axis and 1.6 / 3.0 / 4.1 degrees. With a 1.5 cm, 10 degree
+    slip the estimate read 11 / 21 / 32 mm, 16 / 36 / 49 mm and 4.6 / 7.0 / 9.3 degrees. So
+    ``correct_slip`` is off by default: an open-loop pour tolerates that slip, while a falsely
+    detected one moves a good pour off the cup.
     """
 
+    correct_slip: bool = False
     cup_deadband_m: float = 0.005
     slip_deadband_m: float = 0.007
     slip_deadband_deg: float = 5.0
@@ -156,7 +162,7 @@ class PlanServo:
             self.cup_target = np.eye(4)
             if np.linalg.norm(delta) > cfg.cup_deadband_m:
                 self.cup_target[:2, 3] = delta
-        if self._bottle0 is None or T_tool is None:
+        if not cfg.correct_slip or self._bottle0 is None or T_tool is None:
             return
         T_tool = np.asarray(T_tool, dtype=np.float64)
         M = T_tool @ np.linalg.inv(self._T_tool0)  # the hand's motion since the first frame

@@ -95,8 +95,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         state that often while the plan runs and corrects its execution for the cup's and the
         bottle's observed motion (:mod:`~lerobot_particle.planning.closed_loop`); 0 is the
         thesis' open loop. control_hz is the env's action rate, so that the policy knows which
-        steps bring a fresh observation. replan_first_tick: the first tick plans again from its
-        fresh frame and executes that plan from where the object is.
+        steps bring a fresh observation. plan_at_first_tick: the object is held still until the
+        first tick, and the plan is made from that fresh frame.
 
     Augmentation inside the training step (4.3.1, 5.1): augment, observation_volume_range,
         observation_noise_fraction, trajectory_angle_range (radians), trajectory_scale_range;
@@ -194,9 +194,13 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
     replan_hz: float = 0.0
     control_hz: float = 10.0
-    # closed loop: at the first observation tick plan again from that fresh frame (the bottle has
-    # barely moved), so that one bad first frame does not decide the episode
-    replan_first_tick: bool = True
+    # closed loop: hold the object still until the first observation tick and plan from that fresh
+    # frame, so that one bad first frame does not decide the episode (off: measured no better on a
+    # 5x noisier first frame, 12/24 against 16/24 planned from it; docs/policy.md)
+    plan_at_first_tick: bool = False
+    # closed loop: also correct a slip of the bottle in the hand (off: its estimate is noisy, see
+    # planning.closed_loop.ServoConfig)
+    servo_correct_slip: bool = False
 
     # Augmentation (training only) and normalisation.
     augment: bool = True

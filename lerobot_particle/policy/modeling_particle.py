@@ -33,7 +33,7 @@ from torch import Tensor, nn
 from .. import geometry as g
 from ..geometry import FeatureStats
 from ..planning import ArmState, Planner, PlannerConfig, PlanResult
-from ..planning.closed_loop import PlanServo
+from ..planning.closed_loop import PlanServo, ServoConfig
 from . import augmentation as aug
 from . import rigid_motion
 from .configuration_particle import TASK, ParticleDiffusionConfig
@@ -138,7 +138,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     def reset(self):
         """Forget the plan; the next ``select_action`` plans again. Call on ``env.reset()``."""
         self._plan_actions: Tensor | None = None  # (B, K, 7)
-        self._plan_step = 0
+        self._calls = 0  # select_action calls since the reset
         self.last_plans: list[PlanResult] | None = None
         self.servos: list[PlanServo] | None = None  # closed loop: one per scene
         self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
@@ -305,32 +305,45 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """The next step's action (B, 7) (``relative_pose_wxyz``).
 
-        The first call after :meth:`reset` plans from the observation. Open loop
-        (``replan_hz`` = 0), call i (0-based) returns D_{min(i+1, K-1)}, the displacement to
-        reach the plan's frame i + 1; after the plan's last frame the final displacement is held.
-        Closed loop, every ``control_hz / replan_hz`` calls the observation corrects what is
-        executed (:class:`~lerobot_particle.planning.closed_loop.PlanServo`).
+        Open loop (``replan_hz`` = 0, the thesis): the first call after :meth:`reset` plans
+        from the observation; call i (0-based) returns D_{min(i+1, K-1)}, the displacement to
+        reach the plan's frame i + 1, and after the plan's last frame the final one is held.
+
+        Closed loop: the policy reads the observation every ``control_hz / replan_hz`` calls.
+        With ``plan_at_first_tick`` it holds the object still until the first of those ticks
+        and plans from that fresh frame, so the reset frame alone does not decide the episode.
+        Later ticks correct what is executed
+        (:class:`~lerobot_particle.planning.closed_loop.PlanServo`).
         """
         cfg = self.config
-        if self._plan_actions is None:
-            self._plan_actions = self.predict_action_chunk(batch, **kwargs)
-            self._plan_step = 0
-            if cfg.replan_hz > 0:
-                self.servos = self._start_servos(batch)
-        self._plan_step += 1
+        call = self._calls
+        self._calls += 1
+        if cfg.replan_hz <= 0:
+            if self._plan_actions is None:
+                self._plan_actions = self.predict_action_chunk(batch, **kwargs)
+            return self._plan_actions[:, min(call + 1, self._plan_actions.shape[1] - 1)]
+        period = self.observation_period
+        if call == 0:
+            self._first_tools = self._tool_poses(batch, len(self._world_clouds(batch)[0]))
         if self.servos is None:
-            return self._plan_actions[:, min(self._plan_step, self._plan_actions.shape[1] - 1)]
-        call = self._plan_step - 1
-        if call > 0 and call % self.observation_period == 0:
-            if cfg.replan_first_tick and call == self.observation_period:
-                self.servos = self._start_servos(batch, replan=True, **kwargs)
-            else:
-                moving, target = self._world_clouds(batch)
-                tools = self._tool_poses(batch, len(self.servos))
-                for servo, cup, bottle, tool in zip(self.servos, target, moving, tools):
-                    servo.observe(cup, bottle, tool)
+            if cfg.plan_at_first_tick and call < period:
+                return self._hold(batch)
+            self._plan_actions = self.predict_action_chunk(batch, **kwargs)
+            self.servos = self._start_servos(batch)
+        elif call % period == 0:
+            moving, target = self._world_clouds(batch)
+            tools = self._tool_poses(batch, len(self.servos))
+            for servo, cup, bottle, tool in zip(self.servos, target, moving, tools):
+                servo.observe(cup, bottle, tool)
         actions = np.stack([servo.next_action() for servo in self.servos])
         return torch.as_tensor(actions, device=self._plan_actions.device)
+
+    def _hold(self, batch) -> Tensor:
+        """Identity displacements (B, 7): the object stays where it was at the first frame."""
+        moving = batch[self.config.moving_key]
+        hold = torch.zeros((len(moving), 7), dtype=torch.float32)
+        hold[:, 3] = 1.0
+        return hold.to(moving.device if isinstance(moving, Tensor) else "cpu")
 
     @property
     def observation_period(self) -> int:
@@ -359,21 +372,16 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return [ArmState.from_observation_state(s[:14]).T_base_tool
                 if np.all(np.isfinite(s[:7])) and np.linalg.norm(s[3:7]) > 0.5 else None for s in state]
 
-    def _start_servos(self, batch, replan: bool = False, **kwargs) -> list[PlanServo]:
-        """One servo per scene for the plan just made from this observation. ``replan``: first
-        plan again from it; the new plan starts where the object is now (the motion executed
-        since the first frame: the hand's observed motion, or the last command without an arm)."""
+    def _start_servos(self, batch) -> list[PlanServo]:
+        """One servo per scene for the plan just made from this observation, which starts where
+        the object is now: its motion since the first frame is the hand's observed motion
+        (identity without an arm, or when nothing moved yet)."""
         moving, target = self._world_clouds(batch)
         tools = self._tool_poses(batch, len(moving))
-        starts = [None] * len(moving)
-        if replan:
-            self.last_plans = self.plan(moving, target, batch.get(TASK), generator=kwargs.get("generator"),
-                                        robot_state=batch.get(OBS_STATE))
-            starts = [tool @ np.linalg.inv(first) if tool is not None and first is not None else servo.last_command
-                      for tool, first, servo in zip(tools, self._first_tools, self.servos)]
-        else:
-            self._first_tools = tools
-        return [PlanServo(plan.actions, cup, bottle, tool, start_displacement=start)
+        starts = [tool @ np.linalg.inv(first) if tool is not None and first is not None else None
+                  for tool, first in zip(tools, self._first_tools)]
+        servo_config = ServoConfig(correct_slip=self.config.servo_correct_slip)
+        return [PlanServo(plan.actions, cup, bottle, tool, servo_config, start_displacement=start)
                 for plan, cup, bottle, tool, start in zip(self.last_plans, target, moving, tools, starts)]
 
 

@@ -119,7 +119,7 @@ def test_servo_corrects_a_slip_in_the_hand():
     bottle0 = _half_cylinder(rng, n=600)
     T_tool0 = np.eye(4)
     T_tool0[:3, 3] = [0.5, 0.16, 0.08]  # the hand at the grasp point, behind the bottle
-    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, T_tool0)
+    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, T_tool0, ServoConfig(correct_slip=True))
     grasp = T_tool0[:3, 3]
     R = g.axis_angle_matrix([0, 1, 0], math.radians(10))
     S = np.eye(4)
@@ -145,16 +145,26 @@ def test_servo_keeps_the_slip_once_the_hand_turns():
     rng = np.random.default_rng(0)
     plan = _plan()
     bottle0 = _half_cylinder(rng, n=300)
-    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, np.eye(4))
+    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, np.eye(4), ServoConfig(correct_slip=True))
     turned = np.eye(4)
     turned[:3, :3] = g.axis_angle_matrix([1, 0, 0], math.radians(60))
     servo.observe(_half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0 + [0.0, 0.0, 0.03], turned)
     np.testing.assert_allclose(servo.slip_target, np.eye(4))  # not estimated: the camera sees another side
 
 
+def test_slip_correction_is_off_by_default():
+    rng = np.random.default_rng(0)
+    bottle0 = _half_cylinder(rng, n=300)
+    servo = PlanServo(_plan(), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0, np.eye(4))
+    for _ in range(3):
+        servo.observe(_half_cylinder(rng, base=(0.7, 0.0, 0.0)), bottle0 + [0.0, 0.0, -0.03], np.eye(4))
+    np.testing.assert_allclose(servo.slip_target, np.eye(4))
+
+
 def test_servo_without_an_arm_has_no_slip_estimate():
     rng = np.random.default_rng(0)
-    servo = PlanServo(_plan(), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), None)
+    servo = PlanServo(_plan(), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), None,
+                      ServoConfig(correct_slip=True))
     servo.observe(_half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng) + 0.05, None)
     np.testing.assert_allclose(servo.slip_target, np.eye(4))
 
