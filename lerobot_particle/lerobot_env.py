@@ -5,9 +5,10 @@ Like ``gym_aloha`` / ``gym_pusht``: ``package_name = "gym_pour"``, ``gym_id =
 ``gym_pour`` and calls ``gym.make`` with :attr:`PourEnvConfig.gym_kwargs`.
 
 Observations reach the policy as ``observation.particles.bottle`` / ``observation.particles.cup``
-(N, 3), ``observation.image`` and ``observation.state``; the action is the held object's pose
-(``action_frame="relative"``: the displacement since the episode's first frame, which is what
-the particle policy plans; ``"absolute"``: a world pose), xyz + quaternion wxyz.
+(N, 3), ``observation.image`` and ``observation.state`` (and, with ``--env.privileged_state=true``,
+``observation.environment_state``: the bottle's and the cup's true poses); the action is the held
+object's pose (``action_frame="relative"``: the displacement since the episode's first frame,
+which is what the particle policy plans; ``"absolute"``: a world pose), xyz + quaternion wxyz.
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ from dataclasses import dataclass, field
 
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
 from .evaluation.protocol import EPISODE_STEPS, START_LIFT_M
 
 AGENT_POS_DIM = 14  # end-effector xyz + quaternion wxyz + 7 joints (zeros for the human)
+ENV_STATE_DIM = 14  # privileged_state: bottle then cup pose, xyz (m, world) + quaternion wxyz each
 
 
 @EnvConfig.register_subclass("pour")
@@ -45,6 +47,9 @@ class PourEnvConfig(EnvConfig):
     # visual policies: e.g. ["front", "side"] -> observation.images.front / .side (the cameras
     # record-robot-demos records; set observation_height/width to the recorded size)
     cameras: list[str] = field(default_factory=list)
+    # privileged policies (make baseline-privileged): the objects' true poses as
+    # observation.environment_state (14,), what record-robot-demos --observation state records
+    privileged_state: bool = False
     # perturbations of every episode (gym_pour/perturbations.py, docs/gym_pour.md), as JSON, e.g.
     # --env.cup_shift='{"offset_m": [0.05, 0], "at": "tilt_onset"}' --env.first_frame_noise=5
     cup_shift: str | None = None
@@ -66,12 +71,15 @@ class PourEnvConfig(EnvConfig):
             self.features.update({f"pixels/{c}": image for c in self.cameras})
         else:
             self.features["pixels"] = image
+        if self.privileged_state:
+            self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(ENV_STATE_DIM,))
         self.features_map = {
             ACTION: ACTION,
             "particles.bottle": "observation.particles.bottle",
             "particles.cup": "observation.particles.cup",
             "pixels": OBS_IMAGE,
             "agent_pos": OBS_STATE,
+            "environment_state": OBS_ENV_STATE,
             **{f"pixels/{c}": f"{OBS_IMAGES}.{c}" for c in self.cameras},
         }
 
@@ -90,6 +98,7 @@ class PourEnvConfig(EnvConfig):
             "start_lift_m": self.start_lift_m,
             "appearance": self.appearance,
             "pixels_cameras": tuple(self.cameras),
+            "privileged_state": self.privileged_state,
             "max_episode_steps": self.episode_length,
             **perturbation_kwargs(self.cup_shift, self.grasp_slip, self.first_frame_noise),
         }

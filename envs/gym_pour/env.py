@@ -13,7 +13,9 @@ moves the bottle); the action must still have the right shape and be finite.
 Observation (Dict): "particles.bottle", "particles.cup": (n_particles, 3) float32 world-frame
 points (m) perceived by the camera (segmentation mask + noisy depth lifted with K);
 "pixels": (H, W, 3) uint8 RGB of the same camera; "agent_pos": (14,) float32 = TCP (human:
-hand) position (3, m) + quaternion wxyz (4) + arm joint angles (7, rad; zeros for the human).
+hand) position (3, m) + quaternion wxyz (4) + arm joint angles (7, rad; zeros for the human);
+with `privileged_state=True` also "environment_state": (14,) float32 = the bottle's and the
+cup's true poses (x, y, z in m, world + quaternion wxyz each), the privileged baseline's input.
 
 Info: grains (in_cup, in_bottle, spilled, total, moving), outcome, is_success, settled,
 sim_fault, T_world_bottle, T_world_cup; robots: infeasible, infeasible_step, feasible,
@@ -34,7 +36,7 @@ from .cameras import EXTRA_CAMERAS, Camera, CameraRig
 from .drivers import make_driver
 from .errors import PourEnvError
 from .sim import Simulation
-from .spaces import action_space, decode_action, observation_space
+from .spaces import action_space, decode_action, environment_state, observation_space
 from .tasks import TASK_DESCRIPTION, merge_options, task_for
 from .transforms import make_T, mat_to_quat, transform_points
 
@@ -80,6 +82,12 @@ class PourEnv(gym.Env):
         the episode's first frame, in the world frame (target = D · T_world_bottle(0)): what
         an object-centric planner such as the particle policy produces without knowing the
         env's bottle frame.
+      privileged_state: True adds "environment_state" to the observation: float32 (14,) = the
+        bottle's true pose (x, y, z of its base centre in metres, world frame, + quaternion
+        qw, qx, qy, qz) then the cup's (spaces.ENVIRONMENT_STATE_NAMES), the simulator's own
+        poses as info["T_world_bottle"] / info["T_world_cup"] give them, refreshed with the rest
+        of the observation (obs_every). For policies that see the objects' state, not images
+        (LeRobot: observation.environment_state). Default False: the observation is unchanged.
 
     Its parts: sim.Simulation (model, data, grains, rendering, perceived clouds), an agent
     driver (drivers.ArmDriver with its feasibility.FeasibilityMonitor, or drivers.HumanDriver)
@@ -93,7 +101,7 @@ class PourEnv(gym.Env):
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
-                 grasp_slip=None, first_frame_noise=None):
+                 grasp_slip=None, first_frame_noise=None, privileged_state=False):
         if not isinstance(action_frame, str) or action_frame not in ("world", "absolute", "relative"):
             raise PourEnvError(f"unknown action_frame {action_frame!r}; valid: 'world' (= 'absolute'): the "
                                f"bottle's target pose in the world frame, or 'relative': its displacement "
@@ -114,6 +122,7 @@ class PourEnv(gym.Env):
         render_size = tasks.check_size("render_size", render_size)
         self.obs_every = tasks.check_obs_every(obs_every)
         self.strict_quaternion = tasks.check_bool("strict_quaternion", strict_quaternion)
+        self.privileged_state = tasks.check_bool("privileged_state", privileged_state)
         extra_cameras = tasks.check_camera_names("extra_cameras", extra_cameras)
         valid_pixels = {"front", *EXTRA_CAMERAS, *(c if isinstance(c, str) else getattr(c, "name", c)
                                                    for c in extra_cameras)}
@@ -131,7 +140,8 @@ class PourEnv(gym.Env):
         self.extra_cameras = self._sim.cameras.extra
         self.render_size = self._sim.cameras.render_size
         self.task_description = TASK_DESCRIPTION
-        self.observation_space = observation_space(self.n_particles, image_size, self.pixels_cameras)
+        self.observation_space = observation_space(self.n_particles, image_size, self.pixels_cameras,
+                                                   self.privileged_state)
         self.action_space = action_space(self.action_frame)
         self._obs = None
 
@@ -243,6 +253,8 @@ class PourEnv(gym.Env):
                              for c in self.pixels_cameras}
         p, qt, q = self._driver.agent_pose()
         obs["agent_pos"] = np.clip(np.concatenate([p, qt, q]), -2 * np.pi, 2 * np.pi).astype(np.float32)
+        if self.privileged_state:
+            obs["environment_state"] = environment_state(self._sim.T_world_bottle(), self._sim.T_world_cup)
         return obs
 
     def _info(self):

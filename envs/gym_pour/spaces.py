@@ -21,22 +21,41 @@ POINTS_HIGH_M = np.array([2.0, 1.5, 2.0], dtype=np.float32)
 MIN_QUATERNION_NORM = 1e-3
 # with strict_quaternion: the tolerated distance of the norm from 1
 STRICT_QUATERNION_TOL = 1e-3
+#: privileged_state: the "environment_state" observation, the bottle's then the cup's true pose
+ENVIRONMENT_STATE_NAMES = [f"{obj}_{n}" for obj in ("bottle", "cup") for n in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+# an "environment_state" pose: position (m, world; clipped to the points' box) + unit quaternion wxyz
+_POSE_LOW = np.concatenate([POINTS_LOW_M, [-1] * 4]).astype(np.float32)
+_POSE_HIGH = np.concatenate([POINTS_HIGH_M, [1] * 4]).astype(np.float32)
 
 
-def observation_space(n_particles: int, image_size, pixels_cameras=()) -> Dict:
+def observation_space(n_particles: int, image_size, pixels_cameras=(), privileged_state: bool = False) -> Dict:
     """Dict of "particles.bottle", "particles.cup" (n, 3) float32 m, "pixels" uint8 (H, W, 3)
-    (a Dict per camera with pixels_cameras) and "agent_pos" (14,) float32."""
+    (a Dict per camera with pixels_cameras) and "agent_pos" (14,) float32; with
+    privileged_state also "environment_state" (14,) float32 (:func:`environment_state`)."""
     n, (h, w) = n_particles, image_size
     pts = Box(np.tile(POINTS_LOW_M, (n, 1)), np.tile(POINTS_HIGH_M, (n, 1)), dtype=np.float32)
     q_hi = np.array([2 * math.pi] * 7, dtype=np.float32)
     agent_lo = np.concatenate([[-3, -3, -3], [-1] * 4, -q_hi]).astype(np.float32)
-    return Dict({
+    spaces = {
         "particles.bottle": pts,
         "particles.cup": pts,
         "pixels": (Dict({c: Box(0, 255, (h, w, 3), dtype=np.uint8) for c in pixels_cameras})
                    if pixels_cameras else Box(0, 255, (h, w, 3), dtype=np.uint8)),
         "agent_pos": Box(agent_lo, -agent_lo, dtype=np.float32),
-    })
+    }
+    if privileged_state:
+        spaces["environment_state"] = Box(np.tile(_POSE_LOW, 2), np.tile(_POSE_HIGH, 2), dtype=np.float32)
+    return Dict(spaces)
+
+
+def environment_state(T_world_bottle, T_world_cup) -> np.ndarray:
+    """float32 (14,): the bottle's true pose (x, y, z in metres, world frame, of its base centre;
+    quaternion qw, qx, qy, qz with qw >= 0) followed by the cup's, in the order of
+    ENVIRONMENT_STATE_NAMES. Positions are clipped to the perceived points' box
+    (POINTS_LOW_M .. POINTS_HIGH_M) so that the observation stays in its space."""
+    poses = [np.concatenate([np.clip(T[:3, 3], POINTS_LOW_M, POINTS_HIGH_M), mat_to_quat(T[:3, :3])])
+             for T in (T_world_bottle, T_world_cup)]
+    return np.concatenate(poses).astype(np.float32)
 
 
 def action_space(action_frame: str) -> Box:

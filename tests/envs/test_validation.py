@@ -44,6 +44,8 @@ BAD_KWARGS = [
     ("start_lift_m", "0.09", "number"),
     ("strict_quaternion", 1, "True or False"), ("strict_quaternion", 0, "True or False"),
     ("strict_quaternion", "yes", "True or False"), ("strict_quaternion", None, "True or False"),
+    ("privileged_state", 1, "True or False"), ("privileged_state", "yes", "True or False"),
+    ("privileged_state", None, "True or False"),
     ("render_mode", "human", "rgb_array"), ("render_mode", 1, "rgb_array"),
     ("action_frame", "joint", "relative"), ("action_frame", 1, "relative"), ("action_frame", None, "relative"),
     ("action_frame", ["world"], "relative"),

@@ -28,3 +28,27 @@ def test_pour_env_config_makes_vector_envs_that_lerobot_can_step():
         obs, reward, terminated, truncated, info = vec.step(identity)
     assert truncated[0] or terminated[0]  # the TimeLimit of episode_length
     vec.close()
+
+
+def test_privileged_state_reaches_lerobot_as_observation_environment_state():
+    from lerobot.configs.types import FeatureType
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.envs.factory import make_env
+    from lerobot.envs.utils import preprocess_observation
+    from lerobot.utils.constants import OBS_ENV_STATE
+
+    cls = EnvConfig.get_choice_class("pour")
+    assert "environment_state" not in cls().features and cls().gym_kwargs["privileged_state"] is False
+    cfg = cls(task="PourFranka-v0", configuration="A1->C1", n_grains=8, action_frame="absolute", privileged_state=True,
+              episode_length=3)
+    feature = cfg.features["environment_state"]
+    assert feature.type == FeatureType.ENV and feature.shape == (14,)
+    assert cfg.features_map["environment_state"] == OBS_ENV_STATE and cfg.gym_kwargs["privileged_state"] is True
+    vec = make_env(cfg, n_envs=1)["pour"][0]
+    obs, info = vec.reset(seed=0)
+    batch = preprocess_observation(obs)
+    state = batch[OBS_ENV_STATE]
+    assert state.shape == (1, 14) and batch["observation.state"].shape == (1, 14)
+    bottle = info["T_world_bottle"][0]
+    np.testing.assert_allclose(state[0, :3].numpy(), bottle[:3, 3], atol=1e-6)  # the bottle's true position
+    vec.close()
