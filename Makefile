@@ -12,8 +12,12 @@ DEMO_FLAGS ?=
 
 BASELINE ?= runs/baseline
 BASELINE_STEPS ?= 1500
+PRIVILEGED ?= runs/privileged
+PRIVILEGED_STEPS ?= 2000
+# the baseline subset (baseline.record.BASELINE_CONFIGURATIONS: A->B, A->C, B->C, both rows), as grid-eval reads it
+PRIVILEGED_SUBSET := a1-b1 a1-c1 a1-b2 a1-c2 b1-c1 b1-c2 a2-b1 a2-c1 a2-b2 a2-c2 b2-c1 b2-c2
 
-.PHONY: demo demo-synthetic baseline test lint test-slow bench venv clean
+.PHONY: demo demo-synthetic baseline baseline-privileged test lint test-slow bench venv clean
 
 $(STAMP): pyproject.toml
 	@python_bin=$$(scripts/find_python.sh) || exit 1; \
@@ -39,6 +43,21 @@ baseline: $(STAMP)
 	  --save_freq=500 --seed=0 --output_dir=$(BASELINE)/train --job_name=visual_baseline
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle baseline-eval --runs $(RUNS) \
 	  --baseline $(BASELINE)/train/checkpoints/last/pretrained_model
+
+# The privileged baseline: the same 50 robot demos, but the objects' true poses + the arm state as the
+# only observations (no images) -> LeRobot's diffusion policy -> the baseline subset with the seeds of
+# baseline-eval's "subset" split (report beside the particle policy's: $(RUNS)/visual_subset/privileged).
+baseline-privileged: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle record-robot-demos --observation state \
+	  --output $(PRIVILEGED)/demos --demos 50 --seed 0 --overwrite
+	rm -rf $(PRIVILEGED)/train
+	OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 $(VENV)/bin/lerobot-train --config_path=configs/diffusion_privileged.json \
+	  --dataset.repo_id=local/pour_franka_state --dataset.root=$(PRIVILEGED)/demos \
+	  --policy.device=cpu --num_workers=0 --policy.push_to_hub=false --steps=$(PRIVILEGED_STEPS) --log_freq=100 \
+	  --save_freq=$(PRIVILEGED_STEPS) --seed=0 --output_dir=$(PRIVILEGED)/train --job_name=privileged_baseline
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle grid-eval \
+	  --policy.path=$(PRIVILEGED)/train/checkpoints/last/pretrained_model --robot franka --trials 2 --seed 0 \
+	  --configurations $(PRIVILEGED_SUBSET) --output $(RUNS)/visual_subset/privileged
 
 demo-synthetic: $(STAMP)
 	$(VENV)/bin/lerobot-particle demo

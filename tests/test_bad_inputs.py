@@ -657,6 +657,8 @@ CASES = [
     Case("record-demos-0", ["record-robot-demos", "--output", "{out}", "--demos", "0"], ("num_demos",)),
     Case("record-image-size-0", ["record-robot-demos", "--output", "{out}", "--image-size", "0"], ("image_size",)),
     Case("record-appearance-unknown", ["record-robot-demos", "--output", "{out}", "--appearance", "neon"], ("neon",)),
+    Case("record-observation-unknown", ["record-robot-demos", "--output", "{out}", "--observation", "depth"],
+         ("--observation", "'depth'", "'state'"), argparse=True),
     Case("record-configuration-unknown", ["record-robot-demos", "--output", "{out}", "--configurations", "Z9->A1"],
          ("Z9->A1",)),
     Case("record-output-is-file", ["record-robot-demos", "--output", "{cam}", "--demos", "1"], ("not a folder",)),

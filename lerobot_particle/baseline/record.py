@@ -1,14 +1,19 @@
-"""``lerobot-particle record-robot-demos``: scripted, varied Franka pours -> a visual LeRobotDataset.
+"""``lerobot-particle record-robot-demos``: scripted, varied Franka pours -> a LeRobotDataset.
 
 Each demonstration resets ``gym_pour/PourFranka-v0`` (bottle already grasped ``start_lift_m``
 above its grid point), plans the scripted oracle pour with a per-demonstration
 :class:`gym_pour.oracle.OracleVariation` drawn from a seeded generator, and executes it
 through ``env.step`` at the env's control rate (10 Hz). Frame t holds the observation
-*before* action t:
+*before* action t; ``observation`` picks what it sees:
 
-- ``observation.images.front`` / ``observation.images.side``: uint8 RGB (S, S, 3), the env's
-  camera and a fixed side camera (``gym_pour.perception.EXTRA_CAMERAS["side"]``);
-- ``observation.state`` float32 (14,): the env's ``agent_pos``, TCP position (m, world) +
+- ``"images"`` (the visual baseline): ``observation.images.front`` / ``observation.images.side``:
+  uint8 RGB (S, S, 3), the env's camera and a fixed side camera
+  (``gym_pour.perception.EXTRA_CAMERAS["side"]``);
+- ``"state"`` (the privileged baseline): no images but ``observation.environment_state``
+  float32 (14,): the bottle's then the cup's true pose, x, y, z (m, world) + quaternion wxyz
+  each (the env's ``privileged_state`` observation, ``gym_pour.spaces.ENVIRONMENT_STATE_NAMES``);
+  the side camera is not rendered;
+- both: ``observation.state`` float32 (14,): the env's ``agent_pos``, TCP position (m, world) +
   quaternion wxyz + the 7 joint angles (rad), as the env hands it to ``lerobot-eval``;
 - ``action`` float32 (7,): the bottle's target pose in the world frame (m + wxyz), the env's
   ``action_frame="world"`` action;
@@ -36,6 +41,9 @@ ENV_ID = "gym_pour/PourFranka-v0"
 KEPT_OUTCOMES = ("perfect", "near")
 META_FILE = "meta/robot_demos.json"
 CAMERAS = ("front", "side")
+#: what a demonstration's frames observe: the cameras (visual baseline) or the objects' true poses
+OBSERVATIONS = ("images", "state")
+DEFAULT_REPO_IDS = {"images": "local/pour_franka_visual", "state": "local/pour_franka_state"}
 POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 #: observation.state: the env's agent_pos, tool pose then the arm's joint angles (rad)
 STATE_NAMES = [f"tcp_{n}" for n in POSE_NAMES] + [f"joint{i}" for i in range(1, 8)]
@@ -73,11 +81,16 @@ class RecordConfig:
     extra_steps: int = 5  # hold the last pose this many steps after the plan
     max_attempts: int | None = None  # None: 3 x num_demos + 5
     variation_ranges: dict = field(default_factory=dict)  # kwargs of OracleVariation.sample
+    observation: str = "images"  # "images": both cameras; "state": the objects' true poses, no images
 
     def check(self) -> None:
         from gym_pour import PourEnvError, get_configuration
         from gym_pour.scene import appearance_spec
 
+        if self.observation not in OBSERVATIONS:
+            raise RobotDemoError(f"unknown observation {self.observation!r}; valid: {', '.join(OBSERVATIONS)} "
+                                 f"('images': both cameras, for the visual baseline; 'state': the objects' true "
+                                 f"poses and no images, for the privileged baseline)")
         if self.num_demos < 1:
             raise RobotDemoError(f"num_demos must be >= 1, got {self.num_demos}")
         if not 8 <= self.image_size <= 480:
@@ -90,25 +103,44 @@ class RecordConfig:
             raise RobotDemoError(str(exc)) from None
 
 
-def robot_demo_features(image_size: int) -> dict:
-    """LeRobot ``features`` of a robot demonstration dataset with S x S images."""
+def robot_demo_features(image_size: int, observation: str = "images") -> dict:
+    """LeRobot ``features`` of a robot demonstration dataset: with S x S images of both cameras
+    (``observation="images"``) or with the objects' true poses (``"state"``)."""
+    from gym_pour.spaces import ENVIRONMENT_STATE_NAMES
+
     img = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channel"]}
     pose = {"dtype": "float32", "shape": (7,), "names": list(POSE_NAMES)}
-    feats = {f"observation.images.{c}": dict(img) for c in CAMERAS}
+    if observation == "state":
+        feats = {"observation.environment_state": {"dtype": "float32", "shape": (len(ENVIRONMENT_STATE_NAMES),),
+                                                   "names": list(ENVIRONMENT_STATE_NAMES)}}
+    else:
+        feats = {f"observation.images.{c}": dict(img) for c in CAMERAS}
     feats["observation.state"] = {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)}
     feats["action"] = dict(pose)
     return feats
 
 
 def make_env(cfg: RecordConfig):
+    """The Franka env of the recording: both cameras in the observation ("images"), or only the
+    front camera the env always renders plus the objects' true poses ("state")."""
     import gymnasium as gym
 
     import gym_pour  # noqa: F401 - registers the envs
 
     s = cfg.image_size
-    return gym.make(ENV_ID, image_size=(s, s), pixels_cameras=CAMERAS, start_lift_m=cfg.start_lift_m,
-                    appearance=cfg.appearance, n_grains=cfg.n_grains, cup=cfg.cup, bottle=cfg.bottle,
-                    render_size=(s, s), action_frame="world")
+    observed = {"privileged_state": True} if cfg.observation == "state" else {"pixels_cameras": CAMERAS}
+    return gym.make(ENV_ID, image_size=(s, s), start_lift_m=cfg.start_lift_m, appearance=cfg.appearance,
+                    n_grains=cfg.n_grains, cup=cfg.cup, bottle=cfg.bottle, render_size=(s, s), action_frame="world",
+                    **observed)
+
+
+def _observed(obs: dict) -> dict:
+    """A frame's observation features from an env observation (make_env's, either mode)."""
+    if "environment_state" in obs:
+        seen = {"observation.environment_state": obs["environment_state"].astype(np.float32)}
+    else:
+        seen = {f"observation.images.{c}": obs["pixels"][c] for c in CAMERAS}
+    return {**seen, "observation.state": obs["agent_pos"].astype(np.float32)}
 
 
 def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5):
@@ -121,9 +153,7 @@ def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5):
     acts = plan_oracle(env, variation=variation)
     frames = []
     for act in list(acts) + [acts[-1]] * extra_steps:
-        frames.append({**{f"observation.images.{c}": obs["pixels"][c] for c in CAMERAS},
-                       "observation.state": obs["agent_pos"].astype(np.float32),
-                       "action": np.asarray(act, dtype=np.float32)})
+        frames.append({**_observed(obs), "action": np.asarray(act, dtype=np.float32)})
         obs, _, terminated, truncated, info = env.step(act)
         if terminated or truncated:
             break
@@ -134,9 +164,11 @@ def _kept(info) -> bool:
     return (info.get("outcome") in KEPT_OUTCOMES and not info.get("infeasible") and not info.get("sim_fault"))
 
 
-def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "local/pour_franka_visual",
+def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str | None = None,
                        overwrite: bool = False, log=None):
     """Record ``cfg.num_demos`` successful varied oracle pours into a LeRobotDataset at ``output``.
+
+    ``repo_id`` None: ``DEFAULT_REPO_IDS[cfg.observation]``.
 
     Returns (dataset, stats) with stats = {"seconds", "attempts", "kept", "rejected": {reason: n}}.
     Raises RobotDemoError when ``max_attempts`` pass before enough pours succeed (nothing is left
@@ -149,6 +181,7 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "
 
     cfg = cfg or RecordConfig()
     cfg.check()
+    repo_id = repo_id or DEFAULT_REPO_IDS[cfg.observation]
     configs = [get_configuration(c).name for c in (cfg.configurations or BASELINE_CONFIGURATIONS)]
     budget = cfg.max_attempts if cfg.max_attempts is not None else 3 * cfg.num_demos + 5
     root, partial = begin_write(output, overwrite)
@@ -159,8 +192,8 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "
     ds, kept, rejected, attempts = None, [], {}, 0
     try:
         ds = LeRobotDataset.create(repo_id, fps=round(env.unwrapped.control_hz),
-                                   features=robot_demo_features(cfg.image_size), root=partial, robot_type="franka",
-                                   use_videos=False)
+                                   features=robot_demo_features(cfg.image_size, cfg.observation), root=partial,
+                                   robot_type="franka", use_videos=False)
         while len(kept) < cfg.num_demos:
             if attempts >= budget:
                 raise RobotDemoError(
@@ -188,7 +221,9 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str = "
                     f"({len(frames)} frames, {time.perf_counter() - t0:.0f} s)")
         ds.finalize()
         seconds = time.perf_counter() - t0
-        meta = {"env": ENV_ID, "cameras": list(CAMERAS), "image_size": cfg.image_size, "appearance": cfg.appearance,
+        # "state": no cameras and an "observation" key (the images mode's file keeps its keys)
+        seen = {"cameras": [], "observation": "state"} if cfg.observation == "state" else {"cameras": list(CAMERAS)}
+        meta = {"env": ENV_ID, **seen, "image_size": cfg.image_size, "appearance": cfg.appearance,
                 "start_lift_m": cfg.start_lift_m, "seed": cfg.seed, "configurations": configs, "vary": cfg.vary,
                 "kept_outcomes": list(KEPT_OUTCOMES), "attempts": attempts, "rejected": rejected,
                 "seconds": seconds, "episodes": kept}

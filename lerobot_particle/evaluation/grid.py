@@ -125,8 +125,12 @@ def env_kwargs_for_policy(config) -> dict:
     displacement (``action_frame="relative"``); open loop it needs no later observation
     (``obs_every=0``), closed loop one every ``control_hz / replan_hz`` steps. A visual policy trained on
     ``record-robot-demos`` data sees ``observation.images.<camera>`` at its trained size every
-    step and acts in world poses.
+    step and acts in world poses; a privileged policy (``record-robot-demos --observation state``:
+    ``observation.environment_state`` and no images) sees the objects' true poses every step
+    (the env's ``privileged_state``) and acts in world poses.
     """
+    from lerobot.utils.constants import OBS_ENV_STATE
+
     if getattr(config, "type", None) == "particle":
         replan_hz = getattr(config, "replan_hz", 0.0)
         return {"action_frame": "relative",
@@ -136,10 +140,17 @@ def env_kwargs_for_policy(config) -> dict:
         if key.startswith("observation.images."):
             cameras.append(key.removeprefix("observation.images."))
             size = tuple(feature.shape[-2:])  # (C, H, W)
-    if not cameras:
-        raise EvaluationError(f"policy type {config.type!r} has no observation.images.* inputs and is not the particle "
-                         f"policy: grid-eval cannot tell which observations it needs")
-    return {"action_frame": "world", "obs_every": 1, "pixels_cameras": tuple(cameras), "image_size": size}
+    privileged = OBS_ENV_STATE in config.input_features
+    if not cameras and not privileged:
+        raise EvaluationError(f"policy type {config.type!r} has neither observation.images.* nor "
+                              f"{OBS_ENV_STATE} inputs and is not the particle policy: grid-eval cannot tell which "
+                              f"observations it needs (its inputs: {sorted(config.input_features)})")
+    kwargs = {"action_frame": "world", "obs_every": 1}
+    if cameras:
+        kwargs.update(pixels_cameras=tuple(cameras), image_size=size)
+    if privileged:
+        kwargs["privileged_state"] = True
+    return kwargs
 
 
 def _batched(obs: dict) -> dict:

@@ -101,3 +101,51 @@ def test_cli_rejects_bad_options(tmp_path):
     out = subprocess.run(cli + ["--configurations", "A1->A2"], capture_output=True, text=True, env=env, timeout=120, check=False)
     assert out.returncode == 2 and "unknown configuration" in out.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_an_unknown_observation_names_the_valid_ones(tmp_path):
+    with pytest.raises(RobotDemoError, match=r"unknown observation 'depth'; valid: images, state"):
+        record_robot_demos(tmp_path / "demos", RecordConfig(num_demos=1, observation="depth"), repo_id=REPO)
+    assert not (tmp_path / "demos").exists()
+    cli = [str(Path(sys.executable).with_name("lerobot-particle")), "record-robot-demos", "--output",
+           str(tmp_path / "x"), "--demos", "1", "--observation", "depth"]
+    out = subprocess.run(cli, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=120,
+                         check=False)
+    assert out.returncode == 2 and "--observation: invalid choice: 'depth'" in out.stderr and "'state'" in out.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_state_features_have_the_poses_and_no_images():
+    from gym_pour.spaces import ENVIRONMENT_STATE_NAMES
+    from lerobot_particle.baseline.record import robot_demo_features
+
+    feats = robot_demo_features(S, "state")
+    assert set(feats) == {"observation.environment_state", "observation.state", "action"}
+    assert feats["observation.environment_state"]["shape"] == (14,)
+    assert feats["observation.environment_state"]["names"] == ENVIRONMENT_STATE_NAMES
+    assert robot_demo_features(S) == robot_demo_features(S, "images")  # the visual baseline's, unchanged
+    assert {k for k in robot_demo_features(S) if k.startswith("observation.images.")} == {
+        "observation.images.front", "observation.images.side"}
+
+
+def test_state_demos_are_the_same_pours_as_the_image_demos(recorded, tmp_path):
+    """Same seed and sizes: the same kept pours, frame for frame, with poses instead of images."""
+    from gym_pour.transforms import T_to_pose
+
+    root, images, _ = recorded
+    state, _ = record_robot_demos(tmp_path / "state", RecordConfig(num_demos=2, seed=7, image_size=S, n_grains=20,
+                                                                   observation="state"), repo_id=REPO)
+    assert not [k for k in state.features if k.startswith("observation.images.")]
+    a, b = images.hf_dataset.with_format("numpy"), state.hf_dataset.with_format("numpy")
+    assert len(a) == len(b)
+    for key in ("action", "observation.state", "episode_index"):
+        np.testing.assert_array_equal(a[key], b[key])
+    meta_i, meta_s = (json.loads((r / META_FILE).read_text()) for r in (root, tmp_path / "state"))
+    assert [e["seed"] for e in meta_i["episodes"]] == [e["seed"] for e in meta_s["episodes"]]
+    assert meta_s["observation"] == "state" and "observation" not in meta_i
+    # frame 0's environment_state is the true pose the env started the first pour from
+    env = make_env(RecordConfig(image_size=S, n_grains=20, observation="state"))
+    _, info = env.reset(seed=meta_s["episodes"][0]["seed"], options={"configuration": meta_s["episodes"][0]["configuration"]})
+    env.close()
+    np.testing.assert_allclose(b["observation.environment_state"][0][:7], T_to_pose(info["T_world_bottle"]), atol=1e-6)
+    np.testing.assert_allclose(b["observation.environment_state"][0][7:], T_to_pose(info["T_world_cup"]), atol=1e-6)
