@@ -54,6 +54,10 @@ BAD_KWARGS = [
     ("extra_cameras", ("side", "side"), "unique"), ("extra_cameras", 3, "tuple"),
     ("pixels_cameras", "front", "bare string"), ("pixels_cameras", ("front", "front"), "unique"),
     ("pixels_cameras", ("wrist",), "front"), ("pixels_cameras", 5, "tuple"),
+    # the perturbations as every episode's defaults (their full checks: BAD_PERTURBATIONS)
+    ("cup_shift", {"offset_m": (0.5, 0.0), "at": 3}, "at most 0.15 m"), ("cup_shift", (0.05, 0.0), "must be a dict"),
+    ("grasp_slip", {"offset_m": (0.0, 0.0, 0.1), "rotation_deg": (0, 0, 0), "at": 3}, "at most 0.05 m"),
+    ("first_frame_noise", -1.0, r"\[0, 100\]"),
 ]
 
 # messages name the argument (the errors of the other modules say "unknown robot ..." etc.)
