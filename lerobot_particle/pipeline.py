@@ -133,17 +133,22 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     return summary
 
 
-#: Thesis 5.3.2, 5.5, 5.3.1 on the two configurations of its ablation study.
+#: The two configurations of the thesis' ablation study (5.3.2) and unseen objects (5.5).
 ABLATION_CONFIGURATIONS = ["A1->C1", "A2->C2"]
+#: Experiment -> (configurations (None: all 24), grid-eval flags). The thesis ran its ablations
+#: and unseen objects on 2 configurations x 4 trials (8 trials: no difference between them could
+#: be resolved); here the ablations run on the whole grid (96 trials) and the unseen objects on
+#: the 12-configuration subset x 4, on the same trial seeds as the main grid.
 EXPERIMENT_FLAGS = {
-    "ablation_full": [],
-    "ablation_no_rotation": ["--no-rotation-correction"],
-    "ablation_single": ["--single-inference"],
-    "cup_white": ["--cup", "white"],
-    "cup_green": ["--cup", "green"],
-    "cup_yellow": ["--cup", "yellow"],
-    "bottle_tall": ["--bottle", "tall"],
-    "random_order": ["--random-point-order"],
+    "ablation_full": (None, []),
+    "ablation_no_rotation": (None, ["--no-rotation-correction"]),
+    "ablation_single": (None, ["--single-inference"]),
+    "ablation_no_feasibility": (None, ["--no-feasibility-filter"]),
+    "random_order": (None, ["--random-point-order"]),
+    "cup_white": (list(BASELINE_CONFIGURATIONS), ["--cup", "white"]),
+    "cup_green": (list(BASELINE_CONFIGURATIONS), ["--cup", "green"]),
+    "cup_yellow": (list(BASELINE_CONFIGURATIONS), ["--cup", "yellow"]),
+    "bottle_tall": (list(BASELINE_CONFIGURATIONS), ["--bottle", "tall"]),
 }
 
 
@@ -156,7 +161,8 @@ def _run_flags(workers: int | None, ray_address: str | None) -> list[str]:
 def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
                     workers: int | None = None, ray_address: str | None = None) -> dict:
     """The thesis' further experiments with the main job's checkpoint (``<runs>/train``):
-    ablations (Table 5.4), unseen cups and bottle (Table 5.6), random point order (5.3.1).
+    ablations (Table 5.4, and without the feasibility filter), random point order (5.3.1) on the
+    24 configurations, unseen cups and bottle (Table 5.6) on the 12-configuration subset.
     Each writes ``<runs>/<experiment>/report.json``; then ``lerobot-particle results``.
     ``workers`` / ``ray_address``: as ``grid-eval --workers / --ray-address``, for each experiment."""
     from .evaluation.grid import check_run_options
@@ -173,12 +179,13 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     logs.mkdir(parents=True, exist_ok=True)
     particle = _exe("lerobot-particle")
     times = {}
-    for name, flags in EXPERIMENT_FLAGS.items():
+    for name, (configs, flags) in EXPERIMENT_FLAGS.items():
         if only and name not in only:
             continue
         cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", "franka", "--trials", str(trials),
-               "--seed", str(seed), "--configurations", *ABLATION_CONFIGURATIONS, *flags, "--output", str(runs_dir / name),
-               *_run_flags(workers, ray_address)]
+               "--seed", str(seed), *flags, "--output", str(runs_dir / name), *_run_flags(workers, ray_address)]
+        if configs:
+            cmd += ["--configurations", *configs]
         times[name] = _run(cmd, logs / f"{name}.log")
     return times
 
@@ -243,14 +250,14 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
 #: (configurations, grid-eval flags, trials per configuration).
 BASELINE_SPLITS = {
     "subset": (list(BASELINE_CONFIGURATIONS), [], 2),  # A->B, A->C, B->C (5.4), both rows
-    "cup_white": (ABLATION_CONFIGURATIONS, ["--cup", "white"], 4),
-    "cup_green": (ABLATION_CONFIGURATIONS, ["--cup", "green"], 4),
-    "cup_yellow": (ABLATION_CONFIGURATIONS, ["--cup", "yellow"], 4),
-    "bottle_tall": (ABLATION_CONFIGURATIONS, ["--bottle", "tall"], 4),
-    "table_dark": (ABLATION_CONFIGURATIONS, ["--appearance", "table_dark"], 4),
-    "table_texture": (ABLATION_CONFIGURATIONS, ["--appearance", "table_texture"], 4),
-    "background": (ABLATION_CONFIGURATIONS, ["--appearance", "background"], 4),
-    "lighting": (ABLATION_CONFIGURATIONS, ["--appearance", "lighting"], 4),
+    "cup_white": (list(BASELINE_CONFIGURATIONS), ["--cup", "white"], 4),
+    "cup_green": (list(BASELINE_CONFIGURATIONS), ["--cup", "green"], 4),
+    "cup_yellow": (list(BASELINE_CONFIGURATIONS), ["--cup", "yellow"], 4),
+    "bottle_tall": (list(BASELINE_CONFIGURATIONS), ["--bottle", "tall"], 4),
+    "table_dark": (list(BASELINE_CONFIGURATIONS), ["--appearance", "table_dark"], 4),
+    "table_texture": (list(BASELINE_CONFIGURATIONS), ["--appearance", "table_texture"], 4),
+    "background": (list(BASELINE_CONFIGURATIONS), ["--appearance", "background"], 4),
+    "lighting": (list(BASELINE_CONFIGURATIONS), ["--appearance", "lighting"], 4),
 }
 
 

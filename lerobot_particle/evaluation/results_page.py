@@ -22,17 +22,18 @@ from .stats import compare_rates, format_rate
 
 #: experiment folder name -> (what, thesis figure as a fraction or None, thesis reference)
 EXPERIMENTS = {
-    "franka_grid": ("Franka, 24 configurations x 4 trials", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "franka_grid": ("Franka grid", 0.662, "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2": ("Kinova (no retraining), row-2 configurations", 0.625, "Table 5.7: 62.5 %"),
     "franka_row2": ("Franka, row-2 configurations", 0.542, "5.6: 54.2 %"),  # derived from franka_grid
-    "ablation_full": ("A1->C1, A2->C2: full pipeline", 1.0, "Table 5.4: 8/8"),
-    "ablation_no_rotation": ("A1->C1, A2->C2: no rotation correction", 0.875, "Table 5.4: 7/8"),
-    "ablation_single": ("A1->C1, A2->C2: single inference", 0.75, "Table 5.4: 6/8"),
+    "ablation_full": ("ablation: full pipeline", 1.0, "Table 5.4: 8/8 (A1->C1, A2->C2)"),
+    "ablation_no_rotation": ("ablation: no rotation correction", 0.875, "Table 5.4: 7/8 (A1->C1, A2->C2)"),
+    "ablation_single": ("ablation: single inference", 0.75, "Table 5.4: 6/8 (A1->C1, A2->C2)"),
+    "ablation_no_feasibility": ("ablation: no feasibility filter (the thesis' planner)", None, "–"),
     "cup_white": ("unseen white cup (8.5 cm)", 0.25, "Table 5.6: 25 %"),
     "cup_green": ("unseen green cup (8.5 cm, other shape)", 0.50, "Table 5.6: 50 %"),
     "cup_yellow": ("unseen yellow cup (7.2 cm)", 0.0, "Table 5.6: 0 %"),
     "bottle_tall": ("unseen bottle (24.5 cm, 2.8 cm opening)", 0.25, "Table 5.6: 2/8"),
-    "random_order": ("random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
+    "random_order": ("ablation: random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
 }
 
 
@@ -126,14 +127,23 @@ def _closed_loop_section(runs_dir: Path) -> str:
     if not rows:
         return ""
     return ("\n## Closed loop vs. open loop (beyond the thesis, its 6.3)\n\n"
-            "The same checkpoint and seeds, Franka; open loop plans once from the first frame (the thesis), closed loop "
-            "re-plans at its first observation tick and then servos the plan on the observed cup and bottle "
-            "(`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted as failures; "
+            "The same checkpoint and seeds, Franka; both plan once from the first frame; open loop then executes the plan "
+            "blind (the thesis), closed loop reads the clouds at `replan_hz` and moves the rest of the plan with the cup "
+            "as it is observed (`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted as failures; "
             "'closed vs. open': a difference only where the 95 % intervals do not overlap. Produced by "
             "`lerobot-particle closed-loop-eval`.\n\n"
             "| split | open loop | infeasible | closed loop | infeasible | closed vs. open | target (closed) | replan_hz | "
             "seed | commit |\n"
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
+def _grid_size(trials: list[dict]) -> str:
+    """'24 configurations x 4' (trials per configuration; a range where they differ)."""
+    per: dict[str, int] = {}
+    for t in trials:
+        per[t["configuration"]] = per.get(t["configuration"], 0) + 1
+    lo, hi = min(per.values(), default=0), max(per.values(), default=0)
+    return f"{len(per)} configurations x {lo if lo == hi else f'{lo}-{hi}'}"
 
 
 def _valid(s: dict) -> str:
@@ -156,34 +166,46 @@ def _pct(x) -> str:
     return "–" if x is None or x != x else f"{100 * x:.1f} %"
 
 
-#: Variant -> the experiment it is compared with (same configurations and seeds, one change).
+#: Variant -> the experiments it may be compared with, in order of preference: the first whose
+#: trials include all of the variant's (the same configurations and trial seeds).
 COMPARISONS = {
-    "ablation_no_rotation": "ablation_full",
-    "ablation_single": "ablation_full",
-    "cup_white": "ablation_full",
-    "cup_green": "ablation_full",
-    "cup_yellow": "ablation_full",
-    "bottle_tall": "ablation_full",
-    "random_order": "ablation_full",
-    "kinova_row2": "franka_row2",
+    **{name: ("ablation_full", "franka_grid")
+       for name in ("ablation_no_rotation", "ablation_single", "ablation_no_feasibility", "random_order",
+                    "cup_white", "cup_green", "cup_yellow", "bottle_tall")},
+    "kinova_row2": ("franka_row2",),
 }
 
 
-def _differences_section(summaries: dict[str, dict]) -> str:
-    """Each variant beside its reference; a difference only where the 95 % intervals do not overlap."""
+def _matched(reference: dict, variant: dict) -> list[dict] | None:
+    """The reference's trials with the variant's (configuration, seed) pairs: the same trials, as a
+    trial's seed is fixed by its configuration and index (``seeds.trial_seed``); None if it lacks any."""
+    cells = {(t["configuration"], t["seed"]) for t in variant["trials"]}
+    picked = [t for t in reference["trials"] if (t["configuration"], t["seed"]) in cells]
+    return picked if len(picked) == len(cells) else None
+
+
+def _differences_section(reports: dict[str, dict]) -> str:
+    """Each variant beside its reference on the same trials; a difference only where the 95 %
+    intervals do not overlap."""
     rows = []
-    for variant, reference in COMPARISONS.items():
-        if variant not in summaries or reference not in summaries:
+    for variant, references in COMPARISONS.items():
+        if variant not in reports:
             continue
-        a, b = summaries[variant], summaries[reference]
-        rows.append(f"| {EXPERIMENTS[variant][0]} | {EXPERIMENTS[reference][0]} | {_valid(a)} | {_valid(b)} | "
+        for reference in references:
+            if reference in reports and (trials := _matched(reports[reference], reports[variant])) is not None:
+                break
+        else:
+            continue
+        a, b = reports[variant]["summary"], summarize(trials)
+        subset = "" if len(trials) == len(reports[reference]["trials"]) else f" (its {len(trials)} matching trials)"
+        rows.append(f"| {EXPERIMENTS[variant][0]} | {EXPERIMENTS[reference][0]}{subset} | {_valid(a)} | {_valid(b)} | "
                     f"{compare_rates(a['success'], a['valid_trials'], b['success'], b['valid_trials'])} |")
     if not rows:
         return ""
     return ("\n## Differences (95 % Wilson intervals)\n\n"
-            "Each variant against the experiment it changes one thing of, success over valid trials; 'higher' or "
-            "'lower' only where the two intervals do not overlap (a conservative test: with a few trials per "
-            "variant most differences are not resolved).\n\n"
+            "Each variant against the experiment it changes one thing of, on the same configurations and trial "
+            "seeds, success over valid trials; 'higher' or 'lower' only where the two intervals do not overlap (a "
+            "conservative test: with a few trials per variant most differences are not resolved).\n\n"
             "| variant | reference | variant success | reference success | variant vs. reference |\n"
             "| --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
@@ -225,14 +247,14 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
     if validation is None:
         validation = next((p for p in (runs_dir / "validation" / "validation.json",
                                        runs_dir.parent / "validation" / "validation.json") if p.is_file()), None)
-    rows, sections, summaries = [], [], {}
+    rows, sections, reports = [], [], {}
     for name, (what, thesis, ref) in EXPERIMENTS.items():
         path = runs_dir / name / "report.json"
         if not path.is_file():
             continue
-        report = json.loads(path.read_text())
+        report = reports[name] = json.loads(path.read_text())
         s, meta = report["summary"], report["meta"]
-        summaries[name] = s
+        what = f"{what}, {_grid_size(report['trials'])}"
         rows.append(
             f"| {what} | {_valid(s)} | {_pct(s['perfect_rate'])} | "
             f"{s['infeasible']} | {_all(s)} | {_pct(thesis)} | {ref} | {meta.get('seed')} | `{meta.get('commit')}` |"
@@ -247,7 +269,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         if row2:
             s, meta = summarize(row2), report["meta"]
             what, thesis, ref = EXPERIMENTS["franka_row2"]
-            summaries["franka_row2"] = s
+            reports["franka_row2"] = {"summary": s, "trials": row2, "meta": meta}
             rows.append(
                 f"| {what} (subset of franka_grid) | {_valid(s)} | "
                 f"{_pct(s['perfect_rate'])} | {s['infeasible']} | {_all(s)} | {_pct(thesis)} | {ref} | {meta.get('seed')} | "
@@ -264,7 +286,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
     return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
-            + _differences_section(summaries) + _visual_section(runs_dir) + _closed_loop_section(runs_dir)
+            + _differences_section(reports) + _visual_section(runs_dir) + _closed_loop_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 

@@ -55,7 +55,7 @@ def test_results_page_is_generated_from_reports(tmp_path):
 
     write_report(trials(), tmp_path / "runs" / "franka_grid", {"seed": 3, "commit": "abc123", "machine": "x", "utc": "now"})
     page = build_results_page(tmp_path / "runs")
-    assert "| Franka, 24 configurations x 4 trials | 71.4 % [35.9–91.8] (5/7) | 28.6 % | 1 | 62.5 % [30.6–86.3] (5/8) |" in page
+    assert "| Franka grid, 2 configurations x 4 | 71.4 % [35.9–91.8] (5/7) | 28.6 % | 1 | 62.5 % [30.6–86.3] (5/8) |" in page
     assert "66.2 %" in page and "`abc123`" in page and "| 3 |" in page
 
 
@@ -94,8 +94,8 @@ def test_results_page_calls_a_difference_only_where_the_intervals_do_not_overlap
 
     runs, meta = tmp_path / "runs", {"seed": 0, "commit": "abc123", "machine": "x", "utc": "now"}
     write_report(trials(), runs / "ablation_full", meta)  # 5/7
-    write_report([{"configuration": "A1->C1", "seed": s, "outcome": "fail"} for s in range(8)],
-                 runs / "ablation_no_rotation", meta)  # 0/8: [0, 32.4] vs [35.9, 91.8]
+    write_report([{**t, "outcome": "fail"} for t in trials()],
+                 runs / "ablation_no_rotation", meta)  # 0/8 on the same trials: [0, 32.4] vs [35.9, 91.8]
     write_report(trials()[::-1], runs / "ablation_single", meta)  # the same 5/7
     write_report([{"configuration": "A1->C1", "seed": s, "outcome": "none"} for s in range(8)],
                  runs / "visual_subset" / "baseline", {**meta, "policy_type": "diffusion"})
@@ -103,9 +103,9 @@ def test_results_page_calls_a_difference_only_where_the_intervals_do_not_overlap
     page = build_results_page(runs)
     lines = page.splitlines()
     assert "## Differences (95 % Wilson intervals)" in page
-    no_rot = next(line for line in lines if line.startswith("| A1->C1, A2->C2: no rotation correction | A1->C1, A2->C2: full"))
+    no_rot = next(line for line in lines if line.startswith("| ablation: no rotation correction | ablation: full"))
     assert no_rot.endswith("| 0.0 % [0.0–32.4] (0/8) | 71.4 % [35.9–91.8] (5/7) | lower |")
-    single = next(line for line in lines if line.startswith("| A1->C1, A2->C2: single inference | A1->C1, A2->C2: full"))
+    single = next(line for line in lines if line.startswith("| ablation: single inference | ablation: full"))
     assert single.endswith("| no clear difference |")
     subset = next(line for line in lines if line.startswith("| A->B, A->C, B->C subset"))
     assert "| particle higher |" in subset
@@ -128,11 +128,11 @@ def test_results_page_reads_archived_reports_without_intervals(tmp_path):
         (runs / name / "report.json").write_text(json.dumps(report))
     page = build_results_page(runs)
     full = json.loads((runs / "ablation_full" / "report.json").read_text())["summary"]
-    row = next(line for line in page.splitlines() if line.startswith("| A1->C1, A2->C2: full pipeline |"))
+    row = next(line for line in page.splitlines() if line.startswith("| ablation: full pipeline, 2 configurations x 4 |"))
     assert f"| {format_rate(full['success'], full['valid_trials'])} ({full['success']}/{full['valid_trials']}) |" in row
     assert f"| {format_rate(full['success'], full['trials'])} ({full['success']}/{full['trials']}) |" in row
     assert "[" in row and "nan" not in page
-    assert "| A1->C1, A2->C2: single inference | A1->C1, A2->C2: full pipeline |" in page
+    assert "| ablation: single inference | ablation: full pipeline |" in page
 
 
 def test_comparable_reports_with_empty_cells_compare_equal(tmp_path):
