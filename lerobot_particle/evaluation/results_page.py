@@ -103,38 +103,53 @@ LOOP_SPLITS = {
 }
 
 
+def _closed_loop_row(what: str, reports: dict[str, dict], target) -> str:
+    cells = []
+    for mode in ("open", "closed"):
+        r = reports.get(mode)
+        cells += ["–", "–"] if r is None else [_all(r["summary"]), str(r["summary"]["infeasible"])]
+    verdict = "–"
+    if len(reports) == 2:
+        o, c = reports["open"]["summary"], reports["closed"]["summary"]
+        verdict = _verdict("closed", c["success"], c["trials"], o["success"], o["trials"])
+    hz = reports.get("closed", {}).get("meta", {}).get("policy_overrides", {}).get("replan_hz", "–")
+    wall = " / ".join(f"{r['meta']['wall_s'] / 60:.1f}" if r and "wall_s" in r.get("meta", {}) else "–"
+                      for r in (reports.get("open"), reports.get("closed")))
+    commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
+    seed = next(iter(reports.values()))["meta"].get("seed")
+    return f"| {what} | {' | '.join(cells)} | {verdict} | {_pct(target)} | {hz} | {wall} | {seed} | {commits} |"
+
+
 def _closed_loop_section(runs_dir: Path) -> str:
     """Open loop (the thesis) and closed loop on the same splits and seeds (``closed-loop-eval``)."""
-    rows = []
+    rows, found = [], {}
     for split, (what, target) in LOOP_SPLITS.items():
         reports = {m: json.loads(p.read_text()) for m in ("open", "closed")
                    if (p := runs_dir / f"loop_{split}" / m / "report.json").is_file()}
-        if not reports:
-            continue
-        cells = []
-        for mode in ("open", "closed"):
-            r = reports.get(mode)
-            cells += ["–", "–"] if r is None else [_all(r["summary"]), str(r["summary"]["infeasible"])]
-        verdict = "–"
-        if len(reports) == 2:
-            o, c = reports["open"]["summary"], reports["closed"]["summary"]
-            verdict = _verdict("closed", c["success"], c["trials"], o["success"], o["trials"])
-        closed_meta = reports.get("closed", {}).get("meta", {})
-        hz = closed_meta.get("policy_overrides", {}).get("replan_hz", "–")
-        commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
-        seed = next(iter(reports.values()))["meta"].get("seed")
-        rows.append(f"| {what} | {' | '.join(cells)} | {verdict} | {_pct(target)} | {hz} | {seed} | {commits} |")
+        if reports:
+            found[split] = reports
+            rows.append(_closed_loop_row(what, reports, target))
     if not rows:
         return ""
+    subset = next((r for split, r in found.items() if split != "main"), None)
+    if "main" in found and subset:  # the perturbed splits' own configurations, unperturbed: same trial seeds
+        configs = {t["configuration"] for r in subset.values() for t in r["trials"]}
+        unperturbed = {}
+        for mode, r in found["main"].items():
+            trials = [t for t in r["trials"] if t["configuration"] in configs]
+            unperturbed[mode] = {"summary": summarize(trials), "meta": {k: v for k, v in r["meta"].items() if k != "wall_s"}}
+        if len(configs) < len({t["configuration"] for r in found["main"].values() for t in r["trials"]}):
+            rows.insert(1, _closed_loop_row(f"unperturbed, the same {len(configs)} configurations x 4 (from the main grid)",
+                                            unperturbed, None))
     return ("\n## Closed loop vs. open loop (beyond the thesis, its 6.3)\n\n"
             "The same checkpoint and seeds, Franka; both plan once from the first frame; open loop then executes the plan "
             "blind (the thesis), closed loop reads the clouds at `replan_hz` and moves the rest of the plan with the cup "
-            "as it is observed (`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted as failures; "
-            "'closed vs. open': a difference only where the 95 % intervals do not overlap. Produced by "
-            "`lerobot-particle closed-loop-eval`.\n\n"
+            "as it is observed (`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted "
+            "as failures; 'closed vs. open': a difference only where the 95 % intervals do not overlap; wall: minutes "
+            "of each grid-eval run (2 workers). Produced by `lerobot-particle closed-loop-eval --workers 2`.\n\n"
             "| split | open loop | infeasible | closed loop | infeasible | closed vs. open | target (closed) | replan_hz | "
-            "seed | commit |\n"
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+            "wall open / closed (min) | seed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
 def _grid_size(trials: list[dict]) -> str:

@@ -147,3 +147,23 @@ def test_comparable_reports_with_empty_cells_compare_equal(tmp_path):
     assert comparable(json.loads((tmp_path / "a" / "report.json").read_text())) == comparable(b)
     c = write_report([{**only_infeasible[0], "outcome": "fail"}], tmp_path / "c", {"seed": 0})
     assert comparable(a) != comparable(c)
+
+
+def test_results_page_sets_closed_loop_beside_open_loop(tmp_path):
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    runs, meta = tmp_path / "runs", {"seed": 0, "commit": "abc123", "machine": "x", "utc": "now", "wall_s": 120.0}
+    grid = [{"configuration": c, "seed": s, "outcome": "perfect"} for c in ("A1->C1", "B2->A1") for s in range(4)]
+    write_report(grid, runs / "franka_grid", meta)
+    write_report(grid, runs / "loop_main" / "open", meta)
+    write_report(grid, runs / "loop_main" / "closed", {**meta, "policy_overrides": {"replan_hz": 5.0}})
+    shifted = [t for t in grid if t["configuration"] == "A1->C1"]
+    write_report([{**t, "outcome": "none"} for t in shifted], runs / "loop_cup_shift" / "open", meta)
+    write_report(shifted, runs / "loop_cup_shift" / "closed", {**meta, "policy_overrides": {"replan_hz": 5.0}})
+    lines = build_results_page(runs).splitlines()
+    assert "## Closed loop vs. open loop (beyond the thesis, its 6.3)" in lines
+    cup = next(line for line in lines if line.startswith("| cup shifted 5 cm"))
+    assert "| 0.0 % [0.0–49.0] (0/4) |" in cup and "| 100.0 % [51.0–100.0] (4/4) |" in cup
+    assert "| closed higher |" in cup and "| 5.0 | 2.0 / 2.0 | 0 | `abc123` |" in cup  # [0, 49] vs [51, 100]
+    unperturbed = next(line for line in lines if line.startswith("| unperturbed, the same 1 configurations"))
+    assert "(4/4)" in unperturbed
