@@ -23,6 +23,7 @@ from .stats import compare_rates, format_rate
 #: experiment folder name -> (what, thesis figure as a fraction or None, thesis reference)
 EXPERIMENTS = {
     "franka_grid": ("Franka grid", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "franka_grid_seed7": ("Franka grid, seed 7 (never used for tuning)", 0.662, "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2": ("Kinova (no retraining), row-2 configurations", 0.625, "Table 5.7: 62.5 %"),
     "franka_row2": ("Franka, row-2 configurations", 0.542, "5.6: 54.2 %"),  # derived from franka_grid
     "ablation_full": ("ablation: full pipeline", 1.0, "Table 5.4: 8/8 (A1->C1, A2->C2)"),
@@ -159,6 +160,45 @@ def _grid_size(trials: list[dict]) -> str:
         per[t["configuration"]] = per.get(t["configuration"], 0) + 1
     lo, hi = min(per.values(), default=0), max(per.values(), default=0)
     return f"{len(per)} configurations x {lo if lo == hi else f'{lo}-{hi}'}"
+
+
+def _privileged_section(runs_dir: Path) -> str:
+    """The privileged-state baseline (robot demonstrations, true object poses + arm state, no
+    images) beside the particle policy and the visual baseline on the same split and seeds."""
+    rows = []
+    for split, (what, *_rest) in VISUAL_SPLITS.items():
+        path = runs_dir / f"visual_{split}" / "privileged" / "report.json"
+        if not path.is_file():
+            continue
+        priv = json.loads(path.read_text())
+        cells = [_all(priv["summary"]), str(priv["summary"]["infeasible"])]
+        for other in ("particle", "baseline"):
+            # the same trials: this split's report of that policy, or (particle) the main grid's matching trials
+            sources = [runs_dir / f"visual_{split}" / other / "report.json"]
+            if other == "particle" and split == "subset":
+                sources.append(runs_dir / "franka_grid" / "report.json")
+            matched = None
+            for source in sources:
+                if source.is_file() and (matched := _matched(json.loads(source.read_text()), priv)) is not None:
+                    break
+            if matched is None:
+                cells += ["–", "no report on the same seeds"]
+                continue
+            r = summarize(matched)
+            cells += [_all(r), _verdict("privileged", priv["summary"]["success"], priv["summary"]["trials"],
+                                        r["success"], r["trials"])]
+        meta = priv["meta"]
+        rows.append(f"| {what} | {' | '.join(cells)} | {meta.get('seed')} | `{meta.get('commit')}` |")
+    if not rows:
+        return ""
+    return ("\n## Privileged-state baseline\n\n"
+            "LeRobot's `diffusion` policy trained on the same 50 robot demonstrations as the visual baseline, seeing only "
+            "the objects' true poses and the arm state (`observation.environment_state`, `observation.state`; "
+            "`make baseline-privileged`): what robot data alone gives with perfect perception. Success over all "
+            "trials; a comparison is made only on the same trial seeds.\n\n"
+            "| split | privileged | infeasible | particle | privileged vs. particle | visual baseline | "
+            "privileged vs. visual | seed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
 def _valid(s: dict) -> str:
@@ -301,7 +341,8 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
     return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
-            + _differences_section(reports) + _visual_section(runs_dir) + _closed_loop_section(runs_dir)
+            + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
+            + _closed_loop_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 

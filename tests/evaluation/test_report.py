@@ -167,3 +167,18 @@ def test_results_page_sets_closed_loop_beside_open_loop(tmp_path):
     assert "| closed higher |" in cup and "| 5.0 | 2.0 / 2.0 | 0 | `abc123` |" in cup  # [0, 49] vs [51, 100]
     unperturbed = next(line for line in lines if line.startswith("| unperturbed, the same 1 configurations"))
     assert "(4/4)" in unperturbed
+
+
+def test_results_page_sets_the_privileged_baseline_beside_the_particle_policy_on_the_same_trials(tmp_path):
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    runs, meta = tmp_path / "runs", {"seed": 0, "commit": "abc123", "machine": "x", "utc": "now"}
+    grid = [{"configuration": c, "seed": s, "outcome": "perfect"} for c in ("A1->B1", "B2->A1") for s in range(4)]
+    write_report(grid, runs / "franka_grid", meta)
+    subset = [t for t in grid if t["configuration"] == "A1->B1"][:2]
+    write_report([{**t, "outcome": "none"} for t in subset], runs / "visual_subset" / "privileged",
+                 {**meta, "policy_type": "diffusion"})
+    row = next(line for line in build_results_page(runs).splitlines() if line.startswith("| A->B, A->C, B->C subset")
+               and "no report on the same seeds" in line)
+    # privileged 0/2 against the particle policy's same 2 trials of the main grid (2/2): not resolved
+    assert "| 0.0 % [0.0–65.8] (0/2) | 0 | 100.0 % [34.2–100.0] (2/2) | no clear difference |" in row
