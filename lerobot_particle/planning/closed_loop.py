@@ -121,8 +121,8 @@ class PlanServo:
     (n, 3) world-frame clouds of the first frame (the one the plan was made from);
     ``T_tool0`` (4, 4) the hand's pose then, or None without an arm (no slip estimate).
     ``start_displacement`` (4, 4): where that frame's object is relative to the env's first frame
-    (identity when the plan was made from the first frame; after a re-plan, the motion executed
-    until then); the actions returned are relative to the env's first frame.
+    (None: identity, the plan was made from the first frame; with ``plan_at_first_tick``, what the
+    hand moved until the plan's frame); the actions returned are relative to the env's first frame.
     """
 
     def __init__(self, actions, cup_cloud0, bottle_cloud0, T_tool0=None, config: ServoConfig | None = None,
@@ -145,7 +145,6 @@ class PlanServo:
         self.slip_applied = np.eye(4)
         self._slips: list[np.ndarray] = []
         self.waited = 0  # control steps the plan waited for a correction
-        self.last_command = self._start.copy()  # the displacement (4, 4) last returned
 
     @property
     def finished(self) -> bool:
@@ -198,5 +197,5 @@ class PlanServo:
             self.waited += 1
         else:
             self.step = min(self.step + 1, len(self._D) - 1)
-        A = self.last_command = self.cup_applied @ self._D[self.step] @ self.slip_applied @ self._start
+        A = self.cup_applied @ self._D[self.step] @ self.slip_applied @ self._start
         return np.concatenate([A[:3, 3], matrix_to_quaternion_wxyz(A[:3, :3])]).astype(np.float32)

@@ -29,3 +29,12 @@ def test_grid_eval_closed_loop_with_a_cup_shift(eval_checkpoint, tmp_path):
 def test_open_loop_records_no_servo(eval_checkpoint, tmp_path):
     report = grid_eval(GridEvalConfig(policy_path=str(eval_checkpoint), **GRID), tmp_path, progress=False)
     assert "servo_waited_steps" not in report["trials"][0]
+
+
+def test_plan_at_first_tick_holds_then_plans_from_a_fresh_frame(eval_checkpoint, tmp_path):
+    overrides = {"replan_hz": 5.0, "plan_at_first_tick": True}
+    report = grid_eval(GridEvalConfig(policy_path=str(eval_checkpoint), policy_overrides=overrides, **GRID), tmp_path,
+                       progress=False)
+    trial = report["trials"][0]
+    assert trial["planner_feasible"] is not None  # the plan made at the first tick is the one recorded
+    assert isinstance(trial["servo_waited_steps"], int)
