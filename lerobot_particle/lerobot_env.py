@@ -109,22 +109,35 @@ def perturbation_kwargs(cup_shift: str | dict | None, grasp_slip: str | dict | N
     """The env's perturbation arguments from JSON text (or dicts); only those that are set.
     Bad JSON is a :class:`~lerobot_particle.errors.ParticleError` naming the option; the env
     checks the values themselves."""
-    from .errors import ParticleError
 
     out = {}
     for name, value in (("cup_shift", cup_shift), ("grasp_slip", grasp_slip)):
         if value is None:
             continue
         if isinstance(value, str):
-            try:
-                value = json.loads(value)
-            except json.JSONDecodeError as exc:
-                raise ParticleError(f"{name}={value!r} is not JSON ({exc}); pass e.g. "
-                                    f"{name}='{PERTURBATION_EXAMPLES[name]}'") from None
+            value = _mapping(name, value)
         out[name] = value
     if first_frame_noise is not None:
         out["first_frame_noise"] = first_frame_noise
     return out
+
+
+def _mapping(name: str, text: str):
+    """A perturbation's value from JSON text, or from the Python form LeRobot's parser (draccus)
+    leaves of it: draccus reads ``--env.cup_shift='{"offset_m": ...}'`` as a mapping first and
+    hands the ``str`` field its ``repr``."""
+    import ast
+
+    from .errors import ParticleError
+
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        try:
+            return ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            raise ParticleError(f"{name}={text!r} is not JSON ({exc}); pass e.g. "
+                                f"{name}='{PERTURBATION_EXAMPLES[name]}'") from None
 
 
 PERTURBATION_EXAMPLES = {"cup_shift": '{"offset_m": [0.05, 0.0], "at": "tilt_onset"}',

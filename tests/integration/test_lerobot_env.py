@@ -52,3 +52,18 @@ def test_privileged_state_reaches_lerobot_as_observation_environment_state():
     bottle = info["T_world_bottle"][0]
     np.testing.assert_allclose(state[0, :3].numpy(), bottle[:3, 3], atol=1e-6)  # the bottle's true position
     vec.close()
+
+
+def test_perturbations_from_json_or_the_form_draccus_leaves():
+    import pytest
+
+    from lerobot_particle.errors import ParticleError
+    from lerobot_particle.lerobot_env import PourEnvConfig, perturbation_kwargs
+
+    want = {"cup_shift": {"offset_m": [0.05, 0.0], "at": "tilt_onset"}}
+    assert perturbation_kwargs('{"offset_m": [0.05, 0.0], "at": "tilt_onset"}', None, None) == want
+    assert perturbation_kwargs(str(want["cup_shift"]), None, None) == want  # draccus: a mapping, then its repr
+    assert PourEnvConfig(first_frame_noise=5.0).gym_kwargs["first_frame_noise"] == 5.0
+    assert "cup_shift" not in PourEnvConfig().gym_kwargs
+    with pytest.raises(ParticleError, match="cup_shift='{offset' is not JSON"):
+        perturbation_kwargs("{offset", None, None)
