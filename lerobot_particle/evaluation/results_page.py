@@ -254,15 +254,19 @@ def _differences_section(reports: dict[str, dict]) -> str:
         a, b = reports[variant]["summary"], summarize(trials)
         subset = "" if len(trials) == len(reports[reference]["trials"]) else f" (its {len(trials)} matching trials)"
         rows.append(f"| {EXPERIMENTS[variant][0]} | {EXPERIMENTS[reference][0]}{subset} | {_valid(a)} | {_valid(b)} | "
-                    f"{compare_rates(a['success'], a['valid_trials'], b['success'], b['valid_trials'])} |")
+                    f"{compare_rates(a['success'], a['valid_trials'], b['success'], b['valid_trials'])} | "
+                    f"{_all(a)} | {_all(b)} | {compare_rates(a['success'], a['trials'], b['success'], b['trials'])} |")
     if not rows:
         return ""
     return ("\n## Differences (95 % Wilson intervals)\n\n"
             "Each variant against the experiment it changes one thing of, on the same configurations and trial "
-            "seeds, success over valid trials; 'higher' or 'lower' only where the two intervals do not overlap (a "
-            "conservative test: with a few trials per variant most differences are not resolved).\n\n"
-            "| variant | reference | variant success | reference success | variant vs. reference |\n"
-            "| --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+            "seeds: success over valid (executed) trials, then over all trials (infeasible ones count as failures, "
+            "which is where a planner without the feasibility filter loses); 'higher' or 'lower' only where the two "
+            "intervals do not overlap (a conservative test: with a few trials per variant most differences are not "
+            "resolved).\n\n"
+            "| variant | reference | variant success | reference success | variant vs. reference | variant, all trials | "
+            "reference, all trials | variant vs. reference, all trials |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
 #: Thesis Table 5.1 (single sample, baseline model) and Table 5.2 (with Mahalanobis selection).

@@ -104,7 +104,9 @@ def test_results_page_calls_a_difference_only_where_the_intervals_do_not_overlap
     lines = page.splitlines()
     assert "## Differences (95 % Wilson intervals)" in page
     no_rot = next(line for line in lines if line.startswith("| ablation: no rotation correction | ablation: full"))
-    assert no_rot.endswith("| 0.0 % [0.0–32.4] (0/8) | 71.4 % [35.9–91.8] (5/7) | lower |")
+    assert "| 0.0 % [0.0–32.4] (0/8) | 71.4 % [35.9–91.8] (5/7) | lower |" in no_rot  # valid trials
+    # all trials: 0/8 against 5/8, [0, 32.4] and [30.6, 86.3] overlap
+    assert no_rot.endswith("| 0.0 % [0.0–32.4] (0/8) | 62.5 % [30.6–86.3] (5/8) | no clear difference |")
     single = next(line for line in lines if line.startswith("| ablation: single inference | ablation: full"))
     assert single.endswith("| no clear difference |")
     subset = next(line for line in lines if line.startswith("| A->B, A->C, B->C subset"))
