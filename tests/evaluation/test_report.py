@@ -121,7 +121,7 @@ def test_results_page_reads_archived_reports_without_intervals(tmp_path):
 
     archive = Path(__file__).resolve().parents[2] / "docs" / "results" / "grid"
     runs = tmp_path / "runs"
-    for name in ("franka_grid", "ablation_full", "ablation_single", "visual_subset/baseline", "visual_subset/particle"):
+    for name in ("franka_grid", "ablation_single", "visual_subset/baseline", "visual_subset/particle"):
         report = json.loads((archive / name / "report.json").read_text())
         for summary in (report["summary"], *report["per_configuration"].values()):
             for key in ("success_ci95", "perfect_ci95", "success_rate_all_trials", "success_all_trials_ci95"):
@@ -129,12 +129,12 @@ def test_results_page_reads_archived_reports_without_intervals(tmp_path):
         (runs / name).mkdir(parents=True)
         (runs / name / "report.json").write_text(json.dumps(report))
     page = build_results_page(runs)
-    full = json.loads((runs / "ablation_full" / "report.json").read_text())["summary"]
-    row = next(line for line in page.splitlines() if line.startswith("| ablation: full pipeline, 2 configurations x 4 |"))
+    full = json.loads((runs / "franka_grid" / "report.json").read_text())["summary"]
+    row = next(line for line in page.splitlines() if line.startswith("| Franka grid, 24 configurations x 4 |"))
     assert f"| {format_rate(full['success'], full['valid_trials'])} ({full['success']}/{full['valid_trials']}) |" in row
     assert f"| {format_rate(full['success'], full['trials'])} ({full['success']}/{full['trials']}) |" in row
     assert "[" in row and "nan" not in page
-    assert "| ablation: single inference | ablation: full pipeline |" in page
+    assert "| ablation: single inference | Franka grid |" in page  # the same trial seeds
 
 
 def test_comparable_reports_with_empty_cells_compare_equal(tmp_path):
