@@ -158,6 +158,17 @@ def _run_flags(workers: int | None, ray_address: str | None) -> list[str]:
         ([f"--ray-address={ray_address}"] if ray_address is not None else [])
 
 
+def _main_job_checkpoint(runs_dir: Path) -> tuple[Path, Path]:
+    """The main job's particle checkpoint in ``runs_dir`` (an :class:`EvaluationError` if it has
+    none) and the folder for the evaluations' logs (created)."""
+    checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
+    if not checkpoint.is_dir():
+        raise EvaluationError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
+    logs = runs_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    return checkpoint, logs
+
+
 def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
                     workers: int | None = None, ray_address: str | None = None) -> dict:
     """The thesis' further experiments with the main job's checkpoint (``<runs>/train``):
@@ -172,11 +183,7 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     if unknown:
         raise EvaluationError(f"unknown experiment(s) {sorted(unknown)}; valid: {sorted(EXPERIMENT_FLAGS)}")
     runs_dir = Path(runs)
-    checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
-    if not checkpoint.is_dir():
-        raise EvaluationError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
-    logs = runs_dir / "logs"
-    logs.mkdir(parents=True, exist_ok=True)
+    checkpoint, logs = _main_job_checkpoint(runs_dir)
     particle = _exe("lerobot-particle")
     times = {}
     for name, (configs, flags) in EXPERIMENT_FLAGS.items():
@@ -224,11 +231,7 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
     if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
         raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
     runs_dir = Path(runs)
-    checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
-    if not checkpoint.is_dir():
-        raise EvaluationError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
-    logs = runs_dir / "logs"
-    logs.mkdir(parents=True, exist_ok=True)
+    checkpoint, logs = _main_job_checkpoint(runs_dir)
     particle = _exe("lerobot-particle")
     times = {}
     for split, (configs, flags) in LOOP_SPLITS.items():
