@@ -142,6 +142,17 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "'auto' or host:port joins one (its nodes need this package and the checkpoint path)")
 
 
+@_reports_errors
+def _human_eval(args) -> int:
+    from .evaluation.pour_offsets import human_eval
+
+    report = human_eval(args.output, configurations=args.configurations, trials=args.trials, seed=args.seed,
+                        n_grains=args.grains)
+    print(report["table"])
+    print(f"report: {args.output}/report.json")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("baseline-eval", help="visual baseline vs. the particle policy on the same splits and seeds "
                                              "(thesis Tables 5.5, 5.6, appearance shift)")
@@ -186,6 +197,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--franka-configurations", nargs="*", default=None, help="default: all 24")
     p.add_argument("--resume", action="store_true", help="skip steps whose outputs exist")
     p.set_defaults(func=_pipeline)
+
+    p = sub.add_parser("human-eval", help="the scripted human demonstrator (the training data's) on the grid: its "
+                                          "grading and where its opening pours (the results page compares the arms)")
+    p.add_argument("--configurations", nargs="*", default=None, help="e.g. A1->C1 A2->C2 (default: all 24)")
+    p.add_argument("--trials", type=int, default=2, help="seeded demonstrations per configuration")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--output", required=True, help="folder for report.json and heatmap.png (e.g. runs/main/human_pours)")
+    p.set_defaults(func=_human_eval)
 
     p = sub.add_parser("results", help="write the results page from grid-eval reports (<runs>/<experiment>/report.json)")
     p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")

@@ -35,6 +35,7 @@ from . import grading, perturbations, scene, tasks
 from .cameras import EXTRA_CAMERAS, Camera, CameraRig
 from .drivers import make_driver
 from .errors import PourEnvError
+from .pour_geometry import DeepestTilt, deepest_tilt_offset, pour_direction
 from .sim import Simulation
 from .spaces import action_space, decode_action, environment_state, observation_space
 from .tasks import TASK_DESCRIPTION, merge_options, task_for
@@ -192,6 +193,9 @@ class PourEnv(gym.Env):
             self._physics_step(hold=True)
         sim.data.time = 0.0
         self.T_world_bottle_first = sim.T_world_bottle()  # the frame "relative" actions start from
+        self._pour = DeepestTilt(self.bottle_spec, self.cup_spec, pour_direction(bottle_xy, cup_xy))
+        self._pour.update(self.T_world_bottle_first, sim.T_world_cup, 0)
+        self._pour_cup_first = sim.T_world_cup.copy()
         self._obs = self._observe(rng, perturb.fired_first_frame(opts["depth_noise_std"]))
         info.update(self._info())
         info["configuration"] = self.configuration.name
@@ -229,6 +233,8 @@ class PourEnv(gym.Env):
         if not self.sim_fault:
             self._driver.end_of_period(self.step_count)
         self.step_count += 1
+        if not self.sim_fault:
+            self._pour.update(sim.T_world_bottle(), sim.T_world_cup, self.step_count)
         terminated = bool(self.sim_fault) or self._driver.finished(self.time_s)
         if terminated:
             self._terminated = f"sim_fault {self.sim_fault}" if self.sim_fault else "the demonstration ended"
@@ -260,7 +266,8 @@ class PourEnv(gym.Env):
     def _info(self):
         sim = self._sim
         info = {"T_world_bottle": sim.T_world_bottle(), "T_world_cup": sim.T_world_cup.copy(), "time_s": self.time_s,
-                "sim_fault": self.sim_fault, "obs_age": self._obs_age, "particles_visible_px": dict(sim.visible)}
+                "sim_fault": self.sim_fault, "obs_age": self._obs_age, "particles_visible_px": dict(sim.visible),
+                "pour_geometry": dict(self._pour.offset)}
         if self.sim_fault:
             # not graded; same keys as a graded step (-1 = unknown) so vectorised infos stack
             info.update(grains={"in_cup": -1, "in_bottle": -1, "spilled": -1, "total": self.n_grains, "moving": -1},
@@ -287,6 +294,12 @@ class PourEnv(gym.Env):
     def info_T_world_bottle(self) -> np.ndarray:
         """4x4 pose of the bottle frame (base centre) in the world frame."""
         return self._sim.T_world_bottle()
+
+    def pour_offset_of(self, T_world_bottle_seq) -> dict:
+        """``info["pour_geometry"]`` for bottle poses (K, 4, 4) of this episode's scene that were not
+        simulated (e.g. a plan's), against the cup as it stood at reset (gym_pour.pour_geometry)."""
+        return deepest_tilt_offset(T_world_bottle_seq, self._pour_cup_first, self.bottle_spec, self.cup_spec,
+                                   self._pour.direction)
 
     def grain_positions(self) -> np.ndarray:
         """(n_grains, 3) grain centres, world frame (m)."""

@@ -170,6 +170,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
     from lerobot.envs.utils import preprocess_observation
 
     obs, info = env.reset(seed=seed)
+    T_world_bottle_first = info["T_world_bottle"]
     policy.reset()
     torch.manual_seed(seed)  # the diffusion samples: a trial replays exactly from its seed
     t0 = time.perf_counter()
@@ -192,6 +193,10 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
     feasibility = plans[0].feasibility if plans else None
     servos = getattr(policy, "servos", None)  # the particle policy's closed loop
     outcome = info.get("outcome", "none")
+    plan_geometry = None
+    if plans and hasattr(env.unwrapped, "pour_offset_of"):  # the bottle where the plan means it to go
+        P = plans[0].poses_world
+        plan_geometry = env.unwrapped.pour_offset_of(P @ np.linalg.inv(P[0]) @ T_world_bottle_first)
     if info.get("infeasible"):
         outcome = "infeasible"
     elif info.get("sim_fault"):
@@ -212,6 +217,9 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         # closed loop: control steps the plan waited for its corrections (per scene; one here)
         **({"servo_waited_steps": servos[0].waited} if servos else {}),
         "episode_s": time.perf_counter() - t0,
+        # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
+        **({"pour_geometry": info["pour_geometry"]} if "pour_geometry" in info else {}),
+        **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}
                               for name, p in info["perturbations"].items()}} if "perturbations" in info else {}),

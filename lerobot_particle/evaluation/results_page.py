@@ -201,6 +201,59 @@ def _privileged_section(runs_dir: Path) -> str:
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
+#: reports whose trials carry pour offsets, in the order the page shows them
+POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demonstrator)",
+                       "franka_grid": "Franka grid", "franka_grid_seed7": "Franka grid, seed 7",
+                       "kinova_row2": "Kinova, row 2"}
+
+
+def _cm(q: dict | None, degrees: bool = False) -> str:
+    """'median [q25 – q75]' in cm (or degrees)."""
+    if q is None:
+        return "–"
+    k = 1.0 if degrees else 100.0
+    return f"{k * q['median']:.1f} [{k * q['q25']:.1f} – {k * q['q75']:.1f}]"
+
+
+def _pour_offset_section(runs_dir: Path) -> str:
+    """Where the opening was at the deepest tilt (gym_pour.pour_geometry): the human
+    demonstrations, the plans (the bottle where the plan meant it to go) and the arms."""
+    from .pour_offsets import offset_summary
+
+    rows = []
+    for name, what in POUR_OFFSET_SOURCES.items():
+        path = runs_dir / name / "report.json"
+        if not path.is_file():
+            continue
+        report = json.loads(path.read_text())
+        meta = report["meta"]
+        kinds = [("pour_geometry", "demonstrated" if name == "human_pours" else "executed")]
+        if name != "human_pours":
+            kinds.append(("plan_pour_geometry", "planned"))
+        for key, kind in kinds:
+            summary = offset_summary(report["trials"], key)
+            if summary is None:
+                continue
+            for part, suffix in (("all", ""), ("success", " (successes)"), ("failure", " (failures)")):
+                s = summary[part]
+                if not s["n"] or (part != "all" and name == "human_pours"):
+                    continue
+                rows.append(f"| {what}, {kind}{suffix} "
+                            f"| {s['n']} | {_cm(s['tilt_deg'], degrees=True)} | {_cm(s['above_rim_m'])} | "
+                            f"{_cm(s['along_pour_m'])} | {_cm(s['toward_robot_m'])} | {_cm(s['lateral_m'])} | "
+                            f"{_cm(s['radial_m'])} | {meta.get('seed')} | `{meta.get('commit')}` |")
+    if not rows:
+        return ""
+    return ("\n## Where the opening pours\n\n"
+            "The bottle opening's offset from the cup's rim centre at the deepest tilt of each trial "
+            "(`info[\"pour_geometry\"]`, docs/gym_pour.md), median [quartiles] in cm: *demonstrated* by the scripted "
+            "human of the training data (`lerobot-particle human-eval`, the same grid and trial seeds), *planned* (the "
+            "plan's displacements applied to the observed start: where the plan means the bottle to go) and *executed* "
+            "by the arm. Along the pour: < 0 short of the cup's axis, on the bottle's side.\n\n"
+            "| source | trials | tilt (°) | above the rim | along the pour | toward the robot | lateral | from the axis "
+            "| seed | commit |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
 def _valid(s: dict) -> str:
     """Success over the executed trials with its 95 % interval and counts."""
     return f"{format_rate(s['success'], s['valid_trials'])} ({s['success']}/{s['valid_trials']})"
@@ -346,7 +399,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
     )
     return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
-            + _closed_loop_section(runs_dir)
+            + _closed_loop_section(runs_dir) + _pour_offset_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 
