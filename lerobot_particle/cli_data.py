@@ -14,7 +14,7 @@ def _collect(args) -> int:
 
     noise = TrackerNoise(depth_std_at_1m_m=args.depth_noise, drift_std_m=args.drift, lost_track_fraction=args.lost_tracks)
     cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
-                        configurations=args.configurations, noise=noise)
+                        configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter)
     ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite)
     rate = 60.0 * cfg.num_demos / max(stats["seconds"], 1e-9)
     print(f"Wrote {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) to {args.output} "
@@ -79,6 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup", default="original")
     p.add_argument("--bottle", default="original")
     p.add_argument("--configurations", nargs="*", default=None, help="grid configurations like A1->C1 (default: all 24)")
+    p.add_argument("--position-jitter", type=float, default=0.003, metavar="METRES",
+                   help="objects uniformly within this many metres (per axis) of their grid points (0.003; up to 0.10: "
+                        "continuous placements, anywhere between the grid points)")
     p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std at 1 m (m)")
     p.add_argument("--drift", type=float, default=0.0005, help="tracker drift per frame (m)")
     p.add_argument("--lost-tracks", type=float, default=0.03, help="fraction of particles that slip off the object")

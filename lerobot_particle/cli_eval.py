@@ -64,7 +64,7 @@ def _grid_eval(args) -> int:
                          episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
                          policy_overrides=overrides, torch_threads=args.torch_threads, perturbations=perturbations,
-                         **_run_options(args))
+                         position_jitter_m=args.position_jitter, **_run_options(args))
     report = grid_eval(cfg, args.output)
     print(report["table"])
     print(f"report: {args.output}/report.json, heat map: {args.output}/heatmap.png")
@@ -247,6 +247,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         '\'{"offset_m": [0, 0, -0.015], "rotation_deg": [0, 10, 0], "at": 30}\'')
     p.add_argument("--first-frame-noise", type=float, default=None, metavar="FACTOR",
                    help="perturbation: the first observation's depth noise times FACTOR (e.g. 5)")
+    p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
+                   help="objects placed uniformly within this many metres (per axis) of their grid points (default: "
+                        "gym_pour's 0.003; up to 0.10: off the grid, anywhere between the grid points)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch threads per trial, in every worker alike (a trial's numbers must not depend on how it ran)")
     _add_run_options(p)

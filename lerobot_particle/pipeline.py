@@ -133,6 +133,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     return summary
 
 
+#: The off-grid split: each object uniformly within this many metres (per axis) of its grid point
+OFF_GRID_JITTER_M = 0.10
 #: The two configurations of the thesis' ablation study (5.3.2) and unseen objects (5.5).
 ABLATION_CONFIGURATIONS = ["A1->C1", "A2->C2"]
 #: Experiment -> (configurations (None: all 24), grid-eval flags). The thesis ran its ablations
@@ -149,6 +151,9 @@ EXPERIMENT_FLAGS = {
     "cup_green": (list(BASELINE_CONFIGURATIONS), ["--cup", "green"]),
     "cup_yellow": (list(BASELINE_CONFIGURATIONS), ["--cup", "yellow"]),
     "bottle_tall": (list(BASELINE_CONFIGURATIONS), ["--bottle", "tall"]),
+    # beyond the thesis: bottle and cup anywhere within 10 cm (per axis) of their grid points,
+    # i.e. between the grid points the demonstrations were collected at (+-3 mm)
+    "off_grid": (None, ["--position-jitter", str(OFF_GRID_JITTER_M)]),
 }
 
 

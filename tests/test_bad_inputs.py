@@ -456,6 +456,7 @@ CASES = [
     Case("collect-lost-tracks-negative", COLLECT + ["--lost-tracks", "-0.1"], ("--lost-tracks",)),
     Case("collect-lost-tracks-nan", COLLECT + ["--lost-tracks", "nan"], ("--lost-tracks", "nan")),
     Case("collect-depth-noise-negative", COLLECT + ["--depth-noise", "-0.001"], ("--depth-noise",)),
+    Case("collect-position-jitter-too-far", COLLECT + ["--position-jitter", "0.2"], ("--position-jitter", "0.2", "[0, 0.10]")),
     Case("collect-depth-noise-mm", COLLECT + ["--depth-noise", "2"], ("--depth-noise", "millimetres")),
     Case("collect-depth-noise-inf", COLLECT + ["--depth-noise", "inf"], ("--depth-noise", "inf")),
     Case("collect-drift-huge", COLLECT + ["--drift", "1"], ("--drift",)),

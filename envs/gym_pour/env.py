@@ -63,7 +63,8 @@ class PourEnv(gym.Env):
       depth_dropout*: fraction of invalid depth pixels (default 0).
       obs_every: refresh the rendered observation every k steps (1 = every step, 0 = only at
         reset; stale observations are reported with info["obs_age"]).
-      position_jitter_m*: uniform jitter of both objects around their grid points (default 3 mm).
+      position_jitter_m*: uniform jitter of both objects around their grid points (default 3 mm;
+        up to 0.10 m, half the grid spacing: anywhere between the grid points; info["placement"]).
       start_lift_m*: robot envs: the bottle starts grasped this high above its grid point
         (default 0: standing on the table). Thesis 5.2 evaluates the pour with the bottle
         already in the hand; 0.09 m is where the human demonstrations' *pour* phase starts.
@@ -169,9 +170,7 @@ class PourEnv(gym.Env):
             driver.bind(sim)
         rng = self.np_random
         sim.reset_episode()
-        jit = opts["position_jitter_m"]
-        cup_xy = self.configuration.cup_xy_m + rng.uniform(-jit, jit, 2)
-        bottle_xy = self.configuration.bottle_xy_m + rng.uniform(-jit, jit, 2)
+        cup_xy, bottle_xy = self._placement(rng, opts["position_jitter_m"])
         perturb.place_cup(cup_xy)
         sim.place_cup(cup_xy)
         lift = float(opts["start_lift_m"])
@@ -199,8 +198,21 @@ class PourEnv(gym.Env):
         self._obs = self._observe(rng, perturb.fired_first_frame(opts["depth_noise_std"]))
         info.update(self._info())
         info["configuration"] = self.configuration.name
+        info["placement"] = {"bottle_xy_m": [float(v) for v in bottle_xy], "cup_xy_m": [float(v) for v in cup_xy]}
         info["camera"] = self.camera_info()
         return _copy_obs(self._obs), info
+
+    def _placement(self, rng, jitter_m: float):
+        """Cup and bottle xy (m): the configuration's grid points jittered uniformly by up to
+        ``jitter_m`` per axis; drawn again while the centres are closer than
+        ``tasks.MIN_OBJECT_SEPARATION_M`` (only possible off the grid, above 3 cm)."""
+        for _ in range(1000):
+            cup_xy = self.configuration.cup_xy_m + rng.uniform(-jitter_m, jitter_m, 2)
+            bottle_xy = self.configuration.bottle_xy_m + rng.uniform(-jitter_m, jitter_m, 2)
+            if np.linalg.norm(cup_xy - bottle_xy) >= tasks.MIN_OBJECT_SEPARATION_M:
+                return cup_xy, bottle_xy
+        raise PourEnvError(f"no placement of {self.configuration.name} with position_jitter_m={jitter_m} keeps the "
+                           f"objects {tasks.MIN_OBJECT_SEPARATION_M} m apart")
 
     # ------------------------------------------------------------------ stepping
     def _physics_step(self, hold=False):

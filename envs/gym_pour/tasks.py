@@ -161,8 +161,12 @@ def check_camera_names(name: str, v, valid=None) -> tuple:
 MAX_START_LIFT_M = 0.3
 # the closest bottle/cup grid points are 20 cm apart; jittering both by up to 3 cm per axis
 # keeps them 20 - 2 * sqrt(2) * 3 = 11.5 cm apart, more than the widest bottle and cup radii
-# together (3.6 + 5.6 cm): the objects never overlap
-MAX_POSITION_JITTER_M = 0.03
+# together (3.6 + 5.6 cm): the objects never overlap. Up to half the grid spacing (10 cm)
+# places them anywhere between the grid points (off the grid); a draw that brings the centres
+# closer than MIN_OBJECT_SEPARATION_M is drawn again (never the case up to 3 cm, so on-grid
+# episodes draw exactly what they always drew).
+MAX_POSITION_JITTER_M = 0.10
+MIN_OBJECT_SEPARATION_M = 0.115
 # depth noise std at 1 m: 5 cm is 25 x the default (2 mm); beyond that a cloud is noise
 MAX_DEPTH_NOISE_STD_M = 0.05
 
@@ -195,7 +199,8 @@ def check_options(o: dict):
     if "position_jitter_m" in o:
         check_real("position_jitter_m", o["position_jitter_m"], 0.0, MAX_POSITION_JITTER_M,
                    "pass e.g. position_jitter_m=0.003 (the default)",
-                   " m per axis (more would let bottle and cup overlap)")
+                   " m per axis (0.03 and less: around the grid points; up to 0.10, half the grid spacing: "
+                   "anywhere between them)")
     if "start_lift_m" in o:
         check_real("start_lift_m", o["start_lift_m"], 0.0, MAX_START_LIFT_M,
                    "pass e.g. start_lift_m=0.09 (where the human pours start) or 0 (on the table)", " m")

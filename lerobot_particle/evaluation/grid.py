@@ -48,6 +48,8 @@ class GridEvalConfig:
     torch_threads: int = 1  # torch threads per trial: a trial's numbers must not depend on the thread count
     # gym_pour perturbations of every trial: {"cup_shift": {...}, "grasp_slip": {...}, "first_frame_noise": 5.0}
     perturbations: dict = field(default_factory=dict)
+    # None: gym_pour's default (3 mm around the grid points); up to 0.10 m: off the grid, anywhere between them
+    position_jitter_m: float | None = None
 
 
 ENV_IDS = {"franka": "gym_pour/PourFranka-v0", "kinova": "gym_pour/PourKinova-v0"}
@@ -171,6 +173,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
 
     obs, info = env.reset(seed=seed)
     T_world_bottle_first = info["T_world_bottle"]
+    placement = info.get("placement")  # where the objects stood (xy, m)
     policy.reset()
     torch.manual_seed(seed)  # the diffusion samples: a trial replays exactly from its seed
     t0 = time.perf_counter()
@@ -218,6 +221,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         **({"servo_waited_steps": servos[0].waited} if servos else {}),
         "episode_s": time.perf_counter() - t0,
         # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
+        **({"placement": placement} if placement is not None else {}),
         **({"pour_geometry": info["pour_geometry"]} if "pour_geometry" in info else {}),
         **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
@@ -301,6 +305,14 @@ def check_grid_config(cfg: GridEvalConfig) -> list[str]:
     if not isinstance(cfg.policy_overrides, dict):
         raise EvaluationError(f"policy overrides must be a dict of field -> value, got {cfg.policy_overrides!r}")
     check_perturbations(cfg.perturbations)
+    if cfg.position_jitter_m is not None:
+        from gym_pour import tasks
+        from gym_pour.errors import PourEnvError
+
+        try:
+            tasks.check_options({"position_jitter_m": cfg.position_jitter_m})
+        except PourEnvError as exc:
+            raise EvaluationError(str(exc)) from None
     return configuration_list(cfg.configurations)
 
 
@@ -342,7 +354,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device, env_id=ENV_IDS[cfg.robot],
                    env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains,
                                "max_episode_steps": cfg.episode_length, "start_lift_m": cfg.start_lift_m,
-                               "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations)},
+                               "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
+                               **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m})},
                    torch_threads=cfg.torch_threads)
     tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
@@ -360,6 +373,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     meta = {**provenance(cfg.seed), "robot": cfg.robot, "policy_path": str(cfg.policy_path), "trials_per_cell": cfg.trials,
             "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
             "start_lift_m": cfg.start_lift_m, "appearance": cfg.appearance, "perturbations": cfg.perturbations,
+            **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),
             "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",

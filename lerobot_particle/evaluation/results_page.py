@@ -35,6 +35,7 @@ EXPERIMENTS = {
     "cup_yellow": ("unseen yellow cup (7.2 cm)", 0.0, "Table 5.6: 0 %"),
     "bottle_tall": ("unseen bottle (24.5 cm, 2.8 cm opening)", 0.25, "Table 5.6: 2/8"),
     "random_order": ("ablation: random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
+    "off_grid": ("off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)", None, "–"),
 }
 
 
@@ -279,7 +280,7 @@ def _pct(x) -> str:
 COMPARISONS = {
     **{name: ("ablation_full", "franka_grid")
        for name in ("ablation_no_rotation", "ablation_single", "ablation_no_feasibility", "random_order",
-                    "cup_white", "cup_green", "cup_yellow", "bottle_tall")},
+                    "cup_white", "cup_green", "cup_yellow", "bottle_tall", "off_grid")},
     "kinova_row2": ("franka_row2",),
 }
 

@@ -34,6 +34,8 @@ class CollectConfig:
     cup: str = "original"
     bottle: str = "original"
     configurations: list | None = None  # names or indices; None: all 24
+    # objects uniformly within this many metres (per axis) of their grid points; up to 0.10: off the grid
+    position_jitter_m: float = 0.003
     noise: TrackerNoise = field(default_factory=TrackerNoise)
 
     def __post_init__(self):
@@ -54,6 +56,10 @@ class CollectConfig:
         if self.configurations is not None and len(self.configurations) == 0:
             raise ParticleDataError("configurations (--configurations): an empty list; name at least one (e.g. A1->C1) "
                                     "or leave the option out for all 24")
+        if isinstance(self.position_jitter_m, bool) or not isinstance(self.position_jitter_m, (int, float)) or not (
+                0.0 <= self.position_jitter_m <= 0.10):
+            raise ParticleDataError(f"position_jitter_m (--position-jitter) {self.position_jitter_m!r}: expected metres "
+                                    f"in [0, 0.10] (0.003: around the grid points; 0.10: anywhere between them)")
         if not isinstance(self.noise, TrackerNoise):
             raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
 
@@ -71,7 +77,8 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
 
     base = env.unwrapped
     obs, info = env.reset(seed=seed, options={"configuration": configuration, "n_grains": cfg.n_grains,
-                                              "cup": cfg.cup, "bottle": cfg.bottle})
+                                              "cup": cfg.cup, "bottle": cfg.bottle,
+                                              "position_jitter_m": float(cfg.position_jitter_m)})
     camera = camera_model(env)
     label_of = {name: gym_pour.scene.LABELS[name] for name in OBJECTS}
     segmenter = LabelSegmenter(label_of)
@@ -143,7 +150,8 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
 
     source = {"kind": "simulation", "env": "gym_pour/PourHuman-v0", "tracker": "SimulatedTracker",
               "noise": cfg.noise.to_dict(), "seed": cfg.seed, "n_grains": cfg.n_grains, "cup": cfg.cup,
-              "bottle": cfg.bottle, "segmenter": "LabelSegmenter (simulator segmentation)"}
+              "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),
+              "segmenter": "LabelSegmenter (simulator segmentation)"}
     try:
         ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
                                fps=int(env.metadata["render_fps"]), overwrite=overwrite,

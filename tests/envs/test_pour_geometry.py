@@ -101,3 +101,26 @@ def test_pour_offset_of_a_plan_uses_the_scene_at_reset():
         assert still[k] == pytest.approx(info["pour_geometry"][k], abs=1e-9)
     assert set(pg.FIELDS) <= set(info["pour_geometry"])
     env.close()
+
+
+def test_off_grid_placements_stay_apart_and_on_grid_ones_are_never_redrawn():
+    from gym_pour import tasks
+
+    # up to 3 cm per axis the closest grid points (20 cm) stay farther apart than the minimum:
+    # on-grid episodes draw exactly once, as they always did
+    assert 0.20 - 2 * math.sqrt(2) * 0.03 > tasks.MIN_OBJECT_SEPARATION_M
+    env = gym.make("gym_pour/PourHuman-v0", n_grains=4, obs_every=0, image_size=(16, 20)).unwrapped
+    seen = []
+    for seed in range(12):
+        _, info = env.reset(seed=seed, options={"configuration": "A1->B1", "position_jitter_m": 0.10})
+        b, c = np.array(info["placement"]["bottle_xy_m"]), np.array(info["placement"]["cup_xy_m"])
+        assert np.linalg.norm(b - c) >= tasks.MIN_OBJECT_SEPARATION_M
+        assert np.all(np.abs(b - env.configuration.bottle_xy_m) <= 0.10)
+        assert np.all(np.abs(c - env.configuration.cup_xy_m) <= 0.10)
+        np.testing.assert_allclose(info["T_world_bottle"][:2, 3], b, atol=2e-3)  # the bottle stands there
+        seen.append(np.abs(b - env.configuration.bottle_xy_m).max())
+    assert max(seen) > 0.05  # really off the grid, not a 3 mm jitter
+    _, again = env.reset(seed=3, options={"configuration": "A1->B1", "position_jitter_m": 0.10})
+    _, first = env.reset(seed=3, options={"configuration": "A1->B1", "position_jitter_m": 0.10})
+    assert again["placement"] == first["placement"]  # seeded
+    env.close()

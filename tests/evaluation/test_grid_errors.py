@@ -26,6 +26,7 @@ from lerobot_particle.evaluation.grid import GridEvalConfig, check_grid_config
     (["--grasp-slip", '{"offset_m": [0, 0, 0.1], "rotation_deg": [0, 0, 0], "at": 5}'], "grasp_slip['offset_m']"),
     (["--grasp-slip", '{"offset_m": [0, 0, 0], "rotation_deg": [0, 0, 0], "at": -1}'], "it must be a step index"),
     (["--first-frame-noise", "-1"], "first_frame_noise=-1.0 is invalid"),
+    (["--position-jitter", "0.5"], "position_jitter_m=0.5 (float) is invalid: it must be a number in [0.0, 0.1]"),
     (["--policy-override", "replan_hz=-2"], "replan_hz: expected 0 (open loop) up to control_hz"),
     (["--policy-override", "replan_hz=50"], "replan_hz: expected 0 (open loop) up to control_hz"),
 ])
