@@ -280,3 +280,34 @@ def round_object_axis(points, top_quantile: float = 0.95) -> tuple[np.ndarray, n
     s = (z_mid - z_low) / (z_high - z_low)
     point = np.array([*(c_low + s * (c_high - c_low)), z_mid])
     return point, direction, float(np.quantile(pts[:, 2], top_quantile))
+
+
+def remove_spin(poses, axis=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Poses (T, 4, 4) whose rotation since the first pose keeps only its *swing*: the part
+    that moves the object's ``axis`` (a unit vector in the poses' frame, the object's own axis
+    at the first pose: vertical for an upright bottle), without the *twist* about that axis
+    (swing-twist decomposition, ``R_t R_0ᵀ = R_swing R_twist``). For an object symmetric
+    about the axis the twist changes no surface point's path, only where a hand holds it:
+    Kabsch on generated, not quite rigid clouds reads tens of degrees of such spin (thesis
+    5.3: the clouds' non-rigidity), which the arm would otherwise follow. The axis moves
+    exactly as before, the translations are unchanged, and the spin is left to the planner.
+    """
+    from scipy.spatial.transform import Rotation
+
+    P = np.asarray(poses, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (4, 4) or len(P) == 0 or not np.all(np.isfinite(P)):
+        raise GeometryError(f"poses: expected a finite (T, 4, 4) sequence, got shape {P.shape}")
+    u = np.asarray(axis, dtype=np.float64)
+    if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) < 1e-9:
+        raise GeometryError(f"axis: expected a non-zero 3-vector, got {axis!r}")
+    u = u / np.linalg.norm(u)
+    R0 = P[0, :3, :3]
+    q = Rotation.from_matrix(P[:, :3, :3] @ R0.T).as_quat()  # (x, y, z, w)
+    twist = np.concatenate([(q[:, :3] @ u)[:, None] * u, q[:, 3:]], axis=1)
+    norm = np.linalg.norm(twist, axis=1)
+    # a half turn about an axis normal to u has no twist part: the twist is then the identity
+    twist = np.where(norm[:, None] > 1e-9, twist / np.maximum(norm, 1e-12)[:, None], [0.0, 0.0, 0.0, 1.0])
+    swing = Rotation.from_quat(q) * Rotation.from_quat(twist).inv()
+    out = P.copy()
+    out[:, :3, :3] = swing.as_matrix() @ R0
+    return out

@@ -41,7 +41,10 @@ class PlannerConfig:
     chained Kabsch; ``start_anchor_fraction``: the generated first frame's offset from the
     observed cloud fades out over this share of the plan, so the motion is executed relative
     to the target; retiming keeps one step below ``max_rotation_step_deg`` and
-    ``max_translation_step_m`` (0 disables it).
+    ``max_translation_step_m`` (0 disables it). ``execution_free_spin``: the object is round
+    about its own axis (vertical at the first frame), so the poses keep only the swing of the
+    generated rotation (:func:`~lerobot_particle.geometry.remove_spin`): the spin that Kabsch
+    reads from a generated cloud moves no point of a round bottle but turns the hand about it.
 
     Feasibility for ``feasibility_arm`` (None: off): at most ``feasibility_max_candidates``
     candidates in order of D_M², each with both pose references and each spin of
@@ -59,6 +62,7 @@ class PlannerConfig:
     start_anchor_fraction: float = 0.5
     max_rotation_step_deg: float = 5.0
     max_translation_step_m: float = 0.015
+    execution_free_spin: bool = False
     feasibility_arm: str | None = None
     feasibility_min_margin_deg: float = 2.0
     feasibility_spins_deg: tuple[float, ...] = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
@@ -217,6 +221,8 @@ class Planner:
         poses = plan.poses
         if cfg.start_anchor_fraction > 0:
             poses = g.anchor_start(poses, moving_cup.mean(axis=0) - plan.track[0].mean(axis=0), cfg.start_anchor_fraction)
+        if cfg.execution_free_spin:
+            poses = g.remove_spin(poses)
         if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses

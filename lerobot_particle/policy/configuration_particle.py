@@ -179,6 +179,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     max_rotation_step_deg: float = _PLANNER.max_rotation_step_deg
     max_translation_step_m: float = _PLANNER.max_translation_step_m
     start_anchor_fraction: float = _PLANNER.start_anchor_fraction
+    execution_free_spin: bool = _PLANNER.execution_free_spin
     pose_reference: str = _PLANNER.pose_reference
     feasibility_arm: str | None = _PLANNER.feasibility_arm
     feasibility_min_margin_deg: float = _PLANNER.feasibility_min_margin_deg

@@ -10,6 +10,7 @@ from lerobot_particle.geometry import (
     kabsch_umeyama,
     pca_pose,
     poses_from_track,
+    remove_spin,
     rotation_angle,
     synthetic_pour,
 )
@@ -204,3 +205,39 @@ def test_poses_from_track_references_agree_on_rigid_tracks_and_differ_under_jitt
     assert err(poses_from_track(noisy, "first")) < err(poses_from_track(noisy))  # no accumulated drift
     with pytest.raises(GeometryError, match="reference"):
         poses_from_track(track, "last")
+
+
+def _pose(R, t) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+def test_remove_spin_keeps_the_swing_and_drops_the_twist(rng):
+    R0 = Rotation.random(random_state=1).as_matrix()  # any first pose (a PCA frame)
+    up = np.array([0.0, 0.0, 1.0])
+    swings = [Rotation.from_rotvec(np.radians(a) * np.array([1.0, 0.3, 0.0]) / np.hypot(1, 0.3)) for a in (0, 40, 90, 135)]
+    twists = [Rotation.from_rotvec(np.radians(a) * up) for a in (0, 25, -70, 170)]
+    poses = np.stack([_pose((s * t).as_matrix() @ R0, rng.normal(size=3)) for s, t in zip(swings, twists)])
+    out = remove_spin(poses)
+    for k, s in enumerate(swings):
+        np.testing.assert_allclose(out[k, :3, :3], s.as_matrix() @ R0, atol=1e-9)  # the twist is gone
+        np.testing.assert_allclose(out[k, :3, 3], poses[k, :3, 3])  # translations unchanged
+        rel, rel_out = poses[k, :3, :3] @ R0.T, out[k, :3, :3] @ R0.T
+        np.testing.assert_allclose(rel_out @ up, rel @ up, atol=1e-9)  # the axis moves exactly as before
+        assert np.linalg.det(out[k, :3, :3]) == pytest.approx(1.0)
+    np.testing.assert_allclose(remove_spin(out), out, atol=1e-9)  # idempotent
+
+
+def test_remove_spin_about_another_axis_and_bad_input():
+    axis = np.array([1.0, 0.0, 0.0])
+    spin = Rotation.from_rotvec([0.8, 0.0, 0.0]).as_matrix()  # a pure twist about x
+    poses = np.stack([np.eye(4), _pose(spin, [0.1, 0.0, 0.0])])
+    np.testing.assert_allclose(remove_spin(poses, axis)[1, :3, :3], np.eye(3), atol=1e-12)
+    half_turn = Rotation.from_rotvec([0.0, math.pi, 0.0]).as_matrix()  # normal to the axis: no twist part
+    np.testing.assert_allclose(remove_spin(np.stack([np.eye(4), _pose(half_turn, [0, 0, 0])]), axis)[1, :3, :3],
+                               half_turn, atol=1e-9)
+    with pytest.raises(GeometryError, match=r"\(T, 4, 4\)"):
+        remove_spin(np.eye(4))
+    with pytest.raises(GeometryError, match="non-zero 3-vector"):
+        remove_spin(poses, (0.0, 0.0, 0.0))
