@@ -74,7 +74,7 @@ def _grid_eval(args) -> int:
 def _results(args) -> int:
     from .evaluation.results_page import write_results_page
 
-    path = write_results_page(args.runs, args.output, validation=args.validation)
+    path = write_results_page(args.runs, args.output, validation=args.validation, title=args.title)
     print(f"wrote {path}")
     if args.archive:  # keep the reports the page was made from beside it, so it can be regenerated
         import shutil
@@ -211,6 +211,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")
     p.add_argument("--output", default="docs/results.md")
     p.add_argument("--archive", default=None, help="also copy the reports here (e.g. docs/results/grid)")
+    p.add_argument("--title", default="Results in simulation (gym_pour)", help="the page's heading")
     p.add_argument("--validation", default=None,
                    help="a validate run's validation.json (default: <runs>/validation/ or <runs>/../validation/)")
     p.set_defaults(func=_results)

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 
 from .errors import EvaluationError
-from .report import summarize, table_5_3
+from .report import NOT_EXECUTED, summarize, table_5_3
 from .stats import compare_rates, format_rate
 
 #: experiment folder name -> (what, thesis figure as a fraction or None, thesis reference)
@@ -36,6 +36,8 @@ EXPERIMENTS = {
     "bottle_tall": ("unseen bottle (24.5 cm, 2.8 cm opening)", 0.25, "Table 5.6: 2/8"),
     "random_order": ("ablation: random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
     "off_grid": ("off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)", None, "–"),
+    "franka_free_spin": ("Franka grid, execution_free_spin (the generated spin about the bottle axis dropped)", None, "–"),
+    "kinova_free_spin": ("Kinova row 2, execution_free_spin", None, "–"),
 }
 
 
@@ -205,7 +207,8 @@ def _privileged_section(runs_dir: Path) -> str:
 #: reports whose trials carry pour offsets, in the order the page shows them
 POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demonstrator)",
                        "franka_grid": "Franka grid", "franka_grid_seed7": "Franka grid, seed 7",
-                       "kinova_row2": "Kinova, row 2"}
+                       "kinova_row2": "Kinova, row 2", "franka_free_spin": "Franka grid, execution_free_spin",
+                       "kinova_free_spin": "Kinova, row 2, execution_free_spin", "off_grid": "off the grid (Franka)"}
 
 
 def _cm(q: dict | None, degrees: bool = False) -> str:
@@ -232,12 +235,14 @@ def _pour_offset_section(runs_dir: Path) -> str:
         if name != "human_pours":
             kinds.append(("plan_pour_geometry", "planned"))
         for key, kind in kinds:
-            summary = offset_summary(report["trials"], key)
+            # executed: the trials the arm executed (an infeasible one stopped before it poured)
+            trials = [t for t in report["trials"] if kind != "executed" or t.get("outcome") not in NOT_EXECUTED]
+            summary = offset_summary(trials, key)
             if summary is None:
                 continue
             for part, suffix in (("all", ""), ("success", " (successes)"), ("failure", " (failures)")):
                 s = summary[part]
-                if not s["n"] or (part != "all" and name == "human_pours"):
+                if not s["n"] or (part != "all" and kind != "executed"):
                     continue
                 rows.append(f"| {what}, {kind}{suffix} "
                             f"| {s['n']} | {_cm(s['tilt_deg'], degrees=True)} | {_cm(s['above_rim_m'])} | "
@@ -250,7 +255,8 @@ def _pour_offset_section(runs_dir: Path) -> str:
             "(`info[\"pour_geometry\"]`, docs/gym_pour.md), median [quartiles] in cm: *demonstrated* by the scripted "
             "human of the training data (`lerobot-particle human-eval`, the same grid and trial seeds), *planned* (the "
             "plan's displacements applied to the observed start: where the plan means the bottle to go) and *executed* "
-            "by the arm. Along the pour: < 0 short of the cup's axis, on the bottle's side.\n\n"
+            "by the arm (its executed trials, split by success). Along the pour: < 0 short of the cup's axis, on the bottle's "
+            "side.\n\n"
             "| source | trials | tilt (°) | above the rim | along the pour | toward the robot | lateral | from the axis "
             "| seed | commit |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
@@ -282,6 +288,8 @@ COMPARISONS = {
        for name in ("ablation_no_rotation", "ablation_single", "ablation_no_feasibility", "random_order",
                     "cup_white", "cup_green", "cup_yellow", "bottle_tall", "off_grid")},
     "kinova_row2": ("franka_row2",),
+    "franka_free_spin": ("franka_grid",),
+    "kinova_free_spin": ("kinova_row2",),
 }
 
 
@@ -404,8 +412,8 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 
-def write_results_page(runs_dir, output, validation=None) -> Path:
+def write_results_page(runs_dir, output, validation=None, title: str = "Results in simulation (gym_pour)") -> Path:
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
-    output.write_text(build_results_page(runs_dir, validation=validation))
+    output.write_text(build_results_page(runs_dir, validation=validation, title=title))
     return output

@@ -82,4 +82,5 @@ def test_results_page_sets_the_arms_beside_the_demonstrator(tmp_path):
     section = page.split("## Where the opening pours", 1)[1]
     assert "| scripted human (the training data's demonstrator), demonstrated | 2 | 130.0 [130.0 – 130.0] | 4.5 [4.2 – 4.8]" in section
     assert "| Franka grid, executed | 2 |" in section and "| Franka grid, planned | 2 |" in section
+    assert "| Franka grid, planned (failures)" not in section
     assert "| Franka grid, executed (failures) | 1 | 130.0 [130.0 – 130.0] | 7.0 [7.0 – 7.0]" in section
