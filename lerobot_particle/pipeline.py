@@ -34,6 +34,8 @@ class PipelineConfig:
     franka_configurations: list | None = None  # None: all 24
     kinova_configurations: list | None = None  # None: row 2 (thesis 5.6)
     resume: bool = False  # keep the steps whose outputs already exist
+    # demonstrations at continuous placements (collect --position-jitter); None: collect's default (3 mm)
+    position_jitter_m: float | None = None
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
@@ -90,7 +92,9 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     raw, prepared, train = out / "raw", out / "prepared", out / "train"
     if not (cfg.resume and raw.exists()):
         times["collect_s"] = _run([particle, "collect", "--output", str(raw), "--demos", str(cfg.demos),
-                                   "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite"], logs / "collect.log")
+                                   "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
+                                   *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)])],
+                                  logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
         times["prepare_s"] = _run([particle, "prepare", "--raw", str(raw), "--output", str(prepared),
                                    "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite"],
