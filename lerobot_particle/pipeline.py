@@ -48,6 +48,11 @@ class PipelineConfig:
         for flag, (value, ok, expected) in checks.items():
             if not ok:
                 raise EvaluationError(f"{flag} {value}: must be {expected}")
+        jitter = self.position_jitter_m
+        if jitter is not None and (isinstance(jitter, bool) or not isinstance(jitter, int | float)
+                                   or not 0.0 <= jitter <= 0.10):
+            raise EvaluationError(f"--position-jitter {jitter}: must be metres in [0, 0.10] (0.003: around the grid "
+                                  f"points; 0.10: anywhere between them)")
 
 
 def _exe(name: str) -> str:

@@ -655,6 +655,8 @@ CASES = [
     # an --output below a file makes the pipeline fail at once even where --train-steps is not checked yet
     Case("pipeline-train-steps-0", ["pipeline", "--output", "{cam}/run", "--train-steps", "0"], ("train",)),
     Case("pipeline-val-demos", ["pipeline", "--output", "{cam}/run", "--demos", "3", "--val-demos", "3"], ("val",)),
+    Case("pipeline-position-jitter", ["pipeline", "--output", "{cam}/run", "--position-jitter", "0.5"],
+         ("--position-jitter", "0.5", "[0, 0.10]")),
     Case("record-demos-0", ["record-robot-demos", "--output", "{out}", "--demos", "0"], ("num_demos",)),
     Case("record-image-size-0", ["record-robot-demos", "--output", "{out}", "--image-size", "0"], ("image_size",)),
     Case("record-appearance-unknown", ["record-robot-demos", "--output", "{out}", "--appearance", "neon"], ("neon",)),
