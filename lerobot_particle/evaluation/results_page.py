@@ -38,6 +38,9 @@ EXPERIMENTS = {
     "off_grid": ("off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)", None, "–"),
     "franka_free_spin": ("Franka grid, execution_free_spin (the generated spin about the bottle axis dropped)", None, "–"),
     "kinova_free_spin": ("Kinova row 2, execution_free_spin", None, "–"),
+    # the main job trained on demonstrations at continuous placements (pipeline --position-jitter 0.10)
+    "continuous_franka_grid": ("Franka grid, trained on continuous placements", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "continuous_off_grid": ("off the grid, trained on continuous placements", None, "–"),
 }
 
 
@@ -208,7 +211,8 @@ def _privileged_section(runs_dir: Path) -> str:
 POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demonstrator)",
                        "franka_grid": "Franka grid", "franka_grid_seed7": "Franka grid, seed 7",
                        "kinova_row2": "Kinova, row 2", "franka_free_spin": "Franka grid, execution_free_spin",
-                       "kinova_free_spin": "Kinova, row 2, execution_free_spin", "off_grid": "off the grid (Franka)"}
+                       "kinova_free_spin": "Kinova, row 2, execution_free_spin", "off_grid": "off the grid (Franka)",
+                       "continuous_off_grid": "off the grid, trained on continuous placements"}
 
 
 def _cm(q: dict | None, degrees: bool = False) -> str:
@@ -290,6 +294,8 @@ COMPARISONS = {
     "kinova_row2": ("franka_row2",),
     "franka_free_spin": ("franka_grid",),
     "kinova_free_spin": ("kinova_row2",),
+    "continuous_franka_grid": ("franka_grid",),
+    "continuous_off_grid": ("off_grid",),
 }
 
 
