@@ -48,11 +48,13 @@ class PipelineConfig:
         for flag, (value, ok, expected) in checks.items():
             if not ok:
                 raise EvaluationError(f"{flag} {value}: must be {expected}")
+        from gym_pour.tasks import MAX_POSITION_JITTER_M
+
         jitter = self.position_jitter_m
         if jitter is not None and (isinstance(jitter, bool) or not isinstance(jitter, int | float)
-                                   or not 0.0 <= jitter <= 0.10):
-            raise EvaluationError(f"--position-jitter {jitter}: must be metres in [0, 0.10] (0.003: around the grid "
-                                  f"points; 0.10: anywhere between them)")
+                                   or not 0.0 <= jitter <= MAX_POSITION_JITTER_M):
+            raise EvaluationError(f"--position-jitter {jitter}: must be metres in [0, {MAX_POSITION_JITTER_M:.2f}] "
+                                  f"(0.003: around the grid points; {MAX_POSITION_JITTER_M:.2f}: anywhere between them)")
 
 
 def _exe(name: str) -> str:

@@ -220,8 +220,8 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         # closed loop: control steps the plan waited for its corrections (per scene; one here)
         **({"servo_waited_steps": servos[0].waited} if servos else {}),
         "episode_s": time.perf_counter() - t0,
-        # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
         **({"placement": placement} if placement is not None else {}),
+        # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
         **({"pour_geometry": info["pour_geometry"]} if "pour_geometry" in info else {}),
         **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)

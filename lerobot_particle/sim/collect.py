@@ -56,10 +56,13 @@ class CollectConfig:
         if self.configurations is not None and len(self.configurations) == 0:
             raise ParticleDataError("configurations (--configurations): an empty list; name at least one (e.g. A1->C1) "
                                     "or leave the option out for all 24")
+        from gym_pour.tasks import MAX_POSITION_JITTER_M
+
         if isinstance(self.position_jitter_m, bool) or not isinstance(self.position_jitter_m, (int, float)) or not (
-                0.0 <= self.position_jitter_m <= 0.10):
+                0.0 <= self.position_jitter_m <= MAX_POSITION_JITTER_M):
             raise ParticleDataError(f"position_jitter_m (--position-jitter) {self.position_jitter_m!r}: expected metres "
-                                    f"in [0, 0.10] (0.003: around the grid points; 0.10: anywhere between them)")
+                                    f"in [0, {MAX_POSITION_JITTER_M:.2f}] (0.003: around the grid points; "
+                                    f"{MAX_POSITION_JITTER_M:.2f}: anywhere between them)")
         if not isinstance(self.noise, TrackerNoise):
             raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
 
