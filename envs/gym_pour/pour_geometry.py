@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import PourEnvError
 from .scene import BottleSpec, CupSpec
 
 FIELDS = ("tilt_deg", "above_rim_m", "along_pour_m", "lateral_m", "toward_robot_m", "radial_m")
@@ -34,7 +35,7 @@ def pour_direction(bottle_xy_m, cup_xy_m) -> np.ndarray:
     d = np.asarray(cup_xy_m, dtype=np.float64)[:2] - np.asarray(bottle_xy_m, dtype=np.float64)[:2]
     n = float(np.linalg.norm(d))
     if n < 1e-9:
-        raise ValueError("pour_direction: the bottle starts on the cup's axis; there is no pour direction")
+        raise PourEnvError("pour_direction: the bottle starts on the cup's axis; there is no pour direction")
     return d / n
 
 
@@ -59,7 +60,7 @@ def deepest_tilt_offset(T_world_bottle_seq, T_world_cup, bottle: BottleSpec, cup
     ``step``. ``T_world_cup`` is one (4, 4) pose or one per step (K, 4, 4)."""
     Ts = np.asarray(T_world_bottle_seq, dtype=np.float64)
     if Ts.ndim != 3 or Ts.shape[1:] != (4, 4) or len(Ts) == 0:
-        raise ValueError(f"deepest_tilt_offset: expected bottle poses (K, 4, 4), got shape {Ts.shape}")
+        raise PourEnvError(f"deepest_tilt_offset: expected bottle poses (K, 4, 4), got shape {Ts.shape}")
     Tc = np.asarray(T_world_cup, dtype=np.float64)
     k = int(np.argmax(tilt_deg(Ts)))
     out = opening_offset(Ts[k], Tc[k] if Tc.ndim == 3 else Tc, bottle, cup, direction_xy)
