@@ -44,6 +44,9 @@ class PourEnvConfig(EnvConfig):
     obs_every: int = 1  # re-render the observation every k steps; 0: only at reset (open-loop policies)
     start_lift_m: float = START_LIFT_M  # metres; the bottle starts grasped (thesis 5.2)
     appearance: str = "default"  # scene look: default | table_dark | table_texture | background | lighting
+    # objects within this many metres (per axis) of their grid points; None: gym_pour's 0.003,
+    # up to 0.10: off the grid (--env.position_jitter_m=0.10, what grid-eval --position-jitter sets)
+    position_jitter_m: float | None = None
     # visual policies: e.g. ["front", "side"] -> observation.images.front / .side (the cameras
     # record-robot-demos records; set observation_height/width to the recorded size)
     cameras: list[str] = field(default_factory=list)
@@ -100,6 +103,7 @@ class PourEnvConfig(EnvConfig):
             "pixels_cameras": tuple(self.cameras),
             "privileged_state": self.privileged_state,
             "max_episode_steps": self.episode_length,
+            **({} if self.position_jitter_m is None else {"position_jitter_m": self.position_jitter_m}),
             **perturbation_kwargs(self.cup_shift, self.grasp_slip, self.first_frame_noise),
         }
 

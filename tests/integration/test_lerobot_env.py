@@ -65,5 +65,7 @@ def test_perturbations_from_json_or_the_form_draccus_leaves():
     assert perturbation_kwargs(str(want["cup_shift"]), None, None) == want  # draccus: a mapping, then its repr
     assert PourEnvConfig(first_frame_noise=5.0).gym_kwargs["first_frame_noise"] == 5.0
     assert "cup_shift" not in PourEnvConfig().gym_kwargs
+    assert "position_jitter_m" not in PourEnvConfig().gym_kwargs  # gym_pour's default placement
+    assert PourEnvConfig(position_jitter_m=0.1).gym_kwargs["position_jitter_m"] == 0.1
     with pytest.raises(ParticleError, match="cup_shift='{offset' is not JSON"):
         perturbation_kwargs("{offset", None, None)
