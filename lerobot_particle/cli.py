@@ -62,9 +62,15 @@ def _validate(args) -> int:
     if output.exists() and not output.is_dir():
         raise ParticleUsageError(f"--output {output}: a file, not a folder; choose another output folder")
     check_output_path(output, inputs={"prepared dataset": args.dataset_root})
+    from .cli_eval import parse_policy_overrides
+    from .evaluation.grid import apply_policy_overrides, read_policy_config
+
+    overrides = parse_policy_overrides(args.policy_override)
+    config = apply_policy_overrides(read_policy_config(args.policy_path), overrides) if overrides else None
     report = run_validation(args.policy_path, args.dataset_root, output=args.output, num_candidates=args.candidates,
                             split=args.split, seed=args.seed, n_plots=args.plots,
-                            actions=args.actions if args.actions == "all" else ",".join(actions))
+                            actions=args.actions if args.actions == "all" else ",".join(actions), config=config,
+                            policy_overrides=overrides)
     print(report["table"])
     print(f"Wrote {report['output']}/validation.json, validation.md and {len(report['plots'])} plot(s)")
     return 0
@@ -88,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--actions", default="all", help="comma-separated action labels to evaluate, or 'all'")
     val.add_argument("--plots", type=int, default=3, help="number of generated-vs-truth PNGs")
     val.add_argument("--seed", type=int, default=0)
+    val.add_argument("--policy-override", action="append", metavar="KEY=VALUE",
+                     help="set a field of the checkpoint's config (VALUE in JSON), e.g. selection_distance_conditioned=true")
     val.set_defaults(func=_validate)
     from .cli_data import register as register_data_commands
 

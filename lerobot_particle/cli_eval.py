@@ -10,6 +10,23 @@ import sys
 from .evaluation.protocol import EPISODE_STEPS, START_LIFT_M
 
 
+def parse_policy_overrides(items) -> dict:
+    """``--policy-override KEY=VALUE`` items (VALUE in JSON, else a bare string) as a dict."""
+    from .evaluation.errors import EvaluationError
+
+    overrides = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise EvaluationError(f"--policy-override {item!r}: expected KEY=VALUE (VALUE in JSON, e.g. "
+                                  f"start_anchor_fraction=0.5)")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value  # a bare string
+    return overrides
+
+
 def _reports_errors(func):
     """Bad input (``EvaluationError``, gym_pour's ``PourEnvError``) as one line on stderr and exit 2,
     as ``lerobot-particle``'s own error handling prints the data and geometry errors."""
@@ -35,7 +52,6 @@ def _run_options(args) -> dict:
 
 @_reports_errors
 def _grid_eval(args) -> int:
-    from .evaluation.errors import EvaluationError
     from .evaluation.grid import GridEvalConfig, grid_eval
 
     overrides = {}
@@ -47,15 +63,7 @@ def _grid_eval(args) -> int:
         overrides["num_candidates"] = args.candidates
     if args.random_point_order:
         overrides["random_point_order"] = True
-    for item in args.policy_override or []:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise EvaluationError(f"--policy-override {item!r}: expected KEY=VALUE (VALUE in JSON, e.g. "
-                                  f"start_anchor_fraction=0.5)")
-        try:
-            overrides[key] = json.loads(value)
-        except json.JSONDecodeError:
-            overrides[key] = value  # a bare string
+    overrides.update(parse_policy_overrides(args.policy_override))
     from .lerobot_env import perturbation_kwargs
 
     perturbations = perturbation_kwargs(args.cup_shift, args.grasp_slip, args.first_frame_noise)

@@ -122,13 +122,15 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
     split = {"train": [k for k, d in enumerate(sample_demo) if d in train_set],
              "validation": [k for k, d in enumerate(sample_demo) if d not in train_set]}
     by_action: dict[str, list[np.ndarray]] = {}
+    distances: dict[str, list[float]] = {}
     for k in split["train"]:
         s = samples[k]
         by_action.setdefault(s.action, []).append(g.trajectory_features(s.track, s.target))
+        distances.setdefault(s.action, []).append(g.initial_distance(s.track[0], s.target))
     missing = [a for a in ACTIONS if len(by_action.get(a, [])) < 2]
     if missing:
         raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
-    stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()})
+    stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()}, distances)
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
               "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cleaning": cleaning}
     ds = write_prepared_dataset(samples, output_root, repo_id, feature_stats=stats, splits=split, source=source,

@@ -79,8 +79,9 @@ def make_synthetic_prepared_dataset(root, n_demos: int, seed: int, actions=ACTIO
     """Write a prepared particle dataset of synthetic phases at ``root`` (see module doc).
 
     The last ``validation_fraction`` of the demonstrations (all their phases) form the
-    validation split; per-action feature statistics (μ_a, Σ_a of eq. 4.8) are fitted on the
-    training split (each action needs at least 2 training samples). Returns the
+    validation split; per-action feature statistics (μ_a, Σ_a of eq. 4.8, and their line on the
+    initial distance, thesis 5.6) are fitted on the training split (each action needs at least
+    2 training samples). Returns the
     LeRobotDataset.
     """
     samples = make_synthetic_samples(n_demos, seed, actions, N=N, T=T)
@@ -90,7 +91,9 @@ def make_synthetic_prepared_dataset(root, n_demos: int, seed: int, actions=ACTIO
               "validation": [i for i, s in enumerate(samples) if s.source_episode in val_demos]}
     features = {a: np.stack([g.trajectory_features(samples[i].track, samples[i].target)
                              for i in splits["train"] if samples[i].action == a]) for a in actions}
-    stats = g.fit_feature_stats(features)
+    distances = {a: [g.initial_distance(samples[i].track[0], samples[i].target)
+                     for i in splits["train"] if samples[i].action == a] for a in actions}
+    stats = g.fit_feature_stats(features, distances)
     return write_prepared_dataset(samples, root, repo_id, feature_stats=stats, splits=splits,
                                   source={"kind": "synthetic", "seed": int(seed), "n_demos": int(n_demos)},
                                   overwrite=overwrite)

@@ -41,6 +41,14 @@ EXPERIMENTS = {
     # the main job trained on demonstrations at continuous placements (pipeline --position-jitter 0.10)
     "continuous_franka_grid": ("Franka grid, trained on continuous placements", 0.662, "Table 5.3: 51/77 = 66.2 %"),
     "continuous_off_grid": ("off the grid, trained on continuous placements", None, "–"),
+    # the default model against the thesis' choices it replaced, same checkpoint or same data and seeds
+    "points_franka_grid": ("Franka grid, the thesis' free-point model (trajectory_representation=points)", 0.662,
+                           "Table 5.3: 51/77 = 66.2 %"),
+    "points_kinova_row2": ("Kinova row 2, the thesis' free-point model", 0.625, "Table 5.7: 62.5 %"),
+    "thesis_correction_franka_grid": ("Franka grid, the thesis' rotation correction (correction_target=mean)", 0.662,
+                                      "Table 5.3: 51/77 = 66.2 %"),
+    "no_smoothing_franka_grid": ("Franka grid, no execution smoothing (execution_smoothing_window=0)", None, "–"),
+    "points_off_grid": ("off the grid, the thesis' free-point model", None, "–"),
 }
 
 
@@ -212,7 +220,10 @@ POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demon
                        "franka_grid": "Franka grid", "franka_grid_seed7": "Franka grid, seed 7",
                        "kinova_row2": "Kinova, row 2", "franka_free_spin": "Franka grid, execution_free_spin",
                        "kinova_free_spin": "Kinova, row 2, execution_free_spin", "off_grid": "off the grid (Franka)",
-                       "continuous_off_grid": "off the grid, trained on continuous placements"}
+                       "continuous_off_grid": "off the grid, trained on continuous placements",
+                       "points_franka_grid": "Franka grid, the thesis' free-point model",
+                       "points_off_grid": "off the grid, the thesis' free-point model",
+                       "thesis_correction_franka_grid": "Franka grid, the thesis' rotation correction"}
 
 
 def _cm(q: dict | None, degrees: bool = False) -> str:
@@ -296,6 +307,9 @@ COMPARISONS = {
     "kinova_free_spin": ("kinova_row2",),
     "continuous_franka_grid": ("franka_grid",),
     "continuous_off_grid": ("off_grid",),
+    **{name: ("franka_grid",) for name in ("points_franka_grid", "thesis_correction_franka_grid", "no_smoothing_franka_grid")},
+    "points_kinova_row2": ("kinova_row2",),
+    "points_off_grid": ("off_grid",),
 }
 
 
@@ -343,13 +357,19 @@ THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_er
                      "mahalanobis_sq": (5.2226, 1.8902)}
 
 
-def _validation_section(path: Path | None) -> str:
+#: a second validation shown when ``<runs>/<folder>/validation.json`` exists: folder -> its heading
+OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
+                                          "and seed"}
+
+
+def _validation_section(path: Path | None, what: str = "") -> str:
     """Table 5.1 / 5.2 analogue from a ``validate`` run's ``validation.json``, the thesis beside it."""
     if path is None or not path.is_file():
         return ""
     v = json.loads(path.read_text())
     meta, variants = v.get("meta", {}), v.get("variants", [])
-    lines = [f"\n## Validation (thesis 5.1, Tables 5.1 / 5.2)\n\n`{path}`: {v.get('count')} held-out samples, "
+    heading = "Validation (thesis 5.1, Tables 5.1 / 5.2)" + (f": {what}" if what else "")
+    lines = [f"\n## {heading}\n\n`{path}`: {v.get('count')} held-out samples, "
              f"M = {v.get('num_candidates')}, seed {meta.get('seed')}, {meta.get('machine')}, commit `{meta.get('commit')}`. "
              "Thesis: 9 held-out pours, real data.\n",
              "| metric | " + " | ".join(variants) + " | thesis single | thesis selected |",
@@ -357,10 +377,16 @@ def _validation_section(path: Path | None) -> str:
     for key, (single, selected) in THESIS_VALIDATION.items():
         vals = " | ".join(f"{v['mean'][var].get(key, float('nan')):.4f}" for var in variants)
         lines.append(f"| {key} | {vals} | {single:.4f} | {selected:.4f} |")
-    floor = v.get("demonstration_mahalanobis_sq")
-    if floor is not None:
-        lines.append(f"| mahalanobis_sq of the held-out demonstrations themselves (the floor) | {floor:.4f} |"
-                     + " |" * (len(variants) + 1))
+    for key in ("median_step_rotation_deg", "peak_step_rotation_deg"):  # beyond the thesis: not in its tables
+        if all(key in v["mean"][var] for var in variants):
+            lines.append(f"| {key} (unsmoothed poses) | " + " | ".join(f"{v['mean'][var][key]:.4f}" for var in variants)
+                         + " | – | – |")
+    for key, what in (("demonstration_mahalanobis_sq", "mahalanobis_sq"),
+                      ("demonstration_peak_step_rotation_deg", "peak_step_rotation_deg")):
+        floor = v.get(key)
+        if floor is not None:
+            lines.append(f"| {what} of the held-out demonstrations themselves (the floor) | {floor:.4f} |"
+                         + " |" * (len(variants) + 1))
     lines += ["", "Per action, mahalanobis_sq: " + "; ".join(
         f"{a} " + " → ".join(f"{b['mean'][var].get('mahalanobis_sq', float('nan')):.1f}" for var in variants)
         for a, b in v.get("by_action", {}).items()), ""]
@@ -412,7 +438,9 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| experiment | success | perfect | infeasible | success, all trials | thesis | thesis reference | seed | commit |\n"
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
-    return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
+    others = "".join(_validation_section(runs_dir / folder / "validation.json", what)
+                     for folder, what in OTHER_VALIDATIONS.items())
+    return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None) + others
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
             + _closed_loop_section(runs_dir) + _pour_offset_section(runs_dir)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))

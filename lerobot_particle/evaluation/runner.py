@@ -134,7 +134,7 @@ def _worker_run(task: TrialTask) -> tuple[int, dict]:
 
 def _run_processes(spec: RunSpec, tasks: list[TrialTask], n: int, on_result) -> list[dict]:
     import multiprocessing
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     records: dict[int, dict] = {}
@@ -144,7 +144,8 @@ def _run_processes(spec: RunSpec, tasks: list[TrialTask], n: int, on_result) -> 
         pending = {pool.submit(_worker_run, task) for task in tasks}
         try:
             while pending:
-                done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                # each finished trial is reported (and a failed one raised) as soon as it is done
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
                     index, record = future.result()  # a trial's exception is raised here
                     records[index] = record

@@ -25,6 +25,7 @@ from .features import (
     batch_trajectory_features,
     correct_rotation,
     fit_feature_stats,
+    initial_distance,
     mahalanobis_select,
     mahalanobis_sq,
     moving_axis,
@@ -33,7 +34,7 @@ from .features import (
     target_axis,
     trajectory_features,
 )
-from .metrics import METRIC_NAMES, chamfer_distance, hausdorff_distance, path_length, trajectory_metrics
+from .metrics import METRIC_NAMES, chamfer_distance, hausdorff_distance, path_length, step_rotations_deg, trajectory_metrics
 from .preprocessing import (
     ORDER_AXES,
     ORDER_Y_DOWN,
@@ -93,6 +94,7 @@ __all__ = [
     "fit_feature_stats",
     "grid_order",
     "hausdorff_distance",
+    "initial_distance",
     "kabsch_batch",
     "kabsch_umeyama",
     "mahalanobis_select",
@@ -117,6 +119,7 @@ __all__ = [
     "savgol_smooth",
     "similarity_about",
     "spin_about_axis",
+    "step_rotations_deg",
     "synthetic_pour",
     "target_axis",
     "to_cup_frame",

@@ -79,16 +79,51 @@ def batch_trajectory_features(candidates, target_points, *, up=UP) -> np.ndarray
     return np.stack([trajectory_features(c, target_points, up=up) for c in cand])
 
 
+def initial_distance(moving_points, target_points) -> float:
+    """Distance (metres) between the moving and the target cloud's centroids at t = 0, the
+    variable the thesis (5.6) proposes to condition the selection on."""
+    m = _checks.points(moving_points, "moving_points", min_points=1)
+    t = _checks.points(target_points, "target_points", min_points=1)
+    return float(np.linalg.norm(m.mean(axis=0) - t.mean(axis=0)))
+
+
 @dataclass(frozen=True)
 class FeatureStats:
-    """Per-action feature distribution: mean μ_a (3,), covariance Σ_a (3, 3), sample count."""
+    """Per-action feature distribution: mean μ_a (3,), covariance Σ_a (3, 3), sample count.
+
+    Optionally (thesis 5.6, beyond its experiments) the features' linear dependence on the
+    initial distance d_0 (:func:`initial_distance`): ``distance_mean_m`` (d̄_0), ``distance_slope``
+    (3,) (feature units per metre) and ``residual_cov`` (3, 3), so that
+    :meth:`at_initial_distance` gives μ_a(d_0) = μ_a + slope (d_0 − d̄_0) with the residual Σ.
+    """
 
     mean: np.ndarray
     cov: np.ndarray
     count: int
+    distance_mean_m: float | None = None
+    distance_slope: np.ndarray | None = None
+    residual_cov: np.ndarray | None = None
+
+    @property
+    def distance_conditioned(self) -> bool:
+        return self.residual_cov is not None
+
+    def at_initial_distance(self, distance_m: float) -> FeatureStats:
+        """The features' distribution for scenes whose objects start ``distance_m`` apart (metres)."""
+        if not self.distance_conditioned:
+            raise GeometryError("these feature statistics carry no initial-distance fit (prepared before it was kept); "
+                                "re-run `lerobot-particle prepare` and retrain, or select without conditioning")
+        if not (np.isfinite(distance_m) and distance_m >= 0):
+            raise GeometryError(f"distance_m: expected a finite distance >= 0 in metres, got {distance_m}")
+        mean = self.mean + self.distance_slope * (float(distance_m) - self.distance_mean_m)
+        return FeatureStats(mean=mean, cov=self.residual_cov, count=self.count)
 
     def to_dict(self) -> dict:
-        return {"mean": self.mean.tolist(), "cov": self.cov.tolist(), "count": int(self.count)}
+        d = {"mean": self.mean.tolist(), "cov": self.cov.tolist(), "count": int(self.count)}
+        if self.distance_conditioned:
+            d.update(distance_mean_m=float(self.distance_mean_m), distance_slope=self.distance_slope.tolist(),
+                     residual_cov=self.residual_cov.tolist())
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> FeatureStats:
@@ -96,16 +131,28 @@ class FeatureStats:
             mean = np.asarray(d["mean"], dtype=np.float64)
             cov = np.asarray(d["cov"], dtype=np.float64)
             count = int(d["count"])
+            extra = {}
+            if "residual_cov" in d:
+                extra = dict(distance_mean_m=float(d["distance_mean_m"]),
+                             distance_slope=np.asarray(d["distance_slope"], dtype=np.float64),
+                             residual_cov=np.asarray(d["residual_cov"], dtype=np.float64))
         except (KeyError, TypeError, ValueError) as exc:
-            raise GeometryError(f"FeatureStats: expected keys mean, cov, count; got {d!r} ({exc})") from None
+            raise GeometryError(f"FeatureStats: expected keys mean, cov, count (and optionally distance_mean_m, "
+                                f"distance_slope, residual_cov); got {d!r} ({exc})") from None
         _check_stats(mean, cov)
-        return cls(mean=mean, cov=cov, count=count)
+        if extra:
+            _check_stats(extra["distance_slope"], extra["residual_cov"])
+        return cls(mean=mean, cov=cov, count=count, **extra)
 
 
-def fit_feature_stats(features_by_action: dict) -> dict[str, FeatureStats]:
+def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dict | None = None) -> dict[str, FeatureStats]:
     """μ_a and Σ_a per action from {action: (K, 3) features} (eq. 4.8; Table 4.1).
 
-    Needs K >= 2 samples per action; Σ_a is the unbiased sample covariance.
+    Needs K >= 2 samples per action; Σ_a is the unbiased sample covariance. With
+    ``initial_distances_by_action`` ({action: (K,) metres}) the least-squares line of the
+    features on d_0 and its residual covariance are kept too (thesis 5.6) for every action with
+    K >= 3 samples (a line and a residual spread need three); an action with two has none, and
+    :meth:`FeatureStats.at_initial_distance` says so.
     """
     if not isinstance(features_by_action, dict) or not features_by_action:
         raise GeometryError("features_by_action: expected a non-empty dict {action: (K, 3) array}")
@@ -114,7 +161,19 @@ def fit_feature_stats(features_by_action: dict) -> dict[str, FeatureStats]:
         f = _checks.as_array(feats, f"features_by_action[{action!r}]", ndim=2)
         if len(f) < 2:
             raise GeometryError(f"features_by_action[{action!r}]: need at least 2 samples for a covariance, got {len(f)}")
-        stats[str(action)] = FeatureStats(mean=f.mean(axis=0), cov=np.cov(f, rowvar=False), count=len(f))
+        extra = {}
+        if initial_distances_by_action is not None:
+            d = np.asarray(initial_distances_by_action.get(action, ()), dtype=np.float64)
+            if d.shape != (len(f),) or not np.all(np.isfinite(d)):
+                raise GeometryError(f"initial_distances_by_action[{action!r}]: expected {len(f)} finite distances "
+                                    f"(one per feature row), got shape {d.shape}")
+        if initial_distances_by_action is not None and len(f) >= 3:
+            dc = d - d.mean()
+            slope = (dc @ (f - f.mean(axis=0))) / max(float(dc @ dc), 1e-12)  # (3,)
+            residual = f - f.mean(axis=0) - dc[:, None] * slope
+            extra = dict(distance_mean_m=float(d.mean()), distance_slope=slope,
+                         residual_cov=residual.T @ residual / (len(f) - 2))  # two fitted parameters per feature
+        stats[str(action)] = FeatureStats(mean=f.mean(axis=0), cov=np.cov(f, rowvar=False), count=len(f), **extra)
     return stats
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from . import _checks
 from .errors import GeometryError
 from .features import FeatureStats, mahalanobis_sq, trajectory_features
+from .rigid import poses_from_track, rotation_angle
 
 METRIC_NAMES = (
     "endpoint_error_m",
@@ -21,6 +22,8 @@ METRIC_NAMES = (
     "mean_inter_object_distance_m",
     "mean_relative_rotation_deg",
     "mahalanobis_sq",
+    "median_step_rotation_deg",
+    "peak_step_rotation_deg",
 )
 
 
@@ -54,6 +57,15 @@ def path_length(track) -> float:
     return float(np.linalg.norm(np.diff(c, axis=0), axis=-1).sum())
 
 
+def step_rotations_deg(track) -> np.ndarray:
+    """Rotation (degrees) of each step (T - 1,) of the rigid poses an arm would execute from a
+    track (T, N, 3): :func:`poses_from_track` with every frame fitted to frame 0, unsmoothed.
+    The execution retimes steps above 5 degrees (``PlannerConfig.max_rotation_step_deg``)."""
+    poses = poses_from_track(_checks.track(track, "track", min_points=3), "first")
+    steps = poses[1:, :3, :3] @ np.transpose(poses[:-1, :3, :3], (0, 2, 1))
+    return np.degrees(rotation_angle(steps))
+
+
 def trajectory_metrics(pred, truth, target_points, stats: FeatureStats) -> dict[str, float]:
     """The rows of Table 5.1 for one predicted track against its ground truth.
 
@@ -70,7 +82,9 @@ def trajectory_metrics(pred, truth, target_points, stats: FeatureStats) -> dict[
     - Chamfer and Hausdorff distances: per timestep, averaged;
     - mean rotation, mean inter-object distance, mean relative rotation: the eq. 4.9
       features of ``pred`` (θ_rot, d_inter, θ_rel);
-    - Mahalanobis: D_M² of those features under ``stats`` (eq. 4.8).
+    - Mahalanobis: D_M² of those features under ``stats`` (eq. 4.8);
+    - median and peak step rotation: :func:`step_rotations_deg` of ``pred`` (beyond the
+      thesis: how smoothly the rigid poses of the track turn, before any smoothing).
     """
     p = _checks.track(pred, "pred", min_points=3)
     g = _checks.track(truth, "truth", min_points=3)
@@ -80,6 +94,7 @@ def trajectory_metrics(pred, truth, target_points, stats: FeatureStats) -> dict[
         raise GeometryError(f"stats: expected a FeatureStats, got {type(stats).__name__}")
     per_point = np.linalg.norm(p - g, axis=-1)  # (T, N)
     f = trajectory_features(p, target_points)
+    step_rot = step_rotations_deg(p) if p.shape[0] > 1 else np.zeros(1)
     return {
         "endpoint_error_m": float(per_point[-1].mean()),
         "trajectory_length_error_m": abs(path_length(p) - path_length(g)),
@@ -91,4 +106,6 @@ def trajectory_metrics(pred, truth, target_points, stats: FeatureStats) -> dict[
         "mean_inter_object_distance_m": float(f[0]),
         "mean_relative_rotation_deg": math.degrees(f[2]),
         "mahalanobis_sq": float(mahalanobis_sq(f[None], stats.mean, stats.cov)[0]),
+        "median_step_rotation_deg": float(np.median(step_rot)),
+        "peak_step_rotation_deg": float(step_rot.max()),
     }

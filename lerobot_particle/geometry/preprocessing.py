@@ -112,9 +112,11 @@ def clean_tracks(
         sub = arr[:, idx]
         worst = np.linalg.norm(sub - sub.mean(axis=1, keepdims=True), axis=-1).max(axis=0)  # (N,)
         top = float(worst.max())
+        if not np.isfinite(top):  # finite coordinates whose distances overflow (|x| ~ 1e154 and more)
+            raise GeometryError(f"tracks: coordinates too large to measure (distance {top}); expected metres")
         if top <= max_distance_m:
             break
-        far = worst > max(max_distance_m, 0.5 * top)
+        far = worst > max(max_distance_m, 0.5 * top)  # holds for the farthest, as top > 0
         far_ids.extend(idx[far].tolist())
         idx = idx[~far]
     dropped["far_from_mean"] = np.array(sorted(far_ids), dtype=np.int64)

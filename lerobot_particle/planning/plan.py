@@ -12,9 +12,15 @@ from ..geometry import (
     batch_trajectory_features,
     correct_rotation,
     mahalanobis_select,
+    mahalanobis_sq,
     poses_from_track,
     savgol_smooth,
+    trajectory_features,
 )
+
+#: what the rotation correction aims at: the thesis' mean relative angle (4.4), or the share of
+#: that correction that leaves the candidate's features closest to the demonstrations' (D_M²)
+CORRECTION_TARGETS = ("mean", "least_d2")
 
 
 @dataclass(frozen=True)
@@ -44,6 +50,7 @@ def plan_from_candidates(
     smoothing_window: int = 0,
     index: int | None = None,
     pose_reference: str = "previous",
+    correction_target: str = "mean",
 ) -> Plan:
     """Thesis 4.4 then 4.3.2 on M candidate tracks (M, T, N, 3) of the moving object.
 
@@ -56,7 +63,13 @@ def plan_from_candidates(
     the training tracks the same way, with a window of 5). ``index``: execute this candidate
     instead (the scores are still computed), e.g. the best one an arm can follow.
     ``pose_reference``: see :func:`~lerobot_particle.geometry.poses_from_track`.
+    ``correction_target``: ``"mean"`` sets θ_rel to μ_a's (the thesis); ``"least_d2"`` applies
+    the share s ∈ {0, 0.1, …, 1} of that correction whose track has the smallest D_M², so the
+    correction never moves the plan away from the demonstrations' features (s = 0: none) —
+    the correction also turns θ_rot, which the thesis' rule ignores.
     """
+    if correction_target not in CORRECTION_TARGETS:
+        raise GeometryError(f"correction_target: expected one of {CORRECTION_TARGETS}, got {correction_target!r}")
     cand = np.asarray(candidates, dtype=np.float64)
     if cand.ndim != 4 or cand.shape[-1] != 3 or cand.shape[0] == 0:
         raise GeometryError(f"candidates: expected shape (M, T, N, 3), got {cand.shape}")
@@ -79,5 +92,25 @@ def plan_from_candidates(
             track = savgol_smooth(track, window=window, order=3)
     if correct:
         mean_rel = float(np.clip(stats.mean[2], 0.0, np.pi))
-        track = correct_rotation(track, target_points, mean_rel, correction_fraction)
+        if correction_target == "mean":
+            track = correct_rotation(track, target_points, mean_rel, correction_fraction)
+        else:
+            track = least_d2_correction(track, target_points, stats, correction_fraction)
     return Plan(index=index, track=track, poses=poses_from_track(track, pose_reference), features=features, scores=scores)
+
+
+def least_d2_correction(track, target_points, stats: FeatureStats, fraction: float = 0.25, shares: int = 10) -> np.ndarray:
+    """The rotation correction of 4.4 scaled to the share s ∈ {0, 1/shares, …, 1} of δ = μ_θrel − θ_rel
+    whose corrected track (T, N, 3) has the smallest D_M² under ``stats`` (s = 0: the track unchanged)."""
+    def d2(t):
+        return float(mahalanobis_sq(trajectory_features(t, target_points)[None], stats.mean, stats.cov)[0])
+
+    theta = float(trajectory_features(track, target_points)[2])
+    goal = float(np.clip(stats.mean[2], 0.0, np.pi))
+    best, best_d2 = track, d2(track)
+    for s in np.arange(1, shares + 1) / shares:
+        corrected = correct_rotation(track, target_points, float(np.clip(theta + s * (goal - theta), 0.0, np.pi)), fraction)
+        score = d2(corrected)
+        if score < best_d2:
+            best, best_d2 = corrected, score
+    return best

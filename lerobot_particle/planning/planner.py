@@ -22,7 +22,7 @@ from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_
 from .actions import displacement_actions, world_displacements
 from .feasibility import TrackIK, tool_offset_from_observation, track_ik
 from .kinematics import get_arm
-from .plan import Plan, plan_from_candidates
+from .plan import CORRECTION_TARGETS, Plan, plan_from_candidates
 
 POSE_REFERENCES = ("first", "previous")
 
@@ -33,6 +33,11 @@ class PlannerConfig:
 
     Thesis 4.4 / 4.3.2: ``use_selection`` (eq. 4.10; off: candidate 0, single inference),
     ``use_rotation_correction`` over the final ``correction_fraction`` of the steps.
+    ``correction_target``: ``"mean"`` (the thesis) or ``"least_d2"`` (the share of the correction
+    that keeps D_M² smallest; :func:`~lerobot_particle.planning.plan.least_d2_correction`).
+    ``selection_distance_conditioned`` (thesis 5.6, its proposal): select and correct with the
+    features' distribution at the scene's initial distance between the objects
+    (:meth:`FeatureStats.at_initial_distance`) instead of over all distances.
 
     Execution, beyond the thesis: ``execution_smoothing_window`` (Savitzky-Golay over time of
     the selected track; generated clouds jitter and Kabsch turns jitter into rotations a
@@ -57,6 +62,10 @@ class PlannerConfig:
     use_selection: bool = True
     use_rotation_correction: bool = True
     correction_fraction: float = 0.25
+    # least_d2: the thesis' target (the mean θ_rel) over-tilted the pour by 16 degrees on the main job
+    # (θ_rel is spread 137 ± 25 deg in the demonstrations) and raised D² 3.0 -> 8.1
+    correction_target: str = "least_d2"
+    selection_distance_conditioned: bool = False
     execution_smoothing_window: int = 21
     pose_reference: str = "first"
     start_anchor_fraction: float = 0.5
@@ -151,6 +160,8 @@ class Planner:
     def __init__(self, config: PlannerConfig):
         if config.pose_reference not in POSE_REFERENCES:
             raise g.GeometryError(f"pose_reference: expected one of {POSE_REFERENCES}, got {config.pose_reference!r}")
+        if config.correction_target not in CORRECTION_TARGETS:
+            raise g.GeometryError(f"correction_target: expected one of {CORRECTION_TARGETS}, got {config.correction_target!r}")
         self.config = config
         self.arm = get_arm(config.feasibility_arm) if config.feasibility_arm else None
 
@@ -185,6 +196,8 @@ class Planner:
         cfg = self.config
         need_stats = cfg.use_selection or cfg.use_rotation_correction
         stats = stats_for(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
+        if need_stats and cfg.selection_distance_conditioned:
+            stats = stats.at_initial_distance(g.initial_distance(moving_cup, target_cup))
         plan = self.select(candidates, target_cup, stats)
         poses = self.execution_poses(plan, moving_cup)
         D_world = world_displacements(poses, cup_centre)
@@ -212,7 +225,8 @@ class Planner:
         return plan_from_candidates(candidates, target_cup, stats, select=cfg.use_selection,
                                     correct=cfg.use_rotation_correction, correction_fraction=cfg.correction_fraction,
                                     smoothing_window=cfg.execution_smoothing_window, index=index,
-                                    pose_reference=pose_reference or cfg.pose_reference)
+                                    pose_reference=pose_reference or cfg.pose_reference,
+                                    correction_target=cfg.correction_target)
 
     def execution_poses(self, plan: Plan, moving_cup: np.ndarray) -> np.ndarray:
         """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving

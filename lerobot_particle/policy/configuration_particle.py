@@ -11,6 +11,7 @@ from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from ..data.prepared import ACTIONS
+from ..planning.plan import CORRECTION_TARGETS
 from ..planning.planner import POSE_REFERENCES, PlannerConfig
 from .errors import ParticlePolicyError
 
@@ -35,7 +36,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     (eq. 4.2), then plans with it (thesis 4.3.2, 4.4). Defaults are the compact CPU model
     (``configs/particle_cpu.json``: a 1D temporal UNet (32, 64, 128), X_0-prediction, DDIM with
     10 trailing steps, Adam 1e-3 — chosen by ``benchmarks/compare_backbones.py``, results in
-    ``docs/results/backbones.md``); ``configs/particle_thesis.json`` is appendix A exactly.
+    ``docs/results/backbones.md`` — generating the held object's rigid motion, with the
+    least-D² rotation correction); ``configs/particle_thesis.json`` is appendix A exactly (free
+    points, the thesis' correction to the mean θ_rel).
 
     Inputs / outputs (a prepared particle dataset, ``lerobot_particle/data/prepared.py``):
         n_particles: N, particles per cloud (appendix A.2: 25).
@@ -50,7 +53,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             quaternion, scalar first): T_world_obj(t) = D_t · T_world_obj(0).
 
     What is generated: trajectory_representation ``"points"`` is the thesis' free-point
-        trajectory X (3 x N x T); ``"rigid"`` generates the held object's rigid motion (centroid
+        trajectory X (3 x N x T); ``"rigid"`` (the default) generates the held object's rigid motion (centroid
         displacement + 6-D rotation per frame, 9 x T) and applies it to the observed cloud, so
         every candidate is rigid and starts exactly on the observation (beyond the thesis,
         which lists non-rigid clouds as a weakness in 5.3).
@@ -126,9 +129,15 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # Each sample is a one-frame episode whose ``action`` is the whole (T, N, 3) track.
     drop_n_last_frames: int = 0
 
-    # What the model generates: "points" (the thesis' 3 x N x T) or "rigid" (the object's rigid
-    # motion, 9 x T, applied to the observed cloud; see policy/rigid_motion.py).
-    trajectory_representation: str = "points"
+    # What the model generates: "rigid" (the object's rigid motion, 9 x T, applied to the observed
+    # cloud; see policy/rigid_motion.py) or "points" (the thesis' 3 x N x T). Rigid, measured on
+    # the main job's data (seed 0, AMD EPYC): validation D² single / selected 3.4 / 3.0 against
+    # 67.9 / 45.9 for points (the held-out demonstrations' own: 3.05); docs/results/main_job_rigid.md.
+    trajectory_representation: str = "rigid"
+    # rigid only: metres of centroid displacement per unit of the sample, per axis. The
+    # demonstrations move the bottle at most 0.40 m horizontally and 0.14 m vertically (0.44 /
+    # 0.15 after the 1.1x augmentation scale); training refuses a track that moves beyond it.
+    rigid_translation_scale_m: tuple[float, float, float] = (0.5, 0.5, 0.2)
 
     # Backbone.
     backbone: str = "unet1d"
@@ -175,6 +184,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     use_selection: bool = _PLANNER.use_selection
     use_rotation_correction: bool = _PLANNER.use_rotation_correction
     correction_fraction: float = _PLANNER.correction_fraction
+    correction_target: str = _PLANNER.correction_target
+    selection_distance_conditioned: bool = _PLANNER.selection_distance_conditioned
     execution_smoothing_window: int = _PLANNER.execution_smoothing_window
     max_rotation_step_deg: float = _PLANNER.max_rotation_step_deg
     max_translation_step_m: float = _PLANNER.max_translation_step_m
@@ -251,14 +262,22 @@ class ParticleDiffusionConfig(PreTrainedConfig):
                                       f"{self.feasibility_spin_fraction}")
         if self.pose_reference not in POSE_REFERENCES:
             raise ParticlePolicyError(f"pose_reference: expected 'previous' (thesis) or 'first', got {self.pose_reference!r}")
+        if self.correction_target not in CORRECTION_TARGETS:
+            raise ParticlePolicyError(f"correction_target: expected one of {CORRECTION_TARGETS} ('mean': the thesis), got "
+                                      f"{self.correction_target!r}")
         if not 0.0 <= self.start_anchor_fraction <= 1.0:
             raise ParticlePolicyError(f"start_anchor_fraction: expected [0, 1], got {self.start_anchor_fraction}")
         if self.trajectory_representation not in TRAJECTORY_REPRESENTATIONS:
             raise ParticlePolicyError(f"trajectory_representation: expected one of {TRAJECTORY_REPRESENTATIONS}, "
                                       f"got {self.trajectory_representation!r}")
         if self.trajectory_representation == "rigid" and self.backbone != "unet1d":
-            raise ParticlePolicyError("trajectory_representation='rigid' needs backbone='unet1d' (a 9 x T sample has no "
-                                      "particle axis for the 2D UNet)")
+            raise ParticlePolicyError("trajectory_representation='rigid' (the default) needs backbone='unet1d' (a 9 x T "
+                                      "sample has no particle axis for the 2D UNet); for the 2D UNet pass "
+                                      "--policy.trajectory_representation=points")
+        self.rigid_translation_scale_m = tuple(float(v) for v in self.rigid_translation_scale_m)
+        if len(self.rigid_translation_scale_m) != 3 or not all(math.isfinite(v) and v > 0 for v in self.rigid_translation_scale_m):
+            raise ParticlePolicyError(f"rigid_translation_scale_m: expected three positive metres (x, y, z), got "
+                                      f"{self.rigid_translation_scale_m}")
         if self.backbone not in BACKBONES:
             raise ParticlePolicyError(f"backbone: expected one of {BACKBONES}, got {self.backbone!r}")
         if self.noise_scheduler_type not in NOISE_SCHEDULERS:

@@ -168,6 +168,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             moving, target = moving[:, 0], target[:, 0]
         labels = one_hot_labels(cfg, batch.get(TASK), traj.shape[0], traj.device)
         traj, moving, target = traj.float(), moving.float(), target.float()
+        if cfg.trajectory_representation == "rigid":
+            self._check_rigid_reach(traj)
         if self.training and cfg.augment:
             traj, moving, target = aug.augment_training_sample(traj, moving, target, cfg)
         if cfg.random_point_order:
@@ -207,9 +209,22 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return tracks.reshape(B, M, cfg.horizon, cfg.n_particles, 3)
 
     def _translation_scale(self, like: Tensor) -> Tensor:
-        """Metres per unit of a rigid sample's displacement: the normalisation span per axis (no
-        displacement inside the bounds exceeds it, so samples stay within the clip range)."""
-        return (self.statistics.bounds_high - self.statistics.bounds_low).to(like)
+        """Metres per unit of a rigid sample's centroid displacement (3,): ``rigid_translation_scale_m``."""
+        return torch.as_tensor(self.config.rigid_translation_scale_m).to(like)
+
+    def _check_rigid_reach(self, traj: Tensor) -> None:
+        """Refuse a training track (B, T, N, 3), before augmentation, whose centroid displacement the
+        rigid sample's clip range cannot hold (sampling would clamp it). The augmentation's rotation
+        and up-scaling may carry a displacement a little past it; sampling clips that to the range."""
+        centroid = traj.mean(dim=2)  # (B, T, 3); only the displacement matters here, not the rotation
+        reach = ((centroid - centroid[:, :1]).abs() / self._translation_scale(traj)).amax(dim=(0, 1))
+        if self.config.clip_sample and float(reach.max()) > self.config.clip_sample_range:
+            scale = np.asarray(self.config.rigid_translation_scale_m)
+            need = np.maximum(scale, 1.1 * scale * reach.cpu().double().numpy() / self.config.clip_sample_range)
+            raise ParticlePolicyError(
+                f"a training track moves its centroid up to {float(reach.max()):.2f}x rigid_translation_scale_m="
+                f"{tuple(scale)} m, beyond the sample's clip range; pass "
+                f"--policy.rigid_translation_scale_m='[{need[0]:.2f}, {need[1]:.2f}, {need[2]:.2f}]'")
 
     def prepare_observation(self, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Env clouds (B, n ≥ 3, 3) world frame → model inputs (B, N, 3) cup frame + cup centres (B, 3).

@@ -26,7 +26,10 @@ def as_numpy(x) -> np.ndarray:
 
 class ParticleStatistics(nn.Module):
     """Buffers: ``bounds_low`` / ``bounds_high`` (3,) metres, cup frame; ``feature_mean`` (L, 3),
-    ``feature_cov`` (L, 3, 3) and ``feature_count`` (L,) per action label (count 0: none)."""
+    ``feature_cov`` (L, 3, 3) and ``feature_count`` (L,) per action label (count 0: none); the
+    initial-distance fit of thesis 5.6 as ``feature_distance_mean`` (L,) metres,
+    ``feature_distance_slope`` (L, 3) and ``feature_residual_cov`` (L, 3, 3) (all zero: none,
+    e.g. a checkpoint trained before it was kept)."""
 
     def __init__(self, action_labels: tuple[str, ...]):
         super().__init__()
@@ -37,6 +40,9 @@ class ParticleStatistics(nn.Module):
         self.register_buffer("feature_mean", torch.zeros(L, 3, dtype=torch.float64))
         self.register_buffer("feature_cov", torch.eye(3, dtype=torch.float64).repeat(L, 1, 1))
         self.register_buffer("feature_count", torch.zeros(L, dtype=torch.long))
+        self.register_buffer("feature_distance_mean", torch.zeros(L, dtype=torch.float64))
+        self.register_buffer("feature_distance_slope", torch.zeros(L, 3, dtype=torch.float64))
+        self.register_buffer("feature_residual_cov", torch.zeros(L, 3, 3, dtype=torch.float64))
 
     # --- normalisation bounds ---------------------------------------------------------
     def set_bounds_from_dataset_stats(self, dataset_stats: dict, config) -> None:
@@ -105,6 +111,10 @@ class ParticleStatistics(nn.Module):
             self.feature_mean[i] = torch.as_tensor(s.mean, dtype=torch.float64)
             self.feature_cov[i] = torch.as_tensor(s.cov, dtype=torch.float64)
             self.feature_count[i] = int(s.count)
+            if s.distance_conditioned:
+                self.feature_distance_mean[i] = float(s.distance_mean_m)
+                self.feature_distance_slope[i] = torch.as_tensor(s.distance_slope, dtype=torch.float64)
+                self.feature_residual_cov[i] = torch.as_tensor(s.residual_cov, dtype=torch.float64)
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a of an action label (exact, as in ``action_labels``)."""
@@ -113,5 +123,10 @@ class ParticleStatistics(nn.Module):
             raise ParticlePolicyError(
                 f"no feature statistics for action {label!r} in this policy (trained without it, or built without "
                 f"dataset_meta); selection and rotation correction need them")
+        residual = self.feature_residual_cov[i].cpu().numpy()
+        extra = {}
+        if np.any(residual != 0):
+            extra = dict(distance_mean_m=float(self.feature_distance_mean[i]),
+                         distance_slope=self.feature_distance_slope[i].cpu().numpy(), residual_cov=residual)
         return FeatureStats(mean=self.feature_mean[i].cpu().numpy(), cov=self.feature_cov[i].cpu().numpy(),
-                            count=int(self.feature_count[i]))
+                            count=int(self.feature_count[i]), **extra)

@@ -110,11 +110,18 @@ def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidat
             row = {"index": int(i), "action": label, "tracks": {"single": cands[j, 0]},
                    # the floor for D²: the held-out demonstration itself against the training statistics
                    "demonstration_mahalanobis_sq": float(g.mahalanobis_sq(g.trajectory_features(truth, cup)[None],
-                                                                          stats.mean, stats.cov)[0])}
+                                                                          stats.mean, stats.cov)[0]),
+                   # how the demonstration itself turns per step: the floor for the step rotations
+                   "demonstration_peak_step_rotation_deg": float(g.step_rotations_deg(truth).max())}
             if num_candidates > 1:
-                sel = plan_from_candidates(cands[j], cup, stats, select=True, correct=False)
-                cor = plan_from_candidates(cands[j], cup, stats, select=True, correct=True,
-                                           correction_fraction=policy.config.correction_fraction)
+                # selection as the policy plans (over all distances, or at this scene's, thesis 5.6);
+                # the metrics below always score against the action's whole distribution
+                chosen = stats.at_initial_distance(g.initial_distance(truth[0], cup)) \
+                    if policy.config.selection_distance_conditioned else stats
+                sel = plan_from_candidates(cands[j], cup, chosen, select=True, correct=False)
+                cor = plan_from_candidates(cands[j], cup, chosen, select=True, correct=True,
+                                           correction_fraction=policy.config.correction_fraction,
+                                           correction_target=policy.config.correction_target)
                 row["tracks"]["selected"] = sel.track
                 row["tracks"]["selected_corrected"] = cor.track
                 row["selected_index"] = sel.index
@@ -134,15 +141,21 @@ def summarize(results: list[dict]) -> dict:
     by_action = {}
     for a in sorted({r["action"] for r in results}):
         rows = [r for r in results if r["action"] == a]
-        by_action[a] = {"count": len(rows), "mean": {v: _mean(rows, v) for v in variants},
-                        "demonstration_mahalanobis_sq": _demo_d2(rows)}
+        by_action[a] = {"count": len(rows), "mean": {v: _mean(rows, v) for v in variants}, **_floors(rows)}
     return {"count": len(results), "variants": variants, "mean": {v: _mean(results, v) for v in variants},
-            "demonstration_mahalanobis_sq": _demo_d2(results), "by_action": by_action, "per_sample": results}
+            **_floors(results), "by_action": by_action, "per_sample": results}
 
 
-def _demo_d2(rows: list[dict]) -> float:
-    vals = [r["demonstration_mahalanobis_sq"] for r in rows if "demonstration_mahalanobis_sq" in r]
-    return float(np.mean(vals)) if vals else math.nan
+#: what the held-out demonstrations themselves score: the floors beside the generated samples' means
+FLOORS = ("demonstration_mahalanobis_sq", "demonstration_peak_step_rotation_deg")
+
+
+def _floors(rows: list[dict]) -> dict[str, float]:
+    out = {}
+    for key in FLOORS:
+        vals = [r[key] for r in rows if key in r]
+        out[key] = float(np.mean(vals)) if vals else math.nan
+    return out
 
 
 def metrics_table(summary: dict, title: str = "") -> str:
@@ -155,6 +168,9 @@ def metrics_table(summary: dict, title: str = "") -> str:
     if "demonstration_mahalanobis_sq" in summary:
         lines.append(f"\nmahalanobis_sq of the held-out demonstrations themselves (the floor): "
                      f"{summary['demonstration_mahalanobis_sq']:.4f}")
+    if not math.isnan(summary.get("demonstration_peak_step_rotation_deg", math.nan)):
+        lines.append(f"peak_step_rotation_deg of the held-out demonstrations themselves: "
+                     f"{summary['demonstration_peak_step_rotation_deg']:.4f}")
     return "\n".join(lines)
 
 
@@ -216,8 +232,9 @@ def json_ready(summary: dict) -> dict:
     return out
 
 
-def load_particle_policy(path, device: str = "cpu"):
-    """A trained particle policy from a checkpoint folder (``.../pretrained_model``) or hub id.
+def load_particle_policy(path, device: str = "cpu", config=None):
+    """A trained particle policy from a checkpoint folder (``.../pretrained_model``) or hub id;
+    ``config``: the checkpoint's config as edited by the caller (e.g. ``--policy-override``).
 
     A checkpoint of another policy type is a :class:`ParticlePolicyError`."""
     from lerobot.configs.policies import PreTrainedConfig
@@ -228,7 +245,7 @@ def load_particle_policy(path, device: str = "cpu"):
     check_checkpoint(path, policy_type="particle")
     with reading(path, "not a readable policy checkpoint", ParticlePolicyError,
                  "re-save it with save_pretrained or train it again"):
-        config = PreTrainedConfig.from_pretrained(path)
+        config = config if config is not None else PreTrainedConfig.from_pretrained(path)
         if config.type != "particle":
             raise ParticlePolicyError(f"{path}: a checkpoint of policy type {config.type!r}, not 'particle'")
         config.device = device
@@ -239,11 +256,13 @@ def load_particle_policy(path, device: str = "cpu"):
 
 
 def run_validation(policy_path, dataset_root, *, output=None, num_candidates: int = 20, split: str = "validation",
-                   seed: int = 0, n_plots: int = 3, actions: str = "all") -> dict:
-    """``lerobot-particle validate``: metrics on a split, JSON + markdown + PNG plots in ``output``."""
+                   seed: int = 0, n_plots: int = 3, actions: str = "all", config=None,
+                   policy_overrides: dict | None = None) -> dict:
+    """``lerobot-particle validate``: metrics on a split, JSON + markdown + PNG plots in ``output``;
+    ``config``: the checkpoint's config with ``policy_overrides`` already applied (recorded)."""
     import json
 
-    policy = load_particle_policy(policy_path)
+    policy = load_particle_policy(policy_path, config=config)
     episodes = load_prepared_episodes(dataset_root)
     if (policy.config.n_particles, policy.config.horizon) != (episodes.meta.N, episodes.meta.T):
         raise ParticlePolicyError(f"{dataset_root}: N={episodes.meta.N}, T={episodes.meta.T} but the policy was trained "
@@ -263,7 +282,8 @@ def run_validation(policy_path, dataset_root, *, output=None, num_candidates: in
 
     report = json_ready(summary)
     meta = provenance(seed)
-    report.update({"policy": str(policy_path), "dataset": str(dataset_root), "split": split,
+    report.update({"policy": str(policy_path), "policy_overrides": dict(policy_overrides or {}),
+                   "dataset": str(dataset_root), "split": split,
                    "num_candidates": num_candidates, "seed": seed, "plots": plots, "meta": meta})
     (output / "validation.json").write_text(json.dumps(report, indent=2, default=float))
     text = metrics_table(summary, f"Validation on {len(indices)} samples of {dataset_root} ({split} split), "

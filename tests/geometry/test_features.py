@@ -141,3 +141,43 @@ def test_correct_rotation_rejects_degrees(scene):
     bottle, cup = scene
     with pytest.raises(GeometryError, match="radians"):
         correct_rotation(bottle[None].repeat(5, 0), cup, 132.0)
+
+
+def test_distance_conditioned_stats_recover_a_planted_line_and_round_trip():
+    from lerobot_particle.geometry import initial_distance
+
+    rng = np.random.default_rng(1)
+    d0 = rng.uniform(0.15, 0.45, size=60)  # metres
+    slope, noise = np.array([0.8, 0.0, -1.5]), np.array([0.004, 0.03, 0.02])
+    feats = np.array([0.2, 2.3, 2.4]) + (d0 - 0.3)[:, None] * slope + rng.normal(size=(60, 3)) * noise
+    stats = fit_feature_stats({"pour": feats}, {"pour": d0})["pour"]
+    assert stats.distance_conditioned and stats.distance_mean_m == pytest.approx(d0.mean())
+    np.testing.assert_allclose(stats.distance_slope, slope, atol=0.2)
+    # the residual spread is the planted noise, far tighter than the spread over all distances
+    np.testing.assert_allclose(np.sqrt(np.diag(stats.residual_cov)), noise, rtol=0.3)
+    assert stats.residual_cov[0, 0] < 0.1 * stats.cov[0, 0]
+    at = stats.at_initial_distance(0.4)
+    np.testing.assert_allclose(at.mean, stats.mean + stats.distance_slope * (0.4 - d0.mean()))
+    np.testing.assert_array_equal(at.cov, stats.residual_cov)
+    back = FeatureStats.from_dict(stats.to_dict())
+    np.testing.assert_array_equal(back.distance_slope, stats.distance_slope)
+    np.testing.assert_array_equal(back.residual_cov, stats.residual_cov)
+    # at its own distance, a sample that is typical there beats one typical only over all distances
+    near, far = at.mean, stats.mean
+    best, _ = mahalanobis_select(np.stack([far, near]), at.mean, at.cov)
+    assert best == 1
+    assert initial_distance(np.array([[0.3, 0.4, 0.0]]), np.zeros((1, 3))) == pytest.approx(0.5)
+
+
+def test_distance_conditioning_refuses_what_it_cannot_do():
+    plain = fit_feature_stats({"pick": np.random.default_rng(0).normal(size=(5, 3))})["pick"]
+    assert not plain.distance_conditioned and "residual_cov" not in plain.to_dict()
+    with pytest.raises(GeometryError, match="re-run `lerobot-particle prepare`"):
+        plain.at_initial_distance(0.3)
+    two = fit_feature_stats({"pick": np.zeros((2, 3)) + [[0.0], [1.0]]}, {"pick": [0.2, 0.3]})["pick"]
+    assert not two.distance_conditioned  # a line and its residual spread need three samples
+    with pytest.raises(GeometryError, match="expected 5 finite distances"):
+        fit_feature_stats({"pick": np.zeros((5, 3))}, {"pick": [0.1, 0.2]})
+    stats = fit_feature_stats({"a": np.random.default_rng(0).normal(size=(6, 3))}, {"a": np.linspace(0.1, 0.6, 6)})["a"]
+    with pytest.raises(GeometryError, match="distance_m"):
+        stats.at_initial_distance(float("nan"))

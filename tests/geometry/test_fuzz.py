@@ -95,3 +95,11 @@ def test_resample_time_fuzz_keeps_endpoints(seed, T, target):
     assert out.shape == (target, 4, 3)
     np.testing.assert_allclose(out[0], track[0])
     np.testing.assert_allclose(out[-1], track[-1])
+
+
+def test_clean_tracks_never_stalls_on_huge_coordinates():
+    # found by the fuzz test above: distances that overflow once looped forever in the far-from-mean filter
+    tracks = np.zeros((3, 4, 3))
+    tracks[:, 0] = 1e300
+    with pytest.raises(g.GeometryError, match="too large"):
+        g.clean_tracks(tracks, min_points=1)

@@ -53,3 +53,19 @@ def test_metrics_reject_mismatched_shapes(pour_and_stats):
     (track, cup), stats = pour_and_stats
     with pytest.raises(GeometryError, match="same shape"):
         trajectory_metrics(track[:-1], track, cup, stats)
+
+
+def test_step_rotations_of_a_steady_turn_and_of_a_jittering_cloud():
+    from lerobot_particle.geometry import axis_angle_matrix, step_rotations_deg
+
+    rng = np.random.default_rng(3)
+    cloud = rng.normal(scale=0.05, size=(25, 3)) * [1.0, 1.0, 3.0]
+    turn = np.stack([cloud @ axis_angle_matrix([1.0, 0.2, 0.0], np.radians(2.0 * t)).T + [0.01 * t, 0, 0] for t in range(30)])
+    steps = step_rotations_deg(turn)
+    assert steps.shape == (29,)
+    np.testing.assert_allclose(steps, 2.0, atol=1e-9)  # 2 degrees per step, translation does not count
+    m = trajectory_metrics(turn, turn, cloud, fit_feature_stats({"a": np.random.default_rng(0).normal(size=(5, 3))})["a"])
+    assert m["median_step_rotation_deg"] == pytest.approx(2.0) and m["peak_step_rotation_deg"] == pytest.approx(2.0)
+    # a cloud that deforms from frame to frame reads as rotation the object never made
+    jitter = turn + rng.normal(scale=0.01, size=turn.shape)
+    assert step_rotations_deg(jitter).max() > 4.0

@@ -146,3 +146,43 @@ def test_the_first_feasible_attempt_is_executed_even_when_an_infeasible_one_reac
     planner = ScriptedArm([(False, 50), (False, 80)] + [(False, 10)] * 4)
     res = _plan(planner, scene, state)
     assert not res.feasibility.feasible and res.feasibility.tried == 3 and res.feasibility.first_failure == 80
+
+
+def test_selection_conditioned_on_the_initial_distance_uses_the_stats_at_that_distance(scene):
+    # stats whose mean at this scene's distance is candidate 3's features, while over all distances it is candidate 0's
+    feats = np.stack([g.trajectory_features(c, scene["cup"]) for c in scene["candidates"]])
+    d0 = g.initial_distance(scene["moving"], scene["cup"])
+    slope = (feats[0] - feats[3]) / 0.1
+    stats = g.FeatureStats(mean=feats[0], cov=np.diag([1e-4, 1e-2, 1e-2]), count=10, distance_mean_m=d0 + 0.1,
+                           distance_slope=slope, residual_cov=np.diag([1e-4, 1e-2, 1e-2]))
+    plain = Planner(PlannerConfig()).plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"],
+                                                     scene["centre"], lambda _: stats)
+    conditioned = Planner(PlannerConfig(selection_distance_conditioned=True)).plan_candidates(
+        "pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"], lambda _: stats)
+    assert plain.plan.index == 0 and conditioned.plan.index == 3
+    with pytest.raises(g.GeometryError, match="initial-distance fit"):
+        Planner(PlannerConfig(selection_distance_conditioned=True)).plan_candidates(
+            "pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"], lambda _: scene["stats"])
+
+
+def test_the_least_d2_correction_never_raises_d2_and_is_the_thesis_rule_where_that_is_best(scene):
+    from lerobot_particle.planning import plan_from_candidates
+
+    cup, stats = scene["cup"], scene["stats"]
+    track = scene["candidates"][0]
+    feats = g.trajectory_features(track, cup)
+    for rel_offset, rot_sd in ((0.4, 1.0), (0.4, 1e-6)):
+        # μ_θrel 0.4 rad away; θ_rot loose (1 rad²), or so tight (1e-6 rad²) that turning the bottle costs more than it gains
+        st = g.FeatureStats(mean=feats + [0, 0, rel_offset], cov=np.diag([1e-4, rot_sd, 1e-2]), count=10)
+        d2 = lambda t: float(g.mahalanobis_sq(g.trajectory_features(t, cup)[None], st.mean, st.cov)[0])  # noqa: B023, E731
+        thesis = plan_from_candidates(track[None], cup, st, correct=True)
+        least = plan_from_candidates(track[None], cup, st, correct=True, correction_target="least_d2")
+        assert d2(least.track) <= min(d2(track), d2(thesis.track)) + 1e-12
+        if rot_sd == 1.0:
+            np.testing.assert_allclose(least.track, thesis.track)  # the full correction is the best share
+        else:
+            assert d2(thesis.track) > d2(track)  # the thesis' rule raises D² here; the least-D² one does not
+    with pytest.raises(g.GeometryError, match="correction_target"):
+        plan_from_candidates(track[None], cup, stats, correction_target="median")
+    with pytest.raises(g.GeometryError, match="correction_target"):
+        Planner(PlannerConfig(correction_target="median"))

@@ -32,6 +32,14 @@ def test_stats_and_bounds_come_from_the_dataset(policy, tiny_meta):
     for i, label in enumerate(policy.config.action_labels):
         np.testing.assert_allclose(policy.statistics.feature_mean[i].numpy(), meta.feature_stats[label].mean)
         np.testing.assert_allclose(policy.statistics.feature_cov[i].numpy(), meta.feature_stats[label].cov)
+    for label in policy.config.action_labels:  # the initial-distance fit of thesis 5.6 travels with them
+        kept, prepared = policy.feature_stats(label), meta.feature_stats[label]
+        assert kept.distance_conditioned == prepared.distance_conditioned
+        if kept.distance_conditioned:
+            np.testing.assert_allclose(kept.distance_slope, prepared.distance_slope)
+            np.testing.assert_allclose(kept.residual_cov, prepared.residual_cov)
+            assert kept.distance_mean_m == pytest.approx(prepared.distance_mean_m)
+    assert any(policy.feature_stats(a).distance_conditioned for a in policy.config.action_labels)
     lo, hi = policy.statistics.bounds.low, policy.statistics.bounds.high
     amin = np.asarray(tiny_meta.stats["action"]["min"]).reshape(-1, 3).min(axis=0)
     amax = np.asarray(tiny_meta.stats["action"]["max"]).reshape(-1, 3).max(axis=0)

@@ -73,3 +73,29 @@ def test_a_rigid_policy_trains_and_plans_rigid_candidates(tiny_meta):
     assert np.isfinite(plan.actions).all()
     with pytest.raises(ParticlePolicyError, match="unet1d"):
         make_tiny_policy(tiny_meta, trajectory_representation="rigid", backbone="unet2d")
+
+
+def test_the_rigid_translation_scale_sets_the_sample_units_and_refuses_what_it_cannot_hold(tiny_meta):
+    from policy_helpers import make_tiny_policy
+    from test_policy import _batch
+
+    from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
+
+    batch = _batch(tiny_meta, (0, 1, 2))
+    track = batch["action"].double()
+    centroid = track.mean(dim=2)
+    displacement = (centroid - centroid[:, :1]).abs().amax(dim=(0, 1))  # metres per axis, the batch's largest
+    policy = make_tiny_policy(tiny_meta, trajectory_representation="rigid", augment=False)
+    policy._check_rigid_reach(track)  # the data fits
+    sample = rm.motion_from_track(track, policy._translation_scale(track))
+    scale = torch.as_tensor(policy.config.rigid_translation_scale_m, dtype=torch.float64)
+    torch.testing.assert_close(sample[:, :3].abs().amax(dim=(0, 2, 3)), displacement / scale)
+    # a scale under the data's displacement would have sampling clamp it: refused, with the value to pass
+    small = tuple(float(v) for v in (displacement / 2).clamp(min=1e-3))
+    tight = make_tiny_policy(tiny_meta, trajectory_representation="rigid", augment=False, rigid_translation_scale_m=small)
+    with pytest.raises(ParticlePolicyError, match=r"--policy.rigid_translation_scale_m='\["):
+        tight.train()
+        tight.forward(batch)
+    for bad in ((0.5, 0.5), (0.5, -0.1, 0.2), (0.5, float("nan"), 0.2)):
+        with pytest.raises(ParticlePolicyError, match="rigid_translation_scale_m"):
+            ParticleDiffusionConfig(device="cpu", rigid_translation_scale_m=bad)

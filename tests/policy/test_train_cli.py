@@ -51,6 +51,13 @@ def test_validate_command_writes_tables_and_plots(trained_checkpoint, tiny_datas
 
     section = _validation_section(tmp_path / "val" / "validation.json")
     assert "| mahalanobis_sq |" in section and "5.2226 | 1.8902 |" in section and "the floor" in section
+    # how the unsmoothed poses turn per step, beside the demonstrations' own peak
+    assert "| peak_step_rotation_deg (unsmoothed poses) |" in section
+    peaks = [r["demonstration_peak_step_rotation_deg"] for r in report["per_sample"]]
+    assert report["demonstration_peak_step_rotation_deg"] == pytest.approx(np.mean(peaks)) and min(peaks) > 0
+    for variant in report["variants"]:
+        m = report["mean"][variant]
+        assert 0 <= m["median_step_rotation_deg"] <= m["peak_step_rotation_deg"] <= 180
     assert (tmp_path / "val" / "validation.md").is_file()
     pngs = list((tmp_path / "val").glob("*.png"))
     assert len(pngs) == 1 and pngs[0].read_bytes()[:4] == b"\x89PNG"
@@ -98,3 +105,17 @@ def test_lerobot_train_with_the_shipped_cpu_config(tiny_dataset, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = json.loads((tmp_path / "run" / "checkpoints" / "000002" / "pretrained_model" / "config.json").read_text())
     assert cfg["backbone"] == "unet1d" and cfg["num_inference_steps"] == 10
+
+
+def test_validate_takes_policy_overrides_and_refuses_unknown_ones(trained_checkpoint, tiny_dataset, tmp_path, capsys):
+    from lerobot_particle.cli import main
+
+    rc = main(["validate", f"--policy.path={trained_checkpoint}", f"--dataset.root={tiny_dataset}", "--candidates", "3",
+               "--output", str(tmp_path / "val"), "--plots", "0", "--policy-override", "selection_distance_conditioned=true"])
+    assert rc == 0
+    report = json.loads((tmp_path / "val" / "validation.json").read_text())
+    assert report["policy_overrides"] == {"selection_distance_conditioned": True}
+    capsys.readouterr()
+    assert main(["validate", f"--policy.path={trained_checkpoint}", f"--dataset.root={tiny_dataset}",
+                 "--output", str(tmp_path / "val2"), "--policy-override", "selection_distance_conditiond=true"]) == 2
+    assert "did you mean selection_distance_conditioned" in capsys.readouterr().err
