@@ -52,7 +52,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             held object since the plan's first frame, in the world frame (metres, unit
             quaternion, scalar first): T_world_obj(t) = D_t · T_world_obj(0).
 
-    What is generated: trajectory_representation ``"points"`` is the thesis' free-point
+    What is generated: sample_knots (0: every frame, the thesis) generates K knots in time
+        instead, through which a Catmull-Rom spline passes at the T frames (smooth by
+        construction; ``policy/time_knots.py``). trajectory_representation ``"points"`` is the thesis' free-point
         trajectory X (3 x N x T); ``"rigid"`` (the default) generates the held object's rigid motion (centroid
         displacement + 6-D rotation per frame, 9 x T) and applies it to the observed cloud, so
         every candidate is rigid and starts exactly on the observation (beyond the thesis,
@@ -138,6 +140,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # demonstrations move the bottle at most 0.40 m horizontally and 0.14 m vertically (0.44 /
     # 0.15 after the 1.1x augmentation scale); training refuses a track that moves beyond it.
     rigid_translation_scale_m: tuple[float, float, float] = (0.5, 0.5, 0.2)
+    # The sample's time axis: 0 = one value per trajectory frame (the thesis); K > 0 = K knots
+    # of a Catmull-Rom spline through which the T frames pass (policy/time_knots.py), so that
+    # the generated motion is smooth by construction.
+    sample_knots: int = 0
 
     # Backbone.
     backbone: str = "unet1d"
@@ -303,11 +309,15 @@ class ParticleDiffusionConfig(PreTrainedConfig):
                                       f"got {self.replan_hz}")
         if self.num_candidates < 1 or self.num_inference_steps < 1:
             raise ParticlePolicyError("num_candidates and num_inference_steps must be >= 1")
+        if self.sample_knots and not 4 <= self.sample_knots <= self.horizon:
+            raise ParticlePolicyError(f"sample_knots: expected 0 (one value per frame) or 4..horizon={self.horizon} "
+                                      f"knots, got {self.sample_knots}")
         if self.backbone == "unet1d":
             halvings = len(self.unet1d_down_dims) - 1
-            if self.horizon % (2**halvings) != 0:
+            length, name = (self.sample_knots, "sample_knots") if self.sample_knots else (self.horizon, "horizon")
+            if length % (2**halvings) != 0:
                 raise ParticlePolicyError(
-                    f"horizon {self.horizon} must be divisible by 2^{halvings} for unet1d_down_dims={self.unet1d_down_dims}")
+                    f"{name} {length} must be divisible by 2^{halvings} for unet1d_down_dims={self.unet1d_down_dims}")
         elif len(self.down_block_types) != len(self.block_out_channels) or len(self.up_block_types) != len(self.block_out_channels):
             raise ParticlePolicyError("down_block_types, up_block_types and block_out_channels must have the same length")
 

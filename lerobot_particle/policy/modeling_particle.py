@@ -35,7 +35,7 @@ from ..geometry import FeatureStats
 from ..planning import ArmState, Planner, PlannerConfig, PlanResult
 from ..planning.closed_loop import PlanServo, ServoConfig
 from . import augmentation as aug
-from . import rigid_motion
+from . import rigid_motion, time_knots
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .statistics import ParticleStatistics, as_numpy
@@ -179,6 +179,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             x0 = rigid_motion.motion_from_track(traj, self._translation_scale(traj))
         else:
             x0 = track_to_image(normalize(traj))
+        if cfg.sample_knots:
+            x0 = time_knots.to_knots(x0, cfg.sample_knots)
         loss = self.model.compute_loss(x0, normalize(moving), normalize(target), labels)
         return loss, {"loss": float(loss.detach())}
 
@@ -202,6 +204,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         moving_m, target_m = (normalize(x).repeat_interleave(M, dim=0) for x in (moving, target))
         sampler = self.ema_model if self.ema_model is not None else self.model
         image = sampler.sample(moving_m, target_m, labels.repeat_interleave(M, dim=0), generator=generator)
+        if cfg.sample_knots:  # the spline through the sampled knots, every frame
+            image = time_knots.from_knots(image, cfg.horizon)
         if cfg.trajectory_representation == "rigid":
             tracks = rigid_motion.track_from_motion(image, self._translation_scale(image), moving.repeat_interleave(M, dim=0))
         else:
@@ -426,11 +430,12 @@ class ParticleDiffusionModel(nn.Module):
         # the sample's (channels, rows) per timestep: x, y, z of N particles, or one rigid motion
         self.sample_channels, self.sample_rows = (
             (rigid_motion.RIGID_CHANNELS, 1) if config.trajectory_representation == "rigid" else (3, N))
+        self.sample_length = config.sample_knots or config.horizon  # knots, or one value per frame
         d_in = 2 * 3 * N + L + (1 if config.condition_on_timestep else 0)
         self.condition_projection = nn.Linear(d_in, config.condition_dim)  # φ
         if config.backbone == "unet2d":
             self.unet = UNet2DConditionModel(
-                sample_size=(N, config.horizon), in_channels=3, out_channels=3,
+                sample_size=(N, self.sample_length), in_channels=3, out_channels=3,
                 down_block_types=tuple(config.down_block_types), up_block_types=tuple(config.up_block_types),
                 block_out_channels=tuple(config.block_out_channels), layers_per_block=config.layers_per_block,
                 dropout=config.dropout, cross_attention_dim=config.condition_dim,
@@ -480,12 +485,13 @@ class ParticleDiffusionModel(nn.Module):
     @torch.no_grad()
     def sample(self, moving: Tensor, target: Tensor, labels: Tensor, generator: torch.Generator | None = None) -> Tensor:
         """Reverse process (eq. 4.6, 4.7) from X_K ~ N(0, I): samples (B, C, rows, T) in [-1, 1]
-        (the image (B, 3, N, T) of the thesis, or (B, 9, 1, T) rigid motions)."""
+        (the image (B, 3, N, T) of the thesis, or (B, 9, 1, T) rigid motions; K knots instead of
+        T frames with ``sample_knots``)."""
         cfg = self.config
         B = moving.shape[0]
         dtype = self.condition_projection.weight.dtype
         device = self.condition_projection.weight.device
-        x = torch.randn((B, self.sample_channels, self.sample_rows, cfg.horizon), generator=generator, dtype=dtype,
+        x = torch.randn((B, self.sample_channels, self.sample_rows, self.sample_length), generator=generator, dtype=dtype,
                         device=device)
         scheduler = self.noise_scheduler
         scheduler.set_timesteps(cfg.num_inference_steps)

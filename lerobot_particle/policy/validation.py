@@ -7,7 +7,11 @@ computed for
 - ``single``: one sample, no optimisation (Table 5.1; candidate 0 of the batch);
 - ``selected``: the Mahalanobis choice among the M candidates (Table 5.2, eq. 4.10);
 - ``selected_corrected``: the same, after the rotation correction of 4.4 (what the
-  planner hands the robot).
+  planner hands the robot);
+- ``nearest_demonstration``: not the policy but a reference: the training demonstration of the
+  same action whose first clouds are nearest, its rigid motion applied to the held-out first
+  cloud. It scores what a perfect sampler of the demonstrations would score (another draw of
+  the demonstrator at nearly the same placement): the floor of the distance metrics.
 
 Distances in metres, angles in degrees, as the thesis reports them.
 """
@@ -26,7 +30,7 @@ from ..data import load_particle_meta
 from ..planning import plan_from_candidates
 from .errors import ParticlePolicyError
 
-VARIANTS = ("single", "selected", "selected_corrected")
+VARIANTS = ("single", "selected", "selected_corrected", "nearest_demonstration")
 
 
 @dataclass
@@ -85,12 +89,33 @@ def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpi
     return PreparedEpisodes(tracks, target, [t for p in parts for t in p[2]], meta)
 
 
+def nearest_demonstration(episodes: PreparedEpisodes, index: int, reference_indices) -> tuple[int, np.ndarray]:
+    """The reference sample of ``index``'s action whose first clouds (moving and target, cup frame)
+    are nearest (mean point distance, grid order), and its rigid motion (centroid displacement and
+    Kabsch rotation from its frame 0) applied to ``index``'s first cloud: (its index, track (T, N, 3))."""
+    from .rigid_motion import motion_from_track, track_from_motion
+
+    label = episodes.tasks[index]
+    pool = [j for j in reference_indices if episodes.tasks[j] == label and j != index]
+    if not pool:
+        raise ParticlePolicyError(f"no reference demonstration of {label!r} to compare sample {index} with")
+    first = episodes.tracks[pool, 0]
+    dist = (np.linalg.norm(first - episodes.tracks[index, 0], axis=-1).mean(axis=-1)
+            + np.linalg.norm(episodes.targets[pool] - episodes.targets[index], axis=-1).mean(axis=-1))
+    j = pool[int(np.argmin(dist))]
+    unit = torch.ones(3, dtype=torch.float64)
+    motion = motion_from_track(torch.as_tensor(episodes.tracks[j])[None], unit)
+    track = track_from_motion(motion, unit, torch.as_tensor(episodes.tracks[index, :1]))[0].numpy()
+    return j, track
+
+
 def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidates: int = 20, seed: int = 0,
-                    batch_scenes: int = 8) -> dict:
+                    batch_scenes: int = 8, reference_indices=None) -> dict:
     """Metrics per sample and their means per variant (``single`` / ``selected`` / …).
 
     Returns ``{"per_sample": [...], "mean": {variant: {metric: value}}, "by_action": ...}``;
-    with ``num_candidates == 1`` only ``single`` is computed.
+    with ``num_candidates == 1`` only ``single`` is computed. ``reference_indices`` (the
+    training samples) add the ``nearest_demonstration`` reference.
     """
     policy.eval()
     gen = torch.Generator(device="cpu").manual_seed(seed)
@@ -125,6 +150,9 @@ def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidat
                 row["tracks"]["selected"] = sel.track
                 row["tracks"]["selected_corrected"] = cor.track
                 row["selected_index"] = sel.index
+            if reference_indices is not None:
+                row["nearest_demonstration_index"], row["tracks"]["nearest_demonstration"] = \
+                    nearest_demonstration(episodes, i, reference_indices)
             row["metrics"] = {v: g.trajectory_metrics(t, truth, cup, stats) for v, t in row["tracks"].items()}
             results.append(row)
     return summarize(results)
@@ -165,6 +193,9 @@ def metrics_table(summary: dict, title: str = "") -> str:
     lines += ["| metric | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
     for k in g.METRIC_NAMES:
         lines.append(f"| {k} | " + " | ".join(f"{summary['mean'][v].get(k, math.nan):.4f}" for v in variants) + " |")
+    if "nearest_demonstration" in variants:
+        lines.append("\nnearest_demonstration: not the policy's; the nearest training demonstration of the same action, "
+                     "moved to the held-out start (what a perfect sampler of the demonstrations scores)")
     if "demonstration_mahalanobis_sq" in summary:
         lines.append(f"\nmahalanobis_sq of the held-out demonstrations themselves (the floor): "
                      f"{summary['demonstration_mahalanobis_sq']:.4f}")
@@ -268,7 +299,9 @@ def run_validation(policy_path, dataset_root, *, output=None, num_candidates: in
         raise ParticlePolicyError(f"{dataset_root}: N={episodes.meta.N}, T={episodes.meta.T} but the policy was trained "
                                   f"for N={policy.config.n_particles}, T={policy.config.horizon}")
     indices = [i for i in episodes.split(split) if actions == "all" or episodes.tasks[i] in actions.split(",")]
-    summary = evaluate_policy(policy, episodes, indices, num_candidates=num_candidates, seed=seed)
+    reference = [i for i in episodes.meta.splits.get("train", []) if i not in set(indices)]
+    summary = evaluate_policy(policy, episodes, indices, num_candidates=num_candidates, seed=seed,
+                              reference_indices=reference or None)
     output = Path(output) if output is not None else Path(policy_path) / "validation"
     output.mkdir(parents=True, exist_ok=True)
     plots = []
