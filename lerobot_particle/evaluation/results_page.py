@@ -49,6 +49,9 @@ EXPERIMENTS = {
                                       "Table 5.3: 51/77 = 66.2 %"),
     "no_smoothing_franka_grid": ("Franka grid, no execution smoothing (execution_smoothing_window=0)", None, "–"),
     "points_off_grid": ("off the grid, the thesis' free-point model", None, "–"),
+    "knots_franka_grid": ("Franka grid, the rigid model through 20 knots in time (sample_knots=20)", 0.662,
+                          "Table 5.3: 51/77 = 66.2 %"),
+    "knots_no_smoothing_franka_grid": ("Franka grid, sample_knots=20 and no execution smoothing", None, "–"),
 }
 
 
@@ -223,7 +226,8 @@ POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demon
                        "continuous_off_grid": "off the grid, trained on continuous placements",
                        "points_franka_grid": "Franka grid, the thesis' free-point model",
                        "points_off_grid": "off the grid, the thesis' free-point model",
-                       "thesis_correction_franka_grid": "Franka grid, the thesis' rotation correction"}
+                       "thesis_correction_franka_grid": "Franka grid, the thesis' rotation correction",
+                       "knots_franka_grid": "Franka grid, sample_knots=20"}
 
 
 def _cm(q: dict | None, degrees: bool = False) -> str:
@@ -307,7 +311,9 @@ COMPARISONS = {
     "kinova_free_spin": ("kinova_row2",),
     "continuous_franka_grid": ("franka_grid",),
     "continuous_off_grid": ("off_grid",),
-    **{name: ("franka_grid",) for name in ("points_franka_grid", "thesis_correction_franka_grid", "no_smoothing_franka_grid")},
+    **{name: ("franka_grid",) for name in ("points_franka_grid", "thesis_correction_franka_grid", "no_smoothing_franka_grid",
+                                           "knots_franka_grid")},
+    "knots_no_smoothing_franka_grid": ("knots_franka_grid", "no_smoothing_franka_grid"),
     "points_kinova_row2": ("kinova_row2",),
     "points_off_grid": ("off_grid",),
 }
@@ -359,7 +365,9 @@ THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_er
 
 #: a second validation shown when ``<runs>/<folder>/validation.json`` exists: folder -> its heading
 OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
-                                          "and seed"}
+                                          "and seed",
+                     "knots_validation": "the rigid model through 20 knots in time (sample_knots=20), same data and "
+                                         "seed"}
 
 
 def _validation_section(path: Path | None, what: str = "") -> str:
@@ -387,9 +395,15 @@ def _validation_section(path: Path | None, what: str = "") -> str:
         if floor is not None:
             lines.append(f"| {what} of the held-out demonstrations themselves (the floor) | {floor:.4f} |"
                          + " |" * (len(variants) + 1))
-    lines += ["", "Per action, mahalanobis_sq: " + "; ".join(
-        f"{a} " + " → ".join(f"{b['mean'][var].get('mahalanobis_sq', float('nan')):.1f}" for var in variants)
-        for a, b in v.get("by_action", {}).items()), ""]
+    lines.append("")
+    if "nearest_demonstration" in variants:
+        lines += ["nearest_demonstration is not the policy's: the nearest training demonstration of the same action, "
+                  "its motion applied to the held-out start. It scores what a perfect sampler of the demonstrations "
+                  "would (another draw of the demonstrator at nearly the same placement).", ""]
+    for key, fmt in (("mahalanobis_sq", ".1f"), ("endpoint_error_m", ".3f"), ("centroid_trajectory_error_m", ".3f")):
+        lines += [f"Per action, {key} ({' → '.join(variants)}): " + "; ".join(
+            f"{a} " + " → ".join(f"{b['mean'][var].get(key, float('nan')):{fmt}}" for var in variants)
+            for a, b in v.get("by_action", {}).items()), ""]
     return "\n".join(lines) + "\n"
 
 

@@ -38,8 +38,16 @@ def test_validate_command_writes_tables_and_plots(trained_checkpoint, tiny_datas
                "--output", str(tmp_path / "val"), "--plots", "1"])
     assert rc == 0
     report = json.loads((tmp_path / "val" / "validation.json").read_text())
-    assert report["variants"] == ["single", "selected", "selected_corrected"]
+    # the policy's three variants, and the reference: the nearest training demonstration of each sample's action
+    assert report["variants"] == ["single", "selected", "selected_corrected", "nearest_demonstration"]
     assert report["count"] == 3  # the validation split of the tiny dataset: one demo x 3 phases
+    from lerobot_particle.policy.validation import load_prepared_episodes
+
+    episodes = load_prepared_episodes(tiny_dataset)
+    for r in report["per_sample"]:
+        j = r["nearest_demonstration_index"]
+        assert j in episodes.split("train") and episodes.tasks[j] == r["action"]
+        assert r["metrics"]["nearest_demonstration"]["endpoint_error_m"] >= 0
     assert set(report["mean"]["selected"]) >= {"endpoint_error_m", "chamfer_distance_m", "mahalanobis_sq"}
     # Selection picks the smallest D_M^2 among the candidates, so on average it is no worse than one sample.
     assert report["mean"]["selected"]["mahalanobis_sq"] <= report["mean"]["single"]["mahalanobis_sq"] + 1e-9
@@ -51,6 +59,7 @@ def test_validate_command_writes_tables_and_plots(trained_checkpoint, tiny_datas
 
     section = _validation_section(tmp_path / "val" / "validation.json")
     assert "| mahalanobis_sq |" in section and "5.2226 | 1.8902 |" in section and "the floor" in section
+    assert "nearest_demonstration is not the policy's" in section and "Per action, endpoint_error_m" in section
     # how the unsmoothed poses turn per step, beside the demonstrations' own peak
     assert "| peak_step_rotation_deg (unsmoothed poses) |" in section
     peaks = [r["demonstration_peak_step_rotation_deg"] for r in report["per_sample"]]
