@@ -18,9 +18,14 @@ def provenance(seed: int | None = None) -> dict:
     except (OSError, subprocess.SubprocessError):
         commit, dirty = "unknown", False
     cpu = platform.processor() or platform.machine()
-    try:
+    try:  # the model name, and its family / model numbers: one name can cover CPU generations whose
+        # floating-point kernels differ (the main job's checkpoint is reproducible per generation)
         with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+            info = dict(line.split(":", 1) for line in f.read().split("\n\n")[0].splitlines() if ":" in line)
+        info = {k.strip(): v.strip() for k, v in info.items()}
+        cpu = info.get("model name", cpu)
+        if "cpu family" in info and "model" in info:
+            cpu += f" (family {info['cpu family']}, model {info['model']})"
     except OSError:
         pass
     return {"commit": commit + ("+dirty" if dirty else ""), "machine": f"{cpu}, {os.cpu_count()} cores",
