@@ -46,7 +46,8 @@ def _prepare(args) -> int:
     from .data.quality import counts_table
 
     ds, report = prepare_dataset(args.raw, args.output, args.repo_id, N=args.points, T=args.timesteps,
-                                 val_demos=args.val_demos, seed=args.seed, overwrite=args.overwrite)
+                                 val_demos=args.val_demos, seed=args.seed, overwrite=args.overwrite,
+                                 cup_centre=args.cup_centre)
     print(f"Prepared {report.samples} samples ({len(report.train_demos)} training / {len(report.val_demos)} "
           f"validation demonstrations) into {args.output}")
     if report.cleaning:
@@ -107,6 +108,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--points", type=int, default=25, help="N particles per object (thesis: 25)")
     p.add_argument("--timesteps", type=int, default=100, help="T timesteps per sample (thesis: 100)")
     p.add_argument("--val-demos", type=int, default=9, help="held-out demonstrations (thesis: 9)")
+    p.add_argument("--cup-centre", default="mean", metavar="|".join(("mean", "axis")),
+                   help="the cup frame's origin: the cup cloud's mean (thesis 4.3.1) or its symmetry axis (circle fit; "
+                        "the camera sees only the cup's near half, so the mean lies off the axis)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_prepare)

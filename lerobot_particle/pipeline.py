@@ -37,6 +37,8 @@ class PipelineConfig:
     resume: bool = False  # keep the steps whose outputs already exist
     # demonstrations at continuous placements (collect --position-jitter); None: collect's default (3 mm)
     position_jitter_m: float | None = None
+    # the cup frame's origin (prepare --cup-centre, --policy.cup_centre): "mean" (thesis) or "axis"
+    cup_centre: str = "mean"
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
@@ -50,6 +52,11 @@ class PipelineConfig:
             if not ok:
                 raise EvaluationError(f"{flag} {value}: must be {expected}")
         from gym_pour.tasks import MAX_POSITION_JITTER_M
+
+        from .geometry import CUP_CENTRES
+
+        if self.cup_centre not in CUP_CENTRES:
+            raise EvaluationError(f"--cup-centre {self.cup_centre!r}: must be one of {list(CUP_CENTRES)}")
 
         jitter = self.position_jitter_m
         if jitter is not None and (isinstance(jitter, bool) or not isinstance(jitter, int | float)
@@ -105,7 +112,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
                                   logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
         times["prepare_s"] = _run([particle, "prepare", "--raw", str(raw), "--output", str(prepared),
-                                   "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite"],
+                                   "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite",
+                                   "--cup-centre", cfg.cup_centre],
                                   logs / "prepare.log")
     checkpoint = train / "checkpoints" / "last" / "pretrained_model"
     if not (cfg.resume and checkpoint.exists()):
@@ -119,7 +127,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         times["train_s"] = _run([
             _exe("lerobot-train"), "--policy.type=particle", "--dataset.repo_id=local/pour_prepared",
             f"--dataset.root={prepared}", *episodes,
-            "--dataset.video_backend=pyav", "--policy.device=cpu", "--num_workers=0",
+            "--dataset.video_backend=pyav", "--policy.device=cpu", f"--policy.cup_centre={cfg.cup_centre}", "--num_workers=0",
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
             f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log")

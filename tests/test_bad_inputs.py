@@ -365,6 +365,7 @@ CASES = [
          argparse=True),
     Case("validate-missing-dataset", ["validate", "--policy.path=x"], ("--dataset.root",), argparse=True),
     Case("prepare-points-float", PREP + ["--points", "2.5"], ("--points",), argparse=True),
+    Case("prepare-cup-centre-unknown", PREP + ["--cup-centre", "median"], ("--cup-centre", "'median'", "axis")),
     Case("collect-lost-tracks-text", COLLECT + ["--lost-tracks", "many"], ("--lost-tracks",), argparse=True),
     # --- demo
     Case("demo-demos-0", ["demo", "--demos", "0"], ("--demos 0",)),
@@ -657,6 +658,8 @@ CASES = [
     Case("pipeline-val-demos", ["pipeline", "--output", "{cam}/run", "--demos", "3", "--val-demos", "3"], ("val",)),
     Case("pipeline-position-jitter", ["pipeline", "--output", "{cam}/run", "--position-jitter", "0.5"],
          ("--position-jitter", "0.5", "[0, 0.10]")),
+    Case("pipeline-cup-centre", ["pipeline", "--output", "{cam}/run", "--cup-centre", "median"],
+         ("--cup-centre", "'median'", "axis")),
     Case("record-demos-0", ["record-robot-demos", "--output", "{out}", "--demos", "0"], ("num_demos",)),
     Case("record-image-size-0", ["record-robot-demos", "--output", "{out}", "--image-size", "0"], ("image_size",)),
     Case("record-appearance-unknown", ["record-robot-demos", "--output", "{out}", "--appearance", "neon"], ("neon",)),

@@ -37,12 +37,13 @@ def prepare_moving_track(track: np.ndarray, valid: np.ndarray | None, N: int, T:
     return sample[:, g.order_cloud(sample[0])]
 
 
-def prepare_track(raw, valid, cup_points, rng, *, N: int = 25, T: int = 100):
+def prepare_track(raw, valid, cup_points, rng, *, N: int = 25, T: int = 100, cup_centre: str = "mean"):
     """Thesis 4.3.1 on one raw (T_raw, N_raw, 3) z-up track: the (T, N, 3) sample in the cup
-    frame of ``cup_points``, grid-ordered like every prepared sample, and the cleaning result
-    (:class:`~lerobot_particle.geometry.CleanedTracks`, for reports)."""
+    frame of ``cup_points`` (origin :func:`~lerobot_particle.geometry.cup_centre`), grid-ordered like
+    every prepared sample, and the cleaning result (:class:`~lerobot_particle.geometry.CleanedTracks`,
+    for reports)."""
     cleaned = g.clean_tracks(raw, valid)
-    sample, _ = g.to_cup_frame(prepare_moving_track(raw, valid, N, T, rng), cup_points)
+    sample, _ = g.to_cup_frame(prepare_moving_track(raw, valid, N, T, rng), cup_points, cup_centre)
     return sample, cleaned
 
 
@@ -61,8 +62,10 @@ def phase_ranges(phases: list[str]) -> dict[str, tuple[int, int]]:
 
 
 def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, moving: str = "bottle",
-                    target: str = "cup", episode_index: int = -1, min_phase_frames: int = 5) -> list[PreparedSample]:
-    """One raw demonstration -> one :class:`PreparedSample` per phase (cup frame)."""
+                    target: str = "cup", episode_index: int = -1, min_phase_frames: int = 5,
+                    cup_centre: str = "mean") -> list[PreparedSample]:
+    """One raw demonstration -> one :class:`PreparedSample` per phase (cup frame, its origin
+    :func:`~lerobot_particle.geometry.cup_centre` of the phase's target cloud)."""
     where = f"episode {episode_index}"
     for obj in (moving, target):
         if obj not in episode.tracks:
@@ -75,10 +78,10 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
         try:
             cup = prepare_target_cloud(episode.tracks[target][sl], episode.valid[target][sl], N, rng)
             track = prepare_moving_track(episode.tracks[moving][sl], episode.valid[moving][sl], N, T, rng)
+            track_cup, _ = g.to_cup_frame(track, cup, cup_centre)
+            cup_cup, _ = g.to_cup_frame(cup, cup, cup_centre)
         except g.GeometryError as exc:
             raise ParticleDataError(f"{where}, phase {action!r}: {exc}") from None
-        track_cup, _ = g.to_cup_frame(track, cup)
-        cup_cup, _ = g.to_cup_frame(cup, cup)
         samples.append(PreparedSample(track=track_cup, target=cup_cup, action=action, source_episode=episode_index))
     return samples
 
@@ -103,10 +106,13 @@ def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[
 
 
 def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int = 100, val_demos: int = 9,
-                    seed: int = 0, moving: str = "bottle", target: str = "cup", overwrite: bool = False):
-    """Prepare every demonstration of a raw dataset; returns ``(dataset, report)``."""
+                    seed: int = 0, moving: str = "bottle", target: str = "cup", overwrite: bool = False,
+                    cup_centre: str = "mean"):
+    """Prepare every demonstration of a raw dataset; returns ``(dataset, report)``. ``cup_centre``:
+    the cup frame's origin (:data:`~lerobot_particle.geometry.CUP_CENTRES`), kept in ``meta/particle.json``
+    (``source.cup_centre``) so that a policy trained on it reads its observations the same way."""
     _check_prepare_arguments(raw_root, output_root, repo_id, N=N, T=T, val_demos=val_demos, seed=seed, moving=moving,
-                             target=target, overwrite=overwrite)
+                             target=target, overwrite=overwrite, cup_centre=cup_centre)
     meta, episodes = load_raw_episodes(raw_root)
     if meta.frame != "world":
         raise ParticleDataError(f"{raw_root}: particles are in frame {meta.frame!r}; prepare needs the z-up 'world' frame")
@@ -115,7 +121,7 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
     samples, sample_demo, cleaning = [], [], {}
     for i, ep in enumerate(episodes):
         add_counts(cleaning, cleaning_counts(ep.tracks, ep.valid, ep.phases, (moving, target)))
-        for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i):
+        for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i, cup_centre=cup_centre):
             samples.append(s)
             sample_demo.append(i)
     train_set = set(train)
@@ -132,7 +138,8 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
         raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
     stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()}, distances)
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
-              "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cleaning": cleaning}
+              "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cup_centre": cup_centre,
+              "cleaning": cleaning}
     ds = write_prepared_dataset(samples, output_root, repo_id, feature_stats=stats, splits=split, source=source,
                                 moving=moving, target=target, overwrite=overwrite)
     return ds, PrepareReport(samples=len(samples), train_demos=train, val_demos=val, table=feature_stats_table(stats),
@@ -143,8 +150,11 @@ def _whole(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-def _check_prepare_arguments(raw_root, output_root, repo_id, *, N, T, val_demos, seed, moving, target, overwrite) -> None:
+def _check_prepare_arguments(raw_root, output_root, repo_id, *, N, T, val_demos, seed, moving, target, overwrite,
+                             cup_centre="mean") -> None:
     """Input validation of :func:`prepare_dataset`, before anything is read or written."""
+    if cup_centre not in g.CUP_CENTRES:
+        raise ParticleUsageError(f"cup_centre (--cup-centre) {cup_centre!r}: expected one of {list(g.CUP_CENTRES)}")
     for name, flag, value, low in (("N", "--points", N, 3), ("T", "--timesteps", T, 2), ("val_demos", "--val-demos", val_demos, 0),
                                    ("seed", "--seed", seed, 0)):
         if not _whole(value) or value < low:

@@ -5,7 +5,7 @@ Pipeline order (thesis sections):
 - 4.2.1 / 4.3.1 preprocessing: :func:`clean_tracks`, :func:`savgol_smooth`,
   :func:`resample_time`, :func:`resample_points`, :func:`grid_order`, :func:`order_cloud`,
   :func:`prepare_cloud` (one cloud → the model's input, for training and inference alike),
-  :func:`to_cup_frame`,
+  :func:`to_cup_frame` (origin :func:`cup_centre`),
   :func:`normalize` / :func:`denormalize` with :class:`NormalizationBounds`;
 - 4.3.1 augmentation: :func:`augment_observation`, :func:`augment_trajectory`;
 - 4.4 selection: :func:`trajectory_features` (eq. 4.9), :func:`fit_feature_stats`,
@@ -36,11 +36,13 @@ from .features import (
 )
 from .metrics import METRIC_NAMES, chamfer_distance, hausdorff_distance, path_length, step_rotations_deg, trajectory_metrics
 from .preprocessing import (
+    CUP_CENTRES,
     ORDER_AXES,
     ORDER_Y_DOWN,
     CleanedTracks,
     NormalizationBounds,
     clean_tracks,
+    cup_centre,
     denormalize,
     grid_order,
     normalize,
@@ -70,6 +72,7 @@ from .rigid import (
 from .synthetic import corrupt_track, cylinder_surface_points, pour_track, synthetic_pour
 
 __all__ = [
+    "CUP_CENTRES",
     "FEATURE_NAMES",
     "METRIC_NAMES",
     "ORDER_AXES",
@@ -89,6 +92,7 @@ __all__ = [
     "clean_tracks",
     "correct_rotation",
     "corrupt_track",
+    "cup_centre",
     "cylinder_surface_points",
     "denormalize",
     "fit_feature_stats",

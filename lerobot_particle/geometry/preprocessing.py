@@ -14,6 +14,7 @@ from scipy.signal import savgol_filter
 
 from . import _checks
 from .errors import GeometryError
+from .rigid import vertical_axis_xy
 
 #: Thesis 4.3.1: points farther than this from the cloud mean are outliers (metres).
 MAX_DISTANCE_FROM_MEAN_M = 0.20
@@ -252,19 +253,46 @@ def prepare_cloud(points, N: int, rng, *, ordered: bool = True) -> np.ndarray:
     return cloud[order_cloud(cloud)] if ordered else cloud
 
 
-def to_cup_frame(points, cup_points) -> tuple[np.ndarray, np.ndarray]:
-    """Translate into the cup-centred frame of thesis 4.3.1: origin at the cup cloud's mean.
+#: How the cup frame's origin is read from the cup's cloud: ``"mean"`` the cloud's centroid (thesis
+#: 4.3.1); ``"axis"`` the cup's vertical symmetry axis (:func:`~lerobot_particle.geometry.vertical_axis_xy`,
+#: a circle fit) at the cloud's mean height. A camera sees the near half of the cup, so its centroid
+#: lies off the axis toward the camera (in gym_pour 0.9 cm along the pour and 1.5 cm across it, RMS,
+#: against 0.2 / 0.3 cm for the circle fit), by an amount that changes with where the cup stands.
+CUP_CENTRES = ("mean", "axis")
+
+
+def cup_centre(cup_points, method: str = "mean") -> np.ndarray:
+    """The cup frame's origin (3,) in the cloud's frame (metres), as :data:`CUP_CENTRES` says."""
+    pts = _checks.points(cup_points, "cup_points")
+    centre = pts.mean(axis=0)
+    if method == "mean":
+        return centre
+    if method != "axis":
+        raise GeometryError(f"cup centre method {method!r}: expected one of {CUP_CENTRES}")
+    axis_xy, radius = vertical_axis_xy(pts)
+    spread = float(np.linalg.norm(pts[:, :2] - centre[:2], axis=1).max())
+    if not radius <= 4.0 * max(spread, 1e-6):
+        # the cloud's horizontal footprint is nearly straight: the circle through it is not the cup's
+        raise GeometryError(f"cup_points: the circle fitted to the cup's horizontal projection has radius {radius:.3f} m "
+                            f"for a cloud {spread:.3f} m across; the cloud does not show a round cup's wall. "
+                            f"Use the centroid (cup_centre='mean') for such a target")
+    return np.array([axis_xy[0], axis_xy[1], centre[2]])
+
+
+def to_cup_frame(points, cup_points, centre: str = "mean") -> tuple[np.ndarray, np.ndarray]:
+    """Translate into the cup-centred frame of thesis 4.3.1: origin at :func:`cup_centre` of
+    ``cup_points`` (the thesis: the cloud's mean; ``centre="axis"``: the cup's symmetry axis).
 
     ``points`` may be a cloud (N, 3) or a track (T, N, 3); ``cup_points`` is the cup's
-    cloud (N_c, 3) at t = 0. Returns ``(points - centre, centre)``; add ``centre`` back
+    cloud (N_c, 3) at t = 0. Returns ``(points - origin, origin)``; add ``origin`` back
     to return to the original frame.
     """
     arr = np.asarray(points, dtype=np.float64)
     if arr.ndim not in (2, 3):
         raise GeometryError(f"points: expected (N, 3) or (T, N, 3), got shape {arr.shape}")
     arr = _checks.as_array(arr, "points", ndim=arr.ndim)
-    centre = _checks.points(cup_points, "cup_points").mean(axis=0)
-    return arr - centre, centre
+    origin = cup_centre(cup_points, centre)
+    return arr - origin, origin
 
 
 @dataclass(frozen=True)

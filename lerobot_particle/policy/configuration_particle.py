@@ -11,6 +11,7 @@ from lerobot.configs.types import FeatureType
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from ..data.prepared import ACTIONS
+from ..geometry import CUP_CENTRES
 from ..planning.plan import CORRECTION_TARGETS
 from ..planning.planner import POSE_REFERENCES, SPIN_AXES, PlannerConfig
 from .errors import ParticlePolicyError
@@ -108,6 +109,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         random_point_order shuffles the particle order of every training sample and skips
         grid ordering at inference (the ablation of thesis 5.3.1).
         normalization_margin widens the [-1, 1] bounds (fraction of the span per side).
+        cup_centre: the cup frame's origin, "mean" (the cup cloud's centroid, thesis 4.3.1) or
+        "axis" (the cup's symmetry axis, :func:`~lerobot_particle.geometry.cup_centre`); it must be
+        the one the training data were prepared with (``prepare --cup-centre``; checked at training).
     """
 
     # Inputs / output structure.
@@ -232,6 +236,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     trajectory_scale_range: tuple[float, float] = (0.9, 1.1)
     random_point_order: bool = False
     normalization_margin: float = 0.05
+    cup_centre: str = "mean"
 
     # Training presets (appendix A.2: Adam 1e-4, cosine schedule with warm-up; the compact
     # default trains at 1e-3, chosen by benchmarks/compare_backbones.py).
@@ -281,6 +286,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
                                       f"cloud's axis, 'tool': through the tool point), got {self.feasibility_spin_axis!r}")
         if self.pose_reference not in POSE_REFERENCES:
             raise ParticlePolicyError(f"pose_reference: expected 'previous' (thesis) or 'first', got {self.pose_reference!r}")
+        if self.cup_centre not in CUP_CENTRES:
+            raise ParticlePolicyError(f"cup_centre: expected one of {CUP_CENTRES} ('mean': the thesis), got {self.cup_centre!r}")
         if self.correction_target not in CORRECTION_TARGETS:
             raise ParticlePolicyError(f"correction_target: expected one of {CORRECTION_TARGETS} ('mean': the thesis), got "
                                       f"{self.correction_target!r}")

@@ -110,7 +110,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if dataset_stats is not None:
             self.statistics.set_bounds_from_dataset_stats(dataset_stats, config)
         if dataset_meta is not None:
-            self.statistics.set_feature_stats_from_dataset(dataset_meta, config.n_particles, config.horizon)
+            self.statistics.set_feature_stats_from_dataset(dataset_meta, config.n_particles, config.horizon,
+                                                           config.cup_centre)
         self.reset()
 
     def get_optim_params(self):
@@ -249,9 +250,12 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         for m, t in zip(moving, target):
             m_n = g.prepare_cloud(m, cfg.n_particles, rng, ordered=ordered)
             t_n = g.prepare_cloud(t, cfg.n_particles, rng, ordered=ordered)
-            m_cup, centre = g.to_cup_frame(m_n, t_n)
+            try:
+                m_cup, centre = g.to_cup_frame(m_n, t_n, cfg.cup_centre)
+            except g.GeometryError as exc:
+                raise ParticlePolicyError(f"{cfg.target_key}: {exc}") from None
             out_m.append(m_cup)
-            out_t.append(g.to_cup_frame(t_n, t_n)[0])
+            out_t.append(t_n - centre)
             centres.append(centre)
         return np.stack(out_m), np.stack(out_t), np.stack(centres)
 

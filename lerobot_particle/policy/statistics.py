@@ -88,8 +88,10 @@ class ParticleStatistics(nn.Module):
         return (x + 1.0) * 0.5 * (hi - lo) + lo
 
     # --- feature statistics -----------------------------------------------------------
-    def set_feature_stats_from_dataset(self, dataset_meta, n_particles: int, horizon: int) -> None:
-        """Read μ_a, Σ_a (eq. 4.8) from ``<dataset root>/meta/particle.json``."""
+    def set_feature_stats_from_dataset(self, dataset_meta, n_particles: int, horizon: int,
+                                       cup_centre: str = "mean") -> None:
+        """Read μ_a, Σ_a (eq. 4.8) from ``<dataset root>/meta/particle.json``, after checking that the
+        dataset's N, T and cup-frame origin are the policy's."""
         from ..data import ParticleDataError, load_particle_meta
 
         root = getattr(dataset_meta, "root", dataset_meta)
@@ -101,6 +103,11 @@ class ParticleStatistics(nn.Module):
             raise ParticlePolicyError(
                 f"dataset {root}: N={meta.N}, T={meta.T} but the policy has n_particles={n_particles}, "
                 f"horizon={horizon}; pass --policy.n_particles / --policy.horizon")
+        prepared_centre = meta.source.get("cup_centre", "mean")  # datasets prepared before the option: the mean
+        if prepared_centre != cup_centre:
+            raise ParticlePolicyError(
+                f"dataset {root} was prepared in the cup frame of cup_centre={prepared_centre!r} but the policy reads "
+                f"its observations with cup_centre={cup_centre!r}; pass --policy.cup_centre={prepared_centre}")
         self.set_feature_stats(meta.feature_stats)
 
     def set_feature_stats(self, stats: dict[str, FeatureStats]) -> None:

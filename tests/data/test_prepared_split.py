@@ -83,3 +83,25 @@ def test_bad_splits_and_a_missing_validation_dataset_are_clear_errors(tmp_path):
     shutil.rmtree(tmp_path / "b" / VALIDATION_DIR)
     with pytest.raises(ParticleDataError, match="re-run `lerobot-particle prepare`"):
         split_roots(tmp_path / "b")
+
+
+def test_prepare_in_the_cup_axis_frame_records_it_and_moves_only_the_origin(prepared, tmp_path):
+    from lerobot_particle.geometry import cup_centre
+
+    root_mean, _ = prepared
+    prepare_dataset(tmp_path / "raw", tmp_path / "axis", "local/axis", val_demos=2, seed=1, cup_centre="axis")
+    assert load_particle_meta(tmp_path / "axis").source["cup_centre"] == "axis"
+    assert load_particle_meta(root_mean).source["cup_centre"] == "mean"
+    a, m = load_prepared_episodes(tmp_path / "axis"), load_prepared_episodes(root_mean)
+    for i in range(len(a.tracks)):
+        np.testing.assert_allclose(cup_centre(a.targets[i], "axis"), 0.0, atol=1e-6)  # the origin is the cup's axis
+        offset = m.targets[i] - a.targets[i]  # one translation per sample, the same for the cup and the track
+        np.testing.assert_allclose(offset, offset[:1].repeat(len(offset), 0), atol=1e-6)
+        np.testing.assert_allclose(m.tracks[i] - a.tracks[i], np.broadcast_to(offset[0], a.tracks[i].shape), atol=1e-6)
+
+
+def test_prepare_rejects_an_unknown_cup_centre(tmp_path):
+    from lerobot_particle.errors import ParticleUsageError
+
+    with pytest.raises(ParticleUsageError, match="--cup-centre"):
+        prepare_dataset(tmp_path / "raw", tmp_path / "p", "local/p", cup_centre="median")

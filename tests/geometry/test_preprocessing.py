@@ -7,6 +7,8 @@ from lerobot_particle.geometry import (
     GeometryError,
     NormalizationBounds,
     clean_tracks,
+    cup_centre,
+    cylinder_surface_points,
     denormalize,
     grid_order,
     normalize,
@@ -200,6 +202,37 @@ def test_to_cup_frame_centres_the_cup(pour):
     cup_shifted, _ = to_cup_frame(cup, cup)
     np.testing.assert_allclose(cup_shifted.mean(axis=0), 0.0, atol=1e-15)
     np.testing.assert_allclose(shifted + centre, track)
+
+
+def test_cup_centre_axis_finds_the_axis_of_a_half_seen_cup():
+    """Known answer: the camera's half of a cylinder about (0.4, -0.1): the circle fit is on the
+    axis, the centroid lies 2r/pi toward the camera (-y), as thesis 4.3.1's mean does."""
+    rng = np.random.default_rng(0)
+    r = 0.05
+    cup = cylinder_surface_points(400, rng, radius_m=r, height_m=0.09, base=(0.4, -0.1, 0.0), front_only=True)
+    axis = cup_centre(cup, "axis")
+    np.testing.assert_allclose(axis[:2], [0.4, -0.1], atol=1e-12)
+    assert axis[2] == pytest.approx(cup[:, 2].mean())
+    mean = cup_centre(cup, "mean")
+    assert mean[1] - (-0.1) == pytest.approx(-2 * r / np.pi, abs=0.004)
+
+
+def test_cup_frame_axis_moves_with_the_cup_and_round_trips(pour):
+    track, cup = pour
+    shift = np.array([0.3, -0.2, 0.05])
+    a, origin = to_cup_frame(track, cup, "axis")
+    b, origin_shifted = to_cup_frame(track + shift, cup + shift, "axis")
+    np.testing.assert_allclose(origin_shifted, origin + shift, atol=1e-9)
+    np.testing.assert_allclose(a, b, atol=1e-9)
+    np.testing.assert_allclose(a + origin, track)
+
+
+def test_cup_centre_rejects_what_is_not_a_round_cup():
+    with pytest.raises(GeometryError, match="expected one of"):
+        cup_centre(np.random.default_rng(0).normal(size=(10, 3)), "median")
+    flat = np.stack([np.linspace(0, 0.1, 12), np.zeros(12), np.linspace(0, 0.09, 12)], axis=1)
+    with pytest.raises(GeometryError, match="circle"):  # a straight line: no circle through it
+        cup_centre(flat, "axis")
 
 
 def test_normalize_inverts_exactly(rng):

@@ -211,3 +211,30 @@ def test_weight_average_follows_the_optimiser_and_samples(tiny_meta, tmp_path):
     loaded = ParticleDiffusionPolicy.from_pretrained(tmp_path / "ema").eval()
     c = loaded.generate_tracks(*args, generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(a, c, rtol=0, atol=0)
+
+
+def test_the_cup_frame_of_the_policy_must_be_its_datasets(tiny_meta):
+    """A policy that would read its observations in another cup frame than its training data's
+    is refused at construction, with the flag that fixes it."""
+    with pytest.raises(ParticlePolicyError, match=r"cup_centre='mean'.*--policy.cup_centre=mean"):
+        make_tiny_policy(tiny_meta, cup_centre="axis")
+    with pytest.raises(ParticlePolicyError, match="cup_centre: expected one of"):
+        make_tiny_policy(tiny_meta, cup_centre="median")
+
+
+def test_prepare_observation_in_the_cup_axis_frame(tiny_meta):
+    import dataclasses
+
+    from lerobot_particle.geometry import cup_centre, cylinder_surface_points
+
+    policy = make_tiny_policy(tiny_meta)
+    rng = np.random.default_rng(0)
+    cup = cylinder_surface_points(60, rng, radius_m=0.05, height_m=0.09, base=(0.4, -0.1, 0.0), front_only=True)
+    bottle = cylinder_surface_points(60, rng, radius_m=0.035, height_m=0.2, base=(0.2, 0.1, 0.0), front_only=True)
+    m_mean, t_mean, c_mean = policy.prepare_observation(bottle[None], cup[None])
+    policy.config = dataclasses.replace(policy.config, cup_centre="axis")
+    m_axis, t_axis, c_axis = policy.prepare_observation(bottle[None], cup[None])
+    np.testing.assert_allclose(c_axis[0], cup_centre(t_mean[0] + c_mean[0], "axis"), atol=1e-12)
+    np.testing.assert_allclose(c_axis[0][:2], [0.4, -0.1], atol=5e-3)  # the 25 resampled points still circle the axis
+    np.testing.assert_allclose(m_axis + c_axis[:, None], m_mean + c_mean[:, None], atol=1e-12)
+    np.testing.assert_allclose(t_axis + c_axis[:, None], t_mean + c_mean[:, None], atol=1e-12)
