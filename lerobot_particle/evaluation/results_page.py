@@ -65,6 +65,13 @@ EXPERIMENTS = {
     "franka_grid_floor": ("Franka grid, feasibility_floor_clearance_m=0.08", 0.662, "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2_free_spin_tool_axis": ("Kinova row 2, feasibility_free_spin about the tool's axis", 0.625,
                                         "Table 5.7: 62.5 %"),
+    # issue 12's data and frame: the same 8000 training steps on 4x the demonstrations, at continuous
+    # placements (pipeline --demos 200 --position-jitter 0.10); the cup frame on the cup's axis (--cup-centre axis)
+    "data200_franka_grid": ("Franka grid, trained on 200 demonstrations at continuous placements", 0.662,
+                            "Table 5.3: 51/77 = 66.2 %"),
+    "data200_off_grid": ("off the grid, trained on 200 demonstrations at continuous placements", None, "–"),
+    "axis_franka_grid": ("Franka grid, cup frame on the cup's axis (cup_centre=axis), the main job's data", 0.662,
+                         "Table 5.3: 51/77 = 66.2 %"),
 }
 
 
@@ -343,6 +350,9 @@ COMPARISONS = {
     "ur5e_grid": ("franka_grid",),
     "kinova_grid": ("franka_grid",),
     "points_off_grid": ("off_grid",),
+    "data200_franka_grid": ("franka_grid",),
+    "data200_off_grid": ("data200_franka_grid",),  # off the grid against on the grid, the same model (issue 12)
+    "axis_franka_grid": ("franka_grid",),
 }
 
 
@@ -394,7 +404,13 @@ THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_er
 OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
                                           "and seed",
                      "knots_validation": "the rigid model through 20 knots in time (sample_knots=20), same data and "
-                                         "seed"}
+                                         "seed",
+                     "data200_validation_main_split": "trained on 200 demonstrations at continuous placements, on the "
+                                                      "main job's held-out demonstrations",
+                     "data200_validation": "trained on 200 demonstrations at continuous placements, on its own "
+                                           "held-out demonstrations (continuous placements)",
+                     "axis_validation": "cup frame on the cup's axis (cup_centre=axis), the main job's data and "
+                                        "held-out split"}
 
 
 def _validation_section(path: Path | None, what: str = "") -> str:
