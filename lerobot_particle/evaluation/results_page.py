@@ -72,6 +72,9 @@ EXPERIMENTS = {
     "data200_off_grid": ("off the grid, trained on 200 demonstrations at continuous placements", None, "–"),
     "axis_franka_grid": ("Franka grid, cup frame on the cup's axis (cup_centre=axis), the main job's data", 0.662,
                          "Table 5.3: 51/77 = 66.2 %"),
+    "axis_kinova_row2": ("Kinova row 2, cup frame on the cup's axis (cup_centre=axis), the main job's data", 0.625,
+                         "Table 5.7: 62.5 %"),
+    "axis_ur5e_grid": ("UR5e, cup frame on the cup's axis (cup_centre=axis), the main job's data", None, "–"),
 }
 
 
@@ -353,6 +356,8 @@ COMPARISONS = {
     "data200_franka_grid": ("franka_grid",),
     "data200_off_grid": ("data200_franka_grid",),  # off the grid against on the grid, the same model (issue 12)
     "axis_franka_grid": ("franka_grid",),
+    "axis_kinova_row2": ("kinova_row2",),
+    "axis_ur5e_grid": ("ur5e_grid",),
 }
 
 
