@@ -208,8 +208,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ur5e-configurations", nargs="*", default=None,
                    help="default: all 24; given with no configuration: skip the UR5e")
     p.add_argument("--resume", action="store_true", help="skip steps whose outputs exist")
-    p.add_argument("--cup-centre", default="mean", metavar="mean|axis",
-                   help="the cup frame's origin for prepare and training (prepare --cup-centre, --policy.cup_centre)")
+    p.add_argument("--cup-centre", default="axis", metavar="mean|axis",
+                   help="the cup frame's origin for prepare and training (prepare --cup-centre, --policy.cup_centre): "
+                        "the cup's symmetry axis (default) or the cup cloud's mean (the thesis)")
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")

@@ -37,8 +37,10 @@ class PipelineConfig:
     resume: bool = False  # keep the steps whose outputs already exist
     # demonstrations at continuous placements (collect --position-jitter); None: collect's default (3 mm)
     position_jitter_m: float | None = None
-    # the cup frame's origin (prepare --cup-centre, --policy.cup_centre): "mean" (thesis) or "axis"
-    cup_centre: str = "mean"
+    # the cup frame's origin (prepare --cup-centre, --policy.cup_centre): "mean" (thesis 4.3.1) or "axis"
+    # (the cup's symmetry axis). Measured on the same data, steps and seed: Franka grid 62/96 vs 52/96,
+    # Kinova row 2 21/24 vs 15/24 (docs/results/data_and_frame.md)
+    cup_centre: str = "axis"
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),

@@ -112,6 +112,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         cup_centre: the cup frame's origin, "mean" (the cup cloud's centroid, thesis 4.3.1) or
         "axis" (the cup's symmetry axis, :func:`~lerobot_particle.geometry.cup_centre`); it must be
         the one the training data were prepared with (``prepare --cup-centre``; checked at training).
+        None (the default): the training dataset's, written into the checkpoint's config; a
+        checkpoint from before the field existed reads "mean", the frame it was trained in.
     """
 
     # Inputs / output structure.
@@ -236,7 +238,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     trajectory_scale_range: tuple[float, float] = (0.9, 1.1)
     random_point_order: bool = False
     normalization_margin: float = 0.05
-    cup_centre: str = "mean"
+    cup_centre: str | None = None
 
     # Training presets (appendix A.2: Adam 1e-4, cosine schedule with warm-up; the compact
     # default trains at 1e-3, chosen by benchmarks/compare_backbones.py).
@@ -286,8 +288,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
                                       f"cloud's axis, 'tool': through the tool point), got {self.feasibility_spin_axis!r}")
         if self.pose_reference not in POSE_REFERENCES:
             raise ParticlePolicyError(f"pose_reference: expected 'previous' (thesis) or 'first', got {self.pose_reference!r}")
-        if self.cup_centre not in CUP_CENTRES:
-            raise ParticlePolicyError(f"cup_centre: expected one of {CUP_CENTRES} ('mean': the thesis), got {self.cup_centre!r}")
+        if self.cup_centre is not None and self.cup_centre not in CUP_CENTRES:
+            raise ParticlePolicyError(f"cup_centre: expected one of {CUP_CENTRES} ('mean': the thesis) or None (the "
+                                      f"training dataset's), got {self.cup_centre!r}")
         if self.correction_target not in CORRECTION_TARGETS:
             raise ParticlePolicyError(f"correction_target: expected one of {CORRECTION_TARGETS} ('mean': the thesis), got "
                                       f"{self.correction_target!r}")
@@ -369,6 +372,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+    @property
+    def cup_frame_origin(self) -> str:
+        """The cup frame the policy reads observations in: ``cup_centre``, or "mean" where it is unset."""
+        return self.cup_centre or "mean"
 
     def validate_features(self) -> None:
         """The inputs must hold both objects' clouds (N, 3); a dataset's ``action`` must be (N, 3)."""

@@ -110,8 +110,10 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if dataset_stats is not None:
             self.statistics.set_bounds_from_dataset_stats(dataset_stats, config)
         if dataset_meta is not None:
-            self.statistics.set_feature_stats_from_dataset(dataset_meta, config.n_particles, config.horizon,
-                                                           config.cup_centre)
+            prepared_centre = self.statistics.set_feature_stats_from_dataset(dataset_meta, config.n_particles,
+                                                                             config.horizon, config.cup_centre)
+            if config.cup_centre is None:  # the training data's frame, saved with the checkpoint's config
+                config.cup_centre = prepared_centre
         self.reset()
 
     def get_optim_params(self):
@@ -251,7 +253,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             m_n = g.prepare_cloud(m, cfg.n_particles, rng, ordered=ordered)
             t_n = g.prepare_cloud(t, cfg.n_particles, rng, ordered=ordered)
             try:
-                m_cup, centre = g.to_cup_frame(m_n, t_n, cfg.cup_centre)
+                m_cup, centre = g.to_cup_frame(m_n, t_n, cfg.cup_frame_origin)
             except g.GeometryError as exc:
                 raise ParticlePolicyError(f"{cfg.target_key}: {exc}") from None
             out_m.append(m_cup)

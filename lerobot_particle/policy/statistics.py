@@ -89,9 +89,10 @@ class ParticleStatistics(nn.Module):
 
     # --- feature statistics -----------------------------------------------------------
     def set_feature_stats_from_dataset(self, dataset_meta, n_particles: int, horizon: int,
-                                       cup_centre: str = "mean") -> None:
+                                       cup_centre: str | None = None) -> str:
         """Read μ_a, Σ_a (eq. 4.8) from ``<dataset root>/meta/particle.json``, after checking that the
-        dataset's N, T and cup-frame origin are the policy's."""
+        dataset's N, T and (where ``cup_centre`` is given) cup-frame origin are the policy's; returns
+        the dataset's cup-frame origin."""
         from ..data import ParticleDataError, load_particle_meta
 
         root = getattr(dataset_meta, "root", dataset_meta)
@@ -104,11 +105,12 @@ class ParticleStatistics(nn.Module):
                 f"dataset {root}: N={meta.N}, T={meta.T} but the policy has n_particles={n_particles}, "
                 f"horizon={horizon}; pass --policy.n_particles / --policy.horizon")
         prepared_centre = meta.source.get("cup_centre", "mean")  # datasets prepared before the option: the mean
-        if prepared_centre != cup_centre:
+        if cup_centre is not None and prepared_centre != cup_centre:
             raise ParticlePolicyError(
                 f"dataset {root} was prepared in the cup frame of cup_centre={prepared_centre!r} but the policy reads "
                 f"its observations with cup_centre={cup_centre!r}; pass --policy.cup_centre={prepared_centre}")
         self.set_feature_stats(meta.feature_stats)
+        return prepared_centre
 
     def set_feature_stats(self, stats: dict[str, FeatureStats]) -> None:
         for i, label in enumerate(self.action_labels):

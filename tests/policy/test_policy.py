@@ -220,6 +220,10 @@ def test_the_cup_frame_of_the_policy_must_be_its_datasets(tiny_meta):
         make_tiny_policy(tiny_meta, cup_centre="axis")
     with pytest.raises(ParticlePolicyError, match="cup_centre: expected one of"):
         make_tiny_policy(tiny_meta, cup_centre="median")
+    # unset: the dataset's frame, kept in the config the checkpoint saves (this dataset predates the
+    # option, so it is the thesis' mean)
+    policy = make_tiny_policy(tiny_meta)
+    assert policy.config.cup_centre == "mean" and policy.config.cup_frame_origin == "mean"
 
 
 def test_prepare_observation_in_the_cup_axis_frame(tiny_meta):
