@@ -117,9 +117,14 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
                                    "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite",
                                    "--cup-centre", cfg.cup_centre],
                                   logs / "prepare.log")
+    from .data import load_particle_meta
+
+    prepared_centre = load_particle_meta(prepared).source.get("cup_centre", "mean")
+    if prepared_centre != cfg.cup_centre:  # a resumed job whose prepared data predate the frame asked for
+        raise EvaluationError(f"{prepared} was prepared in the cup frame {prepared_centre!r}, not {cfg.cup_centre!r}; "
+                              f"pass --cup-centre {prepared_centre}, or re-run without --resume")
     checkpoint = train / "checkpoints" / "last" / "pretrained_model"
     if not (cfg.resume and checkpoint.exists()):
-        from .data import load_particle_meta
 
         shutil.rmtree(train, ignore_errors=True)
         meta = load_particle_meta(prepared)
