@@ -257,7 +257,8 @@ def prepare_cloud(points, N: int, rng, *, ordered: bool = True) -> np.ndarray:
 #: 4.3.1); ``"axis"`` the cup's vertical symmetry axis (:func:`~lerobot_particle.geometry.vertical_axis_xy`,
 #: a circle fit) at the cloud's mean height. A camera sees the near half of the cup, so its centroid
 #: lies off the axis toward the camera (in gym_pour 0.9 cm along the pour and 1.5 cm across it, RMS,
-#: against 0.2 / 0.3 cm for the circle fit), by an amount that changes with where the cup stands.
+#: against 0.2 / 0.3 cm for the circle fit: ``docs/results/cup_centre_error.json``, written by
+#: ``benchmarks/cup_centre_error.py``), by an amount that changes with where the cup stands.
 CUP_CENTRES = ("mean", "axis")
 
 
