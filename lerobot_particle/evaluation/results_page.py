@@ -65,8 +65,9 @@ EXPERIMENTS = {
     "franka_grid_floor": ("Franka grid, feasibility_floor_clearance_m=0.08", 0.662, "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2_free_spin_tool_axis": ("Kinova row 2, feasibility_free_spin about the tool's axis", 0.625,
                                         "Table 5.7: 62.5 %"),
-    # issue 12's data and frame: the same 8000 training steps on 4x the demonstrations, at continuous
-    # placements (pipeline --demos 200 --position-jitter 0.10); the cup frame on the cup's axis (--cup-centre axis)
+    # what limits the learned motion, one change at a time against the main job: 4x the demonstrations
+    # at continuous placements for the same 8000 steps (pipeline --demos 200 --position-jitter 0.10),
+    # and the cup frame's origin on the cup's axis (--cup-centre axis)
     "data200_franka_grid": ("Franka grid, trained on 200 demonstrations at continuous placements", 0.662,
                             "Table 5.3: 51/77 = 66.2 %"),
     "data200_off_grid": ("off the grid, trained on 200 demonstrations at continuous placements", None, "–"),
@@ -354,7 +355,8 @@ COMPARISONS = {
     "kinova_grid": ("franka_grid",),
     "points_off_grid": ("off_grid",),
     "data200_franka_grid": ("franka_grid",),
-    "data200_off_grid": ("data200_franka_grid",),  # off the grid against on the grid, the same model (issue 12)
+    # off the grid against on the grid for the same model: how far it generalises between the grid points
+    "data200_off_grid": ("data200_franka_grid",),
     "axis_franka_grid": ("franka_grid",),
     "axis_kinova_row2": ("kinova_row2",),
     "axis_ur5e_grid": ("ur5e_grid",),
