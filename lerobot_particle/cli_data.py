@@ -108,7 +108,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--points", type=int, default=25, help="N particles per object (thesis: 25)")
     p.add_argument("--timesteps", type=int, default=100, help="T timesteps per sample (thesis: 100)")
     p.add_argument("--val-demos", type=int, default=9, help="held-out demonstrations (thesis: 9)")
-    p.add_argument("--cup-centre", default="mean", metavar="|".join(("mean", "axis")),
+    p.add_argument("--cup-centre", default="mean", metavar="mean|axis",
                    help="the cup frame's origin: the cup cloud's mean (thesis 4.3.1) or its symmetry axis (circle fit; "
                         "the camera sees only the cup's near half, so the mean lies off the axis)")
     p.add_argument("--seed", type=int, default=0)
