@@ -15,6 +15,7 @@ from ..geometry import CUP_CENTRES
 from ..planning.plan import CORRECTION_TARGETS
 from ..planning.planner import POSE_REFERENCES, SPIN_AXES, PlannerConfig
 from .errors import ParticlePolicyError
+from .rigid_motion import RIGID_REFERENCES
 
 #: The batch key of the action label (LeRobot carries the task string under it; it has no constant for it).
 TASK = "task"
@@ -59,7 +60,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         trajectory X (3 x N x T); ``"rigid"`` (the default) generates the held object's rigid motion (centroid
         displacement + 6-D rotation per frame, 9 x T) and applies it to the observed cloud, so
         every candidate is rigid and starts exactly on the observation (beyond the thesis,
-        which lists non-rigid clouds as a weakness in 5.3).
+        which lists non-rigid clouds as a weakness in 5.3). rigid_reference: the point that
+        motion turns about, "centroid" (the observed cloud's) or "axis" (that centroid moved onto
+        the round object's symmetry axis, off which the camera's one-sided view shifts it;
+        ``policy/rigid_motion.py``); unset, "centroid".
 
     Backbone (one code path, two sizes):
         backbone: ``"unet2d"`` = diffusers ``UNet2DConditionModel`` on the 3×N×T "image",
@@ -142,6 +146,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # the main job's data (seed 0, AMD EPYC): validation D² single / selected 3.4 / 3.0 against
     # 67.9 / 45.9 for points (the held-out demonstrations' own: 3.05); docs/results/main_job_rigid.md.
     trajectory_representation: str = "rigid"
+    # rigid only: the point the motion turns about (rigid_motion.RIGID_REFERENCES); None reads
+    # "centroid", which every checkpoint trained before the option used.
+    rigid_reference: str | None = None
     # rigid only: metres of centroid displacement per unit of the sample, per axis. The
     # demonstrations move the bottle at most 0.40 m horizontally and 0.14 m vertically (0.44 /
     # 0.15 after the 1.1x augmentation scale); training refuses a track that moves beyond it.
@@ -299,6 +306,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         if self.trajectory_representation not in TRAJECTORY_REPRESENTATIONS:
             raise ParticlePolicyError(f"trajectory_representation: expected one of {TRAJECTORY_REPRESENTATIONS}, "
                                       f"got {self.trajectory_representation!r}")
+        if self.rigid_reference is not None and self.rigid_reference not in RIGID_REFERENCES:
+            raise ParticlePolicyError(f"rigid_reference: expected one of {RIGID_REFERENCES} ('centroid': the observed "
+                                      f"cloud's; 'axis': on a round object's symmetry axis), got {self.rigid_reference!r}")
         if self.trajectory_representation == "rigid" and self.backbone != "unet1d":
             raise ParticlePolicyError("trajectory_representation='rigid' (the default) needs backbone='unet1d' (a 9 x T "
                                       "sample has no particle axis for the 2D UNet); for the 2D UNet pass "
@@ -372,6 +382,11 @@ class ParticleDiffusionConfig(PreTrainedConfig):
 
     def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+    @property
+    def rigid_reference_point(self) -> str:
+        """What a rigid sample's motion turns about: ``rigid_reference``, or "centroid" where it is unset."""
+        return self.rigid_reference or "centroid"
 
     @property
     def cup_frame_origin(self) -> str:

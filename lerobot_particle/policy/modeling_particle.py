@@ -179,7 +179,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             traj, moving, target = aug.shuffle_point_order(traj, moving, target)
         normalize = self.statistics.normalize
         if cfg.trajectory_representation == "rigid":
-            x0 = rigid_motion.motion_from_track(traj, self._translation_scale(traj))
+            x0 = rigid_motion.motion_from_track(traj, self._translation_scale(traj), cfg.rigid_reference_point)
         else:
             x0 = track_to_image(normalize(traj))
         if cfg.sample_knots:
@@ -210,7 +210,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if cfg.sample_knots:  # the spline through the sampled knots, every frame
             image = time_knots.from_knots(image, cfg.horizon)
         if cfg.trajectory_representation == "rigid":
-            tracks = rigid_motion.track_from_motion(image, self._translation_scale(image), moving.repeat_interleave(M, dim=0))
+            tracks = rigid_motion.track_from_motion(image, self._translation_scale(image), moving.repeat_interleave(M, dim=0),
+                                                    cfg.rigid_reference_point)
         else:
             tracks = self.statistics.denormalize(image_to_track(image))
         return tracks.reshape(B, M, cfg.horizon, cfg.n_particles, 3)
@@ -220,16 +221,17 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return torch.as_tensor(self.config.rigid_translation_scale_m).to(like)
 
     def _check_rigid_reach(self, traj: Tensor) -> None:
-        """Refuse a training track (B, T, N, 3), before augmentation, whose centroid displacement the
-        rigid sample's clip range cannot hold (sampling would clamp it). The augmentation's rotation
+        """Refuse a training track (B, T, N, 3), before augmentation, whose reference point's displacement
+        the rigid sample's clip range cannot hold (sampling would clamp it). The augmentation's rotation
         and up-scaling may carry a displacement a little past it; sampling clips that to the range."""
-        centroid = traj.mean(dim=2)  # (B, T, 3); only the displacement matters here, not the rotation
-        reach = ((centroid - centroid[:, :1]).abs() / self._translation_scale(traj)).amax(dim=(0, 1))
+        _, d = rigid_motion.reference_displacements(traj, self.config.rigid_reference_point)  # (B, T, 3)
+        reach = (d.abs() / self._translation_scale(traj)).amax(dim=(0, 1))
         if self.config.clip_sample and float(reach.max()) > self.config.clip_sample_range:
             scale = np.asarray(self.config.rigid_translation_scale_m)
             need = np.maximum(scale, 1.1 * scale * reach.cpu().double().numpy() / self.config.clip_sample_range)
             raise ParticlePolicyError(
-                f"a training track moves its centroid up to {float(reach.max()):.2f}x rigid_translation_scale_m="
+                f"a training track moves its {self.config.rigid_reference_point} point up to {float(reach.max()):.2f}x "
+                f"rigid_translation_scale_m="
                 f"{tuple(scale)} m, beyond the sample's clip range; pass "
                 f"--policy.rigid_translation_scale_m='[{need[0]:.2f}, {need[1]:.2f}, {need[2]:.2f}]'")
 

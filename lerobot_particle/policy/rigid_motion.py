@@ -2,11 +2,19 @@
 
 The thesis generates free points (3 x N x T); a rigid object's generated cloud then deforms a
 little from frame to frame, which Kabsch reads as rotation (thesis 5.3). Here the model can
-instead generate, per frame t, the displacement of the cloud's centroid d_t (metres, scaled
-to about [-1, 1]) and the rotation R_t as its first two columns (the continuous 6-D
+instead generate, per frame t, the displacement d_t of a reference point c_0 of the first cloud
+(metres, scaled to about [-1, 1]) and the rotation R_t as its first two columns (the continuous 6-D
 representation of Zhou et al., 2019): 9 channels x T. The track is then rebuilt from the
 *observed* first cloud, x_t = R_t (x_0 - c_0) + c_0 + d_t: rigid, and exact at t = 0.
 Batched torch; all frames z up, metres.
+
+The point the motion turns about, c_0, is the ``reference`` (:data:`RIGID_REFERENCES`):
+``"centroid"`` the first cloud's centroid, ``"axis"`` that centroid moved onto the object's
+symmetry axis (:func:`symmetry_axis_points`). A camera sees the near half of a round object,
+so its centroid lies off the axis toward the camera (2.4 cm for gym_pour's bottle), by a vector
+fixed in the camera's frame; the training augmentation's rotations about the vertical turn
+that vector every way, so a model that places the centroid cannot learn where the opening is.
+On the axis, the displacement d_t is the object's own, whichever side the camera saw.
 """
 
 from __future__ import annotations
@@ -14,8 +22,12 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from .errors import ParticlePolicyError
+
 #: channels of one frame: centroid displacement (3) + the rotation's first two columns (6)
 RIGID_CHANNELS = 9
+#: the point the rigid motion turns about, read from the first cloud (see the module docstring)
+RIGID_REFERENCES = ("centroid", "axis")
 
 
 def kabsch_rotations(src: Tensor, dst: Tensor) -> Tensor:
@@ -39,24 +51,74 @@ def rotation_from_6d(six: Tensor) -> Tensor:
     return torch.stack([b1, b2, b3], dim=-1)
 
 
-def motion_from_track(track: Tensor, translation_scale_m: Tensor) -> Tensor:
-    """A track (B, T, N, 3) → its rigid motion relative to frame 0 as the model's sample (B, 9, 1, T):
-    centroid displacement / ``translation_scale_m`` (3,) and R_t's first two columns."""
+def symmetry_axis_points(cloud: Tensor) -> Tensor:
+    """For clouds (B, N >= 4, 3) on the surface of round objects, in any orientation: each cloud's
+    centroid moved onto the object's symmetry axis (B, 3), metres.
+
+    The axis runs along the cloud's principal direction (the object's length: a bottle is longer
+    than it is wide); a least-squares circle (Kasa) fitted to the points projected on the plane
+    across it gives where the axis crosses that plane. A cloud whose cross-section shows no round
+    wall (the fitted centre further from the centroid than the cloud is wide: a flat face, a
+    degenerate cloud) keeps its centroid.
+    """
+    c = cloud.mean(dim=1, keepdim=True)  # (B, 1, 3)
+    X = cloud - c
+    _, vec = torch.linalg.eigh(X.transpose(1, 2) @ X)  # ascending eigenvalues
+    u = vec[..., 2]  # (B, 3) the principal direction
+    helper = torch.zeros_like(u)
+    helper[:, 0] = 1.0
+    helper[u[:, 0].abs() > 0.9] = torch.tensor([0.0, 1.0, 0.0], dtype=u.dtype, device=u.device)
+    e1 = torch.nn.functional.normalize(helper - (helper * u).sum(-1, keepdim=True) * u, dim=-1)
+    e2 = torch.cross(u, e1, dim=-1)
+    a, b = (X * e1[:, None]).sum(-1), (X * e2[:, None]).sum(-1)  # (B, N) across the axis
+    A = torch.stack([2 * a, 2 * b, torch.ones_like(a)], dim=-1)  # a² + b² = 2 a ca + 2 b cb + k
+    AtA = A.transpose(1, 2) @ A
+    Aty = A.transpose(1, 2) @ (a * a + b * b)[..., None]
+    sol = torch.linalg.lstsq(AtA, Aty).solution[..., 0]  # (B, 3)
+    offset = sol[:, :1] * e1 + sol[:, 1:2] * e2  # (B, 3), across the axis
+    width = torch.sqrt(a * a + b * b).amax(dim=1)
+    ok = torch.isfinite(offset).all(dim=1) & (offset.norm(dim=1) <= width)
+    return c[:, 0] + torch.where(ok[:, None], offset, torch.zeros_like(offset))
+
+
+def reference_points(cloud: Tensor, reference: str) -> Tensor:
+    """The point (B, 3) the rigid motion of clouds (B, N, 3) turns about: :data:`RIGID_REFERENCES`."""
+    if reference == "centroid":
+        return cloud.mean(dim=1)
+    if reference == "axis":
+        return symmetry_axis_points(cloud)
+    raise ParticlePolicyError(f"rigid reference {reference!r}: expected one of {RIGID_REFERENCES}")
+
+
+def reference_displacements(track: Tensor, reference: str = "centroid") -> tuple[Tensor, Tensor]:
+    """A track (B, T, N, 3) → its Kabsch rotations from frame 0 (B, T, 3, 3) and the displacement
+    (B, T, 3), metres, of the body-fixed point that is :func:`reference_points` at frame 0."""
     B, T, N, _ = track.shape
     R = kabsch_rotations(track[:, :1].expand(B, T, N, 3), track)  # (B, T, 3, 3)
     centroid = track.mean(dim=2)  # (B, T, 3)
-    d = (centroid - centroid[:, :1]) / translation_scale_m
+    if reference == "centroid":
+        return R, centroid - centroid[:, :1]
+    p0 = reference_points(track[:, 0], reference)  # (B, 3)
+    p = torch.einsum("btij,bj->bti", R, p0 - centroid[:, 0]) + centroid  # carried with the cloud
+    return R, p - p0[:, None]
+
+
+def motion_from_track(track: Tensor, translation_scale_m: Tensor, reference: str = "centroid") -> Tensor:
+    """A track (B, T, N, 3) → its rigid motion relative to frame 0 as the model's sample (B, 9, 1, T):
+    the reference point's displacement / ``translation_scale_m`` (3,) and R_t's first two columns."""
+    R, d = reference_displacements(track, reference)
     six = torch.cat([R[..., :, 0], R[..., :, 1]], dim=-1)  # (B, T, 6)
-    return torch.cat([d, six], dim=-1).permute(0, 2, 1)[:, :, None, :]
+    return torch.cat([d / translation_scale_m, six], dim=-1).permute(0, 2, 1)[:, :, None, :]
 
 
-def track_from_motion(motion: Tensor, translation_scale_m: Tensor, cloud0: Tensor) -> Tensor:
+def track_from_motion(motion: Tensor, translation_scale_m: Tensor, cloud0: Tensor, reference: str = "centroid") -> Tensor:
     """The model's sample (B, 9, 1, T) applied to the observed first clouds (B, N, 3): the track
-    (B, T, N, 3), rigid; frame 0 is ``cloud0`` exactly (the sample is taken relative to its frame 0)."""
+    (B, T, N, 3), rigid, turning about ``reference`` of ``cloud0``; frame 0 is ``cloud0`` exactly
+    (the sample is taken relative to its frame 0)."""
     m = motion[:, :, 0, :].permute(0, 2, 1)  # (B, T, 9)
     d = m[..., :3] * translation_scale_m
     R = rotation_from_6d(m[..., 3:])  # (B, T, 3, 3)
     R = R @ R[:, :1].transpose(-1, -2)  # relative to the generated frame 0
     d = d - d[:, :1]
-    c0 = cloud0.mean(dim=1, keepdim=True)  # (B, 1, 3)
-    return torch.einsum("btij,bnj->btni", R, cloud0 - c0) + (c0 + d)[:, :, None, :]
+    p0 = reference_points(cloud0, reference)[:, None]  # (B, 1, 3)
+    return torch.einsum("btij,bnj->btni", R, cloud0 - p0) + (p0 + d)[:, :, None, :]

@@ -99,3 +99,91 @@ def test_the_rigid_translation_scale_sets_the_sample_units_and_refuses_what_it_c
     for bad in ((0.5, 0.5), (0.5, -0.1, 0.2), (0.5, float("nan"), 0.2)):
         with pytest.raises(ParticlePolicyError, match="rigid_translation_scale_m"):
             ParticleDiffusionConfig(device="cpu", rigid_translation_scale_m=bad)
+
+
+def _rotation_to(direction):
+    """A rotation taking +z to the unit vector ``direction``."""
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, direction)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)
+    return g.axis_angle_matrix(v, float(np.arccos(np.clip(z @ direction, -1, 1))))
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 40.0, 125.0])
+def test_the_axis_reference_is_on_a_half_seen_cylinder_s_axis_in_any_orientation(tilt_deg):
+    from lerobot_particle.geometry.synthetic import cylinder_surface_points
+
+    rng = np.random.default_rng(2)
+    r, h = 0.035, 0.20
+    local = cylinder_surface_points(25, rng, radius_m=r, height_m=h, front_only=True)  # the half facing -y
+    axis = np.array([np.sin(np.radians(tilt_deg)), 0.0, np.cos(np.radians(tilt_deg))])
+    Rw = _rotation_to(axis)
+    base = np.array([0.3, -0.2, 0.1])
+    cloud = local @ Rw.T + base
+    p = rm.reference_points(torch.as_tensor(cloud)[None], "axis")[0].numpy()
+    off = p - base
+    across = off - (off @ axis) * axis
+    # on the axis (to the millimetre: 25 points' principal direction is not exactly the axis) ...
+    assert np.linalg.norm(across) < 2e-3
+    np.testing.assert_allclose(off @ axis, local[:, 2].mean(), atol=2e-3)  # ... level with the centroid
+    centroid = rm.reference_points(torch.as_tensor(cloud)[None], "centroid")[0].numpy()
+    c_off = centroid - base
+    assert np.linalg.norm(c_off - (c_off @ axis) * axis) > 0.5 * 2 * r / np.pi  # the centroid is not (2r/pi)
+
+
+def test_a_flat_cloud_keeps_its_centroid_as_the_axis_reference():
+    rng = np.random.default_rng(3)
+    flat = np.c_[rng.uniform(-0.05, 0.05, 25), np.zeros(25), rng.uniform(0, 0.2, 25)]  # a wall, no curvature
+    flat[:, 1] += rng.normal(scale=1e-4, size=25)
+    cloud = torch.as_tensor(flat)[None]
+    torch.testing.assert_close(rm.reference_points(cloud, "axis"), cloud.mean(dim=1))
+    with pytest.raises(Exception, match="expected one of"):
+        rm.reference_points(cloud, "tip")
+
+
+def test_motion_round_trip_about_the_axis_reference():
+    from lerobot_particle.geometry.synthetic import cylinder_surface_points
+
+    rng = np.random.default_rng(4)
+    cloud = cylinder_surface_points(25, rng, radius_m=0.035, height_m=0.2, base=(0.1, 0.2, 0.0), front_only=True)
+    T = 30
+    R = np.stack([g.axis_angle_matrix([0.2, 1.0, 0.0], a) for a in np.linspace(0, 2.2, T)])
+    axis_point = rm.reference_points(torch.as_tensor(cloud)[None], "axis")[0].numpy()
+    assert np.linalg.norm(axis_point[:2] - [0.1, 0.2]) < 2e-3
+    d = np.linspace(0, 1, T)[:, None] * [-0.15, 0.05, 0.1]
+    track = np.einsum("tij,nj->tni", R, cloud - axis_point) + axis_point + d[:, None]
+    scale = torch.tensor([0.5, 0.5, 0.2], dtype=torch.float64)
+    motion = rm.motion_from_track(torch.as_tensor(track)[None], scale, "axis")
+    # the sample holds the displacement of the point on the axis, not of the visible centroid
+    np.testing.assert_allclose(motion[0, :3, 0].T.numpy() * scale.numpy(), d, atol=1e-9)
+    rebuilt = rm.track_from_motion(motion, scale, torch.as_tensor(track[:1]), "axis")[0].numpy()
+    np.testing.assert_allclose(rebuilt, track, atol=1e-9)
+    # about the centroid the same track needs another displacement, and rebuilds the same
+    by_centroid = rm.motion_from_track(torch.as_tensor(track)[None], scale, "centroid")
+    assert not np.allclose(by_centroid[0, :3].numpy(), motion[0, :3].numpy(), atol=1e-3)
+    np.testing.assert_allclose(rm.track_from_motion(by_centroid, scale, torch.as_tensor(track[:1]))[0].numpy(), track,
+                               atol=1e-9)
+
+
+def test_a_policy_with_the_axis_reference_trains_and_plans_rigid_candidates(tiny_meta):
+    from policy_helpers import make_tiny_policy
+    from test_policy import _batch
+
+    from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
+
+    policy = make_tiny_policy(tiny_meta, trajectory_representation="rigid", rigid_reference="axis", num_candidates=3)
+    assert policy.config.rigid_reference_point == "axis"
+    policy.train()
+    loss, _ = policy.forward(_batch(tiny_meta, (0, 1, 2)))
+    assert torch.isfinite(loss)
+    policy.eval()
+    batch = _batch(tiny_meta, (3,))
+    moving, target = batch["observation.particles.bottle"], batch["observation.particles.cup"]
+    tracks = policy.generate_tracks(moving, target, batch["task"], 3, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(tracks[0, :, 0], moving.expand(3, 25, 3).to(tracks), atol=1e-5, rtol=0)
+    dist = torch.cdist(tracks[0], tracks[0])
+    torch.testing.assert_close(dist, dist[:, :1].expand_as(dist), atol=1e-4, rtol=0)
+    assert ParticleDiffusionConfig(device="cpu").rigid_reference_point == "centroid"  # unset: every older checkpoint's
+    with pytest.raises(ParticlePolicyError, match="rigid_reference"):
+        ParticleDiffusionConfig(device="cpu", rigid_reference="tip")
