@@ -7,10 +7,11 @@ as the policy does and each reference is expressed in the bottle's own frame (ce
 across the axis, z up it). With ``--report`` (a ``grid-eval`` report.json of those seeds) the
 planned opening at the deepest tilt (``plan_pour_geometry``) is regressed on the centroid's error
 relative to the cup frame's origin, between configurations (the mean per configuration) and
-within them, along the pour, across it and in height.
+within them, along the pour, across it and in height; one regression per report given.
 
     MUJOCO_GL=egl python benchmarks/rigid_reference_error.py [--robot franka] [--trials 4] \
-        [--report runs/main/franka_grid/report.json] --json docs/results/rigid_reference_error.json
+        [--report runs/a/franka_grid/report.json runs/b/franka_grid/report.json] \
+        --json docs/results/rigid_reference_error.json
 """
 
 from __future__ import annotations
@@ -32,6 +33,33 @@ def _regression(x: np.ndarray, y: np.ndarray) -> dict:
             "sd_error_cm": float(100 * x.std()), "sd_plan_cm": float(100 * y.std())}
 
 
+def _regress_report(path: str, rows: list, seed: int) -> dict:
+    """The planned openings of one grid report regressed on the first frames' centroid errors."""
+    with open(path) as fh:
+        report = json.load(fh)
+    plans = {(t["configuration"], t["trial"]): t.get("plan_pour_geometry") for t in report["trials"]}
+    seeds = {(t["configuration"], t["trial"]): t["seed"] for t in report["trials"]}
+    rows = [r for r in rows if plans.get((r["configuration"], r["trial"]))]
+    if any(seeds[(r["configuration"], r["trial"])] != r["seed"] for r in rows):
+        raise SystemExit(f"{path}: its trial seeds are not this run's (--seed {seed})")
+    regress = {}
+    print(f"{path} ({report.get('meta', {}).get('policy_path', '?')}):")
+    for key, label in AXES.items():
+        x = np.array([r["error_m"][key] for r in rows])
+        y = np.array([plans[(r["configuration"], r["trial"])][key] for r in rows])
+        by = collections.defaultdict(list)
+        for r, xi, yi in zip(rows, x, y):
+            by[r["configuration"]].append((xi, yi))
+        means = np.array([np.mean(v, axis=0) for v in by.values()])
+        within = np.array([(xi - np.mean(v, axis=0)[0], yi - np.mean(v, axis=0)[1]) for v in by.values() for xi, yi in v])
+        regress[key] = {"between_configurations": _regression(means[:, 0], means[:, 1]),
+                        "within_configurations": _regression(within[:, 0], within[:, 1])}
+        b, w = regress[key]["between_configurations"], regress[key]["within_configurations"]
+        print(f"  planned opening {label:16s} on the centroid's error: between configurations r {b.get('r', 0):+.2f} "
+              f"slope {b.get('slope', 0):+.2f}; within r {w.get('r', 0):+.2f} slope {w.get('slope', 0):+.2f}")
+    return {"meta": report.get("meta", {}), "trials": len(rows), "regression": regress}
+
+
 def main(argv=None) -> int:
     import gymnasium as gym
     import torch
@@ -50,7 +78,7 @@ def main(argv=None) -> int:
     p.add_argument("--grains", type=int, default=60, help="as the grid run (the grains draw from the same rng)")
     p.add_argument("--points", type=int, default=25, help="N, as the policy resamples the cloud")
     p.add_argument("--cup-centre", default="axis", choices=list(g.CUP_CENTRES), help="the cup frame's origin")
-    p.add_argument("--report", default=None, help="a grid-eval report.json on the same seeds to regress")
+    p.add_argument("--report", nargs="*", default=[], help="grid-eval report.json files on the same seeds to regress")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
     env = gym.make(ENV_IDS[args.robot], n_grains=args.grains, obs_every=0, start_lift_m=0.09,
@@ -84,30 +112,7 @@ def main(argv=None) -> int:
               f"{np.round(cm.mean(axis=0), 2)}, sd {np.round(cm.std(axis=0), 2)}; RMS off the axis "
               f"{summary[m]['rms_across_axis_cm']:.2f} over {len(v)} first frames")
     out = {"summary": summary}
-    if args.report:
-        with open(args.report) as fh:
-            report = json.load(fh)
-        plans = {(t["configuration"], t["trial"]): t.get("plan_pour_geometry") for t in report["trials"]}
-        seeds = {(t["configuration"], t["trial"]): t["seed"] for t in report["trials"]}
-        rows = [r for r in rows if plans.get((r["configuration"], r["trial"]))]
-        if any(seeds[(r["configuration"], r["trial"])] != r["seed"] for r in rows):
-            raise SystemExit(f"{args.report}: its trial seeds are not this run's (--seed {args.seed})")
-        regress = {}
-        for key, label in AXES.items():
-            x = np.array([r["error_m"][key] for r in rows])
-            y = np.array([plans[(r["configuration"], r["trial"])][key] for r in rows])
-            by = collections.defaultdict(list)
-            for r, xi, yi in zip(rows, x, y):
-                by[r["configuration"]].append((xi, yi))
-            means = np.array([np.mean(v, axis=0) for v in by.values()])
-            within = np.array([(xi - np.mean(v, axis=0)[0], yi - np.mean(v, axis=0)[1]) for v in by.values() for xi, yi in v])
-            regress[key] = {"between_configurations": _regression(means[:, 0], means[:, 1]),
-                            "within_configurations": _regression(within[:, 0], within[:, 1])}
-            b, w = regress[key]["between_configurations"], regress[key]["within_configurations"]
-            print(f"planned opening {label:16s} on the centroid's error: between configurations r {b.get('r', 0):+.2f} "
-                  f"slope {b.get('slope', 0):+.2f}; within r {w.get('r', 0):+.2f} slope {w.get('slope', 0):+.2f}")
-        out["plan_on_centroid_error"] = regress
-        out["report"] = {"path": args.report, "meta": report.get("meta", {})}
+    out["plan_on_centroid_error"] = {path: _regress_report(path, rows, args.seed) for path in args.report}
     if args.json:
         meta = {**provenance(args.seed), "robot": args.robot, "trials_per_configuration": args.trials,
                 "points": args.points, "cup_centre": args.cup_centre, "grains": args.grains}

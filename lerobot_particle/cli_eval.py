@@ -108,7 +108,8 @@ def _pipeline(args) -> int:
                                 train_steps=args.train_steps, trials=args.trials, grains=args.grains,
                                 franka_configurations=args.franka_configurations,
                                 ur5e_configurations=args.ur5e_configurations, resume=args.resume,
-                                position_jitter_m=args.position_jitter, cup_centre=args.cup_centre))
+                                position_jitter_m=args.position_jitter, cup_centre=args.cup_centre,
+                                rigid_reference=args.rigid_reference))
     return 0
 
 
@@ -211,6 +212,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup-centre", default="axis", metavar="mean|axis",
                    help="the cup frame's origin for prepare and training (prepare --cup-centre, --policy.cup_centre): "
                         "the cup's symmetry axis (default) or the cup cloud's mean (the thesis)")
+    p.add_argument("--rigid-reference", default="axis", metavar="centroid|axis",
+                   help="what the generated rigid motion turns about (--policy.rigid_reference): a point on the "
+                        "bottle's symmetry axis (default) or the observed cloud's centroid")
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")

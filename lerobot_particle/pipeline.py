@@ -41,6 +41,9 @@ class PipelineConfig:
     # (the cup's symmetry axis). Measured on the same data, steps and seed: Franka grid 62/96 vs 52/96,
     # Kinova row 2 21/24 vs 15/24 (docs/results/data_and_frame.md)
     cup_centre: str = "axis"
+    # what the generated rigid motion turns about (--policy.rigid_reference): "centroid" (the observed
+    # cloud's) or "axis" (on the bottle's symmetry axis; policy/rigid_motion.py)
+    rigid_reference: str = "axis"
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
@@ -59,6 +62,10 @@ class PipelineConfig:
 
         if self.cup_centre not in CUP_CENTRES:
             raise EvaluationError(f"--cup-centre {self.cup_centre!r}: must be one of {list(CUP_CENTRES)}")
+        from .policy.rigid_motion import RIGID_REFERENCES
+
+        if self.rigid_reference not in RIGID_REFERENCES:
+            raise EvaluationError(f"--rigid-reference {self.rigid_reference!r}: must be one of {list(RIGID_REFERENCES)}")
 
         jitter = self.position_jitter_m
         if jitter is not None and (isinstance(jitter, bool) or not isinstance(jitter, int | float)
@@ -124,6 +131,11 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         raise EvaluationError(f"{prepared} was prepared in the cup frame {prepared_centre!r}, not {cfg.cup_centre!r}; "
                               f"pass --cup-centre {prepared_centre}, or re-run without --resume")
     checkpoint = train / "checkpoints" / "last" / "pretrained_model"
+    if cfg.resume and (checkpoint / "config.json").exists():
+        trained = json.loads((checkpoint / "config.json").read_text()).get("rigid_reference") or "centroid"
+        if trained != cfg.rigid_reference:  # a resumed job whose checkpoint predates the reference asked for
+            raise EvaluationError(f"{checkpoint} was trained with rigid_reference {trained!r}, not "
+                                  f"{cfg.rigid_reference!r}; pass --rigid-reference {trained}, or re-run without --resume")
     if not (cfg.resume and checkpoint.exists()):
 
         shutil.rmtree(train, ignore_errors=True)
@@ -134,7 +146,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         times["train_s"] = _run([
             _exe("lerobot-train"), "--policy.type=particle", "--dataset.repo_id=local/pour_prepared",
             f"--dataset.root={prepared}", *episodes,
-            "--dataset.video_backend=pyav", "--policy.device=cpu", f"--policy.cup_centre={cfg.cup_centre}", "--num_workers=0",
+            "--dataset.video_backend=pyav", "--policy.device=cpu", f"--policy.cup_centre={cfg.cup_centre}",
+            f"--policy.rigid_reference={cfg.rigid_reference}", "--num_workers=0",
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
             f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log")

@@ -76,6 +76,25 @@ EXPERIMENTS = {
     "axis_kinova_row2": ("Kinova row 2, cup frame on the cup's axis (cup_centre=axis), the main job's data", 0.625,
                          "Table 5.7: 62.5 %"),
     "axis_ur5e_grid": ("UR5e, cup frame on the cup's axis (cup_centre=axis), the main job's data", None, "–"),
+    # the generated rigid motion turning about the bottle's axis instead of its visible centroid
+    # (--policy.rigid_reference=axis), on top of the cup's-axis frame; the main job's default
+    "axisref_franka_grid": ("Franka grid, motion about the bottle's axis (rigid_reference=axis) and cup frame on "
+                            "the cup's axis, the main job's data", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "axisref_kinova_row2": ("Kinova row 2, motion about the bottle's axis and cup frame on the cup's axis, the main "
+                            "job's data", 0.625, "Table 5.7: 62.5 %"),
+    "axisref_off_grid": ("off the grid, motion about the bottle's axis and cup frame on the cup's axis, the main "
+                         "job's data", None, "–"),
+    "axisref_ur5e_grid": ("UR5e, motion about the bottle's axis and cup frame on the cup's axis, the main job's "
+                          "data", None, "–"),
+    # both data changes together: 200 demonstrations at continuous placements in the cup's-axis frame
+    "both_franka_grid": ("Franka grid, 200 demonstrations at continuous placements, cup frame on the cup's axis",
+                         0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "both_off_grid": ("off the grid, 200 demonstrations at continuous placements, cup frame on the cup's axis",
+                      None, "–"),
+    "bothref_franka_grid": ("Franka grid, 200 demonstrations at continuous placements, cup frame on the cup's axis, "
+                            "motion about the bottle's axis", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "bothref_off_grid": ("off the grid, 200 demonstrations at continuous placements, cup frame on the cup's axis, "
+                         "motion about the bottle's axis", None, "–"),
 }
 
 
@@ -360,6 +379,14 @@ COMPARISONS = {
     "axis_franka_grid": ("franka_grid",),
     "axis_kinova_row2": ("kinova_row2",),
     "axis_ur5e_grid": ("ur5e_grid",),
+    "axisref_franka_grid": ("axis_franka_grid",),
+    "axisref_kinova_row2": ("axis_kinova_row2",),
+    "axisref_off_grid": ("axisref_franka_grid",),
+    "axisref_ur5e_grid": ("axis_ur5e_grid",),
+    "both_franka_grid": ("axis_franka_grid", "data200_franka_grid"),
+    "both_off_grid": ("both_franka_grid",),
+    "bothref_franka_grid": ("both_franka_grid", "axisref_franka_grid"),
+    "bothref_off_grid": ("bothref_franka_grid",),
 }
 
 
@@ -417,7 +444,14 @@ OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (traject
                      "data200_validation": "trained on 200 demonstrations at continuous placements, on its own "
                                            "held-out demonstrations (continuous placements)",
                      "axis_validation": "cup frame on the cup's axis (cup_centre=axis), the main job's data and "
-                                        "held-out split"}
+                                        "held-out split",
+                     "axisref_validation": "motion about the bottle's axis (rigid_reference=axis) and cup frame on the "
+                                           "cup's axis, the main job's data and held-out split",
+                     "both_validation_main_split": "200 demonstrations at continuous placements, cup frame on the "
+                                                   "cup's axis, on the main job's held-out demonstrations",
+                     "bothref_validation_main_split": "200 demonstrations at continuous placements, cup frame on the "
+                                                      "cup's axis, motion about the bottle's axis, on the main job's "
+                                                      "held-out demonstrations"}
 
 
 def _validation_section(path: Path | None, what: str = "") -> str:

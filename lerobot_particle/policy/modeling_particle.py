@@ -232,7 +232,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             raise ParticlePolicyError(
                 f"a training track moves its {self.config.rigid_reference_point} point up to {float(reach.max()):.2f}x "
                 f"rigid_translation_scale_m="
-                f"{tuple(scale)} m, beyond the sample's clip range; pass "
+                f"{tuple(float(v) for v in scale)} m, beyond the sample's clip range; pass "
                 f"--policy.rigid_translation_scale_m='[{need[0]:.2f}, {need[1]:.2f}, {need[2]:.2f}]'")
 
     def prepare_observation(self, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
