@@ -91,10 +91,8 @@ EXPERIMENTS = {
                          0.662, "Table 5.3: 51/77 = 66.2 %"),
     "both_off_grid": ("off the grid, 200 demonstrations at continuous placements, cup frame on the cup's axis",
                       None, "–"),
-    "bothref_franka_grid": ("Franka grid, 200 demonstrations at continuous placements, cup frame on the cup's axis, "
-                            "motion about the bottle's axis", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "bothref_off_grid": ("off the grid, 200 demonstrations at continuous placements, cup frame on the cup's axis, "
-                         "motion about the bottle's axis", None, "–"),
+    "axisref_kinova_grid": ("Kinova, all 24 configurations, motion about the bottle's axis and cup frame on the "
+                            "cup's axis, the main job's data", None, "–"),
 }
 
 
@@ -385,8 +383,7 @@ COMPARISONS = {
     "axisref_ur5e_grid": ("axis_ur5e_grid",),
     "both_franka_grid": ("axis_franka_grid", "data200_franka_grid"),
     "both_off_grid": ("both_franka_grid",),
-    "bothref_franka_grid": ("both_franka_grid", "axisref_franka_grid"),
-    "bothref_off_grid": ("bothref_franka_grid",),
+    "axisref_kinova_grid": ("axisref_franka_grid",),
 }
 
 
@@ -448,10 +445,7 @@ OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (traject
                      "axisref_validation": "motion about the bottle's axis (rigid_reference=axis) and cup frame on the "
                                            "cup's axis, the main job's data and held-out split",
                      "both_validation_main_split": "200 demonstrations at continuous placements, cup frame on the "
-                                                   "cup's axis, on the main job's held-out demonstrations",
-                     "bothref_validation_main_split": "200 demonstrations at continuous placements, cup frame on the "
-                                                      "cup's axis, motion about the bottle's axis, on the main job's "
-                                                      "held-out demonstrations"}
+                                                   "cup's axis, on the main job's held-out demonstrations"}
 
 
 def _validation_section(path: Path | None, what: str = "") -> str:
