@@ -149,7 +149,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # rigid only: the point the motion turns about (rigid_motion.RIGID_REFERENCES); None reads
     # "centroid", which every checkpoint trained before the option used.
     rigid_reference: str | None = None
-    # rigid only: metres of centroid displacement per unit of the sample, per axis. The
+    # rigid only: metres of the reference point's displacement per unit of the sample, per axis. The
     # demonstrations move the bottle at most 0.40 m horizontally and 0.14 m vertically (0.44 /
     # 0.15 after the 1.1x augmentation scale); training refuses a track that moves beyond it.
     rigid_translation_scale_m: tuple[float, float, float] = (0.5, 0.5, 0.2)

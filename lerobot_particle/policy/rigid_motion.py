@@ -13,8 +13,9 @@ The point the motion turns about, c_0, is the ``reference`` (:data:`RIGID_REFERE
 symmetry axis (:func:`symmetry_axis_points`). A camera sees the near half of a round object,
 so its centroid lies off the axis toward the camera (2.4 cm for gym_pour's bottle), by a vector
 fixed in the camera's frame; the training augmentation's rotations about the vertical turn
-that vector every way, so a model that places the centroid cannot learn where the opening is.
-On the axis, the displacement d_t is the object's own, whichever side the camera saw.
+that vector every way, which hides from the model on which side of the object its points are.
+On the axis, the displacement d_t is the object's own, whichever side the camera saw
+(measured: docs/policy.md, "What the rigid motion turns about").
 """
 
 from __future__ import annotations
