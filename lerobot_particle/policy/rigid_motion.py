@@ -60,7 +60,9 @@ def symmetry_axis_points(cloud: Tensor) -> Tensor:
     than it is wide); a least-squares circle (Kasa) fitted to the points projected on the plane
     across it gives where the axis crosses that plane. A cloud whose cross-section shows no round
     wall (the fitted centre further from the centroid than the cloud is wide: a flat face, a
-    degenerate cloud) keeps its centroid.
+    degenerate cloud) keeps its centroid. The batched torch counterpart of the numpy
+    :func:`~lerobot_particle.geometry.vertical_axis_xy` (the same fit, upright objects only),
+    for the training step's batches on any device.
     """
     c = cloud.mean(dim=1, keepdim=True)  # (B, 1, 3)
     X = cloud - c
