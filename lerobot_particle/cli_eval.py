@@ -212,9 +212,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup-centre", default="axis", metavar="mean|axis",
                    help="the cup frame's origin for prepare and training (prepare --cup-centre, --policy.cup_centre): "
                         "the cup's symmetry axis (default) or the cup cloud's mean (the thesis)")
-    p.add_argument("--rigid-reference", default="axis", metavar="centroid|axis",
+    p.add_argument("--rigid-reference", default="axis", metavar="centroid|axis|axis_middle",
                    help="what the generated rigid motion turns about (--policy.rigid_reference): a point on the "
-                        "bottle's symmetry axis (default) or the observed cloud's centroid")
+                        "bottle's symmetry axis level with its centroid (default), the point on that axis halfway "
+                        "between the cloud's ends, or the observed cloud's centroid")
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")

@@ -61,8 +61,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         displacement + 6-D rotation per frame, 9 x T) and applies it to the observed cloud, so
         every candidate is rigid and starts exactly on the observation (beyond the thesis,
         which lists non-rigid clouds as a weakness in 5.3). rigid_reference: the point that
-        motion turns about, "centroid" (the observed cloud's) or "axis" (that centroid moved onto
-        the round object's symmetry axis, off which the camera's one-sided view shifts it;
+        motion turns about, "centroid" (the observed cloud's), "axis" (that centroid moved onto
+        the round object's symmetry axis, off which the camera's one-sided view shifts it) or
+        "axis_middle" (on that axis, halfway between the cloud's ends: steadier in height;
         ``policy/rigid_motion.py``); unset, "centroid".
 
     Backbone (one code path, two sizes):
@@ -308,7 +309,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
                                       f"got {self.trajectory_representation!r}")
         if self.rigid_reference is not None and self.rigid_reference not in RIGID_REFERENCES:
             raise ParticlePolicyError(f"rigid_reference: expected one of {RIGID_REFERENCES} ('centroid': the observed "
-                                      f"cloud's; 'axis': on a round object's symmetry axis), got {self.rigid_reference!r}")
+                                      f"cloud's; 'axis': on a round object's symmetry axis; 'axis_middle': on it, halfway between "
+                                      f"the cloud's ends), got {self.rigid_reference!r}")
         if self.trajectory_representation == "rigid" and self.backbone != "unet1d":
             raise ParticlePolicyError("trajectory_representation='rigid' (the default) needs backbone='unet1d' (a 9 x T "
                                       "sample has no particle axis for the 2D UNet); for the 2D UNet pass "

@@ -10,12 +10,17 @@ Batched torch; all frames z up, metres.
 
 The point the motion turns about, c_0, is the ``reference`` (:data:`RIGID_REFERENCES`):
 ``"centroid"`` the first cloud's centroid, ``"axis"`` that centroid moved onto the object's
-symmetry axis (:func:`symmetry_axis_points`). A camera sees the near half of a round object,
+symmetry axis (:func:`symmetry_axis_points`), ``"axis_middle"`` the point on that axis halfway
+between the cloud's two ends along it. A camera sees the near half of a round object,
 so its centroid lies off the axis toward the camera (2.4 cm for gym_pour's bottle), by a vector
 fixed in the camera's frame; the training augmentation's rotations about the vertical turn
 that vector every way, which hides from the model on which side of the object its points are.
 On the axis, the displacement d_t is the object's own, whichever side the camera saw
-(measured: docs/policy.md, "What the rigid motion turns about").
+(measured: docs/policy.md, "What the rigid motion turns about"). Along the axis, the centroid's
+height follows which of the visible points the N are (the resampling keeps 25 of gym_pour's
+~64): its height moves by 1.15 cm (sd) from frame to frame, where the middle of the cloud's
+extent, set by its two ends, moves by 0.40 cm. Every error of the point turns with the tilt
+into an error of the planned opening, (I - R_t) e.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from .errors import ParticlePolicyError
 #: channels of one frame: centroid displacement (3) + the rotation's first two columns (6)
 RIGID_CHANNELS = 9
 #: the point the rigid motion turns about, read from the first cloud (see the module docstring)
-RIGID_REFERENCES = ("centroid", "axis")
+RIGID_REFERENCES = ("centroid", "axis", "axis_middle")
 
 
 def kabsch_rotations(src: Tensor, dst: Tensor) -> Tensor:
@@ -52,9 +57,10 @@ def rotation_from_6d(six: Tensor) -> Tensor:
     return torch.stack([b1, b2, b3], dim=-1)
 
 
-def symmetry_axis_points(cloud: Tensor) -> Tensor:
-    """For clouds (B, N >= 4, 3) on the surface of round objects, in any orientation: each cloud's
-    centroid moved onto the object's symmetry axis (B, 3), metres.
+def symmetry_axis_points(cloud: Tensor, along: str = "centroid") -> Tensor:
+    """For clouds (B, N >= 4, 3) on the surface of round objects, in any orientation: a point on
+    each object's symmetry axis (B, 3), metres: level with the cloud's centroid (``along=
+    "centroid"``) or halfway between the cloud's two ends along the axis (``along="middle"``).
 
     The axis runs along the cloud's principal direction (the object's length: a bottle is longer
     than it is wide); a least-squares circle (Kasa) fitted to the points projected on the plane
@@ -81,7 +87,13 @@ def symmetry_axis_points(cloud: Tensor) -> Tensor:
     offset = sol[:, :1] * e1 + sol[:, 1:2] * e2  # (B, 3), across the axis
     width = torch.sqrt(a * a + b * b).amax(dim=1)
     ok = torch.isfinite(offset).all(dim=1) & (offset.norm(dim=1) <= width)
-    return c[:, 0] + torch.where(ok[:, None], offset, torch.zeros_like(offset))
+    point = c[:, 0] + torch.where(ok[:, None], offset, torch.zeros_like(offset))
+    if along == "centroid":
+        return point
+    if along != "middle":
+        raise ParticlePolicyError(f"symmetry_axis_points: along={along!r}, expected 'centroid' or 'middle'")
+    s = (X * u[:, None]).sum(-1)  # (B, N) along the axis; either sign of u gives the same middle
+    return point + 0.5 * (s.amax(dim=1) + s.amin(dim=1))[:, None] * u
 
 
 def reference_points(cloud: Tensor, reference: str) -> Tensor:
@@ -90,6 +102,8 @@ def reference_points(cloud: Tensor, reference: str) -> Tensor:
         return cloud.mean(dim=1)
     if reference == "axis":
         return symmetry_axis_points(cloud)
+    if reference == "axis_middle":
+        return symmetry_axis_points(cloud, along="middle")
     raise ParticlePolicyError(f"rigid reference {reference!r}: expected one of {RIGID_REFERENCES}")
 
 

@@ -187,3 +187,49 @@ def test_a_policy_with_the_axis_reference_trains_and_plans_rigid_candidates(tiny
     assert ParticleDiffusionConfig(device="cpu").rigid_reference_point == "centroid"  # unset: every older checkpoint's
     with pytest.raises(ParticlePolicyError, match="rigid_reference"):
         ParticleDiffusionConfig(device="cpu", rigid_reference="tip")
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 125.0])
+def test_the_axis_middle_is_halfway_along_a_cylinder_whatever_part_of_it_the_points_crowd(tilt_deg):
+    from lerobot_particle.geometry.synthetic import cylinder_surface_points
+
+    rng = np.random.default_rng(5)
+    r, h = 0.035, 0.20
+    local = cylinder_surface_points(80, rng, radius_m=r, height_m=h, front_only=True)
+    # keep both ends and crowd the lower part: the centroid sinks, the middle of the extent does not
+    order = np.argsort(local[:, 2])
+    keep = np.r_[order[:2], order[-2:], [i for i in order[2:-2] if local[i, 2] < 0.6 * h][:30]]
+    local = local[keep]
+    axis = np.array([np.sin(np.radians(tilt_deg)), 0.0, np.cos(np.radians(tilt_deg))])
+    base = np.array([0.3, -0.2, 0.1])
+    cloud = torch.as_tensor(local @ _rotation_to(axis).T + base)[None]
+    middle = rm.reference_points(cloud, "axis_middle")[0].numpy() - base
+    level = rm.reference_points(cloud, "axis")[0].numpy() - base
+    # on the axis (to 1 cm: a lopsided half shell's principal direction leans a little, and the
+    # middle sits 5 cm from the centroid along it) ...
+    assert np.linalg.norm(middle - (middle @ axis) * axis) < 1e-2
+    np.testing.assert_allclose(middle @ axis, 0.5 * (local[:, 2].min() + local[:, 2].max()), atol=3e-3)  # ... halfway
+    assert level @ axis < middle @ axis - 0.03  # the centroid's level follows the crowd
+    # the same point of the same body, read from the cloud turned and moved: a body-fixed reference
+    R, t = g.axis_angle_matrix([1.0, 0.3, 0.2], 0.7), np.array([0.05, 0.1, -0.02])
+    moved = rm.reference_points(cloud @ torch.as_tensor(R.T) + torch.as_tensor(t), "axis_middle")[0].numpy()
+    np.testing.assert_allclose(moved, R @ (middle + base) + t, atol=1e-9)
+    with pytest.raises(Exception, match="along"):
+        rm.symmetry_axis_points(cloud, along="top")
+
+
+def test_motion_round_trip_about_the_axis_middle():
+    from lerobot_particle.geometry.synthetic import cylinder_surface_points
+
+    rng = np.random.default_rng(6)
+    cloud = cylinder_surface_points(25, rng, radius_m=0.035, height_m=0.2, base=(0.1, 0.2, 0.0), front_only=True)
+    T = 20
+    R = np.stack([g.axis_angle_matrix([0.0, 1.0, 0.1], a) for a in np.linspace(0, 2.3, T)])
+    p0 = rm.reference_points(torch.as_tensor(cloud)[None], "axis_middle")[0].numpy()
+    d = np.linspace(0, 1, T)[:, None] * [0.12, -0.04, 0.08]
+    track = np.einsum("tij,nj->tni", R, cloud - p0) + p0 + d[:, None]
+    scale = torch.tensor([0.5, 0.5, 0.2], dtype=torch.float64)
+    motion = rm.motion_from_track(torch.as_tensor(track)[None], scale, "axis_middle")
+    np.testing.assert_allclose(motion[0, :3, 0].T.numpy() * scale.numpy(), d, atol=1e-9)
+    rebuilt = rm.track_from_motion(motion, scale, torch.as_tensor(track[:1]), "axis_middle")[0].numpy()
+    np.testing.assert_allclose(rebuilt, track, atol=1e-9)
