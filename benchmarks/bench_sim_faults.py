@@ -44,6 +44,12 @@ from gym_pour import scene
 from gym_pour.oracle import plan_oracle
 from gym_pour.transforms import inv_T, transform_points
 
+
+def robot_env_id(arm: str) -> str:
+    """gym_pour's env id of an arm ("franka", "kinova", "ur5e"), e.g. "gym_pour/PourUR5e-v0"."""
+    return next(i for i in gym_pour.ENV_IDS if i.lower() == f"gym_pour/pour{arm}-v0")
+
+
 GRAIN_R = scene.GRAIN_RADIUS_M
 
 
@@ -132,7 +138,7 @@ def random_episode(env, seed: int, steps: int) -> dict:
 
 
 def oracle_speed(arm: str, repeats: int) -> dict:
-    env = gym.make(f"gym_pour/Pour{arm.capitalize()}-v0", n_grains=60, obs_every=0)
+    env = gym.make(robot_env_id(arm), n_grains=60, obs_every=0)
     rt_wall, rt_cpu, info = [], [], {}
     for _ in range(repeats):
         env.reset(seed=0, options={"configuration": "A2->C2"})
@@ -215,7 +221,7 @@ def main():
                     "configuration": "seed % 24"}, "arms": {}, "speed": {}}
     t0 = time.perf_counter()
     for arm in a.arms:
-        env = gym.make(f"gym_pour/Pour{arm.capitalize()}-v0", n_grains=a.grains, obs_every=0)
+        env = gym.make(robot_env_id(arm), n_grains=a.grains, obs_every=0)
         rows = []
         for seed in range(a.episodes):
             rows.append(random_episode(env, seed, a.steps))

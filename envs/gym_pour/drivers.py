@@ -38,6 +38,20 @@ HAND_WELD = ('<equality><weld name="grip" body1="hand" body2="bottle" relpose="0
              'solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"/></equality>')
 # the held bottle touches the wrist it hangs from (link 7, flange); link 1 turns on the table
 # top at the base (the Kinova's link 1 housing reaches into it)
+def nearest_winding(q, limits) -> np.ndarray:
+    """Joint angles (rad) with every joint whose range spans more than a turn (the UR's +-2 pi)
+    moved by whole turns to the winding nearest the middle of its range: the same pose, with
+    room to turn both ways (an IK solution at -315 deg has 45 deg left toward its limit, the
+    same pose at +45 deg has 405). Joints with narrower or no limits are kept."""
+    q = np.array(q, dtype=np.float64)
+    lo, hi = limits[:, 0], limits[:, 1]
+    wide = np.isfinite(lo) & np.isfinite(hi) & (hi - lo > 2 * math.pi)
+    mid = 0.5 * (lo + hi)
+    turns = np.round((q - mid) / (2 * math.pi))
+    q[wide] -= 2 * math.pi * turns[wide]
+    return q
+
+
 def arm_contact_excludes(n_joints: int) -> str:
     """The bottle may touch the last link and the flange it hangs from; link 1 the table top."""
     return (f'<contact><exclude body1="bottle" body2="link{n_joints}"/><exclude body1="bottle" body2="flange"/>'
@@ -206,6 +220,7 @@ class ArmDriver(AgentDriver):
             q, ok, pe, re = robots.solve_ik(m, scratch, self.tcp_site, self.n, T_world_tcp[:3, 3], T_world_tcp[:3, :3], s,
                                             self.limits, iters=START_IK_ITERS)
             if ok:
+                q = nearest_winding(q, self.limits)
                 scratch.qpos[:self.n] = q
                 mujoco.mj_kinematics(m, scratch)
                 elbow_z = scratch.xpos[m.body(spec.elbow_body).id][2]

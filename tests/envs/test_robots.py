@@ -39,8 +39,9 @@ def panda_flange(q):
     return T @ _tr(0, 0, 0.107)
 
 
-# the Kinova's and the UR5e's bases stand 0.15 m behind the world origin (their descriptions' "Mounting")
+# the Kinova's base stands 0.15 m, the UR5e's 0.30 m behind the world origin (their descriptions' "Mounting")
 MOUNT_BEHIND_M = (-0.15, 0.0, 0.0)
+UR5E_MOUNT_M = (-0.30, 0.0, 0.0)
 
 
 def gen3_tool(q):
@@ -57,11 +58,11 @@ def gen3_tool(q):
 
 def ur5e_flange(q):
     """UR's published UR5e classic DH table (a, d, alpha), written out independently; the arm
-    is mounted 0.15 m behind the world origin (MOUNT_BEHIND_M)."""
+    is mounted 0.30 m behind the world origin (UR5E_MOUNT_M)."""
     a = [0, -0.425, -0.3922, 0, 0, 0]
     d = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996]
     al = [PI / 2, 0, 0, PI / 2, -PI / 2, 0]
-    T = _tr(*MOUNT_BEHIND_M)
+    T = _tr(*UR5E_MOUNT_M)
     for i in range(6):
         T = T @ _rz(q[i]) @ _tr(0, 0, d[i]) @ _tr(a[i], 0, 0) @ _rx(al[i])
     return T
@@ -165,3 +166,26 @@ def test_far_target_is_reported_not_hidden():
     _, _, _, _, info = env.step(b)
     assert info["infeasible"] == "out_of_workspace"
     env.close()
+
+
+def test_the_start_posture_takes_the_winding_with_room_both_ways():
+    from gym_pour.drivers import nearest_winding
+
+    limits = robots.limits_array(robots.ROBOTS["ur5e"])  # +-2 pi, the elbow +-pi
+    q = np.radians([-315.0, 250.0, -120.0, 240.0, 359.0, -90.0])
+    w = nearest_winding(q, limits)
+    np.testing.assert_allclose(np.degrees(w), [45.0, -110.0, -120.0, -120.0, -1.0, -90.0], atol=1e-9)
+    assert np.all((w >= limits[:, 0]) & (w <= limits[:, 1]))
+    # whole turns only: every joint's pose is the same
+    np.testing.assert_allclose(np.cos(w), np.cos(q), atol=1e-12)
+    np.testing.assert_allclose(np.sin(w), np.sin(q), atol=1e-12)
+    # narrower ranges (the Franka's) and continuous joints (the Kinova's) are kept as they are
+    for arm in ("franka", "kinova"):
+        lim = robots.limits_array(robots.ROBOTS[arm])
+        q = np.clip(np.full(len(lim), 2.5), lim[:, 0], lim[:, 1])
+        np.testing.assert_array_equal(nearest_winding(q, lim), q)
+    # the UR5e starts every grid configuration with its base joint near the middle of its range
+    env = PourEnv(robot="ur5e", n_grains=4)
+    for name in ("A1->C2", "C2->A1"):
+        env.reset(seed=0, options={"configuration": name})
+        assert abs(env.data.qpos[0]) < math.pi

@@ -16,9 +16,11 @@
   finger_left / finger_right: their y is set by gym_pour to +-(bottle radius + 9 mm) for the bottle
   it holds (the values here: the original bottle); the held bottle becomes a child body of "hand".
   Keyframe "home": a comfortable posture (seeds the start-posture IK).
-  Mounting: robot_base stands 0.15 m behind the other arms' (x = -0.15 m): with the grasp from behind,
+  Mounting: robot_base stands 0.30 m behind the Franka's (x = -0.30 m): with the grasp from behind,
   the bottles of row 1 in front of the base are otherwise too close for the wrist (at x = 0, 4 of the
-  24 grid starts had no IK solution). The planner reads the mounting from this file too.
+  24 grid starts had no IK solution), and at x = -0.15 m a bottle carried from row 2 toward a cup in
+  row 1 folds the elbow until the wrist cannot follow (27 of 96 policy trials lost to "tracking").
+  The planner reads the mounting from this file too.
 -->
 <mujoco model="ur5e">
   <compiler angle="radian" autolimits="true" />
@@ -28,7 +30,7 @@
     </default>
   </default>
   <worldbody>
-    <body name="robot_base" pos="-0.15 0 0">
+    <body name="robot_base" pos="-0.30 0 0">
       <geom name="robot_base_geom" type="cylinder" size="0.075 0.03" pos="0 0 0.03" class="arm" mass="4" />
       <body name="link1" pos="0 0 0" quat="1 0 0 0">
         <joint name="joint1" type="hinge" axis="0 0 1" range="-6.28318531 6.28318531" armature="0.1" damping="0.2" />
