@@ -1,7 +1,7 @@
 """Scene: table, floor, hollow cups and bottles, grains, the evaluation grid (thesis 5.2).
 
-World frame: origin at the Franka's base on the table top (the Kinova and the UR5e stand
-0.15 m further back, x = -0.15: their descriptions' "Mounting"), x forward (away from the
+World frame: origin at the Franka's base on the table top (the Kinova stands 0.15 m further
+back, x = -0.15, the UR5e 0.30 m, x = -0.30: their descriptions' "Mounting"), x forward (away from the
 robot, toward the camera), y to the robot's left, z up; metres and radians throughout.
 The table top is the plane z = 0.
 
