@@ -109,7 +109,7 @@ def _pipeline(args) -> int:
                                 franka_configurations=args.franka_configurations,
                                 ur5e_configurations=args.ur5e_configurations, resume=args.resume,
                                 position_jitter_m=args.position_jitter, cup_centre=args.cup_centre,
-                                rigid_reference=args.rigid_reference))
+                                rigid_reference=args.rigid_reference, workers=args.workers))
     return 0
 
 
@@ -216,6 +216,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="what the generated rigid motion turns about (--policy.rigid_reference): a point on the "
                         "bottle's symmetry axis level with its centroid (default), the point on that axis halfway "
                         "between the cloud's ends, or the observed cloud's centroid")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of each grid evaluation (grid-eval --workers; default: one per CPU); "
+                        "the reports are the same, trial for trial, for any number")
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")

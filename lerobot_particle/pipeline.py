@@ -44,6 +44,9 @@ class PipelineConfig:
     # what the generated rigid motion turns about (--policy.rigid_reference): "centroid" (the observed
     # cloud's) or "axis" (on the bottle's symmetry axis; policy/rigid_motion.py)
     rigid_reference: str = "axis"
+    # worker processes of each grid evaluation (grid-eval --workers); None: one per CPU. The reports
+    # are the same, trial for trial, for any number (seeded per trial)
+    workers: int | None = None
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
@@ -52,7 +55,8 @@ class PipelineConfig:
                   "--trials": (self.trials, self.trials >= 1, "at least 1"),
                   "--grains": (self.grains, self.grains >= 1, "at least 1"),
                   "--seed": (self.seed, self.seed >= 0, "0 or more"),
-                  "--batch-size": (self.batch_size, self.batch_size >= 1, "at least 1")}
+                  "--batch-size": (self.batch_size, self.batch_size >= 1, "at least 1"),
+                  "--workers": (self.workers, self.workers is None or self.workers >= 1, "at least 1")}
         for flag, (value, ok, expected) in checks.items():
             if not ok:
                 raise EvaluationError(f"{flag} {value}: must be {expected}")
@@ -160,7 +164,8 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         if configs == []:
             continue
         cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", robot, "--trials", str(cfg.trials),
-               "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--output", str(out / name)]
+               "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--output", str(out / name),
+               *_run_flags(cfg.workers or os.cpu_count() or 1, None)]
         if configs:
             cmd += ["--configurations", *configs]
         times[f"{name}_s"] = _run(cmd, logs / f"{name}.log")

@@ -660,6 +660,7 @@ CASES = [
          ("--position-jitter", "0.5", "[0, 0.10]")),
     Case("pipeline-cup-centre", ["pipeline", "--output", "{cam}/run", "--cup-centre", "median"],
          ("--cup-centre", "'median'", "axis")),
+    Case("pipeline-workers-0", ["pipeline", "--output", "{cam}/run", "--workers", "0"], ("--workers 0", "at least 1")),
     Case("record-demos-0", ["record-robot-demos", "--output", "{out}", "--demos", "0"], ("num_demos",)),
     Case("record-image-size-0", ["record-robot-demos", "--output", "{out}", "--image-size", "0"], ("image_size",)),
     Case("record-appearance-unknown", ["record-robot-demos", "--output", "{out}", "--appearance", "neon"], ("neon",)),

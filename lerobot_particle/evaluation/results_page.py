@@ -93,6 +93,18 @@ EXPERIMENTS = {
                       None, "–"),
     "axisref_kinova_grid": ("Kinova, all 24 configurations, motion about the bottle's axis and cup frame on the "
                             "cup's axis, the main job's data", None, "–"),
+    # the UR5e mounted 0.30 m (not 0.15 m) behind the Franka's base, the axisref checkpoint unchanged
+    "ur030_ur5e_grid": ("UR5e mounted at x = -0.30 m, motion about the bottle's axis and cup frame on the cup's axis, "
+                        "the main job's data", None, "–"),
+    # the motion about the point on the bottle's axis halfway between the cloud's ends
+    # (--policy.rigid_reference=axis_middle), the main job's data
+    "axismid_franka_grid": ("Franka grid, motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
+                            "and cup frame on the cup's axis, the main job's data", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    # 200 demonstrations at continuous placements with the motion about the bottle's axis
+    "bothref_franka_grid": ("Franka grid, 200 demonstrations at continuous placements, motion about the bottle's "
+                            "axis, cup frame on the cup's axis", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "bothref_off_grid": ("off the grid, 200 demonstrations at continuous placements, motion about the bottle's axis, "
+                         "cup frame on the cup's axis", None, "–"),
 }
 
 
@@ -384,6 +396,10 @@ COMPARISONS = {
     "both_franka_grid": ("axis_franka_grid", "data200_franka_grid"),
     "both_off_grid": ("both_franka_grid",),
     "axisref_kinova_grid": ("axisref_franka_grid",),
+    "ur030_ur5e_grid": ("axisref_ur5e_grid",),
+    "axismid_franka_grid": ("axisref_franka_grid",),
+    "bothref_franka_grid": ("axisref_franka_grid", "both_franka_grid"),
+    "bothref_off_grid": ("bothref_franka_grid", "axisref_off_grid"),
 }
 
 
@@ -445,7 +461,12 @@ OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (traject
                      "axisref_validation": "motion about the bottle's axis (rigid_reference=axis) and cup frame on the "
                                            "cup's axis, the main job's data and held-out split",
                      "both_validation_main_split": "200 demonstrations at continuous placements, cup frame on the "
-                                                   "cup's axis, on the main job's held-out demonstrations"}
+                                                   "cup's axis, on the main job's held-out demonstrations",
+                     "axismid_validation": "motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
+                                           "and cup frame on the cup's axis, the main job's data and held-out split",
+                     "bothref_validation_main_split": "200 demonstrations at continuous placements, motion about the "
+                                                      "bottle's axis, cup frame on the cup's axis, on the main job's "
+                                                      "held-out demonstrations"}
 
 
 def _validation_section(path: Path | None, what: str = "") -> str:
