@@ -166,14 +166,15 @@ def test_motion_round_trip_about_the_axis_reference():
                                atol=1e-9)
 
 
-def test_a_policy_with_the_axis_reference_trains_and_plans_rigid_candidates(tiny_meta):
+@pytest.mark.parametrize("reference", ["axis", "axis_middle"])
+def test_a_policy_with_an_axis_reference_trains_and_plans_rigid_candidates(tiny_meta, reference):
     from policy_helpers import make_tiny_policy
     from test_policy import _batch
 
     from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
 
-    policy = make_tiny_policy(tiny_meta, trajectory_representation="rigid", rigid_reference="axis", num_candidates=3)
-    assert policy.config.rigid_reference_point == "axis"
+    policy = make_tiny_policy(tiny_meta, trajectory_representation="rigid", rigid_reference=reference, num_candidates=3)
+    assert policy.config.rigid_reference_point == reference
     policy.train()
     loss, _ = policy.forward(_batch(tiny_meta, (0, 1, 2)))
     assert torch.isfinite(loss)
