@@ -172,3 +172,44 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
     return TrackIK(q=qs, reached=reached, margin_rad=margin, first_failure=first,
                    spin_rad=phis if free_spin else None, tool_poses=reached_poses if free_spin else None,
                    above_floor=above_floor if floor_clearance_m is not None else None)
+
+
+#: spacing (m) of the points checked along the hand, from the last joint to the tool point
+HAND_POINT_SPACING_M = 0.03
+
+
+def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points, *, clearance_m: float,
+                              held_radius_m: float) -> np.ndarray:
+    """The first step (B,) at which the arm comes within ``clearance_m`` of the target object
+    (-1: never), for joint angles ``q`` (B, K, n) and tool points ``tool_points`` (B, K, 3), base
+    frame, metres.
+
+    The target (the cup) is its observed cloud ``target_points`` (N, 3) taken as an upright
+    cylinder: the axis of a circle fitted to it (:func:`~lerobot_particle.geometry.vertical_axis_xy`),
+    as wide as its widest point and as tall as its highest. Checked are the joint points from the
+    elbow on (:func:`joint_positions`) and points every :data:`HAND_POINT_SPACING_M` along the
+    hand, from the last joint to the tool point, except within ``held_radius_m`` + 1 cm of the
+    tool point (the held object's own body, which may come near the cup). A grasp from behind
+    that carries the bottle toward a cup on the hand's side drives the hand into the cup; the
+    kinematic check alone does not see it.
+    """
+    from ..geometry import vertical_axis_xy
+
+    q = np.asarray(q, dtype=np.float64)
+    B, K, n = q.shape
+    target = np.asarray(target_points, dtype=np.float64)
+    axis_xy, _ = vertical_axis_xy(target)
+    radius = float(np.linalg.norm(target[:, :2] - axis_xy, axis=1).max())
+    top = float(target[:, 2].max())
+    joints = joint_positions(arm, q.reshape(B * K, n)).reshape(B, K, -1, 3)
+    tool = np.asarray(tool_points, dtype=np.float64)[:, :, None, :]  # (B, K, 1, 3)
+    last = joints[:, :, -1:, :]
+    length = np.linalg.norm(last - tool, axis=-1, keepdims=True)  # (B, K, 1, 1)
+    skip = held_radius_m + 0.01
+    s = np.arange(skip, float(length.max()) + 1e-9, HAND_POINT_SPACING_M)  # distances from the tool point
+    frac = np.clip(s[None, None, :, None] / np.maximum(length, 1e-9), 0.0, 1.0)  # (B, K, S, 1)
+    hand = tool + frac * (last - tool)
+    points = np.concatenate([joints, hand], axis=2)
+    inside = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
+              & (points[..., 2] < top + clearance_m)).any(axis=2)  # (B, K)
+    return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)

@@ -20,7 +20,7 @@ from .. import geometry as g
 from ..geometry import FeatureStats
 from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_quaternion, translated
 from .actions import displacement_actions, world_displacements
-from .feasibility import TrackIK, tool_offset_from_observation, track_ik
+from .feasibility import TrackIK, target_clearance_failures, tool_offset_from_observation, track_ik
 from .kinematics import DEFAULT_TOOL_FRAME, load_arm
 from .plan import CORRECTION_TARGETS, Plan, plan_from_candidates
 
@@ -70,6 +70,10 @@ class PlannerConfig:
     ``feasibility_floor_clearance_m`` (None: off): the plane z = 0 of the base frame is a floor
     (gym_pour: the table top) the elbow and the wrist must keep this far above (capsule
     radius + housing); a path that swings them lower fails, so the search looks on.
+    ``feasibility_target_clearance_m`` (None: off): the elbow, the wrist and the hand must stay
+    this far outside the target object (its observed cloud as an upright cylinder); a path that
+    drives the hand into the cup fails, so the search turns the grasp about the bottle instead
+    (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`).
     """
 
     use_selection: bool = True
@@ -93,6 +97,7 @@ class PlannerConfig:
     feasibility_free_spin: bool = False
     feasibility_spin_axis: str = "cloud"
     feasibility_floor_clearance_m: float | None = None
+    feasibility_target_clearance_m: float | None = None
     # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
     feasibility_max_candidates: int = 10
 
@@ -271,13 +276,13 @@ class Planner:
         order = np.argsort(plan.scores, kind="stable") if cfg.use_selection else np.arange(len(candidates))
         order = order[:max(1, cfg.feasibility_max_candidates)]
         moving_world = moving_cup + cup_centre
-        if cfg.feasibility_spin_axis == "tool":
-            axis_xy = arm_state.T_base_tool[:2, 3].copy()
-        else:
-            try:  # the bottle's own vertical axis: its visible half-shell's centroid lies off it
-                axis_xy, _ = g.vertical_axis_xy(moving_world)
-            except g.GeometryError:
-                axis_xy = moving_world.mean(axis=0)[:2]
+        try:  # the bottle's own vertical axis: its visible half-shell's centroid lies off it
+            bottle_xy, bottle_radius = g.vertical_axis_xy(moving_world)
+        except g.GeometryError:
+            bottle_xy = moving_world.mean(axis=0)[:2]
+            bottle_radius = float(np.linalg.norm(moving_world[:, :2] - bottle_xy, axis=1).max())
+        axis_xy = arm_state.T_base_tool[:2, 3].copy() if cfg.feasibility_spin_axis == "tool" else bottle_xy
+        target_world = np.asarray(target_cup, dtype=np.float64) + cup_centre
         # a generated, not quite rigid, track reads differently with either pose estimate;
         # either is its motion
         references = [cfg.pose_reference] + [r for r in POSE_REFERENCES if r != cfg.pose_reference]
@@ -290,16 +295,19 @@ class Planner:
                     plan_i = self.select(candidates, target_cup, stats, int(index), reference)
                     poses_i = self.execution_poses(plan_i, moving_cup)
                 attempt = self._follow(plan_i, poses_i, reference, world_displacements(poses_i, cup_centre), axis_xy,
-                                       arm_state)
+                                       arm_state, target_world, bottle_radius)
                 if attempt.feasible:  # a shorter feasible path beats a longer one the arm cannot finish
                     return attempt, tried
                 if best is None or attempt.reach > best.reach:
                     best = attempt
         return best, tried
 
-    def _follow(self, plan: Plan, poses, reference: str, D_world, axis_xy, arm_state: ArmState) -> _Attempt:
+    def _follow(self, plan: Plan, poses, reference: str, D_world, axis_xy, arm_state: ArmState, target_world,
+                held_radius_m: float) -> _Attempt:
         """IK of the arm's tool along D_world (K, 4, 4) and each spin of it about the bottle axis
-        (one batch); the first feasible spin, else the one followed longest."""
+        (one batch); the first feasible spin, else the one followed longest. With
+        ``feasibility_target_clearance_m``, a path also fails where the arm comes that close to
+        the target object's cloud ``target_world`` (N, 3) (:func:`target_clearance_failures`)."""
         cfg = self.config
         spins = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
                              for a in cfg.feasibility_spins_deg if a != 0]
@@ -313,6 +321,14 @@ class Planner:
         ik = track_ik(self.arm, Ds @ T_tool0, q0, tool_offset_from_observation(self.arm, q0, T_tool0),
                       min_margin_rad=math.radians(cfg.feasibility_min_margin_deg), spin_axis_tool=spin_axis,
                       floor_clearance_m=cfg.feasibility_floor_clearance_m)
+        if cfg.feasibility_target_clearance_m is not None:
+            tool_points = (ik.tool_poses if spin_axis is not None else Ds @ T_tool0)[..., :3, 3]
+            clash = target_clearance_failures(self.arm, ik.q, tool_points, target_world,
+                                              clearance_m=cfg.feasibility_target_clearance_m,
+                                              held_radius_m=held_radius_m)
+            first = np.where((ik.first_failure < 0) | ((clash >= 0) & (clash < ik.first_failure)), clash,
+                             ik.first_failure)
+            ik = dataclasses.replace(ik, first_failure=first)
         ok = np.nonzero(ik.feasible)[0]
         if ok.size:
             k, reach = int(ok[0]), len(poses)

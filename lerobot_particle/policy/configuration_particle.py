@@ -220,6 +220,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     feasibility_free_spin: bool = _PLANNER.feasibility_free_spin
     feasibility_spin_axis: str = _PLANNER.feasibility_spin_axis
     feasibility_floor_clearance_m: float | None = _PLANNER.feasibility_floor_clearance_m
+    feasibility_target_clearance_m: float | None = _PLANNER.feasibility_target_clearance_m
     feasibility_max_candidates: int = _PLANNER.feasibility_max_candidates
     # A task label -> the labels planned and executed in turn, e.g. {"pour": ["pick", "pour"]}:
     # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
@@ -288,6 +289,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             raise ParticlePolicyError(f"feasibility_spins_deg must start with 0 (the plan as generated), got "
                                       f"{self.feasibility_spins_deg}; feasibility_spin_fraction in (0, 1], got "
                                       f"{self.feasibility_spin_fraction}")
+        if self.feasibility_target_clearance_m is not None and not 0.0 <= self.feasibility_target_clearance_m <= 0.3:
+            raise ParticlePolicyError(f"feasibility_target_clearance_m: expected None (off) or metres in [0, 0.3] (e.g. "
+                                      f"0.05: half the hand's width), got {self.feasibility_target_clearance_m!r}")
         if self.feasibility_floor_clearance_m is not None and not 0.0 <= self.feasibility_floor_clearance_m <= 0.5:
             raise ParticlePolicyError(f"feasibility_floor_clearance_m: expected None (off) or metres in [0, 0.5] (e.g. "
                                       f"0.08: link radius + housing), got {self.feasibility_floor_clearance_m!r}")

@@ -126,3 +126,49 @@ def test_a_path_that_swings_the_wrist_into_the_floor_fails_there():
     first_low = int(np.argmax(lowest < 0.08))
     assert floor.first_failure[0] == first_low and floor.above_floor[0, :first_low].all()
     np.testing.assert_array_equal(floor.q[0, :first_low], free.q[0, :first_low])
+
+
+def _cup_cloud(centre_xy, radius=0.04, height=0.08, n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 2 * np.pi, n)
+    return np.c_[centre_xy[0] + radius * np.cos(a), centre_xy[1] + radius * np.sin(a), rng.uniform(0, height, n)]
+
+
+def test_a_hand_driven_into_the_cup_fails_where_it_comes_too_close():
+    """The Franka's tool lowered 40 cm from home, straight down: a cup standing under the hand
+    (seen as a cloud) is reached where a hand or wrist point comes within the clearance of its
+    cylinder, and not before; a cup 40 cm aside is never reached."""
+    from lerobot_particle.planning import joint_positions
+    from lerobot_particle.planning.feasibility import target_clearance_failures
+
+    arm = get_arm("franka")
+    q0 = np.array(robots.PANDA.home_rad)
+    T0, _ = tool_pose_and_jacobian(arm, q0[None], np.eye(4))
+    K = 40
+    path = np.repeat(T0, K, axis=0)[None].copy()
+    path[0, :, 2, 3] -= np.linspace(0.0, 0.4, K)
+    ik = track_ik(arm, path, q0, np.eye(4))
+    assert ik.feasible[0]
+    tool = path[..., :3, 3]
+    under = _cup_cloud(T0[0, :2, 3])
+    first = target_clearance_failures(arm, ik.q, tool, under, clearance_m=0.05, held_radius_m=0.0)[0]
+    # by hand: the lowest checked point, 1 cm up the hand from the tool point (the hand hangs
+    # straight down over the cup's axis), against the cup's top + clearance
+    joints = joint_positions(arm, ik.q[0])
+    up = joints[:, -1] - tool[0]
+    lowest = tool[0, :, 2] + 0.01 * up[:, 2] / np.linalg.norm(up, axis=1)
+    assert first == int(np.argmax(lowest < under[:, 2].max() + 0.05)) and first > 0
+    aside = _cup_cloud(T0[0, :2, 3] + [0.0, 0.4])
+    assert target_clearance_failures(arm, ik.q, tool, aside, clearance_m=0.05, held_radius_m=0.0)[0] == -1
+    # the part of the hand within the held object's radius of the tool point is not checked
+    held = target_clearance_failures(arm, ik.q, tool, under, clearance_m=0.05, held_radius_m=0.1)[0]
+    assert held > first
+
+
+def test_a_bad_target_clearance_is_refused():
+    from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
+
+    assert ParticleDiffusionConfig(device="cpu").feasibility_target_clearance_m is None  # off: the thesis' check
+    for bad in (-0.01, 0.5):
+        with pytest.raises(ParticlePolicyError, match="feasibility_target_clearance_m"):
+            ParticleDiffusionConfig(device="cpu", feasibility_target_clearance_m=bad)
