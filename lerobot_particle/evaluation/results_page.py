@@ -96,6 +96,12 @@ EXPERIMENTS = {
     # the UR5e mounted 0.30 m (not 0.15 m) behind the Franka's base, the axisref checkpoint unchanged
     "ur030_ur5e_grid": ("UR5e mounted at x = -0.30 m, motion about the bottle's axis and cup frame on the cup's axis, "
                         "the main job's data", None, "–"),
+    # and with the planner keeping the hand clear of the cup (feasibility_target_clearance_m), and the
+    # elbow and wrist clear of the table too (feasibility_floor_clearance_m)
+    "urclear_ur5e_grid": ("UR5e mounted at x = -0.30 m, feasibility_target_clearance_m=0.05 (hand kept out of the "
+                          "cup), the axisref checkpoint", None, "–"),
+    "urboth_ur5e_grid": ("UR5e mounted at x = -0.30 m, feasibility_target_clearance_m=0.05 and "
+                         "feasibility_floor_clearance_m=0.08, the axisref checkpoint", None, "–"),
     # the motion about the point on the bottle's axis halfway between the cloud's ends
     # (--policy.rigid_reference=axis_middle), the main job's data
     "axismid_franka_grid": ("Franka grid, motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
@@ -217,7 +223,8 @@ def _closed_loop_section(runs_dir: Path) -> str:
             "blind (the thesis), closed loop reads the clouds at `replan_hz` and moves the rest of the plan with the cup "
             "as it is observed (`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted "
             "as failures; 'closed vs. open': a difference only where the 95 % intervals do not overlap; wall: minutes "
-            "of each grid-eval run (2 workers). Produced by `lerobot-particle closed-loop-eval --workers 2`.\n\n"
+            "of each grid-eval run as it ran (its worker processes and the machine's load differ between rows: each "
+            "report's meta says). Produced by `lerobot-particle closed-loop-eval`.\n\n"
             "| split | open loop | infeasible | closed loop | infeasible | closed vs. open | target (closed) | replan_hz | "
             "wall open / closed (min) | seed | commit |\n"
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
@@ -397,6 +404,8 @@ COMPARISONS = {
     "both_off_grid": ("both_franka_grid",),
     "axisref_kinova_grid": ("axisref_franka_grid",),
     "ur030_ur5e_grid": ("axisref_ur5e_grid",),
+    "urclear_ur5e_grid": ("ur030_ur5e_grid",),
+    "urboth_ur5e_grid": ("urclear_ur5e_grid", "ur030_ur5e_grid"),
     "axismid_franka_grid": ("axisref_franka_grid",),
     "bothref_franka_grid": ("axisref_franka_grid", "both_franka_grid"),
     "bothref_off_grid": ("bothref_franka_grid", "axisref_off_grid"),
