@@ -102,6 +102,11 @@ EXPERIMENTS = {
                           "cup), the axisref checkpoint", None, "–"),
     "urboth_ur5e_grid": ("UR5e mounted at x = -0.30 m, feasibility_target_clearance_m=0.05 and "
                          "feasibility_floor_clearance_m=0.08, the axisref checkpoint", None, "–"),
+    # the same two planner flags on the other arms (the same checkpoint): do they cost the Franka or the Kinova?
+    "clear3_franka_grid": ("Franka grid, feasibility_target_clearance_m=0.05 and feasibility_floor_clearance_m=0.08, "
+                           "the axisref checkpoint", 0.662, "Table 5.3: 51/77 = 66.2 %"),
+    "clear3_kinova_row2": ("Kinova row 2, feasibility_target_clearance_m=0.05 and feasibility_floor_clearance_m=0.08, "
+                           "the axisref checkpoint", 0.625, "Table 5.7: 62.5 %"),
     # the motion about the point on the bottle's axis halfway between the cloud's ends
     # (--policy.rigid_reference=axis_middle), the main job's data
     "axismid_franka_grid": ("Franka grid, motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
@@ -406,6 +411,8 @@ COMPARISONS = {
     "ur030_ur5e_grid": ("axisref_ur5e_grid",),
     "urclear_ur5e_grid": ("ur030_ur5e_grid",),
     "urboth_ur5e_grid": ("urclear_ur5e_grid", "ur030_ur5e_grid"),
+    "clear3_franka_grid": ("axisref_franka_grid",),
+    "clear3_kinova_row2": ("axisref_kinova_row2",),
     "axismid_franka_grid": ("axisref_franka_grid",),
     "bothref_franka_grid": ("axisref_franka_grid", "both_franka_grid"),
     "bothref_off_grid": ("bothref_franka_grid", "axisref_off_grid"),
@@ -473,6 +480,9 @@ OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (traject
                                                    "cup's axis, on the main job's held-out demonstrations",
                      "axismid_validation": "motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
                                            "and cup frame on the cup's axis, the main job's data and held-out split",
+                     "bothref_validation": "200 demonstrations at continuous placements, motion about the bottle's "
+                                           "axis, cup frame on the cup's axis, on its own held-out demonstrations "
+                                           "(continuous placements)",
                      "bothref_validation_main_split": "200 demonstrations at continuous placements, motion about the "
                                                       "bottle's axis, cup frame on the cup's axis, on the main job's "
                                                       "held-out demonstrations"}
