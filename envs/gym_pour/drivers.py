@@ -36,8 +36,8 @@ START_ELBOW_WEIGHT_PER_M = 2.0  # score per metre of elbow (link 4) height
 # pushes grains through the bottle wall
 HAND_WELD = ('<equality><weld name="grip" body1="hand" body2="bottle" relpose="0 0 0 1 0 0 0" '
              'solref="0.01 1" solimp="0.95 0.99 0.001 0.5 2"/></equality>')
-# the held bottle touches the wrist it hangs from (link 7, flange); link 1 turns on the table
-# top at the base (the Kinova's link 1 housing reaches into it)
+
+
 def nearest_winding(q, limits) -> np.ndarray:
     """Joint angles (rad) with every joint whose range spans more than a turn (the UR's +-2 pi)
     moved by whole turns to the winding nearest the middle of its range: the same pose, with
@@ -52,6 +52,8 @@ def nearest_winding(q, limits) -> np.ndarray:
     return q
 
 
+# the held bottle touches the wrist it hangs from (link 7, flange); link 1 turns on the table
+# top at the base (the Kinova's link 1 housing reaches into it)
 def arm_contact_excludes(n_joints: int) -> str:
     """The bottle may touch the last link and the flange it hangs from; link 1 the table top."""
     return (f'<contact><exclude body1="bottle" body2="link{n_joints}"/><exclude body1="bottle" body2="flange"/>'

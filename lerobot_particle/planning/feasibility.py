@@ -186,7 +186,8 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
 
     The target (the cup) is its observed cloud ``target_points`` (N, 3) taken as an upright
     cylinder: the axis of a circle fitted to it (:func:`~lerobot_particle.geometry.vertical_axis_xy`),
-    as wide as its widest point and as tall as its highest. Checked are the joint points from the
+    as wide as its widest point and as tall as its highest (a cloud with no round wall: about
+    its centroid). Checked are the joint points from the
     elbow on (:func:`joint_positions`) and points every :data:`HAND_POINT_SPACING_M` along the
     hand, from the last joint to the tool point, except within ``held_radius_m`` + 1 cm of the
     tool point (the held object's own body, which may come near the cup). A grasp from behind
@@ -198,7 +199,14 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     q = np.asarray(q, dtype=np.float64)
     B, K, n = q.shape
     target = np.asarray(target_points, dtype=np.float64)
-    axis_xy, _ = vertical_axis_xy(target)
+    centre = target[:, :2].mean(axis=0)
+    extent = float(np.linalg.norm(target[:, :2] - centre, axis=1).max())
+    try:
+        axis_xy, _ = vertical_axis_xy(target)
+    except GeometryError:
+        axis_xy = centre
+    if not np.all(np.isfinite(axis_xy)) or np.linalg.norm(axis_xy - centre) > extent:  # no round wall seen
+        axis_xy = centre
     radius = float(np.linalg.norm(target[:, :2] - axis_xy, axis=1).max())
     top = float(target[:, 2].max())
     joints = joint_positions(arm, q.reshape(B * K, n)).reshape(B, K, -1, 3)

@@ -279,8 +279,10 @@ class Planner:
         try:  # the bottle's own vertical axis: its visible half-shell's centroid lies off it
             bottle_xy, bottle_radius = g.vertical_axis_xy(moving_world)
         except g.GeometryError:
-            bottle_xy = moving_world.mean(axis=0)[:2]
-            bottle_radius = float(np.linalg.norm(moving_world[:, :2] - bottle_xy, axis=1).max())
+            bottle_xy, bottle_radius = moving_world.mean(axis=0)[:2], np.inf
+        # the held object's radius, at most the cloud's own horizontal extent
+        bottle_radius = min(float(bottle_radius),
+                            float(np.linalg.norm(moving_world[:, :2] - moving_world[:, :2].mean(axis=0), axis=1).max()))
         axis_xy = arm_state.T_base_tool[:2, 3].copy() if cfg.feasibility_spin_axis == "tool" else bottle_xy
         target_world = np.asarray(target_cup, dtype=np.float64) + cup_centre
         # a generated, not quite rigid, track reads differently with either pose estimate;

@@ -160,6 +160,10 @@ def test_a_hand_driven_into_the_cup_fails_where_it_comes_too_close():
     assert first == int(np.argmax(lowest < under[:, 2].max() + 0.05)) and first > 0
     aside = _cup_cloud(T0[0, :2, 3] + [0.0, 0.4])
     assert target_clearance_failures(arm, ik.q, tool, aside, clearance_m=0.05, held_radius_m=0.0)[0] == -1
+    # a target cloud with no round wall (a flat face) is taken about its centroid, not refused
+    flat = under.copy()
+    flat[:, 1] = T0[0, 1, 3]
+    assert target_clearance_failures(arm, ik.q, tool, flat, clearance_m=0.05, held_radius_m=0.0)[0] >= 0
     # the part of the hand within the held object's radius of the tool point is not checked
     held = target_clearance_failures(arm, ik.q, tool, under, clearance_m=0.05, held_radius_m=0.1)[0]
     assert held > first

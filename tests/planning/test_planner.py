@@ -131,7 +131,7 @@ def test_the_first_feasible_attempt_is_executed_even_when_an_infeasible_one_reac
             super().__init__(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=3))
             self.outcomes = iter(outcomes)
 
-        def _follow(self, plan, poses, reference, D_world, axis_xy, arm_state):
+        def _follow(self, plan, poses, reference, D_world, axis_xy, arm_state, target_world, held_radius_m):
             feasible, reach = next(self.outcomes)
             ik = planner_module.TrackIK(q=np.zeros((1, len(poses), 7)), reached=np.ones((1, len(poses)), bool),
                                         margin_rad=np.ones((1, len(poses))),
