@@ -118,5 +118,8 @@ if __name__ == "__main__":
         rows, summary = bench_oracle(a.arms, a.seeds, a.workers, a.grains, a.configs)
         res = {"rows": rows, "summary": summary}
     if a.out:
+        from lerobot_particle.provenance import provenance
+
+        meta = {**provenance(), "command": "python benchmarks/bench_env.py " + " ".join(os.sys.argv[1:])}
         with open(a.out, "w") as f:
-            json.dump(res, f, indent=1)
+            json.dump({"meta": meta, **res}, f, indent=1)
