@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -120,6 +121,6 @@ if __name__ == "__main__":
     if a.out:
         from lerobot_particle.provenance import provenance
 
-        meta = {**provenance(), "command": "python benchmarks/bench_env.py " + " ".join(os.sys.argv[1:])}
+        meta = {**provenance(), "command": "python benchmarks/bench_env.py " + " ".join(sys.argv[1:])}
         with open(a.out, "w") as f:
             json.dump({"meta": meta, **res}, f, indent=1)
