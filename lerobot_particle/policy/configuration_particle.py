@@ -63,8 +63,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         which lists non-rigid clouds as a weakness in 5.3). rigid_reference: the point that
         motion turns about, "centroid" (the observed cloud's), "axis" (that centroid moved onto
         the round object's symmetry axis, off which the camera's one-sided view shifts it) or
-        "axis_middle" (on that axis, halfway between the cloud's ends: steadier in height;
-        ``policy/rigid_motion.py``); unset, "centroid".
+        "axis_middle" (on that axis, halfway between the cloud's ends: steadier in height, yet
+        no better on the Franka grid, docs/policy.md; ``policy/rigid_motion.py``); unset, "centroid".
 
     Backbone (one code path, two sizes):
         backbone: ``"unet2d"`` = diffusers ``UNet2DConditionModel`` on the 3×N×T "image",
