@@ -4,7 +4,8 @@ For each arm, on the grid-eval start (bottle lifted 9 cm, the same seeds as ``gr
 first ``select_action`` of a trial -- the one that plans: sampling M candidates, selection,
 poses, and the IK search over candidates and spins -- is timed three ways on the same
 observations and torch seeds: without the feasibility search (sampling and planning alone),
-with it (fixed spins, plain IK: the default), and with ``feasibility_free_spin``. The
+with it (fixed spins, plain IK: the default), with ``feasibility_free_spin``, and with the
+target and floor clearances. The
 difference is what the feasibility search costs.
 
     MUJOCO_GL=egl python benchmarks/bench_feasibility.py --policy.path runs/main/train/checkpoints/last/pretrained_model \
@@ -21,7 +22,9 @@ import time
 import numpy as np
 
 VARIANTS = {"no_feasibility": {"feasibility_arm": None}, "feasibility": {},
-            "feasibility_free_spin": {"feasibility_free_spin": True}}
+            "feasibility_free_spin": {"feasibility_free_spin": True},
+            # the UR5e cell's setting: the hand kept out of the cup, the elbow and wrist off the table
+            "feasibility_clearances": {"feasibility_target_clearance_m": 0.05, "feasibility_floor_clearance_m": 0.08}}
 
 
 def time_plans(policy_path: str, arm: str, variant: dict, tasks, start_lift_m: float) -> list[dict]:
