@@ -23,11 +23,7 @@ import numpy as np
 
 import gym_pour
 from gym_pour.oracle import plan_oracle, run_oracle
-
-
-def robot_env_id(arm: str) -> str:
-    """gym_pour's env id of an arm ("franka", "kinova", "ur5e"), e.g. "gym_pour/PourUR5e-v0"."""
-    return next(i for i in gym_pour.ENV_IDS if i.lower() == f"gym_pour/pour{arm}-v0")
+from gym_pour.tasks import task_for
 
 
 def bench_speed(n_grains: int = 60):
@@ -62,7 +58,7 @@ def bench_speed(n_grains: int = 60):
 
 def _oracle_job(args):
     arm, cfg, seed, n_grains = args
-    env = gym.make(robot_env_id(arm), n_grains=n_grains, obs_every=0)
+    env = gym.make(task_for(arm).env_id, n_grains=n_grains, obs_every=0)
     t = time.perf_counter()
     info = run_oracle(env, seed=seed, options={"configuration": cfg})
     env.close()

@@ -42,13 +42,8 @@ import numpy as np
 import gym_pour
 from gym_pour import scene
 from gym_pour.oracle import plan_oracle
+from gym_pour.tasks import task_for
 from gym_pour.transforms import inv_T, transform_points
-
-
-def robot_env_id(arm: str) -> str:
-    """gym_pour's env id of an arm ("franka", "kinova", "ur5e"), e.g. "gym_pour/PourUR5e-v0"."""
-    return next(i for i in gym_pour.ENV_IDS if i.lower() == f"gym_pour/pour{arm}-v0")
-
 
 GRAIN_R = scene.GRAIN_RADIUS_M
 
@@ -138,7 +133,7 @@ def random_episode(env, seed: int, steps: int) -> dict:
 
 
 def oracle_speed(arm: str, repeats: int) -> dict:
-    env = gym.make(robot_env_id(arm), n_grains=60, obs_every=0)
+    env = gym.make(task_for(arm).env_id, n_grains=60, obs_every=0)
     rt_wall, rt_cpu, info = [], [], {}
     for _ in range(repeats):
         env.reset(seed=0, options={"configuration": "A2->C2"})
@@ -221,7 +216,7 @@ def main():
                     "configuration": "seed % 24"}, "arms": {}, "speed": {}}
     t0 = time.perf_counter()
     for arm in a.arms:
-        env = gym.make(robot_env_id(arm), n_grains=a.grains, obs_every=0)
+        env = gym.make(task_for(arm).env_id, n_grains=a.grains, obs_every=0)
         rows = []
         for seed in range(a.episodes):
             rows.append(random_episode(env, seed, a.steps))

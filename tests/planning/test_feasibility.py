@@ -21,6 +21,16 @@ def home_path(name, K=40, dx_m=0.1):
     return arm, q0, path
 
 
+def lowered_home_path(name, K=40, drop_m=0.4):
+    """The arm at home and its tool (no offset) lowered straight down by drop_m over K steps."""
+    arm = get_arm(name)
+    q0 = np.array(robots.ROBOTS[name].home_rad)
+    T0, _ = tool_pose_and_jacobian(arm, q0[None], np.eye(4))
+    path = np.repeat(T0, K, axis=0)[None].copy()
+    path[0, :, 2, 3] -= np.linspace(0.0, drop_m, K)
+    return arm, q0, T0, path
+
+
 @pytest.mark.parametrize("name", ["franka", "kinova"])
 def test_a_short_straight_path_is_followed(name):
     arm, q0, path = home_path(name)
@@ -113,12 +123,7 @@ def test_a_path_that_swings_the_wrist_into_the_floor_fails_there():
     not before; without the floor it is followed to the end."""
     from lerobot_particle.planning import joint_positions
 
-    arm = get_arm("ur5e")
-    q0 = np.array(robots.UR5E.home_rad)
-    T0, _ = tool_pose_and_jacobian(arm, q0[None], np.eye(4))
-    K = 40
-    path = np.repeat(T0, K, axis=0)[None].copy()
-    path[0, :, 2, 3] -= np.linspace(0.0, 0.4, K)
+    arm, q0, T0, path = lowered_home_path("ur5e")
     free = track_ik(arm, path, q0, np.eye(4))
     floor = track_ik(arm, path, q0, np.eye(4), floor_clearance_m=0.08)
     lowest = joint_positions(arm, free.q[0])[..., 2].min(axis=1)
@@ -141,12 +146,7 @@ def test_a_hand_driven_into_the_cup_fails_where_it_comes_too_close():
     from lerobot_particle.planning import joint_positions
     from lerobot_particle.planning.feasibility import target_clearance_failures
 
-    arm = get_arm("franka")
-    q0 = np.array(robots.PANDA.home_rad)
-    T0, _ = tool_pose_and_jacobian(arm, q0[None], np.eye(4))
-    K = 40
-    path = np.repeat(T0, K, axis=0)[None].copy()
-    path[0, :, 2, 3] -= np.linspace(0.0, 0.4, K)
+    arm, q0, T0, path = lowered_home_path("franka")
     ik = track_ik(arm, path, q0, np.eye(4))
     assert ik.feasible[0]
     tool = path[..., :3, 3]
