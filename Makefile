@@ -11,7 +11,14 @@ RUNS    ?= runs/main
 DEMO_FLAGS ?=
 
 BASELINE ?= runs/baseline
-BASELINE_STEPS ?= 1500
+# The visual baseline: configs/diffusion_baseline.json is the CPU setting (one camera, 2 observation
+# steps; 2500 steps take about 50 min here, docs/experiments.md); the thesis' setting on a GPU:
+#   make baseline BASELINE_CONFIG=configs/diffusion_baseline_thesis.json BASELINE_STEPS=72500 BASELINE_DEVICE=cuda
+BASELINE_CONFIG ?= configs/diffusion_baseline.json
+BASELINE_STEPS ?= 2500
+BASELINE_DEVICE ?= cpu
+# one loader process decodes the next batch while the model trains on this one
+BASELINE_LOADERS ?= 1
 PRIVILEGED ?= runs/privileged
 PRIVILEGED_STEPS ?= 2000
 # the baseline subset (baseline.record.BASELINE_CONFIGURATIONS: A->B, A->C, B->C, both rows), as grid-eval reads it
@@ -37,9 +44,10 @@ demo: $(STAMP)
 baseline: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle record-robot-demos --output $(BASELINE)/demos --demos 50 --seed 0 --overwrite
 	rm -rf $(BASELINE)/train
-	OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 $(VENV)/bin/lerobot-train --config_path=configs/diffusion_baseline.json \
+	OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 $(VENV)/bin/lerobot-train --config_path=$(BASELINE_CONFIG) \
 	  --dataset.repo_id=local/pour_franka_visual --dataset.root=$(BASELINE)/demos --dataset.video_backend=pyav \
-	  --policy.device=cpu --num_workers=0 --policy.push_to_hub=false --steps=$(BASELINE_STEPS) --log_freq=50 \
+	  --policy.device=$(BASELINE_DEVICE) --num_workers=$(BASELINE_LOADERS) --policy.push_to_hub=false \
+	  --steps=$(BASELINE_STEPS) --log_freq=50 \
 	  --save_freq=500 --seed=0 --output_dir=$(BASELINE)/train --job_name=visual_baseline
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle baseline-eval --runs $(RUNS) \
 	  --baseline $(BASELINE)/train/checkpoints/last/pretrained_model

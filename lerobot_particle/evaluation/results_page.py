@@ -160,18 +160,26 @@ def _visual_section(runs_dir: Path) -> str:
         meta = next(iter(reports.values()))["meta"]
         commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
         base_type = reports.get("baseline", {}).get("meta", {}).get("policy_type", "–")
+        wall = " / ".join(_minutes(reports.get(name)) for name in ("baseline", "particle"))
         rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {verdict} | {_pct(thesis_base)} | {_pct(thesis_ours)} | "
-                    f"{ref} | {meta.get('seed')} | {commits} |")
+                    f"{ref} | {meta.get('seed')} | {commits} | {wall} |")
     if not rows:
         return ""
     return ("\n## Visual baseline vs. particle policy (thesis 5.4, 5.5)\n\n"
             "Same configurations, seeds and grading for both; the baseline is closed loop (images every step), the "
             "particle policy plans once. 'all trials' counts infeasible trials as failures. 'particle vs. baseline' "
-            "compares the success over valid trials: a difference only where the 95 % intervals do not overlap.\n\n"
+            "compares the success over valid trials: a difference only where the 95 % intervals do not overlap; wall: "
+            "minutes of each evaluation (its report's `wall_s`).\n\n"
             "| split | baseline | baseline success (valid) | baseline success (all trials) | particle success (valid) | "
             "particle success (all trials) | particle vs. baseline | thesis baseline | thesis particle | thesis reference | "
-            "seed | commit |\n"
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+            "seed | commit | wall baseline / particle (min) |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
+def _minutes(report: dict | None) -> str:
+    """A report's evaluation wall time in minutes, or "–" (no report, or one written before ``wall_s``)."""
+    wall = (report or {}).get("meta", {}).get("wall_s")
+    return "–" if wall is None else f"{wall / 60:.1f}"
 
 
 #: closed-loop split -> (what, the issue's target for the closed loop's success over all trials)
@@ -195,8 +203,7 @@ def _closed_loop_row(what: str, reports: dict[str, dict], target) -> str:
         o, c = reports["open"]["summary"], reports["closed"]["summary"]
         verdict = _verdict("closed", c["success"], c["trials"], o["success"], o["trials"])
     hz = reports.get("closed", {}).get("meta", {}).get("policy_overrides", {}).get("replan_hz", "–")
-    wall = " / ".join(f"{r['meta']['wall_s'] / 60:.1f}" if r and "wall_s" in r.get("meta", {}) else "–"
-                      for r in (reports.get("open"), reports.get("closed")))
+    wall = " / ".join(_minutes(reports.get(mode)) for mode in ("open", "closed"))
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
     seed = next(iter(reports.values()))["meta"].get("seed")
     return f"| {what} | {' | '.join(cells)} | {verdict} | {_pct(target)} | {hz} | {wall} | {seed} | {commits} |"

@@ -85,8 +85,12 @@ def test_results_page_sets_the_visual_baseline_beside_the_particle_policy(tmp_pa
     # baseline: 1 success of 3 executed, 1 of 4 over all trials; particle: 5/7 and 5/8
     assert ("| diffusion | 33.3 % [6.1–79.2] (1/3) | 25.0 % [4.6–69.9] (1 inf.) | 71.4 % [35.9–91.8] (5/7) | "
             "62.5 % [30.6–86.3] (1 inf.) | no clear difference | 59.4 % | 72.2 % |") in subset
+    assert subset.endswith("| 0 | `abc123` | – / – |")  # no wall_s in these reports
     background = next(line for line in page.splitlines() if line.startswith("| appearance: backdrop changed"))
     assert "| – | – |" in background  # the particle policy's report is missing there
+    write_report(base, runs / "visual_subset" / "baseline", {**meta, "policy_type": "diffusion", "wall_s": 150.0})
+    subset = next(line for line in build_results_page(runs).splitlines() if line.startswith("| A->B, A->C, B->C subset"))
+    assert subset.endswith("| 2.5 / – |")  # each evaluation's wall time, in minutes
 
 
 def test_results_page_calls_a_difference_only_where_the_intervals_do_not_overlap(tmp_path):

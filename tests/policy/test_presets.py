@@ -13,7 +13,8 @@ from policy_helpers import REPO, cli_env, lerobot_train_exe
 
 from lerobot_particle.configs import ConfigNotFoundError, available, config_path
 
-PRESETS = {"particle_cpu", "particle_thesis", "diffusion_baseline", "diffusion_privileged"}
+PRESETS = {"particle_cpu", "particle_thesis", "diffusion_baseline", "diffusion_baseline_thesis",
+           "diffusion_privileged"}
 
 
 def _configs(cwd, *args, env=None):
