@@ -159,7 +159,9 @@ def _visual_section(runs_dir: Path) -> str:
             verdict = "–"
         meta = next(iter(reports.values()))["meta"]
         commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
-        base_type = reports.get("baseline", {}).get("meta", {}).get("policy_type", "–")
+        base_meta = reports.get("baseline", {}).get("meta", {})
+        overrides = ", ".join(f"{k}={v}" for k, v in base_meta.get("policy_overrides", {}).items())
+        base_type = base_meta.get("policy_type", "–") + (f" ({overrides})" if overrides else "")
         wall = " / ".join(_minutes(reports.get(name)) for name in ("baseline", "particle"))
         rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {verdict} | {_pct(thesis_base)} | {_pct(thesis_ours)} | "
                     f"{ref} | {meta.get('seed')} | {commits} | {wall} |")

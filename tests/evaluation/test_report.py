@@ -88,9 +88,11 @@ def test_results_page_sets_the_visual_baseline_beside_the_particle_policy(tmp_pa
     assert subset.endswith("| 0 | `abc123` | – / – |")  # no wall_s in these reports
     background = next(line for line in page.splitlines() if line.startswith("| appearance: backdrop changed"))
     assert "| – | – |" in background  # the particle policy's report is missing there
-    write_report(base, runs / "visual_subset" / "baseline", {**meta, "policy_type": "diffusion", "wall_s": 150.0})
+    write_report(base, runs / "visual_subset" / "baseline", {**meta, "policy_type": "diffusion", "wall_s": 150.0,
+                                                              "policy_overrides": {"num_inference_steps": 100}})
     subset = next(line for line in build_results_page(runs).splitlines() if line.startswith("| A->B, A->C, B->C subset"))
     assert subset.endswith("| 2.5 / – |")  # each evaluation's wall time, in minutes
+    assert "| diffusion (num_inference_steps=100) |" in subset  # what the evaluation changed of the checkpoint
 
 
 def test_results_page_calls_a_difference_only_where_the_intervals_do_not_overlap(tmp_path):
