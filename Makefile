@@ -12,7 +12,7 @@ DEMO_FLAGS ?=
 
 BASELINE ?= runs/baseline
 # The visual baseline: configs/diffusion_baseline.json is the CPU setting (one camera, 2 observation
-# steps; 2500 steps take about 50 min here, docs/experiments.md); the thesis' setting on a GPU:
+# steps; 2500 steps took 56 min on a 2-core AMD EPYC, docs/experiments.md); the thesis' setting on a GPU:
 #   make baseline BASELINE_CONFIG=configs/diffusion_baseline_thesis.json BASELINE_STEPS=72500 BASELINE_DEVICE=cuda
 BASELINE_CONFIG ?= configs/diffusion_baseline.json
 BASELINE_STEPS ?= 2500
