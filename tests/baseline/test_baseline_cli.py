@@ -66,7 +66,7 @@ def test_the_cpu_config_sees_one_camera_and_two_observations():
     # LeRobot's rule for the frames a sample may start at (horizon - n_action_steps - n_obs_steps + 1)
     assert cfg.drop_n_last_frames == cfg.horizon - cfg.n_action_steps - cfg.n_obs_steps + 1
     assert cfg.resize_shape == (64, 64) and cfg.crop_shape == (57, 57)  # crop_ratio 0.9: a random crop
-    # DDIM with 10 steps commanded jumps the arm could not follow (docs/experiments.md): DDPM over all 100
+    # the sampler measured on the subset (docs/experiments.md): DDPM-100 15/18 valid trials, DDIM-10 4/14
     assert cfg.noise_scheduler_type == "DDPM" and cfg.num_inference_steps == cfg.num_train_timesteps == 100
 
 
