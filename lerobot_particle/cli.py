@@ -76,6 +76,23 @@ def _validate(args) -> int:
     return 0
 
 
+def _refresh_stats(args) -> int:
+    from .data.dataset_files import check_lerobot_dataset_files
+    from .errors import check_checkpoint, check_output_path
+    from .policy.statistics import refresh_statistics
+
+    check_checkpoint(args.policy_path, policy_type="particle")
+    check_lerobot_dataset_files(args.dataset_root, kind="prepared")
+    check_output_path(args.output, inputs={"checkpoint": args.policy_path, "prepared dataset": args.dataset_root})
+    report = refresh_statistics(args.policy_path, args.dataset_root, args.output)
+    for label, row in report["actions"].items():
+        print(f"  {label}: features {'unchanged' if row['features_unchanged'] else 'CHANGED'}; "
+              + (f"pour point (along, lateral, above rim) {row['pour_point_mean_cm']} cm" if row["pour_point_mean_cm"]
+                 else "no pour point"))
+    print(f"Wrote {report['output']} (the weights of {args.policy_path}, the statistics of {args.dataset_root})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lerobot-particle", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -97,6 +114,13 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--policy-override", action="append", metavar="KEY=VALUE",
                      help="set a field of the checkpoint's config (VALUE in JSON), e.g. selection_distance_conditioned=true")
     val.set_defaults(func=_validate)
+    ref = sub.add_parser("refresh-stats", help="a checkpoint with its feature statistics re-read from its prepared "
+                         "dataset (e.g. the pour point, kept since), weights unchanged")
+    ref.add_argument("--policy.path", dest="policy_path", required=True, help="checkpoint folder (.../pretrained_model)")
+    ref.add_argument("--dataset.root", dest="dataset_root", required=True,
+                     help="the prepared particle dataset it was trained on (re-run `lerobot-particle prepare` first)")
+    ref.add_argument("--output", required=True, help="the new checkpoint folder")
+    ref.set_defaults(func=_refresh_stats)
     from .cli_data import register as register_data_commands
 
     register_data_commands(sub)

@@ -17,7 +17,7 @@ from .. import geometry as g
 from ..errors import ParticleUsageError, check_output_path, check_repo_id
 from .atomic_write import check_output
 from .errors import ParticleDataError
-from .prepared import ACTIONS, PreparedSample, feature_stats_table, write_prepared_dataset
+from .prepared import ACTIONS, PreparedSample, feature_stats_table, pour_points_of, write_prepared_dataset
 from .quality import add_counts, cleaning_counts
 from .raw import RawEpisode, load_raw_episodes
 
@@ -136,7 +136,8 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
     missing = [a for a in ACTIONS if len(by_action.get(a, [])) < 2]
     if missing:
         raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
-    stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()}, distances)
+    stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()}, distances,
+                                pour_points_of(samples[k] for k in split["train"]))
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
               "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cup_centre": cup_centre,
               "cleaning": cleaning}

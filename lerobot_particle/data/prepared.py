@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import geometry as g
 from ..geometry import FeatureStats
 from ..provenance import provenance
 from .atomic_write import begin_write, discard_partial, finish_write
@@ -257,4 +258,26 @@ def feature_stats_table(stats: dict[str, FeatureStats]) -> str:
             f"{math.degrees(s.mean[1]):7.2f} ± {math.degrees(sd[1]):6.2f}    "
             f"{math.degrees(s.mean[2]):7.2f} ± {math.degrees(sd[2]):6.2f}    {s.count}"
         )
+    pours = [(a, stats[a]) for a in ACTIONS if a in stats and stats[a].pour_point_mean is not None]
+    if pours:
+        rows.append("where the opening is at the deepest tilt (cm; along the pour, lateral, above the rim):")
+        for action, s in pours:
+            sd = 100 * np.sqrt(np.maximum(np.diag(s.pour_point_cov), 0.0))
+            m = 100 * s.pour_point_mean
+            rows.append(f"{action:8s} {m[0]:6.2f} ± {sd[0]:.2f}   {m[1]:6.2f} ± {sd[1]:.2f}   {m[2]:6.2f} ± {sd[2]:.2f}")
     return "\n".join(rows)
+
+
+def pour_points_of(samples) -> dict[str, np.ndarray]:
+    """{action: (K, 3)} the pour point (:func:`~lerobot_particle.geometry.pour_point_offset`,
+    metres) of every sample of each action whose every sample starts upright (pour, pick); an
+    action with one that does not (place starts tilted) has none."""
+    points: dict[str, list | None] = {}
+    for s in samples:
+        if s.action in points and points[s.action] is None:
+            continue
+        try:
+            points.setdefault(s.action, []).append(g.pour_point_offset(s.track, s.target)[0])
+        except g.GeometryError:
+            points[s.action] = None
+    return {a: np.stack(p) for a, p in points.items() if p}

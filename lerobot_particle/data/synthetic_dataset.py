@@ -25,7 +25,7 @@ import numpy as np
 
 from .. import geometry as g
 from .prepare import prepare_track
-from .prepared import ACTIONS, PreparedSample, write_prepared_dataset
+from .prepared import ACTIONS, PreparedSample, pour_points_of, write_prepared_dataset
 
 BOTTLE_RADIUS_M = 0.035
 BOTTLE_HEIGHT_M = 0.20
@@ -80,7 +80,7 @@ def make_synthetic_prepared_dataset(root, n_demos: int, seed: int, actions=ACTIO
 
     The last ``validation_fraction`` of the demonstrations (all their phases) form the
     validation split; per-action feature statistics (μ_a, Σ_a of eq. 4.8, and their line on the
-    initial distance, thesis 5.6) are fitted on the training split (each action needs at least
+    initial distance, thesis 5.6, and where each upright-starting action pours) are fitted on the training split (each action needs at least
     2 training samples). Returns the
     LeRobotDataset.
     """
@@ -93,7 +93,7 @@ def make_synthetic_prepared_dataset(root, n_demos: int, seed: int, actions=ACTIO
                              for i in splits["train"] if samples[i].action == a]) for a in actions}
     distances = {a: [g.initial_distance(samples[i].track[0], samples[i].target)
                      for i in splits["train"] if samples[i].action == a] for a in actions}
-    stats = g.fit_feature_stats(features, distances)
+    stats = g.fit_feature_stats(features, distances, pour_points_of(samples[i] for i in splits["train"]))
     return write_prepared_dataset(samples, root, repo_id, feature_stats=stats, splits=splits,
                                   source={"kind": "synthetic", "seed": int(seed), "n_demos": int(n_demos)},
                                   overwrite=overwrite)

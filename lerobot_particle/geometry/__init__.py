@@ -10,6 +10,7 @@ Pipeline order (thesis sections):
 - 4.3.1 augmentation: :func:`augment_observation`, :func:`augment_trajectory`;
 - 4.4 selection: :func:`trajectory_features` (eq. 4.9), :func:`fit_feature_stats`,
   :func:`mahalanobis_select` (eq. 4.8, 4.10), :func:`correct_rotation`;
+- beyond 4.4, where a trajectory pours: :func:`pour_point_offset`, :func:`correct_pour_point`;
 - 4.3.2 rigid poses: :func:`pca_pose`, :func:`kabsch_umeyama`, :func:`poses_from_track`,
   :func:`apply_poses`;
 - 5.1 validation: :func:`trajectory_metrics` (Table 5.1 rows).
@@ -35,6 +36,15 @@ from .features import (
     trajectory_features,
 )
 from .metrics import METRIC_NAMES, chamfer_distance, hausdorff_distance, path_length, step_rotations_deg, trajectory_metrics
+from .pour_point import (
+    FLOW_TILT_DEG,
+    POUR_POINT_NAMES,
+    correct_pour_point,
+    opening_offsets,
+    opening_point,
+    pour_point_offset,
+    pour_point_shift,
+)
 from .preprocessing import (
     CUP_CENTRES,
     ORDER_AXES,
@@ -74,9 +84,11 @@ from .synthetic import corrupt_track, cylinder_surface_points, pour_track, synth
 __all__ = [
     "CUP_CENTRES",
     "FEATURE_NAMES",
+    "FLOW_TILT_DEG",
     "METRIC_NAMES",
     "ORDER_AXES",
     "ORDER_Y_DOWN",
+    "POUR_POINT_NAMES",
     "CleanedTracks",
     "FeatureStats",
     "GeometryError",
@@ -90,6 +102,7 @@ __all__ = [
     "batch_trajectory_features",
     "chamfer_distance",
     "clean_tracks",
+    "correct_pour_point",
     "correct_rotation",
     "corrupt_track",
     "cup_centre",
@@ -105,10 +118,14 @@ __all__ = [
     "mahalanobis_sq",
     "moving_axis",
     "normalize",
+    "opening_offsets",
+    "opening_point",
     "order_cloud",
     "path_length",
     "pca_pose",
     "poses_from_track",
+    "pour_point_offset",
+    "pour_point_shift",
     "pour_track",
     "prepare_cloud",
     "principal_axes",

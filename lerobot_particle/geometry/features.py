@@ -95,6 +95,11 @@ class FeatureStats:
     initial distance d_0 (:func:`initial_distance`): ``distance_mean_m`` (d̄_0), ``distance_slope``
     (3,) (feature units per metre) and ``residual_cov`` (3, 3), so that
     :meth:`at_initial_distance` gives μ_a(d_0) = μ_a + slope (d_0 − d̄_0) with the residual Σ.
+
+    Optionally (beyond the thesis) where the demonstrations pour: ``pour_point_mean`` (3,) and
+    ``pour_point_cov`` (3, 3) of :func:`~lerobot_particle.geometry.pour_point.pour_point_offset`
+    (along, lateral, above_rim; metres), kept for an action whose every demonstration starts
+    upright; the pour-point correction moves a plan's pour point to that mean.
     """
 
     mean: np.ndarray
@@ -103,6 +108,8 @@ class FeatureStats:
     distance_mean_m: float | None = None
     distance_slope: np.ndarray | None = None
     residual_cov: np.ndarray | None = None
+    pour_point_mean: np.ndarray | None = None
+    pour_point_cov: np.ndarray | None = None
 
     @property
     def distance_conditioned(self) -> bool:
@@ -116,13 +123,16 @@ class FeatureStats:
         if not (np.isfinite(distance_m) and distance_m >= 0):
             raise GeometryError(f"distance_m: expected a finite distance >= 0 in metres, got {distance_m}")
         mean = self.mean + self.distance_slope * (float(distance_m) - self.distance_mean_m)
-        return FeatureStats(mean=mean, cov=self.residual_cov, count=self.count)
+        return FeatureStats(mean=mean, cov=self.residual_cov, count=self.count, pour_point_mean=self.pour_point_mean,
+                            pour_point_cov=self.pour_point_cov)
 
     def to_dict(self) -> dict:
         d = {"mean": self.mean.tolist(), "cov": self.cov.tolist(), "count": int(self.count)}
         if self.distance_conditioned:
             d.update(distance_mean_m=float(self.distance_mean_m), distance_slope=self.distance_slope.tolist(),
                      residual_cov=self.residual_cov.tolist())
+        if self.pour_point_mean is not None:
+            d.update(pour_point_mean=self.pour_point_mean.tolist(), pour_point_cov=self.pour_point_cov.tolist())
         return d
 
     @classmethod
@@ -136,23 +146,31 @@ class FeatureStats:
                 extra = dict(distance_mean_m=float(d["distance_mean_m"]),
                              distance_slope=np.asarray(d["distance_slope"], dtype=np.float64),
                              residual_cov=np.asarray(d["residual_cov"], dtype=np.float64))
+            if "pour_point_mean" in d:
+                extra.update(pour_point_mean=np.asarray(d["pour_point_mean"], dtype=np.float64),
+                             pour_point_cov=np.asarray(d["pour_point_cov"], dtype=np.float64))
         except (KeyError, TypeError, ValueError) as exc:
             raise GeometryError(f"FeatureStats: expected keys mean, cov, count (and optionally distance_mean_m, "
-                                f"distance_slope, residual_cov); got {d!r} ({exc})") from None
+                                f"distance_slope, residual_cov, pour_point_mean, pour_point_cov); got {d!r} ({exc})") from None
         _check_stats(mean, cov)
-        if extra:
+        if "residual_cov" in extra:
             _check_stats(extra["distance_slope"], extra["residual_cov"])
+        if "pour_point_mean" in extra:
+            _check_stats(extra["pour_point_mean"], extra["pour_point_cov"])
         return cls(mean=mean, cov=cov, count=count, **extra)
 
 
-def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dict | None = None) -> dict[str, FeatureStats]:
+def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dict | None = None,
+                      pour_points_by_action: dict | None = None) -> dict[str, FeatureStats]:
     """μ_a and Σ_a per action from {action: (K, 3) features} (eq. 4.8; Table 4.1).
 
     Needs K >= 2 samples per action; Σ_a is the unbiased sample covariance. With
     ``initial_distances_by_action`` ({action: (K,) metres}) the least-squares line of the
     features on d_0 and its residual covariance are kept too (thesis 5.6) for every action with
     K >= 3 samples (a line and a residual spread need three); an action with two has none, and
-    :meth:`FeatureStats.at_initial_distance` says so.
+    :meth:`FeatureStats.at_initial_distance` says so. ``pour_points_by_action`` ({action: (K_a, 3)
+    offsets}, metres; an action may be absent) adds the pour point's mean and covariance for
+    each action given with K_a >= 2.
     """
     if not isinstance(features_by_action, dict) or not features_by_action:
         raise GeometryError("features_by_action: expected a non-empty dict {action: (K, 3) array}")
@@ -173,6 +191,13 @@ def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dic
             residual = f - f.mean(axis=0) - dc[:, None] * slope
             extra = dict(distance_mean_m=float(d.mean()), distance_slope=slope,
                          residual_cov=residual.T @ residual / (len(f) - 2))  # two fitted parameters per feature
+        pour = None if pour_points_by_action is None else pour_points_by_action.get(action)
+        if pour is not None:
+            p = _checks.as_array(pour, f"pour_points_by_action[{action!r}]", ndim=2)
+            if len(p) < 2:
+                raise GeometryError(f"pour_points_by_action[{action!r}]: need at least 2 pour points for a "
+                                    f"covariance, got {len(p)}")
+            extra.update(pour_point_mean=p.mean(axis=0), pour_point_cov=np.cov(p, rowvar=False))
         stats[str(action)] = FeatureStats(mean=f.mean(axis=0), cov=np.cov(f, rowvar=False), count=len(f), **extra)
     return stats
 

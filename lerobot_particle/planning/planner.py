@@ -74,6 +74,11 @@ class PlannerConfig:
     this far outside the target object (its observed cloud as an upright cylinder); a path that
     drives the hand into the cup fails, so the search turns the grasp about the bottle instead
     (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`).
+
+    ``pour_point_correction`` (beyond the thesis): the labels whose plan is shifted so that the
+    opening at the deepest tilt lands where the demonstrations' does on average
+    (:func:`~lerobot_particle.geometry.correct_pour_point`, the statistics' ``pour_point_mean``);
+    () off, the thesis.
     """
 
     use_selection: bool = True
@@ -100,6 +105,7 @@ class PlannerConfig:
     feasibility_target_clearance_m: float | None = None
     # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
     feasibility_max_candidates: int = 10
+    pour_point_correction: tuple[str, ...] = ()
 
     @classmethod
     def from_config(cls, config) -> PlannerConfig:
@@ -218,19 +224,27 @@ class Planner:
         """One label's plan from its candidates (M, T, N, 3) and the observed clouds (N, 3), cup
         frame; ``stats_for(label)`` gives μ_a, Σ_a (asked only when selection or correction is on)."""
         cfg = self.config
-        need_stats = cfg.use_selection or cfg.use_rotation_correction
+        pour_point = label in cfg.pour_point_correction
+        need_stats = cfg.use_selection or cfg.use_rotation_correction or pour_point
         stats = stats_for(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
         if need_stats and cfg.selection_distance_conditioned:
             stats = stats.at_initial_distance(g.initial_distance(moving_cup, target_cup))
+        if pour_point and stats.pour_point_mean is None:
+            raise g.GeometryError(
+                f"pour_point_correction={list(cfg.pour_point_correction)} but the statistics of {label!r} carry no pour "
+                f"point (a dataset prepared before it was kept, or an action whose demonstrations do not start "
+                f"upright): re-run `lerobot-particle prepare` and `lerobot-particle refresh-stats`, or pass "
+                f"--policy.pour_point_correction=[]")
+        goal = stats.pour_point_mean if pour_point else None
         plan = self.select(candidates, target_cup, stats)
-        poses = self.execution_poses(plan, moving_cup)
+        poses = self.execution_poses(plan, moving_cup, target_cup, goal)
         D_world = world_displacements(poses, cup_centre)
         feasibility = None
         if arm_state is not None:
             if self.arm is None:
                 raise g.GeometryError("arm_state given but the planner has no feasibility_arm; set one or pass None")
             attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                                                   arm_state)
+                                                   arm_state, goal)
             plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
             ik, k = attempt.ik, attempt.spin_index
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
@@ -252,15 +266,23 @@ class Planner:
                                     pose_reference=pose_reference or cfg.pose_reference,
                                     correction_target=cfg.correction_target)
 
-    def execution_poses(self, plan: Plan, moving_cup: np.ndarray) -> np.ndarray:
+    def execution_poses(self, plan: Plan, moving_cup: np.ndarray, target_cup: np.ndarray | None = None,
+                        pour_point_goal_m: np.ndarray | None = None) -> np.ndarray:
         """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving
-        cloud, then retimed."""
+        cloud; with ``pour_point_goal_m`` (3,) shifted so that the observed cloud, carried by them,
+        pours at that offset from ``target_cup`` (:func:`~lerobot_particle.geometry.pour_point_shift`);
+        then retimed."""
         cfg = self.config
         poses = plan.poses
         if cfg.start_anchor_fraction > 0:
             poses = g.anchor_start(poses, moving_cup.mean(axis=0) - plan.track[0].mean(axis=0), cfg.start_anchor_fraction)
         if cfg.execution_free_spin:
             poses = g.remove_spin(poses)
+        if pour_point_goal_m is not None:
+            if target_cup is None:
+                raise g.GeometryError("execution_poses: a pour-point goal needs the target cloud target_cup")
+            poses = poses.copy()
+            poses[:, :3, 3] += g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
         if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses
@@ -269,7 +291,7 @@ class Planner:
         return [0.0] + [a for a in self.config.feasibility_spins_deg if a != 0]
 
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                         arm_state: ArmState) -> tuple[_Attempt, int]:
+                         arm_state: ArmState, pour_point_goal_m=None) -> tuple[_Attempt, int]:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
         it follows longest; and how many candidates were tried."""
         cfg = self.config
@@ -295,7 +317,7 @@ class Planner:
                     plan_i, poses_i = plan, poses
                 else:
                     plan_i = self.select(candidates, target_cup, stats, int(index), reference)
-                    poses_i = self.execution_poses(plan_i, moving_cup)
+                    poses_i = self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m)
                 attempt = self._follow(plan_i, poses_i, reference, world_displacements(poses_i, cup_centre), axis_xy,
                                        arm_state, target_world, bottle_radius)
                 if attempt.feasible:  # a shorter feasible path beats a longer one the arm cannot finish

@@ -222,6 +222,7 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     feasibility_floor_clearance_m: float | None = _PLANNER.feasibility_floor_clearance_m
     feasibility_target_clearance_m: float | None = _PLANNER.feasibility_target_clearance_m
     feasibility_max_candidates: int = _PLANNER.feasibility_max_candidates
+    pour_point_correction: tuple[str, ...] = _PLANNER.pour_point_correction
     # A task label -> the labels planned and executed in turn, e.g. {"pour": ["pick", "pour"]}:
     # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
     # the table. Off by default: with the bottle starting in the hand the pour alone does better.
@@ -276,6 +277,13 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             unknown = [label for label in (key, *chain) if label not in self.action_labels]
             if unknown or not chain:
                 raise ParticlePolicyError(f"plan_chains[{key!r}] = {chain}: labels must be among {self.action_labels}")
+        if isinstance(self.pour_point_correction, str):  # --policy.pour_point_correction=pour
+            self.pour_point_correction = (self.pour_point_correction,)
+        self.pour_point_correction = tuple(str(label) for label in self.pour_point_correction)
+        unknown = [label for label in self.pour_point_correction if label not in self.action_labels]
+        if unknown:
+            raise ParticlePolicyError(f"pour_point_correction: {unknown} not among the action labels {self.action_labels}; "
+                                      f"name the labels whose pour point to correct (e.g. [pour]) or [] for none")
         if self.feasibility_arm is not None:
             from ..geometry import GeometryError
             from ..planning import KNOWN_ARMS, description_path

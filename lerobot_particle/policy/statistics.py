@@ -29,7 +29,9 @@ class ParticleStatistics(nn.Module):
     ``feature_cov`` (L, 3, 3) and ``feature_count`` (L,) per action label (count 0: none); the
     initial-distance fit of thesis 5.6 as ``feature_distance_mean`` (L,) metres,
     ``feature_distance_slope`` (L, 3) and ``feature_residual_cov`` (L, 3, 3) (all zero: none,
-    e.g. a checkpoint trained before it was kept)."""
+    e.g. a checkpoint trained before it was kept); where the demonstrations pour as
+    ``pour_point_mean`` (L, 3) metres, ``pour_point_cov`` (L, 3, 3) and ``pour_point_count`` (L,)
+    (0: none)."""
 
     def __init__(self, action_labels: tuple[str, ...]):
         super().__init__()
@@ -43,6 +45,9 @@ class ParticleStatistics(nn.Module):
         self.register_buffer("feature_distance_mean", torch.zeros(L, dtype=torch.float64))
         self.register_buffer("feature_distance_slope", torch.zeros(L, 3, dtype=torch.float64))
         self.register_buffer("feature_residual_cov", torch.zeros(L, 3, 3, dtype=torch.float64))
+        self.register_buffer("pour_point_mean", torch.zeros(L, 3, dtype=torch.float64))
+        self.register_buffer("pour_point_cov", torch.zeros(L, 3, 3, dtype=torch.float64))
+        self.register_buffer("pour_point_count", torch.zeros(L, dtype=torch.long))
 
     # --- normalisation bounds ---------------------------------------------------------
     def set_bounds_from_dataset_stats(self, dataset_stats: dict, config) -> None:
@@ -124,6 +129,10 @@ class ParticleStatistics(nn.Module):
                 self.feature_distance_mean[i] = float(s.distance_mean_m)
                 self.feature_distance_slope[i] = torch.as_tensor(s.distance_slope, dtype=torch.float64)
                 self.feature_residual_cov[i] = torch.as_tensor(s.residual_cov, dtype=torch.float64)
+            if s.pour_point_mean is not None:
+                self.pour_point_mean[i] = torch.as_tensor(s.pour_point_mean, dtype=torch.float64)
+                self.pour_point_cov[i] = torch.as_tensor(s.pour_point_cov, dtype=torch.float64)
+                self.pour_point_count[i] = int(s.count)
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a of an action label (exact, as in ``action_labels``)."""
@@ -137,5 +146,39 @@ class ParticleStatistics(nn.Module):
         if np.any(residual != 0):
             extra = dict(distance_mean_m=float(self.feature_distance_mean[i]),
                          distance_slope=self.feature_distance_slope[i].cpu().numpy(), residual_cov=residual)
+        if int(self.pour_point_count[i]) > 0:
+            extra.update(pour_point_mean=self.pour_point_mean[i].cpu().numpy(),
+                         pour_point_cov=self.pour_point_cov[i].cpu().numpy())
         return FeatureStats(mean=self.feature_mean[i].cpu().numpy(), cov=self.feature_cov[i].cpu().numpy(),
                             count=int(self.feature_count[i]), **extra)
+
+
+def refresh_statistics(policy_path, dataset_root, output) -> dict:
+    """Write to ``output`` the checkpoint at ``policy_path`` with its feature statistics re-read
+    from the prepared dataset at ``dataset_root`` (the one it was trained on; N, T and the cup
+    frame are checked): the weights, the normalisation bounds, the config and the processors
+    are copied unchanged. A checkpoint trained before a statistic was kept (the pour point)
+    gains it without retraining. Returns, per action, whether μ_a, Σ_a stayed the same and the
+    pour point's mean (cm) now kept."""
+    import shutil
+
+    from .modeling_particle import ParticleDiffusionPolicy
+
+    src, out = Path(policy_path), Path(output)
+    policy = ParticleDiffusionPolicy.from_pretrained(str(src))
+    stats = policy.statistics
+    before = (stats.feature_mean.clone(), stats.feature_cov.clone())
+    cfg = policy.config
+    stats.set_feature_stats_from_dataset(str(dataset_root), cfg.n_particles, cfg.horizon, cfg.cup_centre)
+    out.mkdir(parents=True, exist_ok=True)
+    for f in src.iterdir():  # the processors, train_config.json, ...: copied as they are
+        if f.is_file() and f.name not in ("model.safetensors", "config.json"):
+            shutil.copy2(f, out / f.name)
+    policy.save_pretrained(out)
+    actions = {}
+    for i, label in enumerate(stats.action_labels):
+        same = bool(torch.allclose(before[0][i], stats.feature_mean[i], rtol=1e-9, atol=1e-12)
+                    and torch.allclose(before[1][i], stats.feature_cov[i], rtol=1e-9, atol=1e-12))
+        pour = [round(100 * float(v), 2) for v in stats.pour_point_mean[i]] if int(stats.pour_point_count[i]) else None
+        actions[label] = {"features_unchanged": same, "pour_point_mean_cm": pour}
+    return {"output": str(out), "actions": actions}

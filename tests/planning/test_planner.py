@@ -227,3 +227,30 @@ def test_the_spin_axis_through_the_tool_point(scene, monkeypatch):
     assert np.linalg.norm(seen[0] - seen[-1]) > 1e-4
     with pytest.raises(g.GeometryError, match="feasibility_spin_axis"):
         Planner(PlannerConfig(feasibility_spin_axis="hand"))
+
+
+def test_the_pour_point_correction_moves_the_executed_pour_to_the_demonstrations(scene):
+    import dataclasses
+
+    goal = np.array([-0.015, 0.0, 0.04])
+    stats = dataclasses.replace(scene["stats"], pour_point_mean=goal, pour_point_cov=np.eye(3) * 1e-4)
+    cfg = PlannerConfig(pour_point_correction=("pour",))
+    res = Planner(cfg).plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                       lambda _: stats)
+    # the observed cloud carried by the executed poses (world) pours at the goal
+    executed = g.apply_poses(scene["moving"] + scene["centre"], res.poses_world)
+    np.testing.assert_allclose(g.pour_point_offset(executed, scene["cup"] + scene["centre"])[0], goal, atol=1e-6)
+    plain = _plan(Planner(PlannerConfig()), scene)
+    assert plain.plan.index == res.plan.index  # selection is unchanged; only the execution moves
+    before = g.pour_point_offset(g.apply_poses(scene["moving"] + scene["centre"], plain.poses_world),
+                                 scene["cup"] + scene["centre"])[0]
+    assert np.linalg.norm(before - goal) > 0.005
+    # labels not named are not corrected
+    other = Planner(cfg).plan_candidates("pick", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                         lambda _: stats)
+    np.testing.assert_allclose(other.poses_world, plain.poses_world)
+
+
+def test_the_pour_point_correction_needs_the_statistic(scene):
+    with pytest.raises(g.GeometryError, match="refresh-stats"):
+        _plan(Planner(PlannerConfig(pour_point_correction=("pour",))), scene)

@@ -61,10 +61,16 @@ def test_cpu_config_is_the_default():
                                  {"action_representation": "joint_angles"}, {"horizon": 30},
                                  {"condition_dropout_prob": 1.5}, {"feasibility_arm": "ur10"},
                                  {"feasibility_arm": "/no/such/arm.urdf"}, {"feasibility_spin_axis": "hand"},
-                                 {"feasibility_floor_clearance_m": -0.1}])
+                                 {"feasibility_floor_clearance_m": -0.1}, {"pour_point_correction": ["tilt"]}])
 def test_bad_config_is_a_clear_error(bad):
     with pytest.raises(ParticlePolicyError):
         ParticleDiffusionConfig(**bad)
+
+
+def test_pour_point_correction_takes_labels():
+    assert ParticleDiffusionConfig(pour_point_correction="pour").pour_point_correction == ("pour",)
+    assert ParticleDiffusionConfig(pour_point_correction=["pour", "pick"]).pour_point_correction == ("pour", "pick")
+    assert ParticleDiffusionConfig(pour_point_correction=[]).pour_point_correction == ()
 
 
 def test_validate_features_names_the_missing_particles():

@@ -242,3 +242,12 @@ def test_prepare_observation_in_the_cup_axis_frame(tiny_meta):
     np.testing.assert_allclose(c_axis[0][:2], [0.4, -0.1], atol=5e-3)  # the 25 resampled points still circle the axis
     np.testing.assert_allclose(m_axis + c_axis[:, None], m_mean + c_mean[:, None], atol=1e-12)
     np.testing.assert_allclose(t_axis + c_axis[:, None], t_mean + c_mean[:, None], atol=1e-12)
+
+
+def test_the_pour_point_travels_from_the_dataset_into_the_policy(policy, tiny_meta):
+    meta = load_particle_meta(tiny_meta.root)
+    assert meta.feature_stats["pour"].pour_point_mean is not None
+    assert meta.feature_stats["place"].pour_point_mean is None  # place starts tilted: no opening to read
+    np.testing.assert_allclose(policy.feature_stats("pour").pour_point_mean, meta.feature_stats["pour"].pour_point_mean)
+    np.testing.assert_allclose(policy.feature_stats("pour").pour_point_cov, meta.feature_stats["pour"].pour_point_cov)
+    assert policy.feature_stats("place").pour_point_mean is None

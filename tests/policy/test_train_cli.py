@@ -128,3 +128,36 @@ def test_validate_takes_policy_overrides_and_refuses_unknown_ones(trained_checkp
     assert main(["validate", f"--policy.path={trained_checkpoint}", f"--dataset.root={tiny_dataset}",
                  "--output", str(tmp_path / "val2"), "--policy-override", "selection_distance_conditiond=true"]) == 2
     assert "did you mean selection_distance_conditioned" in capsys.readouterr().err
+
+
+def test_refresh_stats_gives_an_old_checkpoint_the_pour_point(trained_checkpoint, tiny_dataset, tmp_path, capsys):
+    """A checkpoint saved before the pour point was kept (its buffers removed here) gains it from
+    its prepared dataset with the same weights; a bad output path is refused before anything is written."""
+    import shutil
+
+    from safetensors.torch import load_file, save_file
+
+    from lerobot_particle.cli import main
+    from lerobot_particle.data import load_particle_meta
+
+    old = tmp_path / "old"
+    shutil.copytree(trained_checkpoint, old)
+    state = load_file(old / "model.safetensors")
+    kept = {k: v for k, v in state.items() if "pour_point" not in k}
+    assert len(kept) == len(state) - 3
+    save_file(kept, old / "model.safetensors", metadata={"format": "pt"})
+    assert int(ParticleDiffusionPolicy.from_pretrained(old).statistics.pour_point_count.sum()) == 0
+
+    assert main(["refresh-stats", f"--policy.path={old}", f"--dataset.root={tiny_dataset}",
+                 "--output", str(old / "inside")]) == 2  # would write into the checkpoint it reads
+    assert not (old / "inside").exists()
+    assert main(["refresh-stats", f"--policy.path={old}", f"--dataset.root={tiny_dataset}",
+                 "--output", str(tmp_path / "new")]) == 0
+    assert "pour: features unchanged; pour point" in capsys.readouterr().out
+    new = ParticleDiffusionPolicy.from_pretrained(tmp_path / "new")
+    prepared = load_particle_meta(tiny_dataset).feature_stats["pour"]
+    np.testing.assert_allclose(new.feature_stats("pour").pour_point_mean, prepared.pour_point_mean)
+    after = load_file(tmp_path / "new" / "model.safetensors")
+    for k, v in kept.items():
+        assert torch.equal(after[k], v), k
+    assert (tmp_path / "new" / "policy_preprocessor.json").is_file()
