@@ -103,12 +103,13 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     three are corrected.
 
     ``hold_from_tilt_deg`` (default :data:`FLOW_TILT_DEG`): from the first to the last frame
-    tilted at least this far (the grains flow) the opening is held at the goal, every frame;
-    a generated pour that drifts across the cup while tilted pours past its far rim, a person
-    holds the opening still. None, or a track that never tilts that far: the deepest tilt's
-    frame only. The shift ramps in (minimum jerk) from 0 at the first frame to the first held
-    frame and stays as it was at the last one after it, so the object starts where it was
-    observed and returns upright without a jump.
+    tilted at least this far (the grains flow) the opening is held at the goal horizontally,
+    every frame; a generated pour that drifts across the cup while tilted pours past its far
+    rim, a person holds the opening still. None, or a track that never tilts that far: the
+    deepest tilt's frame only. The horizontal shift ramps in (minimum jerk) from 0 at the first
+    frame to the first held frame and stays as it was at the last one after it; the vertical
+    one ramps in to the deepest tilt and stays. So the object starts where it was observed and
+    returns upright without a jump.
     """
     goal = np.asarray(goal_offset_m, dtype=np.float64)
     if goal.shape != (3,) or not np.all(np.isfinite(goal)):
@@ -128,11 +129,20 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     delta = np.where(mask, goal - offsets, 0.0)  # (T, 3) in (along, lateral, up)
     per_frame = np.concatenate([delta[:, :1] * u + delta[:, 1:2] * v, delta[:, 2:]], axis=1)
     shift = np.empty((len(trk), 3))
+    # horizontally: ramped in to the first frame that pours, held while it pours, then kept
     tau = np.arange(first + 1) / first
-    shift[: first + 1] = (tau ** 3 * (10 - 15 * tau + 6 * tau ** 2))[:, None] * per_frame[first]
-    shift[first: last + 1] = per_frame[first: last + 1]
-    shift[last + 1:] = per_frame[last]
+    shift[: first + 1, :2] = _min_jerk(tau)[:, None] * per_frame[first, :2]
+    shift[first: last + 1, :2] = per_frame[first: last + 1, :2]
+    shift[last + 1:, :2] = per_frame[last, :2]
+    # the height: ramped in to the deepest tilt and kept. Held from the first pouring frame it
+    # lowered the bottle by up to 6 cm while it was still carried, and the hand met the cup (22 of
+    # 96 Franka trials infeasible, against 3)
+    shift[:, 2] = _min_jerk(np.clip(np.arange(len(trk)) / k, 0.0, 1.0)) * per_frame[k, 2]
     return shift
+
+
+def _min_jerk(tau: np.ndarray) -> np.ndarray:
+    return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
 
 
 def correct_pour_point(track, target_points, goal_offset_m, components=(True, True, True),

@@ -77,7 +77,7 @@ class PlannerConfig:
 
     ``pour_point_correction`` (beyond the thesis): the labels whose plan is shifted so that the
     opening at the deepest tilt lands where the demonstrations' does on average
-    (:func:`~lerobot_particle.geometry.correct_pour_point`, the statistics' ``pour_point_mean``);
+    (:func:`~lerobot_particle.geometry.pour_point_shift`, the statistics' ``pour_point_mean``);
     () off, the thesis.
     """
 
@@ -105,7 +105,8 @@ class PlannerConfig:
     feasibility_target_clearance_m: float | None = None
     # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
     feasibility_max_candidates: int = 10
-    pour_point_correction: tuple[str, ...] = ()
+    # measured on the Franka grid (seed 0, 96 trials, the same checkpoint): 92/96 with it, 73/96 without
+    pour_point_correction: tuple[str, ...] = ("pour",)
 
     @classmethod
     def from_config(cls, config) -> PlannerConfig:

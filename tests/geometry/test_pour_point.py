@@ -157,8 +157,9 @@ def test_feature_stats_keep_the_pour_point_through_dict_and_distance():
 
 
 def test_the_opening_is_held_at_the_goal_while_it_pours(rng):
-    """A pour that drifts 5 cm across the cup while tilted past 90 degrees is held at the goal on
-    every frame that pours; the frames before ramp in, those after keep the last shift."""
+    """A pour that drifts 5 cm across the cup while tilted past 90 degrees is held over the goal on
+    every frame that pours (its height at the deepest tilt); the frames before ramp in, those
+    after keep the last shift."""
     bottle, cup = _bottle(rng), _cup(rng)
     track = _pour(bottle, _world([0.0, 0.0, 0.05]), tilt_deg=125.0, T=60, k_tilt=20)
     _, tilt = g.opening_offsets(track, cup)
@@ -171,7 +172,8 @@ def test_the_opening_is_held_at_the_goal_while_it_pours(rng):
     goal = np.array([-0.012, 0.0, 0.035])
     held = g.correct_pour_point(drifting, cup, goal)
     got, _ = g.opening_offsets(held, cup)
-    np.testing.assert_allclose(got[pouring], np.repeat(goal[None], len(pouring), axis=0), atol=1e-9)
+    np.testing.assert_allclose(got[pouring, :2], np.repeat(goal[None, :2], len(pouring), axis=0), atol=1e-9)
+    np.testing.assert_allclose(g.pour_point_offset(held, cup)[0], goal, atol=1e-9)  # the height: at the deepest tilt
     np.testing.assert_allclose(held[0], drifting[0], atol=1e-12)
     shift = (held - drifting)[:, 0]
     np.testing.assert_allclose(shift[pouring[-1]:], np.repeat(shift[pouring[-1]:pouring[-1] + 1], len(track) - pouring[-1], 0),
