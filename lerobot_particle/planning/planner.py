@@ -282,8 +282,13 @@ class Planner:
         if pour_point_goal_m is not None:
             if target_cup is None:
                 raise g.GeometryError("execution_poses: a pour-point goal needs the target cloud target_cup")
+            try:
+                shift = g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
+            except g.GeometryError as exc:
+                raise g.GeometryError(f"pour_point_correction: {exc}; for a start that is not upright pass "
+                                      f"--policy.pour_point_correction=[]") from None
             poses = poses.copy()
-            poses[:, :3, 3] += g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
+            poses[:, :3, 3] += shift
         if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses

@@ -24,7 +24,9 @@ def scene():
     track, cup = track - centre, cup - centre
     cands = [track] + [g.apply_similarity(track, g.similarity_about(np.zeros(3), a, 1.0)) for a in (0.6, 1.2, -0.6, -1.2, 2.5)]
     feats = np.stack([g.trajectory_features(c, cup) for c in cands])
-    stats = g.FeatureStats(mean=feats[0], cov=np.diag([1e-4, 1e-2, 1e-2]), count=10)
+    # where the demonstration-like candidate pours, as prepare keeps it for the pour-point correction
+    stats = g.FeatureStats(mean=feats[0], cov=np.diag([1e-4, 1e-2, 1e-2]), count=10,
+                           pour_point_mean=g.pour_point_offset(track, cup)[0], pour_point_cov=np.eye(3) * 1e-4)
     return {"candidates": np.stack(cands), "cup": cup, "moving": track[0], "stats": stats,
             "centre": np.array([0.5, 0.0, 0.1])}
 
@@ -45,7 +47,7 @@ def test_selection_picks_the_candidate_matching_the_statistics(scene):
     assert res.plan.index == 0 and res.plan.scores[0] == pytest.approx(0.0, abs=1e-9)
     assert res.feasibility is None and res.label == "pour"
     # single inference executes candidate 0 whatever its score; a shifted statistic moves selection
-    single = Planner(PlannerConfig(use_selection=False, use_rotation_correction=False))
+    single = Planner(PlannerConfig(use_selection=False, use_rotation_correction=False, pour_point_correction=()))
     assert single.plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
                                   lambda _: pytest.fail("statistics asked for")).plan.index == 0
 
@@ -74,7 +76,7 @@ def test_a_chain_continues_from_the_previous_stage(scene):
         calls.append((label, moving_world.mean(axis=0)))
         return scene["candidates"], moving_world - scene["centre"], scene["cup"], scene["centre"]
 
-    planner = Planner(PlannerConfig())
+    planner = Planner(PlannerConfig(pour_point_correction=()))  # the second pour starts tilted: no opening to read
     moving_world = scene["moving"] + scene["centre"]
     one = planner.plan_chain(["pour"], moving_world, scene["cup"] + scene["centre"], sample, lambda _: scene["stats"])
     two = planner.plan_chain(["pick", "pour"], moving_world, scene["cup"] + scene["centre"], sample,
@@ -155,9 +157,9 @@ def test_selection_conditioned_on_the_initial_distance_uses_the_stats_at_that_di
     slope = (feats[0] - feats[3]) / 0.1
     stats = g.FeatureStats(mean=feats[0], cov=np.diag([1e-4, 1e-2, 1e-2]), count=10, distance_mean_m=d0 + 0.1,
                            distance_slope=slope, residual_cov=np.diag([1e-4, 1e-2, 1e-2]))
-    plain = Planner(PlannerConfig()).plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"],
-                                                     scene["centre"], lambda _: stats)
-    conditioned = Planner(PlannerConfig(selection_distance_conditioned=True)).plan_candidates(
+    plain = Planner(PlannerConfig(pour_point_correction=())).plan_candidates(
+        "pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"], lambda _: stats)
+    conditioned = Planner(PlannerConfig(selection_distance_conditioned=True, pour_point_correction=())).plan_candidates(
         "pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"], lambda _: stats)
     assert plain.plan.index == 0 and conditioned.plan.index == 3
     with pytest.raises(g.GeometryError, match="initial-distance fit"):
@@ -234,13 +236,14 @@ def test_the_pour_point_correction_moves_the_executed_pour_to_the_demonstrations
 
     goal = np.array([-0.015, 0.0, 0.04])
     stats = dataclasses.replace(scene["stats"], pour_point_mean=goal, pour_point_cov=np.eye(3) * 1e-4)
-    cfg = PlannerConfig(pour_point_correction=("pour",))
+    cfg = PlannerConfig()  # on by default, for pour
+    assert cfg.pour_point_correction == ("pour",)
     res = Planner(cfg).plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
                                        lambda _: stats)
     # the observed cloud carried by the executed poses (world) pours at the goal
     executed = g.apply_poses(scene["moving"] + scene["centre"], res.poses_world)
     np.testing.assert_allclose(g.pour_point_offset(executed, scene["cup"] + scene["centre"])[0], goal, atol=1e-6)
-    plain = _plan(Planner(PlannerConfig()), scene)
+    plain = _plan(Planner(PlannerConfig(pour_point_correction=())), scene)
     assert plain.plan.index == res.plan.index  # selection is unchanged; only the execution moves
     before = g.pour_point_offset(g.apply_poses(scene["moving"] + scene["centre"], plain.poses_world),
                                  scene["cup"] + scene["centre"])[0]
@@ -252,5 +255,9 @@ def test_the_pour_point_correction_moves_the_executed_pour_to_the_demonstrations
 
 
 def test_the_pour_point_correction_needs_the_statistic(scene):
+    import dataclasses
+
+    bare = dict(scene, stats=dataclasses.replace(scene["stats"], pour_point_mean=None, pour_point_cov=None))
     with pytest.raises(g.GeometryError, match="refresh-stats"):
-        _plan(Planner(PlannerConfig(pour_point_correction=("pour",))), scene)
+        _plan(Planner(PlannerConfig(pour_point_correction=("pour",))), bare)
+    _plan(Planner(PlannerConfig(pour_point_correction=())), bare)  # the thesis' planner needs none
