@@ -134,10 +134,13 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     shift[: first + 1, :2] = _min_jerk(tau)[:, None] * per_frame[first, :2]
     shift[first: last + 1, :2] = per_frame[first: last + 1, :2]
     shift[last + 1:, :2] = per_frame[last, :2]
-    # the height: ramped in to the deepest tilt and kept. Held from the first pouring frame it
-    # lowered the bottle by up to 6 cm while it was still carried, and the hand met the cup (22 of
-    # 96 Franka trials infeasible, against 3)
-    shift[:, 2] = _min_jerk(np.clip(np.arange(len(trk)) / k, 0.0, 1.0)) * per_frame[k, 2]
+    # the height: ramped in while the object tilts (from half the flow tilt to the deepest tilt)
+    # and kept. Held from the first pouring frame it lowered the bottle by up to 6 cm while it was
+    # still carried (22 of 96 Franka trials infeasible, against 3); ramped in from the first frame,
+    # it lowered the carried bottle onto the table (4 tracking failures)
+    start = int(np.nonzero(tilt >= 0.5 * min(float(tilt[k]), FLOW_TILT_DEG))[0][0])
+    tau = np.clip((np.arange(len(trk)) - start) / max(k - start, 1), 0.0, 1.0)
+    shift[:, 2] = _min_jerk(tau) * per_frame[k, 2]
     return shift
 
 
