@@ -10,6 +10,7 @@ that samples the candidates is passed in as a function, so the planner is testab
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -152,7 +153,10 @@ class PlanResult:
     cup frame; ``cup_centre`` (3,) world; ``target_cup`` (N, 3) the target cloud, cup frame;
     ``poses_world`` (K, 4, 4) the object's poses; ``actions`` (K, 7) ``relative_pose_wxyz``;
     ``feasibility`` (None without an arm); ``stages``: each label's result when a chain of
-    labels was planned (the last stage's fields are repeated at the top).
+    labels was planned (the last stage's fields are repeated at the top). ``pour_point``: None
+    when the pour-point correction is off for the label, "corrected", or "not corrected: <why>"
+    (the observed object is not upright, so its opening cannot be read; the plan is executed
+    as generated and a warning is logged).
     """
 
     label: str
@@ -164,6 +168,7 @@ class PlanResult:
     actions: np.ndarray
     feasibility: Feasibility | None = None
     stages: tuple[PlanResult, ...] = ()
+    pour_point: str | None = None
 
 
 @dataclass(frozen=True)
@@ -236,7 +241,13 @@ class Planner:
                 f"point (a dataset prepared before it was kept, or an action whose demonstrations do not start "
                 f"upright): re-run `lerobot-particle prepare` and `lerobot-particle refresh-stats`, or pass "
                 f"--policy.pour_point_correction=[]")
-        goal = stats.pour_point_mean if pour_point else None
+        goal, pour_note = (stats.pour_point_mean, "corrected") if pour_point else (None, None)
+        if goal is not None:
+            try:  # the opening is read from the observed cloud: upright, off the target's axis
+                g.opening_offsets(np.stack([moving_cup, moving_cup]), target_cup)
+            except g.GeometryError as exc:
+                goal, pour_note = None, f"not corrected: {exc}"
+                logging.getLogger("lerobot_particle").warning("pour-point correction skipped for %r: %s", label, exc)
         plan = self.select(candidates, target_cup, stats)
         poses = self.execution_poses(plan, moving_cup, target_cup, goal)
         D_world = world_displacements(poses, cup_centre)
@@ -254,7 +265,8 @@ class Planner:
                                       min_margin_rad=float(ik.margin_rad[k].min()))
         poses_world = D_world @ translated(poses[0], cup_centre)
         return PlanResult(label=label, plan=plan, candidates=candidates, cup_centre=cup_centre, target_cup=target_cup,
-                          poses_world=poses_world, actions=displacement_actions(D_world), feasibility=feasibility)
+                          poses_world=poses_world, actions=displacement_actions(D_world), feasibility=feasibility,
+                          pour_point=pour_note)
 
     def select(self, candidates, target_cup, stats: FeatureStats, index: int | None = None,
                pose_reference: str | None = None) -> Plan:
@@ -282,13 +294,8 @@ class Planner:
         if pour_point_goal_m is not None:
             if target_cup is None:
                 raise g.GeometryError("execution_poses: a pour-point goal needs the target cloud target_cup")
-            try:
-                shift = g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
-            except g.GeometryError as exc:
-                raise g.GeometryError(f"pour_point_correction: {exc}; for a start that is not upright pass "
-                                      f"--policy.pour_point_correction=[]") from None
             poses = poses.copy()
-            poses[:, :3, 3] += shift
+            poses[:, :3, 3] += g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
         if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses

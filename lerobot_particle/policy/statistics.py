@@ -133,6 +133,10 @@ class ParticleStatistics(nn.Module):
                 self.pour_point_mean[i] = torch.as_tensor(s.pour_point_mean, dtype=torch.float64)
                 self.pour_point_cov[i] = torch.as_tensor(s.pour_point_cov, dtype=torch.float64)
                 self.pour_point_count[i] = int(s.count)
+            else:  # statistics without a pour point replace one kept before
+                self.pour_point_mean[i] = 0.0
+                self.pour_point_cov[i] = 0.0
+                self.pour_point_count[i] = 0
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a of an action label (exact, as in ``action_labels``)."""

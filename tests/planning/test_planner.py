@@ -261,3 +261,18 @@ def test_the_pour_point_correction_needs_the_statistic(scene):
     with pytest.raises(g.GeometryError, match="refresh-stats"):
         _plan(Planner(PlannerConfig(pour_point_correction=("pour",))), bare)
     _plan(Planner(PlannerConfig(pour_point_correction=())), bare)  # the thesis' planner needs none
+
+
+def test_a_start_that_is_not_upright_is_planned_uncorrected_and_says_so(scene, caplog):
+    lying = Rotation.from_euler("y", 80, degrees=True).as_matrix()
+    centroid = scene["moving"].mean(axis=0)
+    tilted = (scene["moving"] - centroid) @ lying.T + centroid
+    with caplog.at_level("WARNING", logger="lerobot_particle"):
+        res = Planner(PlannerConfig()).plan_candidates("pour", scene["candidates"], tilted, scene["cup"],
+                                                       scene["centre"], lambda _: scene["stats"])
+    assert res.pour_point.startswith("not corrected: ") and "upright" in res.pour_point
+    assert "pour-point correction skipped" in caplog.text
+    plain = Planner(PlannerConfig(pour_point_correction=())).plan_candidates(
+        "pour", scene["candidates"], tilted, scene["cup"], scene["centre"], lambda _: scene["stats"])
+    np.testing.assert_allclose(res.poses_world, plain.poses_world)  # executed as generated
+    assert plain.pour_point is None and _plan(Planner(PlannerConfig()), scene).pour_point == "corrected"

@@ -38,7 +38,9 @@ def test_selected_candidate_is_the_one_matching_the_statistics(policy, scene):
     try:
         for j in (2, 5):
             # Statistics centred on candidate j's features: eq. 4.10 must pick j.
-            policy.statistics.set_feature_stats({"pour": FeatureStats(mean=feats[j], cov=np.diag([1e-4, 1e-3, 1e-3]), count=10)})
+            policy.statistics.set_feature_stats({"pour": FeatureStats(mean=feats[j], cov=np.diag([1e-4, 1e-3, 1e-3]), count=10,
+                                                                      pour_point_mean=saved.pour_point_mean,
+                                                                      pour_point_cov=saved.pour_point_cov)})
             p = _plan(policy, scene)
             assert p.plan.index == j
             np.testing.assert_allclose(p.candidates, first.candidates)  # same seed, same candidates
