@@ -286,22 +286,24 @@ def _privileged_section(runs_dir: Path) -> str:
             cells += [_all(r), _verdict("privileged", priv["summary"]["success"], priv["summary"]["trials"],
                                         r["success"], r["trials"])]
         meta = priv["meta"]
-        rows.append(f"| {what} | {' | '.join(cells)} | {meta.get('seed')} | `{meta.get('commit')}` |")
+        rows.append(f"| {what} | {' | '.join(cells)} | {meta.get('seed')} | `{meta.get('commit')}` | {_minutes(priv)} |")
     if not rows:
         return ""
     return ("\n## Privileged-state baseline\n\n"
             "LeRobot's `diffusion` policy trained on the same 50 robot demonstrations as the visual baseline, seeing only "
             "the objects' true poses and the arm state (`observation.environment_state`, `observation.state`; "
             "`make baseline-privileged`): what robot data alone gives with perfect perception. Success over all "
-            "trials; a comparison is made only on the same trial seeds.\n\n"
+            "trials; a comparison is made only on the same trial seeds; wall: minutes of its evaluation.\n\n"
             "| split | privileged | infeasible | particle | privileged vs. particle | visual baseline | "
-            "privileged vs. visual | seed | commit |\n"
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+            "privileged vs. visual | seed | commit | wall (min) |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
 #: reports whose trials carry pour offsets, in the order the page shows them
 POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demonstrator)",
-                       "franka_grid": "Franka grid", "franka_grid_seed7": "Franka grid, seed 7",
+                       "franka_grid": "Franka grid",
+                       "ablation_no_pour_point": "Franka grid, no pour-point correction",
+                       "franka_grid_seed7": "Franka grid, seed 7",
                        "kinova_row2": "Kinova, row 2", "franka_free_spin": "Franka grid, execution_free_spin",
                        "kinova_free_spin": "Kinova, row 2, execution_free_spin", "off_grid": "off the grid (Franka)",
                        "continuous_off_grid": "off the grid, trained on continuous placements",
