@@ -76,8 +76,9 @@ class PlannerConfig:
     drives the hand into the cup fails, so the search turns the grasp about the bottle instead
     (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`).
 
-    ``pour_point_correction`` (beyond the thesis): the labels whose plan is shifted so that the
-    opening at the deepest tilt lands where the demonstrations' does on average
+    ``pour_point_correction`` (beyond the thesis): the labels whose execution is shifted so that
+    the opening pours where the demonstrations' does on average at their deepest tilt, held
+    there while the object is tilted past 90 degrees
     (:func:`~lerobot_particle.geometry.pour_point_shift`, the statistics' ``pour_point_mean``);
     () off, the thesis.
     """
@@ -106,7 +107,8 @@ class PlannerConfig:
     feasibility_target_clearance_m: float | None = None
     # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
     feasibility_max_candidates: int = 10
-    # measured on the Franka grid (seed 0, 96 trials, the same checkpoint): 92/96 with it, 73/96 without
+    # measured on the Franka grid (seed 0, 96 trials, the same checkpoint): 96/96 with it, 73/96 without
+    # (docs/results.md, docs/results/pour_point_variants/)
     pour_point_correction: tuple[str, ...] = ("pour",)
 
     @classmethod
