@@ -108,8 +108,10 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     rim, a person holds the opening still. None, or a track that never tilts that far: the
     deepest tilt's frame only. The horizontal shift ramps in (minimum jerk) from 0 at the first
     frame to the first held frame and stays as it was at the last one after it; the vertical
-    one ramps in to the deepest tilt and stays. So the object starts where it was observed and
-    returns upright without a jump.
+    one ramps in while the object tilts (from the first frame tilted half as far as the deepest
+    tilt, or :data:`FLOW_TILT_DEG` / 2 if that is less, to the deepest tilt) and stays. So the
+    object starts where it was observed, is not lowered while it is carried, and returns
+    upright without a jump.
     """
     goal = np.asarray(goal_offset_m, dtype=np.float64)
     if goal.shape != (3,) or not np.all(np.isfinite(goal)):
