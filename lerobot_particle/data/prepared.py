@@ -258,10 +258,13 @@ def feature_stats_table(stats: dict[str, FeatureStats]) -> str:
             f"{math.degrees(s.mean[1]):7.2f} ± {math.degrees(sd[1]):6.2f}    "
             f"{math.degrees(s.mean[2]):7.2f} ± {math.degrees(sd[2]):6.2f}    {s.count}"
         )
-    pours = [(a, stats[a]) for a in ACTIONS if a in stats and stats[a].pour_point_mean is not None]
-    if pours:
+    pours = [(a, stats[a]) for a in ACTIONS if a in stats]
+    if any(s.pour_point_mean is not None for _, s in pours):
         rows.append("where the opening is at the deepest tilt (cm; along the pour, lateral, above the rim):")
         for action, s in pours:
+            if s.pour_point_mean is None:
+                rows.append(f"{action:8s} none kept: not every demonstration of it starts upright")
+                continue
             sd = 100 * np.sqrt(np.maximum(np.diag(s.pour_point_cov), 0.0))
             m = 100 * s.pour_point_mean
             rows.append(f"{action:8s} {m[0]:6.2f} ± {sd[0]:.2f}   {m[1]:6.2f} ± {sd[1]:.2f}   {m[2]:6.2f} ± {sd[2]:.2f}")
