@@ -39,6 +39,7 @@ from .metrics import METRIC_NAMES, chamfer_distance, hausdorff_distance, path_le
 from .pour_point import (
     FLOW_TILT_DEG,
     POUR_POINT_NAMES,
+    check_pourable,
     correct_pour_point,
     opening_offsets,
     opening_point,
@@ -101,6 +102,7 @@ __all__ = [
     "axis_angle_matrix",
     "batch_trajectory_features",
     "chamfer_distance",
+    "check_pourable",
     "clean_tracks",
     "correct_pour_point",
     "correct_rotation",

@@ -22,7 +22,7 @@ import numpy as np
 from . import _checks
 from .errors import GeometryError
 from .features import moving_axis
-from .rigid import kabsch_batch, vertical_axis_xy
+from .rigid import kabsch_batch, min_jerk, vertical_axis_xy
 
 POUR_POINT_NAMES = ("along_pour_m", "lateral_m", "above_rim_m")
 UP = np.array([0.0, 0.0, 1.0])
@@ -88,6 +88,12 @@ def _pour_axes(opening0: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np
     return u, np.array([-u[1], u[0]]), cup_xy
 
 
+def check_pourable(moving_points, target_points) -> None:
+    """Raise :class:`GeometryError` unless the pour point can be read from this scene: the moving
+    object (N, 3) upright (:func:`opening_point`) and off the target's (N_t, 3) vertical axis."""
+    _pour_axes(opening_point(moving_points), _checks.points(target_points, "target_points", min_points=3))
+
+
 def pour_point_offset(track, target_points) -> tuple[np.ndarray, int]:
     """The opening's offset ``(along, lateral, above_rim)`` (3,) metres from the target at the
     track's deepest tilt (:func:`opening_offsets`), and that frame's index: where it pours."""
@@ -133,7 +139,7 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     shift = np.empty((len(trk), 3))
     # horizontally: ramped in to the first frame that pours, held while it pours, then kept
     tau = np.arange(first + 1) / first
-    shift[: first + 1, :2] = _min_jerk(tau)[:, None] * per_frame[first, :2]
+    shift[: first + 1, :2] = min_jerk(tau)[:, None] * per_frame[first, :2]
     shift[first: last + 1, :2] = per_frame[first: last + 1, :2]
     shift[last + 1:, :2] = per_frame[last, :2]
     # the height: ramped in while the object tilts (from half the flow tilt to the deepest tilt)
@@ -142,12 +148,8 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     # it lowered the carried bottle onto the table (4 tracking failures)
     start = int(np.nonzero(tilt >= 0.5 * min(float(tilt[k]), FLOW_TILT_DEG))[0][0])
     tau = np.clip((np.arange(len(trk)) - start) / max(k - start, 1), 0.0, 1.0)
-    shift[:, 2] = _min_jerk(tau) * per_frame[k, 2]
+    shift[:, 2] = min_jerk(tau) * per_frame[k, 2]
     return shift
-
-
-def _min_jerk(tau: np.ndarray) -> np.ndarray:
-    return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
 
 
 def correct_pour_point(track, target_points, goal_offset_m, components=(True, True, True),

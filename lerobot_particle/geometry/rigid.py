@@ -162,6 +162,13 @@ def apply_poses(points, poses) -> np.ndarray:
     return np.einsum("tij,nj->tni", rel[:, :3, :3], pts) + rel[:, None, :3, 3]
 
 
+def min_jerk(tau) -> np.ndarray:
+    """The minimum-jerk ramp 10 τ³ − 15 τ⁴ + 6 τ⁵ of τ ∈ [0, 1]: 0 → 1 with zero velocity and
+    acceleration at both ends."""
+    tau = np.asarray(tau, dtype=np.float64)
+    return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+
+
 def anchor_start(poses, offset_m, fraction: float) -> np.ndarray:
     """Poses (T, 4, 4) that start ``offset_m`` (3,) away from ``poses`` and join them after
     ``fraction`` of the steps: ``p_t + (1 - s_t) offset``, s a minimum-jerk ramp 0 -> 1.
@@ -185,7 +192,7 @@ def anchor_start(poses, offset_m, fraction: float) -> np.ndarray:
         out[:, :3, 3] += off
         return out
     tau = np.clip(np.arange(len(P)) / (fraction * (len(P) - 1)), 0.0, 1.0)
-    s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+    s = min_jerk(tau)
     out[:, :3, 3] += (1.0 - s)[:, None] * off
     return out
 

@@ -246,7 +246,7 @@ class Planner:
         goal, pour_note = (stats.pour_point_mean, "corrected") if pour_point else (None, None)
         if goal is not None:
             try:  # the opening is read from the observed cloud: upright, off the target's axis
-                g.opening_offsets(np.stack([moving_cup, moving_cup]), target_cup)
+                g.check_pourable(moving_cup, target_cup)
             except g.GeometryError as exc:
                 goal, pour_note = None, f"not corrected: {exc}"
                 logging.getLogger("lerobot_particle").warning("pour-point correction skipped for %r: %s", label, exc)

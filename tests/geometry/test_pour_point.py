@@ -184,3 +184,12 @@ def test_the_opening_is_held_at_the_goal_while_it_pours(rng):
     np.testing.assert_allclose(got_once, goal, atol=1e-9)
     spread = g.opening_offsets(once, cup)[0][pouring, 0]
     assert spread.max() - spread.min() > 0.04  # still drifts across the cup
+
+
+def test_check_pourable_names_what_keeps_the_pour_point_from_being_read(rng):
+    bottle, cup = _bottle(rng), _cup(rng)
+    g.check_pourable(bottle, cup)
+    with pytest.raises(GeometryError, match="upright"):
+        g.check_pourable(bottle @ Rotation.from_euler("x", 80, degrees=True).as_matrix().T, cup)
+    with pytest.raises(GeometryError, match="target's axis"):
+        g.check_pourable(bottle - np.array([0.25, 0.05, 0.0]), cup)
