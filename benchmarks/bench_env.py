@@ -2,10 +2,11 @@
 the oracle over the configuration grid.
 
     MUJOCO_GL=egl python benchmarks/bench_env.py speed            # x real time per env, 60 grains
-    MUJOCO_GL=egl python benchmarks/bench_env.py oracle --seeds 2 --workers 2 [--arms franka kinova]
+    MUJOCO_GL=egl python benchmarks/bench_env.py oracle --seeds 2 --workers 2 [--arms franka kinova] [--start-lift 0.09]
 
 The oracle grid runs episodes with obs_every=0 (the scripted pour needs no observations) in
-`--workers` processes; 24 configurations x 4 seeds x 2 arms = 192 episodes.
+`--workers` processes; 24 configurations x 4 seeds x 2 arms = 192 episodes. ``--start-lift``:
+the bottle starts grasped this high (m) above its grid point, as in ``grid-eval`` (0.09).
 """
 
 from __future__ import annotations
@@ -57,19 +58,19 @@ def bench_speed(n_grains: int = 60):
 
 
 def _oracle_job(args):
-    arm, cfg, seed, n_grains = args
+    arm, cfg, seed, n_grains, start_lift_m = args
     env = gym.make(task_for(arm).env_id, n_grains=n_grains, obs_every=0)
     t = time.perf_counter()
-    info = run_oracle(env, seed=seed, options={"configuration": cfg})
+    info = run_oracle(env, seed=seed, options={"configuration": cfg, "start_lift_m": start_lift_m})
     env.close()
     return {"arm": arm, "configuration": cfg, "seed": seed, "outcome": info["outcome"],
             "is_success": bool(info["is_success"]), "grains": info["grains"], "infeasible": info["infeasible"],
             "collision": info["collision"], "sim_fault": info["sim_fault"], "wall_s": round(time.perf_counter() - t, 2)}
 
 
-def bench_oracle(arms, seeds, workers, n_grains, configs=None):
+def bench_oracle(arms, seeds, workers, n_grains, configs=None, start_lift_m=0.0):
     configs = configs or gym_pour.configuration_names()
-    jobs = [(a, c, s, n_grains) for a in arms for c in configs for s in range(seeds)]
+    jobs = [(a, c, s, n_grains, start_lift_m) for a in arms for c in configs for s in range(seeds)]
     t = time.perf_counter()
     if workers > 1:
         import multiprocessing as mp
@@ -106,13 +107,15 @@ if __name__ == "__main__":
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--grains", type=int, default=60)
     p.add_argument("--configs", nargs="*", default=None)
+    p.add_argument("--start-lift", type=float, default=0.0,
+                   help="oracle: the bottle starts this high above its grid point (m); grid-eval's start is 0.09")
     p.add_argument("--out", default=None, help="write the JSON rows/summary here")
     a = p.parse_args()
     if a.what == "speed":
         res = bench_speed(a.grains)
         print(json.dumps(res, indent=1))
     else:
-        rows, summary = bench_oracle(a.arms, a.seeds, a.workers, a.grains, a.configs)
+        rows, summary = bench_oracle(a.arms, a.seeds, a.workers, a.grains, a.configs, a.start_lift)
         res = {"rows": rows, "summary": summary}
     if a.out:
         from lerobot_particle.provenance import provenance
