@@ -46,9 +46,8 @@ def nearest_winding(q, limits) -> np.ndarray:
     q = np.array(q, dtype=np.float64)
     lo, hi = limits[:, 0], limits[:, 1]
     wide = np.isfinite(lo) & np.isfinite(hi) & (hi - lo > 2 * math.pi)
-    mid = 0.5 * (lo + hi)
-    turns = np.round((q - mid) / (2 * math.pi))
-    q[wide] -= 2 * math.pi * turns[wide]
+    mid = 0.5 * (lo[wide] + hi[wide])  # only where both limits are finite: inf + -inf is nan
+    q[wide] -= 2 * math.pi * np.round((q[wide] - mid) / (2 * math.pi))
     return q
 
 

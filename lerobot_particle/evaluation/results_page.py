@@ -37,6 +37,14 @@ EXPERIMENTS = {
     "random_order": ("ablation: random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
     "off_grid": ("off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)", None, "–"),
     # the same checkpoint and seeds without the pour-point correction (pour_point_correction=[]: the previous default)
+    # the same checkpoint with the planner's clearances (hand out of the cup, elbow and wrist off the table:
+    # feasibility_target_clearance_m=0.05, feasibility_floor_clearance_m=0.08; the default since then)
+    "clearances_franka_grid": ("Franka grid, the planner's clearances (hand out of the cup, wrist off the table)", 0.662,
+                               "Table 5.3: 51/77 = 66.2 %"),
+    "clearances_kinova_row2": ("Kinova row 2, the planner's clearances", 0.625, "Table 5.7: 62.5 %"),
+    "clearances_kinova_grid": ("Kinova, all configurations, the planner's clearances", None,
+                               "– (the thesis ran row 2 only)"),
+    "clearances_ur5e_grid": ("UR5e, the planner's clearances", None, "– (not in the thesis)"),
     "ablation_no_pour_point": ("ablation: no pour-point correction (pour_point_correction=[])", 0.662,
                                "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2_no_pour_point": ("Kinova row 2, no pour-point correction", 0.625, "Table 5.7: 62.5 %"),
@@ -318,6 +326,9 @@ POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demon
                        "thesis_correction_franka_grid": "Franka grid, the thesis' rotation correction",
                        "knots_franka_grid": "Franka grid, sample_knots=20",
                        "kinova_grid": "Kinova, all configurations", "ur5e_grid": "UR5e grid",
+                       "clearances_franka_grid": "Franka grid, the planner's clearances",
+                       "clearances_kinova_grid": "Kinova, all configurations, the planner's clearances",
+                       "clearances_ur5e_grid": "UR5e grid, the planner's clearances",
                        "franka_grid_free_spin": "Franka grid, feasibility_free_spin",
                        "kinova_row2_free_spin": "Kinova, row 2, feasibility_free_spin",
                        "ur5e_grid_free_spin": "UR5e grid, feasibility_free_spin"}
@@ -401,6 +412,9 @@ COMPARISONS = {
                     "cup_white", "cup_green", "cup_yellow", "bottle_tall", "off_grid")},
     "kinova_row2": ("franka_row2",),
     "ablation_no_pour_point": ("franka_grid",),
+    "clearances_franka_grid": ("franka_grid",),
+    "clearances_kinova_row2": ("kinova_row2",),
+    "clearances_ur5e_grid": ("ur5e_grid",),
     "kinova_row2_no_pour_point": ("kinova_row2",),
     "off_grid_no_pour_point": ("off_grid",),
     "franka_grid_seed7_no_pour_point": ("franka_grid_seed7",),

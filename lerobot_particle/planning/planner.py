@@ -68,13 +68,17 @@ class PlannerConfig:
     frame: "cloud" through :func:`~lerobot_particle.geometry.vertical_axis_xy` of the observed
     cloud (about 1 cm off the true axis in gym_pour), "tool" through the observed tool point (a
     hand that centres the round object it holds, as a parallel gripper does).
-    ``feasibility_floor_clearance_m`` (None: off): the plane z = 0 of the base frame is a floor
-    (gym_pour: the table top) the elbow and the wrist must keep this far above (capsule
+    ``feasibility_floor_clearance_m`` (0.08 m; None: off): the plane z = 0 of the base frame is a
+    floor (gym_pour: the table top) the elbow and the wrist must keep this far above (capsule
     radius + housing); a path that swings them lower fails, so the search looks on.
-    ``feasibility_target_clearance_m`` (None: off): the elbow, the wrist and the hand must stay
-    this far outside the target object (its observed cloud as an upright cylinder); a path that
-    drives the hand into the cup fails, so the search turns the grasp about the bottle instead
-    (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`).
+    ``feasibility_target_clearance_m`` (0.05 m; None: off): the elbow, the wrist and the hand must
+    stay this far outside the target object (its observed cloud as an upright cylinder); a path
+    that drives the hand into the cup fails, so the search turns the grasp about the bottle
+    instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`). Both on by
+    default since the pour-point correction: the same checkpoint and seeds poured the UR5e grid
+    96/96 with them, 74/96 without (22 tracking failures; the one diagnosed, A2->B1: the wrist
+    housing on the table, a finger on the cup), and the Franka and the Kinova as well as without
+    (docs/policy.md, "Hand clear of the cup").
 
     ``pour_point_correction`` (beyond the thesis): the labels whose execution is shifted so that
     the opening pours where the demonstrations' does on average at their deepest tilt, held
@@ -103,8 +107,8 @@ class PlannerConfig:
     feasibility_spin_fraction: float = 0.4
     feasibility_free_spin: bool = False
     feasibility_spin_axis: str = "cloud"
-    feasibility_floor_clearance_m: float | None = None
-    feasibility_target_clearance_m: float | None = None
+    feasibility_floor_clearance_m: float | None = 0.08
+    feasibility_target_clearance_m: float | None = 0.05
     # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
     feasibility_max_candidates: int = 10
     # measured on the Franka grid (seed 0, 96 trials, the same checkpoint): 96/96 with it, 73/96 without

@@ -172,7 +172,10 @@ def test_a_hand_driven_into_the_cup_fails_where_it_comes_too_close():
 def test_a_bad_target_clearance_is_refused():
     from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
 
-    assert ParticleDiffusionConfig(device="cpu").feasibility_target_clearance_m is None  # off: the thesis' check
+    # on by default (the UR5e grid 96/96 with it, 74/96 without); the thesis' preset turns both clearances off
+    assert ParticleDiffusionConfig(device="cpu").feasibility_target_clearance_m == 0.05
+    assert ParticleDiffusionConfig(device="cpu").feasibility_floor_clearance_m == 0.08
+    assert ParticleDiffusionConfig(device="cpu", feasibility_target_clearance_m=None).feasibility_target_clearance_m is None
     for bad in (-0.01, 0.5):
         with pytest.raises(ParticlePolicyError, match="feasibility_target_clearance_m"):
             ParticleDiffusionConfig(device="cpu", feasibility_target_clearance_m=bad)

@@ -47,6 +47,9 @@ def test_thesis_config_is_appendix_a():
     assert (cfg.beta_start, cfg.beta_end, cfg.prediction_type, cfg.num_inference_steps) == (1e-4, 0.02, "epsilon", 50)
     assert (cfg.n_particles, cfg.horizon, cfg.optimizer_lr) == (25, 100, 1e-4)
     assert json.loads((CONFIGS / "particle_thesis.json").read_text())["batch_size"] == 16
+    # beyond the thesis, off in its preset: the pour-point correction and the planner's clearances
+    assert cfg.pour_point_correction == ()
+    assert cfg.feasibility_target_clearance_m is None and cfg.feasibility_floor_clearance_m is None
 
 
 def test_cpu_config_is_the_default():
