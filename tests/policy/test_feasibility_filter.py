@@ -22,31 +22,54 @@ def observed():
     return {k: torch.as_tensor(obs[k])[None] for k in ("particles.bottle", "particles.cup", "agent_pos")}
 
 
-def test_the_executed_plan_is_the_one_the_arm_check_reported(tiny_meta, observed):
-    policy = make_tiny_policy(tiny_meta, feasibility_arm="franka").eval()
-    res = policy.plan(observed["particles.bottle"], observed["particles.cup"], ["pour"], num_candidates=4,
-                      generator=torch.Generator().manual_seed(0), robot_state=observed["agent_pos"])[0]
-    f = res.feasibility
-    assert f.arm == "franka" and 1 <= f.tried <= 4 and f.spin_deg in policy.config.feasibility_spins_deg
-    if not f.feasible:
-        assert f.tried == min(4, policy.config.feasibility_max_candidates)  # all were tried before giving up
-    # re-check the executed actions independently: same verdict, same first failure
+def _plain_ik_of_actions(res, observed, min_margin_rad):
+    """Plain IK (no clearances) of the executed actions, from the observed arm state."""
+    from scipy.spatial.transform import Rotation
+
     state = observed["agent_pos"][0].double().numpy()
     arm = get_arm("franka")
     T_tool0 = np.eye(4)
-    from scipy.spatial.transform import Rotation
-
     T_tool0[:3, :3] = Rotation.from_quat(state[3:7], scalar_first=True).as_matrix()
     T_tool0[:3, 3] = state[:3]
     a = res.actions.astype(np.float64)
     D = np.repeat(np.eye(4)[None], len(a), axis=0)
     D[:, :3, :3] = Rotation.from_quat(a[:, 3:7], scalar_first=True).as_matrix()
     D[:, :3, 3] = a[:, :3]
-    ik = track_ik(arm, (D @ T_tool0)[None], state[7:], tool_offset_from_observation(arm, state[7:], T_tool0),
-                  min_margin_rad=math.radians(policy.config.feasibility_min_margin_deg))
+    return track_ik(arm, (D @ T_tool0)[None], state[7:], tool_offset_from_observation(arm, state[7:], T_tool0),
+                    min_margin_rad=min_margin_rad)
+
+
+def _plan(tiny_meta, observed, **overrides):
+    policy = make_tiny_policy(tiny_meta, feasibility_arm="franka", **overrides).eval()
+    res = policy.plan(observed["particles.bottle"], observed["particles.cup"], ["pour"], num_candidates=4,
+                      generator=torch.Generator().manual_seed(0), robot_state=observed["agent_pos"])[0]
+    f = res.feasibility
+    assert f.arm == "franka" and 1 <= f.tried <= 4 and f.spin_deg in policy.config.feasibility_spins_deg
+    if not f.feasible:
+        assert f.tried == min(4, policy.config.feasibility_max_candidates)  # all were tried before giving up
+    return policy, res, f
+
+
+def test_the_executed_plan_is_the_one_the_arm_check_reported(tiny_meta, observed):
+    """Plain IK (the clearances off): re-checking the executed actions gives the same verdict and
+    the same first failure."""
+    policy, res, f = _plan(tiny_meta, observed, feasibility_target_clearance_m=None, feasibility_floor_clearance_m=None)
+    ik = _plain_ik_of_actions(res, observed, math.radians(policy.config.feasibility_min_margin_deg))
     assert bool(ik.feasible[0]) == f.feasible
     if not f.feasible:
         assert abs(int(ik.first_failure[0]) - f.first_failure) <= 1  # float32 actions
+
+
+def test_the_default_clearances_only_add_failures(tiny_meta, observed):
+    """With the clearances (the default), a plan the planner calls feasible is feasible for plain
+    IK too, and one it rejects fails no later than plain IK says."""
+    policy, res, f = _plan(tiny_meta, observed)
+    assert policy.config.feasibility_target_clearance_m == 0.05 and policy.config.feasibility_floor_clearance_m == 0.08
+    ik = _plain_ik_of_actions(res, observed, math.radians(policy.config.feasibility_min_margin_deg))
+    if f.feasible:
+        assert bool(ik.feasible[0])
+    elif not ik.feasible[0]:
+        assert f.first_failure <= int(ik.first_failure[0]) + 1  # float32 actions
 
 
 def test_the_filter_needs_the_robot_state(tiny_meta, observed):
