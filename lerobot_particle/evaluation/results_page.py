@@ -36,7 +36,6 @@ EXPERIMENTS = {
     "bottle_tall": ("unseen bottle (24.5 cm, 2.8 cm opening)", 0.25, "Table 5.6: 2/8"),
     "random_order": ("ablation: random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
     "off_grid": ("off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)", None, "–"),
-    # the same checkpoint and seeds without the pour-point correction (pour_point_correction=[]: the previous default)
     # the same checkpoint with the planner's clearances (hand out of the cup, elbow and wrist off the table:
     # feasibility_target_clearance_m=0.05, feasibility_floor_clearance_m=0.08; the default since then)
     "clearances_franka_grid": ("Franka grid, the planner's clearances (hand out of the cup, wrist off the table)", 0.662,
@@ -45,6 +44,7 @@ EXPERIMENTS = {
     "clearances_kinova_grid": ("Kinova, all configurations, the planner's clearances", None,
                                "– (the thesis ran row 2 only)"),
     "clearances_ur5e_grid": ("UR5e, the planner's clearances", None, "– (not in the thesis)"),
+    # the same checkpoint and seeds without the pour-point correction (pour_point_correction=[]: the previous default)
     "ablation_no_pour_point": ("ablation: no pour-point correction (pour_point_correction=[])", 0.662,
                                "Table 5.3: 51/77 = 66.2 %"),
     "kinova_row2_no_pour_point": ("Kinova row 2, no pour-point correction", 0.625, "Table 5.7: 62.5 %"),
