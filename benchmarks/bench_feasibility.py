@@ -2,14 +2,16 @@
 
 For each arm, on the grid-eval start (bottle lifted 9 cm, the same seeds as ``grid-eval``), the
 first ``select_action`` of a trial -- the one that plans: sampling M candidates, selection,
-poses, and the IK search over candidates and spins -- is timed three ways on the same
-observations and torch seeds: without the feasibility search (sampling and planning alone),
-with it (fixed spins, plain IK: the default), with ``feasibility_free_spin``, and with the
-target and floor clearances. The
-difference is what the feasibility search costs.
+poses, and the IK search over candidates and spins -- is timed on the same observations and
+torch seeds: without the feasibility search (sampling and planning alone), with it as the
+planner's defaults set it (fixed spins, plain IK, the target and floor clearances: the values
+are passed explicitly, so a checkpoint written before they were the default is timed with
+them too), without the clearances, and with ``feasibility_free_spin``. The difference is
+what the feasibility search costs. One untimed plan per variant comes first: the first plan of
+a process also pays for loading kernels and the arm's chain (about 0.5 s), once.
 
     MUJOCO_GL=egl python benchmarks/bench_feasibility.py --policy.path runs/main/train/checkpoints/last/pretrained_model \
-        [--arms franka kinova] [--configurations A2->B1 ...] [--trials 2] [--json out.json]
+        [--arms franka kinova ur5e] [--configurations A2->B1 ...] [--trials 2] [--json out.json]
 """
 
 from __future__ import annotations
@@ -21,10 +23,12 @@ import time
 
 import numpy as np
 
-VARIANTS = {"no_feasibility": {"feasibility_arm": None}, "feasibility": {},
-            "feasibility_free_spin": {"feasibility_free_spin": True},
-            # the UR5e cell's setting: the hand kept out of the cup, the elbow and wrist off the table
-            "feasibility_clearances": {"feasibility_target_clearance_m": 0.05, "feasibility_floor_clearance_m": 0.08}}
+VARIANTS = {"no_feasibility": {"feasibility_arm": None},
+            # the planner's defaults: the hand kept out of the cup, the elbow and wrist off the table
+            "feasibility": {"feasibility_target_clearance_m": 0.05, "feasibility_floor_clearance_m": 0.08},
+            "feasibility_no_clearances": {"feasibility_target_clearance_m": None, "feasibility_floor_clearance_m": None},
+            "feasibility_free_spin": {"feasibility_target_clearance_m": 0.05, "feasibility_floor_clearance_m": 0.08,
+                                      "feasibility_free_spin": True}}
 
 
 def time_plans(policy_path: str, arm: str, variant: dict, tasks, start_lift_m: float) -> list[dict]:
@@ -37,7 +41,8 @@ def time_plans(policy_path: str, arm: str, variant: dict, tasks, start_lift_m: f
 
     policy, pre, _ = load_policy(policy_path, {"feasibility_arm": arm, **variant})
     rows = []
-    for configuration, seed in tasks:  # the env grid-eval runs (evaluation/runner.py), 60 grains
+    # the env grid-eval runs (evaluation/runner.py), 60 grains; tasks[0] twice: the first plan warms up
+    for i, (configuration, seed) in enumerate([tasks[0], *tasks]):
         env = gym.make(ENV_IDS[arm], configuration=configuration, start_lift_m=start_lift_m, n_grains=60,
                        **env_kwargs_for_policy(policy.config))
         obs, _ = env.reset(seed=seed)
@@ -51,9 +56,11 @@ def time_plans(policy_path: str, arm: str, variant: dict, tasks, start_lift_m: f
             policy.select_action(batch)
         plan_s = time.perf_counter() - t0
         f = policy.last_plans[0].feasibility
+        env.close()
+        if i == 0:
+            continue
         rows.append({"configuration": configuration, "seed": seed, "plan_s": plan_s,
                      "feasible": None if f is None else f.feasible, "tried": None if f is None else f.tried})
-        env.close()
     return rows
 
 
@@ -64,7 +71,7 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy.path", dest="policy_path", required=True)
-    parser.add_argument("--arms", nargs="+", default=["franka", "kinova"])
+    parser.add_argument("--arms", nargs="+", default=["franka", "kinova", "ur5e"])
     parser.add_argument("--configurations", nargs="+", default=list(KINOVA_ROW2),
                         help="default: the 6 configurations with both objects in row 2 (every arm reaches them)")
     parser.add_argument("--trials", type=int, default=2)
@@ -94,7 +101,7 @@ def main() -> None:
               f"   feasible {r['feasible']}/{r['trials']}")
     for arm in args.arms:
         base = result[f"{arm}/no_feasibility"]["median_s"]
-        for name in ("feasibility", "feasibility_free_spin"):
+        for name in ("feasibility", "feasibility_no_clearances", "feasibility_free_spin"):
             print(f"  {arm}: the {name} search costs {result[f'{arm}/{name}']['median_s'] - base:+.2f} s (median)")
     if args.json:
         with open(args.json, "w") as fh:

@@ -72,7 +72,8 @@ def _grid_eval(args) -> int:
                          episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
                          policy_overrides=overrides, torch_threads=args.torch_threads, perturbations=perturbations,
-                         position_jitter_m=args.position_jitter, **_run_options(args))
+                         position_jitter_m=args.position_jitter, stop_when_settled=not args.full_episodes,
+                         **_run_options(args))
     report = grid_eval(cfg, args.output)
     print(report["table"])
     print(f"report: {args.output}/report.json, heat map: {args.output}/heatmap.png")
@@ -109,7 +110,8 @@ def _pipeline(args) -> int:
                                 franka_configurations=args.franka_configurations,
                                 ur5e_configurations=args.ur5e_configurations, resume=args.resume,
                                 position_jitter_m=args.position_jitter, cup_centre=args.cup_centre,
-                                rigid_reference=args.rigid_reference, workers=args.workers))
+                                rigid_reference=args.rigid_reference, workers=args.workers,
+                                train_loader_workers=args.train_loader_workers))
     return 0
 
 
@@ -222,6 +224,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")
+    p.add_argument("--train-loader-workers", type=int, default=1,
+                   help="lerobot-train --num_workers (default 1: the next batch loads on another core while this "
+                        "one trains; 0: in the training process, as the checkpoints before this option were trained)")
     p.set_defaults(func=_pipeline)
 
     p = sub.add_parser("human-eval", help="the scripted human demonstrator (the training data's) on the grid: its "
@@ -256,6 +261,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--appearance", default="default",
                    help="scene look: default | table_dark | table_texture | background | lighting")
     p.add_argument("--episode-length", type=int, default=EPISODE_STEPS, help="control steps (10 Hz) per trial")
+    p.add_argument("--full-episodes", action="store_true",
+                   help="run every trial for --episode-length steps (default: a trial ends once the policy's plan is "
+                        "executed and the grains stayed settled for 1 s; the record's when_settled then says what "
+                        "the trial's outcome was at that point)")
     p.add_argument("--candidates", type=int, default=None, help="M, candidates per plan (default: the checkpoint's)")
     p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")
     p.add_argument("--single-inference", action="store_true", help="one sample, no selection (Table 5.4)")

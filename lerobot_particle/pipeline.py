@@ -47,6 +47,12 @@ class PipelineConfig:
     # worker processes of each grid evaluation (grid-eval --workers); None: one per CPU. The reports
     # are the same, trial for trial, for any number (seeded per trial)
     workers: int | None = None
+    # lerobot-train --num_workers: 1 loads the next batch (LeRobot turns each (100, 25, 3) track from
+    # nested lists into a tensor, a third of a step) on the second core while this one trains:
+    # 0.24 -> 0.175 s per step on the 2-core AMD EPYC. The data order is the same for any number
+    # (LeRobot's sampler is seeded), but torch's global RNG, which draws the noise, is not:
+    # 0 and 1 train different (equally seeded) checkpoints
+    train_loader_workers: int = 1
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
@@ -56,7 +62,8 @@ class PipelineConfig:
                   "--grains": (self.grains, self.grains >= 1, "at least 1"),
                   "--seed": (self.seed, self.seed >= 0, "0 or more"),
                   "--batch-size": (self.batch_size, self.batch_size >= 1, "at least 1"),
-                  "--workers": (self.workers, self.workers is None or self.workers >= 1, "at least 1")}
+                  "--workers": (self.workers, self.workers is None or self.workers >= 1, "at least 1"),
+                  "--train-loader-workers": (self.train_loader_workers, self.train_loader_workers >= 0, "0 or more")}
         for flag, (value, ok, expected) in checks.items():
             if not ok:
                 raise EvaluationError(f"{flag} {value}: must be {expected}")
@@ -151,7 +158,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
             _exe("lerobot-train"), "--policy.type=particle", "--dataset.repo_id=local/pour_prepared",
             f"--dataset.root={prepared}", *episodes,
             "--dataset.video_backend=pyav", "--policy.device=cpu", f"--policy.cup_centre={cfg.cup_centre}",
-            f"--policy.rigid_reference={cfg.rigid_reference}", "--num_workers=0",
+            f"--policy.rigid_reference={cfg.rigid_reference}", f"--num_workers={cfg.train_loader_workers}",
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
             f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log")

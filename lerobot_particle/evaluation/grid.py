@@ -50,6 +50,9 @@ class GridEvalConfig:
     perturbations: dict = field(default_factory=dict)
     # None: gym_pour's default (3 mm around the grid points); up to 0.10 m: off the grid, anywhere between them
     position_jitter_m: float | None = None
+    # end a trial once the policy's plan is executed and the grains stayed settled SETTLED_STEPS_TO_END
+    # steps (run_trial); False: every trial runs episode_length steps
+    stop_when_settled: bool = True
 
 
 ENV_IDS = {"franka": "gym_pour/PourFranka-v0", "kinova": "gym_pour/PourKinova-v0", "ur5e": "gym_pour/PourUR5e-v0"}
@@ -166,8 +169,28 @@ def _batched(obs: dict) -> dict:
     return {k: _batched(v) if isinstance(v, dict) else np.asarray(v)[None] for k, v in obs.items()}
 
 
-def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
-    """One seeded episode; returns the trial record (outcome, grains, feasibility, timing)."""
+#: control steps (1 s at 10 Hz) that the grains must stay settled, after the policy's plan is executed,
+#: for a trial to end before ``episode_length`` (run_trial's ``stop_when_settled``)
+SETTLED_STEPS_TO_END = 10
+
+
+def _plan_executed(policy) -> bool:
+    """Whether the policy has commanded the last frame of its plan (a policy that does not say,
+    e.g. a visual diffusion policy, never has: its trials run the whole episode)."""
+    return bool(getattr(policy, "plan_executed", False))
+
+
+def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_settled: bool = True) -> dict:
+    """One seeded episode; returns the trial record (outcome, grains, feasibility, timing).
+
+    The episode ends when the env ends it (the step limit, a simulation fault), when the arm cannot
+    follow (``infeasible``), or, with ``stop_when_settled``, :data:`SETTLED_STEPS_TO_END` steps
+    after the policy's plan was executed with every grain settled (none moving faster than
+    gym_pour's 5 cm/s) on each of them: the arm holds the last pose, so nothing is left to happen
+    (the thesis, too, counts the grains once the motion is executed). ``settled_end_step`` is the
+    step that rule fires at (None: it never did); without ``stop_when_settled`` the episode runs
+    on and ``when_settled`` records the outcome there, to check against the final one.
+    """
     import torch
     from lerobot.envs.utils import preprocess_observation
 
@@ -179,6 +202,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
     t0 = time.perf_counter()
     plan_s = 0.0  # the longest select_action call: the one that plans
     steps = 0
+    settled_run, settled_end_step, when_settled = 0, None, None
     while True:
         batch = preprocess_observation(_batched(obs))
         batch["task"] = [env.unwrapped.task_description]
@@ -192,6 +216,13 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         steps += 1
         if info.get("infeasible") or terminated or truncated:
             break
+        settled_run = settled_run + 1 if info.get("settled") and _plan_executed(policy) else 0
+        if settled_run == SETTLED_STEPS_TO_END and settled_end_step is None:
+            settled_end_step = steps
+            if stop_when_settled:
+                break
+            when_settled = {"outcome": info.get("outcome", "none"), "is_success": bool(info.get("is_success", False)),
+                            "grains": info.get("grains")}
     plans = getattr(policy, "last_plans", None)  # the particle policy's PlanResult list
     feasibility = plans[0].feasibility if plans else None
     servos = getattr(policy, "servos", None)  # the particle policy's closed loop
@@ -211,6 +242,8 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int) -> dict:
         "grains": info.get("grains"),
         "infeasible_reason": info.get("infeasible") or "",
         "steps": steps,
+        "settled_end_step": settled_end_step,
+        **({"when_settled": when_settled} if when_settled is not None else {}),
         "plan_s": plan_s,
         # the planner's own verdict (feasibility filter on): could the arm follow the plan, and
         # how many candidates it tried
@@ -356,7 +389,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
                                "max_episode_steps": cfg.episode_length, "start_lift_m": cfg.start_lift_m,
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
                                **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m})},
-                   torch_threads=cfg.torch_threads)
+                   torch_threads=cfg.torch_threads, stop_when_settled=cfg.stop_when_settled)
     tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
     if progress:
@@ -378,6 +411,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",
             "torch_threads": cfg.torch_threads, "execution": execution,
+            "episode_length": cfg.episode_length,
+            "stop_when_settled": {"settled_steps": SETTLED_STEPS_TO_END} if cfg.stop_when_settled else False,
             "wall_s": time.perf_counter() - t0,
             "title": f"{config.type} on {cfg.robot}: success per configuration ({cfg.cup} cup, "
                      f"{cfg.bottle} bottle, {cfg.appearance} appearance)"}

@@ -44,6 +44,7 @@ class RunSpec:
     env_id: str
     env_kwargs: dict  # gym.make keyword arguments other than the configuration
     torch_threads: int = 1
+    stop_when_settled: bool = True  # grid.run_trial: end a trial once the plan is executed and the grains settled
 
 
 class TrialRunner:
@@ -74,7 +75,8 @@ class TrialRunner:
     def run(self, task: TrialTask) -> dict:
         from .grid import run_trial
 
-        record = run_trial(self._env_for(task.configuration), self.policy, self.pre, self.post, task.seed)
+        record = run_trial(self._env_for(task.configuration), self.policy, self.pre, self.post, task.seed,
+                           stop_when_settled=self.spec.stop_when_settled)
         return {**record, "configuration": task.configuration, "trial": task.trial}
 
     def close(self) -> None:

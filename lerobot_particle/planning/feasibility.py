@@ -37,6 +37,17 @@ class TrackIK:
     def feasible(self) -> np.ndarray:
         return self.first_failure < 0
 
+    def restricted(self, rows: slice, length: int, min_margin_rad: float) -> TrackIK:
+        """The paths ``rows`` over their first ``length`` steps, as :func:`track_ik` of those alone
+        returns them: a path's steps depend only on its own earlier steps, so padding a short
+        path with more steps (to batch it with longer ones) changes nothing before them."""
+        cut = {f: None if getattr(self, f) is None else getattr(self, f)[rows, :length]
+               for f in ("q", "reached", "margin_rad", "spin_rad", "tool_poses", "above_floor")}
+        bad = ~cut["reached"] | (cut["margin_rad"] < min_margin_rad)
+        if cut["above_floor"] is not None:
+            bad |= ~cut["above_floor"]
+        return TrackIK(**cut, first_failure=np.where(bad.any(axis=1), bad.argmax(axis=1), -1))
+
 
 def tool_offset_from_observation(arm: ArmKinematics, q, T_base_tool) -> np.ndarray:
     """T_frame_tool (4, 4): the reported tool pose in the arm's tool frame, from one observed
@@ -133,26 +144,35 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
         return e, (np.linalg.norm(e[:, :3], axis=1) < tol_pos_m) & (np.linalg.norm(e[:, 3:], axis=1) < tol_rot_rad)
 
     for k in range(K):
+        # Only the paths still iterating at this step are computed: a path's update depends on its
+        # own state alone, and a path that is done or failed keeps its joints (and so its pose)
+        # for the rest of the step, so leaving it out changes no number of any path.
+        rows = np.nonzero(~failed)[0]
         for _ in range(iters):
-            target = T[:, k] @ spin_about_tool_axis(c_tool, u_tool, phi) if free_spin else T[:, k]
-            e, done = within_tolerance(target, tool)
-            if (done | failed).all():
+            if rows.size == 0:
                 break
+            Tk = T[rows, k]
+            target = Tk @ spin_about_tool_axis(c_tool, u_tool, phi[rows]) if free_spin else Tk
+            e, done = within_tolerance(target, tool[rows])
+            if done.all():
+                break
+            rows, target, e = rows[~done], target[~done], e[~done]
+            Jr, qr = J[rows], q[rows]
             if free_spin:  # unknowns (q, phi): J dq - t_phi dphi = e, t_phi the target's twist per radian of spin
                 w_axis = target[:, :3, :3] @ u_tool
                 c = target[:, :3, :3] @ c_tool + target[:, :3, 3]
                 t_phi = np.concatenate([np.cross(w_axis, target[:, :3, 3] - c), w_axis], axis=1)
-                A = np.concatenate([J, -t_phi[:, :, None]], axis=2)
-                W = np.concatenate([_limit_weights(q, lim, finite, min_margin_rad, limit_ramp_rad), np.full((B, 1), spin_weight)],
-                                   axis=1)
+                A = np.concatenate([Jr, -t_phi[:, :, None]], axis=2)
+                W = np.concatenate([_limit_weights(qr, lim, finite, min_margin_rad, limit_ramp_rad),
+                                    np.full((len(rows), 1), spin_weight)], axis=1)
                 AW = A * W[:, None, :]
                 dx = W * np.einsum("bji,bj->bi", A, np.linalg.solve(AW @ np.swapaxes(A, 1, 2) + eye, e[:, :, None])[:, :, 0])
                 dq, dphi = dx[:, :n], dx[:, n]
-                phi = np.where(done | failed, phi, phi + dphi)
+                phi[rows] = phi[rows] + dphi
             else:
-                dq = np.einsum("bji,bj->bi", J, np.linalg.solve(J @ np.swapaxes(J, 1, 2) + eye, e[:, :, None])[:, :, 0])
-            q = np.where((done | failed)[:, None], q, np.clip(q + dq, lim[:, 0], lim[:, 1]))
-            tool, J = tool_pose_and_jacobian(arm, q, T_frame_tool)
+                dq = np.einsum("bji,bj->bi", Jr, np.linalg.solve(Jr @ np.swapaxes(Jr, 1, 2) + eye, e[:, :, None])[:, :, 0])
+            q[rows] = np.clip(qr + dq, lim[:, 0], lim[:, 1])
+            tool[rows], J[rows] = tool_pose_and_jacobian(arm, q[rows], T_frame_tool)
         target = T[:, k] @ spin_about_tool_axis(c_tool, u_tool, phi) if free_spin else T[:, k]
         reached[:, k] = within_tolerance(target, tool)[1] & ~failed
         qs[:, k] = q
@@ -179,10 +199,10 @@ HAND_POINT_SPACING_M = 0.03
 
 
 def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points, *, clearance_m: float,
-                              held_radius_m: float) -> np.ndarray:
+                              held_radius_m: float, per_step: bool = False) -> np.ndarray:
     """The first step (B,) at which the arm comes within ``clearance_m`` of the target object
     (-1: never), for joint angles ``q`` (B, K, n) and tool points ``tool_points`` (B, K, 3), base
-    frame, metres.
+    frame, metres; ``per_step``: instead, whether it does at each step (B, K).
 
     The target (the cup) is its observed cloud ``target_points`` (N, 3) taken as an upright
     cylinder: the axis of a circle fitted to it (:func:`~lerobot_particle.geometry.vertical_axis_xy`),
@@ -220,4 +240,6 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     points = np.concatenate([joints, hand], axis=2)
     inside = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
               & (points[..., 2] < top + clearance_m)).any(axis=2)  # (B, K)
+    if per_step:
+        return inside
     return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)

@@ -51,6 +51,7 @@ def plan_from_candidates(
     index: int | None = None,
     pose_reference: str = "previous",
     correction_target: str = "mean",
+    features: np.ndarray | None = None,
 ) -> Plan:
     """Thesis 4.4 then 4.3.2 on M candidate tracks (M, T, N, 3) of the moving object.
 
@@ -67,6 +68,8 @@ def plan_from_candidates(
     the share s ∈ {0, 0.1, …, 1} of that correction whose track has the smallest D_M², so the
     correction never moves the plan away from the demonstrations' features (s = 0: none) —
     the correction also turns θ_rot, which the thesis' rule ignores.
+    ``features``: the candidates' eq. 4.9 features (M, 3) when already computed (a plan's
+    ``features``: planning another candidate of the same set need not compute them again).
     """
     if correction_target not in CORRECTION_TARGETS:
         raise GeometryError(f"correction_target: expected one of {CORRECTION_TARGETS}, got {correction_target!r}")
@@ -75,7 +78,10 @@ def plan_from_candidates(
         raise GeometryError(f"candidates: expected shape (M, T, N, 3), got {cand.shape}")
     if not isinstance(stats, FeatureStats):
         raise GeometryError(f"stats: expected a FeatureStats, got {type(stats).__name__}")
-    features = batch_trajectory_features(cand, target_points)
+    if features is None:
+        features = batch_trajectory_features(cand, target_points)
+    elif np.shape(features) != (len(cand), 3):
+        raise GeometryError(f"features: expected ({len(cand)}, 3), one row per candidate, got {np.shape(features)}")
     if select:
         best, scores = mahalanobis_select(features, stats.mean, stats.cov)
     else:

@@ -10,6 +10,7 @@ that samples the candidates is passed in as a function, so the planner is testab
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -177,6 +178,12 @@ class PlanResult:
     pour_point: str | None = None
 
 
+#: the feasibility search's first IK batches, in (candidate, pose reference) pairs; then all the
+#: rest in one. An IK step costs about as much for one path as for a few dozen (the kinematics'
+#: per-call overhead dominates), so the later pairs are cheap together
+SEARCH_BATCH_PAIRS = (1, 3)
+
+
 @dataclass(frozen=True)
 class _Attempt:
     feasible: bool
@@ -275,15 +282,16 @@ class Planner:
                           pour_point=pour_note)
 
     def select(self, candidates, target_cup, stats: FeatureStats, index: int | None = None,
-               pose_reference: str | None = None) -> Plan:
+               pose_reference: str | None = None, features: np.ndarray | None = None) -> Plan:
         """Selection, correction and rigid poses (:func:`plan_from_candidates`) as configured;
-        ``index`` / ``pose_reference`` override the choice of candidate and pose estimate."""
+        ``index`` / ``pose_reference`` override the choice of candidate and pose estimate;
+        ``features``: the candidates' features, when a plan of the same candidates has them."""
         cfg = self.config
         return plan_from_candidates(candidates, target_cup, stats, select=cfg.use_selection,
                                     correct=cfg.use_rotation_correction, correction_fraction=cfg.correction_fraction,
                                     smoothing_window=cfg.execution_smoothing_window, index=index,
                                     pose_reference=pose_reference or cfg.pose_reference,
-                                    correction_target=cfg.correction_target)
+                                    correction_target=cfg.correction_target, features=features)
 
     def execution_poses(self, plan: Plan, moving_cup: np.ndarray, target_cup: np.ndarray | None = None,
                         pour_point_goal_m: np.ndarray | None = None) -> np.ndarray:
@@ -312,7 +320,13 @@ class Planner:
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
                          arm_state: ArmState, pour_point_goal_m=None) -> tuple[_Attempt, int]:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
-        it follows longest; and how many candidates were tried."""
+        it follows longest; and how many candidates were tried.
+
+        The (candidate, reference) pairs go to the IK in batches of :data:`SEARCH_BATCH_PAIRS`
+        pairs, then all the rest: the selected candidate with the configured pose reference alone
+        (the usual case ends there), the next few, then every other pair at once. Each path's IK
+        is independent of the others in its batch (bit for bit), so the answer is the one trying
+        the pairs one by one gives, in a fraction of the time (``benchmarks/bench_feasibility.py``)."""
         cfg = self.config
         order = np.argsort(plan.scores, kind="stable") if cfg.use_selection else np.arange(len(candidates))
         order = order[:max(1, cfg.feasibility_max_candidates)]
@@ -329,55 +343,84 @@ class Planner:
         # a generated, not quite rigid, track reads differently with either pose estimate;
         # either is its motion
         references = [cfg.pose_reference] + [r for r in POSE_REFERENCES if r != cfg.pose_reference]
-        best, tried = None, 0
-        for tried, index in enumerate(order, start=1):
-            for reference in references:
-                if index == plan.index and reference == cfg.pose_reference:
-                    plan_i, poses_i = plan, poses
-                else:
-                    plan_i = self.select(candidates, target_cup, stats, int(index), reference)
-                    poses_i = self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m)
-                attempt = self._follow(plan_i, poses_i, reference, world_displacements(poses_i, cup_centre), axis_xy,
-                                       arm_state, target_world, bottle_radius)
+        pairs = [(tried, int(index), reference) for tried, index in enumerate(order, start=1) for reference in references]
+
+        tracks = {plan.index: plan}  # one selected (smoothed, corrected) track per candidate, either reference
+
+        def path(index: int, reference: str):
+            if index == plan.index and reference == cfg.pose_reference:
+                return plan, poses, reference
+            if index in tracks:  # the same track, the other pose estimate
+                plan_i = dataclasses.replace(tracks[index], poses=g.poses_from_track(tracks[index].track, reference))
+            else:
+                plan_i = tracks[index] = self.select(candidates, target_cup, stats, index, reference, plan.features)
+            return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m), reference
+
+        follow = functools.partial(self._follow_batch, cup_centre=cup_centre, axis_xy=axis_xy, arm_state=arm_state,
+                                   target_world=target_world, held_radius_m=bottle_radius)
+        best, start = None, 0
+        for size in (*SEARCH_BATCH_PAIRS, len(pairs)):
+            batch = pairs[start:start + size]
+            if not batch:
+                break
+            start += len(batch)
+            for (tried, _, _), attempt in zip(batch, follow([path(index, reference) for _, index, reference in batch])):
                 if attempt.feasible:  # a shorter feasible path beats a longer one the arm cannot finish
                     return attempt, tried
                 if best is None or attempt.reach > best.reach:
                     best = attempt
-        return best, tried
+        return best, pairs[-1][0]
 
-    def _follow(self, plan: Plan, poses, reference: str, D_world, axis_xy, arm_state: ArmState, target_world,
-                held_radius_m: float) -> _Attempt:
-        """IK of the arm's tool along D_world (K, 4, 4) and each spin of it about the bottle axis
-        (one batch); the first feasible spin, else the one followed longest. With
+    def _follow_batch(self, paths, *, cup_centre, axis_xy, arm_state: ArmState, target_world,
+                      held_radius_m: float) -> list[_Attempt]:
+        """IK of the arm's tool along each path's D_world (K_i, 4, 4) and each spin of it about the
+        bottle axis, all in one :func:`track_ik` batch (paths shorter than the longest are padded
+        with their last pose; the padding is cut off again); per path the first feasible spin,
+        else the one followed longest. ``paths``: (plan, poses, pose reference) triples. With
         ``feasibility_target_clearance_m``, a path also fails where the arm comes that close to
         the target object's cloud ``target_world`` (N, 3) (:func:`target_clearance_failures`)."""
         cfg = self.config
-        spins = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
-                             for a in cfg.feasibility_spins_deg if a != 0]
-        Ds = np.stack(spins)
+        Ds = []
+        for _, poses, _ in paths:
+            D_world = world_displacements(poses, cup_centre)
+            Ds.append(np.stack([D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
+                                            for a in cfg.feasibility_spins_deg if a != 0]))
+        lengths = [D.shape[1] for D in Ds]
+        K, S = max(lengths), Ds[0].shape[0]
+        batch = np.concatenate([np.concatenate([D, np.repeat(D[:, -1:], K - D.shape[1], axis=1)], axis=1) for D in Ds])
         q0, T_tool0 = arm_state.q_rad, arm_state.T_base_tool
         spin_axis = None
         if cfg.feasibility_free_spin:  # the bottle's vertical axis at the first frame, in the tool frame
             T_tool_base = np.linalg.inv(T_tool0)
             spin_axis = (T_tool_base[:3, :3] @ np.array([axis_xy[0], axis_xy[1], T_tool0[2, 3]]) + T_tool_base[:3, 3],
                          T_tool_base[:3, :3] @ np.array([0.0, 0.0, 1.0]))
-        ik = track_ik(self.arm, Ds @ T_tool0, q0, tool_offset_from_observation(self.arm, q0, T_tool0),
-                      min_margin_rad=math.radians(cfg.feasibility_min_margin_deg), spin_axis_tool=spin_axis,
-                      floor_clearance_m=cfg.feasibility_floor_clearance_m)
+        min_margin = math.radians(cfg.feasibility_min_margin_deg)
+        ik_all = track_ik(self.arm, batch @ T_tool0, q0, tool_offset_from_observation(self.arm, q0, T_tool0),
+                          min_margin_rad=min_margin, spin_axis_tool=spin_axis,
+                          floor_clearance_m=cfg.feasibility_floor_clearance_m)
+        clash_all = None
         if cfg.feasibility_target_clearance_m is not None:
-            tool_points = (ik.tool_poses if spin_axis is not None else Ds @ T_tool0)[..., :3, 3]
-            clash = target_clearance_failures(self.arm, ik.q, tool_points, target_world,
-                                              clearance_m=cfg.feasibility_target_clearance_m,
-                                              held_radius_m=held_radius_m)
-            first = np.where((ik.first_failure < 0) | ((clash >= 0) & (clash < ik.first_failure)), clash,
-                             ik.first_failure)
-            ik = dataclasses.replace(ik, first_failure=first)
-        ok = np.nonzero(ik.feasible)[0]
-        if ok.size:
-            k, reach = int(ok[0]), len(poses)
-        else:
-            k = int(np.argmax(ik.first_failure))
-            reach = int(ik.first_failure[k])
-        D = Ds[k] if spin_axis is None else ik.tool_poses[k] @ np.linalg.inv(T_tool0)  # with the spin the IK chose
-        return _Attempt(feasible=bool(ok.size), reach=reach, plan=plan, poses=poses, D_world=D, ik=ik, spin_index=k,
-                        pose_reference=reference)
+            tool_points = (ik_all.tool_poses if spin_axis is not None else batch @ T_tool0)[..., :3, 3]
+            clash_all = target_clearance_failures(self.arm, ik_all.q, tool_points, target_world,
+                                                  clearance_m=cfg.feasibility_target_clearance_m,
+                                                  held_radius_m=held_radius_m, per_step=True)
+        attempts = []
+        for i, ((plan, poses, reference), D, length) in enumerate(zip(paths, Ds, lengths)):
+            rows = slice(i * S, (i + 1) * S)
+            ik = ik_all.restricted(rows, length, min_margin)
+            if clash_all is not None:
+                hit = clash_all[rows, :length]
+                clash = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+                first = np.where((ik.first_failure < 0) | ((clash >= 0) & (clash < ik.first_failure)), clash,
+                                 ik.first_failure)
+                ik = dataclasses.replace(ik, first_failure=first)
+            ok = np.nonzero(ik.feasible)[0]
+            if ok.size:
+                k, reach = int(ok[0]), len(poses)
+            else:
+                k = int(np.argmax(ik.first_failure))
+                reach = int(ik.first_failure[k])
+            D_k = D[k] if spin_axis is None else ik.tool_poses[k] @ np.linalg.inv(T_tool0)  # with the spin the IK chose
+            attempts.append(_Attempt(feasible=bool(ok.size), reach=reach, plan=plan, poses=poses, D_world=D_k, ik=ik,
+                                     spin_index=k, pose_reference=reference))
+        return attempts

@@ -107,6 +107,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
             self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
         self.statistics = ParticleStatistics(config.action_labels)
+        self._reach_checked: set[int] = set()  # dataset indices of the training tracks _check_rigid_reach passed
         if dataset_stats is not None:
             self.statistics.set_bounds_from_dataset_stats(dataset_stats, config)
         if dataset_meta is not None:
@@ -172,7 +173,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         labels = one_hot_labels(cfg, batch.get(TASK), traj.shape[0], traj.device)
         traj, moving, target = traj.float(), moving.float(), target.float()
         if cfg.trajectory_representation == "rigid":
-            self._check_rigid_reach(traj)
+            self._check_rigid_reach(traj, batch.get("index"))
         if self.training and cfg.augment:
             traj, moving, target = aug.augment_training_sample(traj, moving, target, cfg)
         if cfg.random_point_order:
@@ -220,10 +221,18 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         """Metres per unit of a rigid sample's centroid displacement (3,): ``rigid_translation_scale_m``."""
         return torch.as_tensor(self.config.rigid_translation_scale_m).to(like)
 
-    def _check_rigid_reach(self, traj: Tensor) -> None:
+    def _check_rigid_reach(self, traj: Tensor, index: Tensor | None = None) -> None:
         """Refuse a training track (B, T, N, 3), before augmentation, whose reference point's displacement
         the rigid sample's clip range cannot hold (sampling would clamp it). The augmentation's rotation
-        and up-scaling may carry a displacement a little past it; sampling clips that to the range."""
+        and up-scaling may carry a displacement a little past it; sampling clips that to the range.
+        ``index`` (B,): the tracks' dataset indices; a track is checked the first time it is seen
+        (the check costs as much as a twelfth of a training step and its answer never changes)."""
+        if index is not None:
+            ids = [int(i) for i in torch.as_tensor(index).reshape(-1)]
+            new = [k for k, i in enumerate(ids) if i not in self._reach_checked]
+            if not new:
+                return
+            traj = traj[new]
         _, d = rigid_motion.reference_displacements(traj, self.config.rigid_reference_point)  # (B, T, 3)
         reach = (d.abs() / self._translation_scale(traj)).amax(dim=(0, 1))
         if self.config.clip_sample and float(reach.max()) > self.config.clip_sample_range:
@@ -234,6 +243,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                 f"rigid_translation_scale_m="
                 f"{tuple(float(v) for v in scale)} m, beyond the sample's clip range; pass "
                 f"--policy.rigid_translation_scale_m='[{need[0]:.2f}, {need[1]:.2f}, {need[2]:.2f}]'")
+        if index is not None:
+            self._reach_checked.update(ids[k] for k in new)
 
     def prepare_observation(self, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Env clouds (B, n ≥ 3, 3) world frame → model inputs (B, N, 3) cup frame + cup centres (B, 3).
@@ -365,6 +376,13 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                 servo.observe(cup, bottle, tool)
         actions = np.stack([servo.next_action() for servo in self.servos])
         return torch.as_tensor(actions, device=self._plan_actions.device)
+
+    @property
+    def plan_executed(self) -> bool:
+        """Whether every scene's plan has been commanded to its last frame (what follows holds it)."""
+        if self.config.replan_hz > 0:
+            return self.servos is not None and all(servo.finished for servo in self.servos)
+        return self._plan_actions is not None and self._calls >= self._plan_actions.shape[1] - 1
 
     def _hold(self, batch) -> Tensor:
         """Identity displacements (B, 7): the object stays where it was at the first frame."""

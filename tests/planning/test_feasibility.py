@@ -67,6 +67,37 @@ def test_batches_are_independent():
     assert both.feasible.tolist() == [True, False]
 
 
+@pytest.mark.parametrize("free_spin", [False, True])
+def test_each_path_solves_as_it_would_alone_bit_for_bit(free_spin):
+    """The planner batches (candidate, pose reference) pairs of different lengths into one IK
+    call: a path's numbers must not depend on the other paths in the batch, nor on padding it
+    with more steps (TrackIK.restricted cuts the padding off)."""
+    arm, q0, path = home_path("kinova", K=30)
+    far, turned = path.copy(), path.copy()
+    far[0, :, 0, 3] += np.linspace(0.0, 1.5, path.shape[1])  # fails part-way
+    turned[0, :, :3, :3] = np.einsum("kij,jl->kil", g_rotz(np.linspace(0.0, 2.5, path.shape[1])), path[0, 0, :3, :3])
+    padded = np.concatenate([path, np.repeat(path[:, -1:], 12, axis=1)], axis=1)
+    kw = {"spin_axis_tool": (np.zeros(3), np.array([0.0, 0.0, 1.0]))} if free_spin else {}
+    kw["floor_clearance_m"] = 0.05
+    alone = [track_ik(arm, p, q0, TOOL, **kw) for p in (path, far, turned)]
+    batch = track_ik(arm, np.concatenate([np.concatenate([far, turned], axis=1)[:, :42], padded,
+                                          np.concatenate([turned, far], axis=1)[:, :42]]), q0, TOOL, **kw)
+    margin = math.radians(2.0)
+    for ik, rows in ((alone[0], slice(1, 2)), (alone[1], slice(0, 1)), (alone[2], slice(2, 3))):
+        cut = batch.restricted(rows, 30, margin)
+        for field in ("q", "reached", "margin_rad", "first_failure", "spin_rad", "tool_poses", "above_floor"):
+            a, b = getattr(ik, field), getattr(cut, field)
+            assert (a is None and b is None) or np.array_equal(a, b), field
+    assert alone[0].feasible[0] and not alone[1].feasible[0]
+
+
+def g_rotz(angles_rad):
+    c, s = np.cos(angles_rad), np.sin(angles_rad)
+    R = np.zeros((len(angles_rad), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1.0
+    return R
+
+
 def test_bad_inputs_raise():
     arm, q0, path = home_path("franka")
     with pytest.raises(GeometryError, match="B, K, 4, 4"):

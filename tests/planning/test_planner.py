@@ -133,21 +133,47 @@ def test_the_first_feasible_attempt_is_executed_even_when_an_infeasible_one_reac
             super().__init__(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=3))
             self.outcomes = iter(outcomes)
 
-        def _follow(self, plan, poses, reference, D_world, axis_xy, arm_state, target_world, held_radius_m):
-            feasible, reach = next(self.outcomes)
-            ik = planner_module.TrackIK(q=np.zeros((1, len(poses), 7)), reached=np.ones((1, len(poses)), bool),
-                                        margin_rad=np.ones((1, len(poses))),
-                                        first_failure=np.array([-1 if feasible else reach]))
-            return planner_module._Attempt(feasible=feasible, reach=reach, plan=plan, poses=poses, D_world=D_world, ik=ik,
-                                           spin_index=0, pose_reference=reference)
+        def _follow_batch(self, paths, **kw):
+            attempts = []
+            for plan, poses, reference in paths:
+                feasible, reach = next(self.outcomes)
+                ik = planner_module.TrackIK(q=np.zeros((1, len(poses), 7)), reached=np.ones((1, len(poses)), bool),
+                                            margin_rad=np.ones((1, len(poses))),
+                                            first_failure=np.array([-1 if feasible else reach]))
+                attempts.append(planner_module._Attempt(feasible=feasible, reach=reach, plan=plan, poses=poses,
+                                                        D_world=planner_module.world_displacements(
+                                                            poses, kw["cup_centre"]), ik=ik, spin_index=0, pose_reference=reference))
+            return attempts
 
     state = ArmState(q_rad=FRANKA_HOME_RAD, T_base_tool=np.eye(4))
-    planner = ScriptedArm([(False, 500), (True, 100)])
+    planner = ScriptedArm([(False, 500), (True, 100)] + [(False, 10)] * 4)
     res = _plan(planner, scene, state)
     assert res.feasibility.feasible and res.feasibility.tried == 1 and res.feasibility.pose_reference == "previous"
     planner = ScriptedArm([(False, 50), (False, 80)] + [(False, 10)] * 4)
     res = _plan(planner, scene, state)
     assert not res.feasibility.feasible and res.feasibility.tried == 3 and res.feasibility.first_failure == 80
+
+
+def test_the_batched_search_executes_what_trying_pairs_one_by_one_does(scene, monkeypatch):
+    """The feasibility search batches its (candidate, pose reference) pairs (SEARCH_BATCH_PAIRS);
+    one pair per batch is the plain sequential search: both must execute the same plan, bit for bit."""
+    from lerobot_particle.planning import planner as planner_module
+
+    arm = get_arm("franka")
+    T_tool, _ = tool_pose_and_jacobian(arm, FRANKA_HOME_RAD[None], TOOL)
+    state = ArmState(q_rad=FRANKA_HOME_RAD, T_base_tool=T_tool[0])
+    offset = T_tool[0, :3, 3] - (scene["moving"].mean(axis=0) + scene["centre"])
+    shifted = {**scene, "centre": scene["centre"] + offset}
+    # a margin so wide that the first pairs fail: the search goes on to the later batches
+    cfg = PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=6, feasibility_min_margin_deg=20.0)
+    batched = _plan(Planner(cfg), shifted, state)
+    monkeypatch.setattr(planner_module, "SEARCH_BATCH_PAIRS", (1,) * 12)
+    sequential = _plan(Planner(cfg), shifted, state)
+    assert batched.feasibility.tried > 1
+    np.testing.assert_array_equal(batched.poses_world, sequential.poses_world)
+    for field in ("feasible", "tried", "pose_reference", "spin_deg", "first_failure", "min_margin_rad"):
+        assert getattr(batched.feasibility, field) == getattr(sequential.feasibility, field), field
+    np.testing.assert_array_equal(batched.feasibility.q_end, sequential.feasibility.q_end)
 
 
 def test_selection_conditioned_on_the_initial_distance_uses_the_stats_at_that_distance(scene):
@@ -218,8 +244,9 @@ def test_the_spin_axis_through_the_tool_point(scene, monkeypatch):
     offset = T_tool[0, :3, 3] - (scene["moving"].mean(axis=0) + scene["centre"])
     shifted = {**scene, "centre": scene["centre"] + offset}
     seen = []
-    follow = Planner._follow
-    monkeypatch.setattr(Planner, "_follow", lambda self, *a: seen.append(np.array(a[4])) or follow(self, *a))
+    follow = Planner._follow_batch
+    monkeypatch.setattr(Planner, "_follow_batch", lambda self, paths, **kw: seen.append(np.array(kw["axis_xy"]))
+                        or follow(self, paths, **kw))
     for axis in ("tool", "cloud"):
         _plan(Planner(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=1, feasibility_spin_axis=axis)),
               shifted, state)

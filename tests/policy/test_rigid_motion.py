@@ -101,6 +101,32 @@ def test_the_rigid_translation_scale_sets_the_sample_units_and_refuses_what_it_c
             ParticleDiffusionConfig(device="cpu", rigid_translation_scale_m=bad)
 
 
+def test_each_training_track_is_checked_for_reach_once(tiny_meta, monkeypatch):
+    """The reach check runs on the tracks a batch's ``index`` has not shown before; a new track
+    beyond the clip range is still refused."""
+    from policy_helpers import make_tiny_policy
+    from test_policy import _batch
+
+    from lerobot_particle.policy import ParticlePolicyError
+
+    policy = make_tiny_policy(tiny_meta, trajectory_representation="rigid", augment=False)
+    checked = []
+    reference_displacements = rm.reference_displacements
+    monkeypatch.setattr(rm, "reference_displacements", lambda track, *a: checked.append(len(track))
+                        or reference_displacements(track, *a))
+    track = _batch(tiny_meta, (0, 1, 2))["action"].double()
+    policy._check_rigid_reach(track, torch.tensor([0, 1, 2]))
+    policy._check_rigid_reach(track, torch.tensor([2, 1, 0]))  # all seen: not checked again
+    policy._check_rigid_reach(track[:2], torch.tensor([1, 7]))  # one new track
+    assert checked == [3, 1]
+    far = track.clone()
+    far[:, 1:] += 10.0  # metres: no scale holds it
+    with pytest.raises(ParticlePolicyError, match="rigid_translation_scale_m"):
+        policy._check_rigid_reach(far[:1], torch.tensor([8]))
+    with pytest.raises(ParticlePolicyError, match="rigid_translation_scale_m"):  # a refused track is not remembered
+        policy._check_rigid_reach(far[:1], torch.tensor([8]))
+
+
 def _rotation_to(direction):
     """A rotation taking +z to the unit vector ``direction``."""
     z = np.array([0.0, 0.0, 1.0])
