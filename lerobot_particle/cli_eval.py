@@ -204,7 +204,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--demos", type=int, default=50)
     p.add_argument("--val-demos", type=int, default=9)
-    p.add_argument("--train-steps", type=int, default=8000)
+    p.add_argument("--train-steps", type=int, default=6000)
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--grains", type=int, default=60)
     p.add_argument("--franka-configurations", nargs="*", default=None, help="default: all 24")
@@ -224,9 +224,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")
-    p.add_argument("--train-loader-workers", type=int, default=1,
-                   help="lerobot-train --num_workers (default 1: the next batch loads on another core while this "
-                        "one trains; 0: in the training process, as the checkpoints before this option were trained)")
+    p.add_argument("--train-loader-workers", type=int, default=0,
+                   help="lerobot-train --num_workers (default 0: in the training process; 1: the next batch loads on "
+                        "another core, which trains another, equally seeded, checkpoint)")
     p.set_defaults(func=_pipeline)
 
     p = sub.add_parser("human-eval", help="the scripted human demonstrator (the training data's) on the grid: its "

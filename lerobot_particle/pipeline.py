@@ -27,7 +27,9 @@ class PipelineConfig:
     seed: int = 0
     demos: int = 50
     val_demos: int = 9
-    train_steps: int = 8000
+    # 6000 since the main job had to fit 45 minutes on the 2-core CPU (8000 before: 32 min of training
+    # alone); what the 2000 steps less cost is measured on the same data and seed (README, docs/results.md)
+    train_steps: int = 6000
     batch_size: int = 16
     trials: int = 4
     grains: int = 60
@@ -47,12 +49,14 @@ class PipelineConfig:
     # worker processes of each grid evaluation (grid-eval --workers); None: one per CPU. The reports
     # are the same, trial for trial, for any number (seeded per trial)
     workers: int | None = None
-    # lerobot-train --num_workers: 1 loads the next batch (LeRobot turns each (100, 25, 3) track from
-    # nested lists into a tensor, a third of a step) on the second core while this one trains:
-    # 0.24 -> 0.175 s per step on the 2-core AMD EPYC. The data order is the same for any number
-    # (LeRobot's sampler is seeded), but torch's global RNG, which draws the noise, is not:
-    # 0 and 1 train different (equally seeded) checkpoints
-    train_loader_workers: int = 1
+    # lerobot-train --num_workers. 0 (the default): the batches load in the training process (LeRobot
+    # turns each (100, 25, 3) track from nested lists into a tensor: a third of a step), 0.24 s per
+    # step on the 2-core AMD EPYC, the same in every measurement. 1 loads them on the second core:
+    # 0.175 s per step in one measurement, 0.26-0.28 s in three later ones on the same machine (the
+    # training process then ran slower itself). The data order is the same for any number (LeRobot's
+    # sampler is seeded), torch's global RNG, which draws the noise, is not: 0 and 1 train different
+    # (equally seeded) checkpoints
+    train_loader_workers: int = 0
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
