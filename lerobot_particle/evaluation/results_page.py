@@ -44,6 +44,11 @@ EXPERIMENTS = {
     "clearances_kinova_grid": ("Kinova, all configurations, the planner's clearances", None,
                                "– (the thesis ran row 2 only)"),
     "clearances_ur5e_grid": ("UR5e, the planner's clearances", None, "– (not in the thesis)"),
+    # the main job's previous default, 8000 training steps (6000 since), the same data, seed and planner
+    "steps8000_franka_grid": ("Franka grid, the 8000-step checkpoint (the previous default)", 0.662,
+                              "Table 5.3: 51/77 = 66.2 %"),
+    "steps8000_kinova_row2": ("Kinova row 2, the 8000-step checkpoint", 0.625, "Table 5.7: 62.5 %"),
+    "steps8000_ur5e_grid": ("UR5e grid, the 8000-step checkpoint", None, "– (not in the thesis)"),
     # the same checkpoint and seeds without the pour-point correction (pour_point_correction=[]: the previous default)
     "ablation_no_pour_point": ("ablation: no pour-point correction (pour_point_correction=[])", 0.662,
                                "Table 5.3: 51/77 = 66.2 %"),
@@ -412,6 +417,9 @@ COMPARISONS = {
                     "cup_white", "cup_green", "cup_yellow", "bottle_tall", "off_grid")},
     "kinova_row2": ("franka_row2",),
     "ablation_no_pour_point": ("franka_grid",),
+    "steps8000_franka_grid": ("franka_grid",),
+    "steps8000_kinova_row2": ("kinova_row2",),
+    "steps8000_ur5e_grid": ("ur5e_grid",),
     "clearances_franka_grid": ("franka_grid",),
     "clearances_kinova_row2": ("kinova_row2",),
     "clearances_ur5e_grid": ("ur5e_grid",),
@@ -508,7 +516,9 @@ THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_er
 
 
 #: a second validation shown when ``<runs>/<folder>/validation.json`` exists: folder -> its heading
-OTHER_VALIDATIONS = {"points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
+OTHER_VALIDATIONS = {"steps8000_validation": "the 8000-step checkpoint (the previous default), the same data, "
+                                             "held-out split and seed",
+                     "points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
                                           "and seed",
                      "knots_validation": "the rigid model through 20 knots in time (sample_knots=20), same data and "
                                          "seed",
