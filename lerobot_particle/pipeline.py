@@ -28,7 +28,7 @@ class PipelineConfig:
     demos: int = 50
     val_demos: int = 9
     # 6000 since the main job had to fit 45 minutes on the 2-core CPU (8000 before: 32 min of training
-    # alone); what the 2000 steps less cost is measured on the same data and seed (README, docs/results.md)
+    # alone); what the 2000 steps less cost, on the same data and seed: docs/results/main_job_6000.md
     train_steps: int = 6000
     batch_size: int = 16
     trials: int = 4
