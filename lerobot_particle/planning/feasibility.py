@@ -19,6 +19,11 @@ from ..geometry import GeometryError
 from .kinematics import ArmKinematics, forward_kinematics, joint_positions, tool_pose_and_jacobian
 
 
+def first_true(mask: np.ndarray) -> np.ndarray:
+    """(B,) the first index along the last axis where ``mask`` (B, K) is True, -1 where it never is."""
+    return np.where(mask.any(axis=1), mask.argmax(axis=1), -1)
+
+
 @dataclass(frozen=True)
 class TrackIK:
     """IK along B paths of K tool poses: joint angles ``q`` (B, K, n) rad, ``reached`` (B, K),
@@ -46,7 +51,7 @@ class TrackIK:
         bad = ~cut["reached"] | (cut["margin_rad"] < min_margin_rad)
         if cut["above_floor"] is not None:
             bad |= ~cut["above_floor"]
-        return TrackIK(**cut, first_failure=np.where(bad.any(axis=1), bad.argmax(axis=1), -1))
+        return TrackIK(**cut, first_failure=first_true(bad))
 
 
 def tool_offset_from_observation(arm: ArmKinematics, q, T_base_tool) -> np.ndarray:
@@ -188,8 +193,7 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
     bad = ~reached | (margin < min_margin_rad)
     if floor_clearance_m is not None:
         bad |= ~above_floor
-    first = np.where(bad.any(axis=1), bad.argmax(axis=1), -1)
-    return TrackIK(q=qs, reached=reached, margin_rad=margin, first_failure=first,
+    return TrackIK(q=qs, reached=reached, margin_rad=margin, first_failure=first_true(bad),
                    spin_rad=phis if free_spin else None, tool_poses=reached_poses if free_spin else None,
                    above_floor=above_floor if floor_clearance_m is not None else None)
 
@@ -240,6 +244,4 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     points = np.concatenate([joints, hand], axis=2)
     inside = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
               & (points[..., 2] < top + clearance_m)).any(axis=2)  # (B, K)
-    if per_step:
-        return inside
-    return np.where(inside.any(axis=1), inside.argmax(axis=1), -1)
+    return inside if per_step else first_true(inside)

@@ -22,7 +22,7 @@ from .. import geometry as g
 from ..geometry import FeatureStats
 from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_quaternion, translated
 from .actions import displacement_actions, world_displacements
-from .feasibility import TrackIK, target_clearance_failures, tool_offset_from_observation, track_ik
+from .feasibility import TrackIK, first_true, target_clearance_failures, tool_offset_from_observation, track_ik
 from .kinematics import DEFAULT_TOOL_FRAME, load_arm
 from .plan import CORRECTION_TARGETS, Plan, plan_from_candidates
 
@@ -409,8 +409,7 @@ class Planner:
             rows = slice(i * S, (i + 1) * S)
             ik = ik_all.restricted(rows, length, min_margin)
             if clash_all is not None:
-                hit = clash_all[rows, :length]
-                clash = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
+                clash = first_true(clash_all[rows, :length])
                 first = np.where((ik.first_failure < 0) | ((clash >= 0) & (clash < ik.first_failure)), clash,
                                  ik.first_failure)
                 ik = dataclasses.replace(ik, first_failure=first)
