@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 
@@ -15,10 +16,12 @@ def _collect(args) -> int:
     noise = TrackerNoise(depth_std_at_1m_m=args.depth_noise, drift_std_m=args.drift, lost_track_fraction=args.lost_tracks)
     cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
                         configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter)
-    ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite, workers=workers)
     rate = 60.0 * cfg.num_demos / max(stats["seconds"], 1e-9)
     print(f"Wrote {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) to {args.output} "
-          f"in {stats['seconds']:.1f} s ({rate:.1f} demos/min); demonstrator outcomes {stats['outcomes']}")
+          f"in {stats['seconds']:.1f} s ({rate:.1f} demos/min, {stats['workers']} worker process(es)); "
+          f"demonstrator outcomes {stats['outcomes']}")
     print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
     print(counts_table(load_raw_meta(args.output).invalid or {}, INVALID_COLUMNS))
     return 0
@@ -86,6 +89,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std at 1 m (m)")
     p.add_argument("--drift", type=float, default=0.0005, help="tracker drift per frame (m)")
     p.add_argument("--lost-tracks", type=float, default=0.03, help="fraction of particles that slip off the object")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes that record demonstrations (default: one per CPU; 1: this process). The dataset is "
+                        "the same for any number: each demonstration has its own seeds")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_collect)
 

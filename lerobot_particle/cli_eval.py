@@ -219,8 +219,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "bottle's symmetry axis level with its centroid (default), the point on that axis halfway "
                         "between the cloud's ends, or the observed cloud's centroid")
     p.add_argument("--workers", type=int, default=None,
-                   help="worker processes of each grid evaluation (grid-eval --workers; default: one per CPU); "
-                        "the reports are the same, trial for trial, for any number")
+                   help="worker processes of collect and of each grid evaluation (collect / grid-eval --workers; "
+                        "default: one per CPU); the dataset and the reports are the same for any number")
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")

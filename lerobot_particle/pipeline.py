@@ -46,8 +46,8 @@ class PipelineConfig:
     # what the generated rigid motion turns about (--policy.rigid_reference): "centroid" (the observed
     # cloud's) or "axis" (on the bottle's symmetry axis; policy/rigid_motion.py)
     rigid_reference: str = "axis"
-    # worker processes of each grid evaluation (grid-eval --workers); None: one per CPU. The reports
-    # are the same, trial for trial, for any number (seeded per trial)
+    # worker processes of collect and of each grid evaluation (collect / grid-eval --workers); None: one
+    # per CPU. The dataset and the reports are the same for any number (seeded per demonstration, per trial)
     workers: int | None = None
     # lerobot-train --num_workers. 0 (the default): the batches load in the training process (LeRobot
     # turns each (100, 25, 3) track from nested lists into a tensor: a third of a step), 0.24 s per
@@ -132,6 +132,7 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
     if not (cfg.resume and raw.exists()):
         times["collect_s"] = _run([particle, "collect", "--output", str(raw), "--demos", str(cfg.demos),
                                    "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
+                                   f"--workers={cfg.workers or os.cpu_count() or 1}",
                                    *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)])],
                                   logs / "collect.log")
     if not (cfg.resume and prepared.exists()):

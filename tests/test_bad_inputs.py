@@ -446,6 +446,7 @@ CASES = [
     Case("collect-demos-negative", COLLECT[:3] + ["--demos", "-2"], ("--demos", "-2")),
     Case("collect-seed-negative", COLLECT + ["--seed", "-1"], ("--seed", "-1")),
     Case("collect-grains-0", COLLECT + ["--grains", "0"], ("--grains", "0")),
+    Case("collect-workers-0", COLLECT + ["--workers", "0"], ("--workers", "0")),
     Case("collect-grains-negative", COLLECT + ["--grains", "-5"], ("--grains", "-5")),
     Case("collect-cup-unknown", COLLECT + ["--cup", "mug"], ("--cup", "mug")),
     Case("collect-bottle-unknown", COLLECT + ["--bottle", "jug"], ("--bottle", "jug")),

@@ -4,6 +4,11 @@ Each demonstration: a random configuration of the 24-cell grid; the first frame'
 segmentation gives the object masks; particles are seeded on a grid inside each mask and
 lifted with noisy depth; the :class:`~lerobot_particle.sim.tracker.SimulatedTracker`
 follows them; each frame carries the demonstrator's phase label.
+
+Demonstration ``i`` draws everything random (its configuration, the depth and tracker noise)
+from its own generator, :func:`demo_rng` ``(seed, i)``, and resets the env with its own seed:
+it is the same whichever process records it and however many demonstrations are collected,
+so ``--workers`` spreads the demonstrations over processes without changing the dataset.
 """
 
 from __future__ import annotations
@@ -73,6 +78,16 @@ def camera_model(env) -> CameraModel:
                        width=info["width"], height=info["height"])
 
 
+def demo_rng(seed: int, index: int) -> np.random.Generator:
+    """The random generator of demonstration ``index`` of a collection with ``seed``."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), int(index)]))
+
+
+def demo_env_seed(seed: int, index: int) -> int:
+    """The env-reset seed of demonstration ``index`` (the demonstrator's motion and the scene)."""
+    return int(seed) * 100_003 + int(index)
+
+
 def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, configuration) -> RawEpisode:
     """Run one human demonstration and track its objects."""
     import gym_pour
@@ -117,51 +132,95 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
                             "outcome": info.get("outcome"), "grains": info.get("grains")})
 
 
-def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pour_human_raw", overwrite: bool = False,
-                        progress: bool = True):
-    """Collect ``cfg.num_demos`` demonstrations into a raw particle-track dataset at ``output``."""
+def record_demo_at(env, cfg: CollectConfig, configs: list, index: int) -> RawEpisode:
+    """Demonstration ``index`` of the collection ``cfg``: its configuration and noise from
+    :func:`demo_rng`, its env seed from :func:`demo_env_seed`."""
+    rng = demo_rng(cfg.seed, index)
+    configuration = configs[int(rng.integers(len(configs)))]
+    return record_demo(env, rng, cfg, demo_env_seed(cfg.seed, index), configuration)
+
+
+def _make_env(cfg: CollectConfig):
     import gymnasium as gym
 
+    import gym_pour  # noqa: F401  (registers the envs)
+
+    return gym.make("gym_pour/PourHuman-v0", image_size=tuple(cfg.image_hw), obs_every=0)
+
+
+_WORKER: tuple | None = None  # (env, cfg, configs) of a worker process
+
+
+def _init_worker(cfg: CollectConfig, configs: list) -> None:
+    global _WORKER
+    _WORKER = (_make_env(cfg), cfg, configs)
+
+
+def _worker_record(index: int) -> RawEpisode:
+    env, cfg, configs = _WORKER
+    return record_demo_at(env, cfg, configs, index)
+
+
+def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pour_human_raw", overwrite: bool = False,
+                        progress: bool = True, workers: int = 1):
+    """Collect ``cfg.num_demos`` demonstrations into a raw particle-track dataset at ``output``.
+
+    ``workers``: processes that record demonstrations (1: this process); the dataset is the
+    same for any number (each demonstration has its own seeds, :func:`demo_rng`)."""
     import gym_pour
 
     # everything checkable is checked before the simulator starts
     check_repo_id(repo_id)
     check_output(output, overwrite)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ParticleDataError(f"workers (--workers) {workers!r}: expected an integer >= 1")
     for name in cfg.configurations or ():
         gym_pour.get_configuration(name)  # PourEnvError listing the valid names
     for what, name, valid in (("cup", cfg.cup, gym_pour.CUP_VARIANTS), ("bottle", cfg.bottle, gym_pour.BOTTLE_VARIANTS)):
         if name not in valid:
             raise ParticleDataError(f"{what} (--{what}) {name!r}: unknown; valid: {sorted(valid)}")
-    configs = cfg.configurations or gym_pour.configuration_names()
-    env = gym.make("gym_pour/PourHuman-v0", image_size=tuple(cfg.image_hw), obs_every=0)
-    rng = np.random.default_rng(cfg.seed)
-    camera = camera_model(env)
+    configs = list(cfg.configurations or gym_pour.configuration_names())
+    env = _make_env(cfg)
+    camera, fps = camera_model(env), int(env.metadata["render_fps"])
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.num_demos, desc="human demos", unit="demo")
-    stats = {"outcomes": {}, "seconds": 0.0}
+    stats = {"outcomes": {}, "seconds": 0.0, "workers": min(int(workers), cfg.num_demos)}
     t0 = time.perf_counter()
+    pool = None
+    if stats["workers"] > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        env.close()  # the workers simulate; this process only writes
+        pool = ProcessPoolExecutor(stats["workers"], mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(cfg, configs))
+        recorded = pool.map(_worker_record, range(cfg.num_demos))  # in order, as they are written
+    else:
+        recorded = (record_demo_at(env, cfg, configs, i) for i in range(cfg.num_demos))
 
     def episodes():
-        for i in range(cfg.num_demos):
-            configuration = configs[int(rng.integers(len(configs)))]
-            ep = record_demo(env, rng, cfg, cfg.seed * 100_003 + i, configuration)
+        for ep in recorded:
             stats["outcomes"][ep.info["outcome"]] = stats["outcomes"].get(ep.info["outcome"], 0) + 1
             yield ep
 
     source = {"kind": "simulation", "env": "gym_pour/PourHuman-v0", "tracker": "SimulatedTracker",
-              "noise": cfg.noise.to_dict(), "seed": cfg.seed, "n_grains": cfg.n_grains, "cup": cfg.cup,
+              "noise": cfg.noise.to_dict(), "seed": cfg.seed, "seeding": "per demonstration",
+              "n_grains": cfg.n_grains, "cup": cfg.cup,
               "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),
               "segmenter": "LabelSegmenter (simulator segmentation)"}
     try:
         ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
-                               fps=int(env.metadata["render_fps"]), overwrite=overwrite,
+                               fps=fps, overwrite=overwrite,
                                on_episode=(lambda k: bar.update(1)) if bar else None)
     finally:
         if bar:
             bar.close()
-        env.close()
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+        else:
+            env.close()
     stats["seconds"] = time.perf_counter() - t0
     return ds, stats

@@ -21,11 +21,30 @@ ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_
 def collected(tmp_path_factory):
     root = tmp_path_factory.mktemp("collect")
     raw = root / "raw"
-    out = subprocess.run(CLI + ["collect", "--output", str(raw), "--demos", "4", "--seed", "5", "--grains", "20"],
-                         capture_output=True, text=True, env=ENV, timeout=600)
+    out = subprocess.run(CLI + ["collect", "--output", str(raw), "--demos", "4", "--seed", "5", "--grains", "20",
+                                "--workers", "2"], capture_output=True, text=True, env=ENV, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "Wrote 4 demonstrations" in out.stdout
+    assert "Wrote 4 demonstrations" in out.stdout and "2 worker process(es)" in out.stdout
     return root, raw
+
+
+def test_each_demonstration_is_the_same_for_any_workers_and_count(collected, tmp_path):
+    """Demonstration i depends on (seed, i) only: 3 demos recorded in this process are the first
+    3 of the 4 recorded by 2 worker processes, number for number."""
+    _, raw = collected
+    alone = tmp_path / "raw"
+    out = subprocess.run(CLI + ["collect", "--output", str(alone), "--demos", "3", "--seed", "5", "--grains", "20",
+                                "--workers", "1"], capture_output=True, text=True, env=ENV, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    _, four = load_raw_episodes(raw)
+    _, three = load_raw_episodes(alone)
+    assert len(three) == 3
+    for a, b in zip(three, four[:3], strict=True):
+        assert a.phases == b.phases
+        for name in ("bottle", "cup"):
+            np.testing.assert_array_equal(a.valid[name], b.valid[name])
+            np.testing.assert_array_equal(a.tracks[name], b.tracks[name])
+    assert not np.array_equal(four[0].tracks["cup"][0], four[1].tracks["cup"][0], equal_nan=True)  # demos differ
 
 
 def test_collect_writes_an_honest_raw_dataset(collected):
