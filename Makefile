@@ -1,7 +1,9 @@
 # Two commands for a newcomer: `make demo` (the main job) and `make test` (the tests).
 # Both bootstrap .venv with a Python >= 3.12 on first use.
-# The main job: collect human demos -> prepare -> lerobot-train -> grid-eval Franka + Kinova.
+# The main job: collect human demos -> prepare -> lerobot-train -> grid-eval on the Franka, the Kinova (row 2) and the UR5e.
 # RUNS=runs/main and DEMO_FLAGS (e.g. --train-steps 2000 --resume) can be overridden.
+# Name configurations in DEMO_FLAGS as A1-B1, not A1->B1 (the shell would read '>' as a redirect):
+#   make demo DEMO_FLAGS="--franka-configurations A1-B1 A2-C2"
 
 VENV    := .venv
 PY      := $(VENV)/bin/python

@@ -199,7 +199,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_run_options(p)
     p.set_defaults(func=_closed_loop_eval)
 
-    p = sub.add_parser("pipeline", help="the main job: collect -> prepare -> lerobot-train -> grid-eval Franka + Kinova")
+    p = sub.add_parser("pipeline", help="the main job: collect -> prepare -> lerobot-train -> grid-eval on the Franka, "
+                                        "the Kinova (row 2) and the UR5e")
     p.add_argument("--output", default="runs/main")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--demos", type=int, default=50)

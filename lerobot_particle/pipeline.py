@@ -183,7 +183,9 @@ def run_pipeline(cfg: PipelineConfig) -> dict:
         times[f"{name}_s"] = _run(cmd, logs / f"{name}.log")
         reports[name] = json.loads((out / name / "report.json").read_text())
     times["total_s"] = time.perf_counter() - t_all
-    summary = {"config": asdict(cfg), "wall_times_s": times,
+    from .provenance import provenance
+
+    summary = {"config": asdict(cfg), "provenance": provenance(cfg.seed), "wall_times_s": times,
                "success": {k: r["summary"] for k, r in reports.items()}}
     (out / "pipeline.json").write_text(json.dumps(summary, indent=2))
     for name in reports:

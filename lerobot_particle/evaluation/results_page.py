@@ -49,6 +49,12 @@ EXPERIMENTS = {
                               "Table 5.3: 51/77 = 66.2 %"),
     "steps8000_kinova_row2": ("Kinova row 2, the 8000-step checkpoint", 0.625, "Table 5.7: 62.5 %"),
     "steps8000_ur5e_grid": ("UR5e grid, the 8000-step checkpoint", None, "– (not in the thesis)"),
+    # the main job on the demonstrations of the previous collect (one generator shared by all of them, in
+    # turn; each demonstration has its own since), the same steps, seed and planner
+    "shared_rng_franka_grid": ("Franka grid, the previous collect's demonstrations (one shared generator)", 0.662,
+                               "Table 5.3: 51/77 = 66.2 %"),
+    "shared_rng_kinova_row2": ("Kinova row 2, the previous collect's demonstrations", 0.625, "Table 5.7: 62.5 %"),
+    "shared_rng_ur5e_grid": ("UR5e grid, the previous collect's demonstrations", None, "– (not in the thesis)"),
     # the same checkpoint and seeds without the pour-point correction (pour_point_correction=[]: the previous default)
     "ablation_no_pour_point": ("ablation: no pour-point correction (pour_point_correction=[])", 0.662,
                                "Table 5.3: 51/77 = 66.2 %"),
@@ -420,6 +426,9 @@ COMPARISONS = {
     "steps8000_franka_grid": ("franka_grid",),
     "steps8000_kinova_row2": ("kinova_row2",),
     "steps8000_ur5e_grid": ("ur5e_grid",),
+    "shared_rng_franka_grid": ("franka_grid",),
+    "shared_rng_kinova_row2": ("kinova_row2",),
+    "shared_rng_ur5e_grid": ("ur5e_grid",),
     "clearances_franka_grid": ("franka_grid",),
     "clearances_kinova_row2": ("kinova_row2",),
     "clearances_ur5e_grid": ("ur5e_grid",),
@@ -518,6 +527,8 @@ THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_er
 #: a second validation shown when ``<runs>/<folder>/validation.json`` exists: folder -> its heading
 OTHER_VALIDATIONS = {"steps8000_validation": "the 8000-step checkpoint (the previous default), the same data, "
                                              "held-out split and seed",
+                     "shared_rng_validation": "the previous collect's demonstrations (one generator shared by all "
+                                              "of them), the same steps and seed, its own held-out split",
                      "points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
                                           "and seed",
                      "knots_validation": "the rigid model through 20 knots in time (sample_knots=20), same data and "
