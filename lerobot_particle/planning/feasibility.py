@@ -36,7 +36,8 @@ class TrackIK:
     first_failure: np.ndarray
     spin_rad: np.ndarray | None = None  # (B, K) the free spin about the object's axis (spin_axis_tool given)
     tool_poses: np.ndarray | None = None  # (B, K, 4, 4) the tool poses the joints reach (spin_axis_tool given)
-    above_floor: np.ndarray | None = None  # (B, K) elbow and wrist clear of the floor (floor_clearance_m given)
+    # (B, K) elbow and wrist clear of the floor (floor_clearance_m given); True from a path's first failure on
+    above_floor: np.ndarray | None = None
 
     @property
     def feasible(self) -> np.ndarray:
@@ -187,8 +188,10 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
         margin[:, k] = np.minimum(np.where(finite[:, 0], q - lim[:, 0], np.inf),
                                   np.where(finite[:, 1], lim[:, 1] - q, np.inf)).min(axis=1)
         failed |= ~reached[:, k] | (margin[:, k] < min_margin_rad)
-        if floor_clearance_m is not None:
-            above_floor[:, k] = (joint_positions(arm, q)[..., 2] >= floor_z - 1e-9).all(axis=1)
+        if floor_clearance_m is not None:  # the paths not failed yet (a failed path's later steps do not count)
+            alive = np.nonzero(~failed)[0]
+            if alive.size:
+                above_floor[alive, k] = (joint_positions(arm, q[alive])[..., 2] >= floor_z[alive] - 1e-9).all(axis=1)
             failed |= ~above_floor[:, k]
     bad = ~reached | (margin < min_margin_rad)
     if floor_clearance_m is not None:
@@ -203,10 +206,12 @@ HAND_POINT_SPACING_M = 0.03
 
 
 def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points, *, clearance_m: float,
-                              held_radius_m: float, per_step: bool = False) -> np.ndarray:
+                              held_radius_m: float, per_step: bool = False, checked: np.ndarray | None = None) -> np.ndarray:
     """The first step (B,) at which the arm comes within ``clearance_m`` of the target object
     (-1: never), for joint angles ``q`` (B, K, n) and tool points ``tool_points`` (B, K, 3), base
-    frame, metres; ``per_step``: instead, whether it does at each step (B, K).
+    frame, metres; ``per_step``: instead, whether it does at each step (B, K). ``checked`` (B, K)
+    bool: check only those steps (the others count as clear); each checked step's answer is the
+    one checking every step gives.
 
     The target (the cup) is its observed cloud ``target_points`` (N, 3) taken as an upright
     cylinder: the axis of a circle fitted to it (:func:`~lerobot_particle.geometry.vertical_axis_xy`),
@@ -233,15 +238,19 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
         axis_xy = centre
     radius = float(np.linalg.norm(target[:, :2] - axis_xy, axis=1).max())
     top = float(target[:, 2].max())
-    joints = joint_positions(arm, q.reshape(B * K, n)).reshape(B, K, -1, 3)
-    tool = np.asarray(tool_points, dtype=np.float64)[:, :, None, :]  # (B, K, 1, 3)
-    last = joints[:, :, -1:, :]
-    length = np.linalg.norm(last - tool, axis=-1, keepdims=True)  # (B, K, 1, 1)
-    skip = held_radius_m + 0.01
-    s = np.arange(skip, float(length.max()) + 1e-9, HAND_POINT_SPACING_M)  # distances from the tool point
-    frac = np.clip(s[None, None, :, None] / np.maximum(length, 1e-9), 0.0, 1.0)  # (B, K, S, 1)
-    hand = tool + frac * (last - tool)
-    points = np.concatenate([joints, hand], axis=2)
-    inside = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
-              & (points[..., 2] < top + clearance_m)).any(axis=2)  # (B, K)
+    checked = np.ones((B, K), dtype=bool) if checked is None else np.asarray(checked, dtype=bool)
+    inside = np.zeros((B, K), dtype=bool)
+    if checked.any():
+        joints = joint_positions(arm, q[checked])  # (C, J, 3): the checked steps only
+        tool = np.asarray(tool_points, dtype=np.float64)[checked][:, None, :]  # (C, 1, 3)
+        last = joints[:, -1:, :]
+        length = np.linalg.norm(last - tool, axis=-1, keepdims=True)  # (C, 1, 1)
+        skip = held_radius_m + 0.01
+        # distances from the tool point; beyond a step's own hand length its points are the last joint
+        s = np.arange(skip, float(length.max()) + 1e-9, HAND_POINT_SPACING_M)
+        frac = np.clip(s[None, :, None] / np.maximum(length, 1e-9), 0.0, 1.0)  # (C, S, 1)
+        hand = tool + frac * (last - tool)
+        points = np.concatenate([joints, hand], axis=1)
+        inside[checked] = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
+                           & (points[..., 2] < top + clearance_m)).any(axis=1)
     return inside if per_step else first_true(inside)

@@ -401,9 +401,16 @@ class Planner:
         clash_all = None
         if cfg.feasibility_target_clearance_m is not None:
             tool_points = (ik_all.tool_poses if spin_axis is not None else batch @ T_tool0)[..., :3, 3]
+            # a clash counts only before a path's first kinematic failure: the steps from there on
+            # are not checked (the padding's steps are, where no failure comes before them)
+            bad = ~ik_all.reached | (ik_all.margin_rad < min_margin)
+            if ik_all.above_floor is not None:
+                bad |= ~ik_all.above_floor
+            failure = first_true(bad)
+            checked = np.arange(K)[None, :] < np.where(failure < 0, K, failure)[:, None]
             clash_all = target_clearance_failures(self.arm, ik_all.q, tool_points, target_world,
                                                   clearance_m=cfg.feasibility_target_clearance_m,
-                                                  held_radius_m=held_radius_m, per_step=True)
+                                                  held_radius_m=held_radius_m, per_step=True, checked=checked)
         attempts = []
         for i, ((plan, poses, reference), D, length) in enumerate(zip(paths, Ds, lengths)):
             rows = slice(i * S, (i + 1) * S)

@@ -200,6 +200,30 @@ def test_a_hand_driven_into_the_cup_fails_where_it_comes_too_close():
     assert held > first
 
 
+def test_checking_only_some_steps_answers_those_steps_as_checking_all_does():
+    """``checked`` leaves the unchecked steps clear and every checked step's answer as it is
+    when every step is checked (the planner checks a path only before its first IK failure)."""
+    from lerobot_particle.planning.feasibility import target_clearance_failures
+
+    arm, q0, T0, path = lowered_home_path("franka")
+    ik = track_ik(arm, path, q0, np.eye(4))
+    q, tool = np.concatenate([ik.q] * 3), np.concatenate([path[..., :3, 3]] * 3)  # (3, K, ...)
+    under = _cup_cloud(T0[0, :2, 3])
+    full = target_clearance_failures(arm, q, tool, under, clearance_m=0.05, held_radius_m=0.02, per_step=True)
+    assert full.any() and not full.all()
+    K = q.shape[1]
+    checked = np.arange(K)[None, :] < np.array([[K], [int(np.argmax(full[1])) + 3], [2]])
+    part = target_clearance_failures(arm, q, tool, under, clearance_m=0.05, held_radius_m=0.02, per_step=True,
+                                     checked=checked)
+    np.testing.assert_array_equal(part[checked], full[checked])
+    assert not part[~checked].any()
+    first = target_clearance_failures(arm, q, tool, under, clearance_m=0.05, held_radius_m=0.02, checked=checked)
+    assert first[0] == first[1] == int(np.argmax(full[0])) and first[2] == -1
+    nothing = target_clearance_failures(arm, q, tool, under, clearance_m=0.05, held_radius_m=0.02,
+                                        checked=np.zeros_like(checked))
+    assert (nothing == -1).all()
+
+
 def test_a_bad_target_clearance_is_refused():
     from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
 
