@@ -132,10 +132,13 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
     margin = np.empty((B, K))
     failed = np.zeros(B, dtype=bool)
     eye = np.eye(6) * damping ** 2
-    tool, J = tool_pose_and_jacobian(arm, q, T_frame_tool)
-    if floor_clearance_m is not None:
-        floor_z = np.minimum(joint_positions(arm, q)[..., 2], floor_clearance_m)  # (B, joints)
+    floor = floor_clearance_m is not None
+    if floor:  # the joint points (B, joints, 3) come with each pose and Jacobian, from the same kinematics
+        tool, J, points = tool_pose_and_jacobian(arm, q, T_frame_tool, with_joint_positions=True)
+        floor_z = np.minimum(points[..., 2], floor_clearance_m)  # (B, joints)
         above_floor = np.ones((B, K), dtype=bool)
+    else:
+        tool, J = tool_pose_and_jacobian(arm, q, T_frame_tool)
     free_spin = spin_axis_tool is not None
     if free_spin:
         c_tool, u_tool = (np.asarray(v, dtype=np.float64) for v in spin_axis_tool)
@@ -178,7 +181,11 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
             else:
                 dq = np.einsum("bji,bj->bi", Jr, np.linalg.solve(Jr @ np.swapaxes(Jr, 1, 2) + eye, e[:, :, None])[:, :, 0])
             q[rows] = np.clip(qr + dq, lim[:, 0], lim[:, 1])
-            tool[rows], J[rows] = tool_pose_and_jacobian(arm, q[rows], T_frame_tool)
+            if floor:
+                tool[rows], J[rows], points[rows] = tool_pose_and_jacobian(arm, q[rows], T_frame_tool,
+                                                                           with_joint_positions=True)
+            else:
+                tool[rows], J[rows] = tool_pose_and_jacobian(arm, q[rows], T_frame_tool)
         target = T[:, k] @ spin_about_tool_axis(c_tool, u_tool, phi) if free_spin else T[:, k]
         reached[:, k] = within_tolerance(target, tool)[1] & ~failed
         qs[:, k] = q
@@ -188,17 +195,16 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
         margin[:, k] = np.minimum(np.where(finite[:, 0], q - lim[:, 0], np.inf),
                                   np.where(finite[:, 1], lim[:, 1] - q, np.inf)).min(axis=1)
         failed |= ~reached[:, k] | (margin[:, k] < min_margin_rad)
-        if floor_clearance_m is not None:  # the paths not failed yet (a failed path's later steps do not count)
-            alive = np.nonzero(~failed)[0]
-            if alive.size:
-                above_floor[alive, k] = (joint_positions(arm, q[alive])[..., 2] >= floor_z[alive] - 1e-9).all(axis=1)
+        if floor:  # the paths not failed yet (a failed path's later steps do not count)
+            alive = ~failed
+            above_floor[alive, k] = (points[alive][..., 2] >= floor_z[alive] - 1e-9).all(axis=1)
             failed |= ~above_floor[:, k]
     bad = ~reached | (margin < min_margin_rad)
-    if floor_clearance_m is not None:
+    if floor:
         bad |= ~above_floor
     return TrackIK(q=qs, reached=reached, margin_rad=margin, first_failure=first_true(bad),
                    spin_rad=phis if free_spin else None, tool_poses=reached_poses if free_spin else None,
-                   above_floor=above_floor if floor_clearance_m is not None else None)
+                   above_floor=above_floor if floor else None)
 
 
 #: spacing (m) of the points checked along the hand, from the last joint to the tool point

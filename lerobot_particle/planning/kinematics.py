@@ -111,6 +111,13 @@ def forward_kinematics(arm: ArmKinematics, q) -> np.ndarray:
         return arm.chain.forward_kinematics(torch.from_numpy(q)).get_matrix().numpy().copy()
 
 
+def _joint_point_indices(arm: ArmKinematics, first_joint: int) -> list[int]:
+    """pytorch-kinematics' frame indices of the joints from ``first_joint`` (1-based) on."""
+    serial = arm.chain._serial_frames  # pytorch-kinematics' frames of the serial chain, root first
+    names = [f.name for f in serial if f.joint.joint_type != "fixed"][first_joint - 1:]
+    return [arm.chain.frame_to_idx[name] for name in names]
+
+
 def joint_positions(arm: ArmKinematics, q, first_joint: int = 3) -> np.ndarray:
     """Positions (B, n - first_joint + 1, 3) (m, base frame) of the joint axes' points from
     joint ``first_joint`` (1-based) on, for ``q`` (B, n): the elbow and the wrist of an arm,
@@ -118,26 +125,28 @@ def joint_positions(arm: ArmKinematics, q, first_joint: int = 3) -> np.ndarray:
     import torch
 
     q = _joint_angles(arm, q)
-    serial = arm.chain._serial_frames  # pytorch-kinematics' frames of the serial chain, root first
-    names = [f.name for f in serial if f.joint.joint_type != "fixed"][first_joint - 1:]
     with torch.inference_mode():
         frames = arm.chain.forward_kinematics_tensor(torch.from_numpy(q)).numpy()
-    idx = [arm.chain.frame_to_idx[name] for name in names]
-    return np.swapaxes(frames[idx, :, :3, 3], 0, 1)
+    return np.swapaxes(frames[_joint_point_indices(arm, first_joint), :, :3, 3], 0, 1)
 
 
-def tool_pose_and_jacobian(arm: ArmKinematics, q, T_frame_tool) -> tuple[np.ndarray, np.ndarray]:
+def tool_pose_and_jacobian(arm: ArmKinematics, q, T_frame_tool, *, with_joint_positions: bool = False):
     """Poses (B, 4, 4) and geometric Jacobians (B, 6, n) (rows: linear velocity of the tool
     point in m/rad, then angular velocity), base frame, of the tool ``T_frame_tool`` (4, 4)
-    rigidly attached to the arm's tool frame, for ``q`` (B, n)."""
+    rigidly attached to the arm's tool frame, for ``q`` (B, n). ``with_joint_positions``: also
+    :func:`joint_positions` (B, n - 2, 3), from the same forward kinematics (no second call)."""
     import torch
 
     q = _joint_angles(arm, q)
     with torch.inference_mode():
-        J, T_frame = arm.chain.jacobian_tensor(torch.from_numpy(q), ret_eef_pose=True)
+        frames = arm.chain.forward_kinematics_tensor(torch.from_numpy(q))
+        J, T_frame = arm.chain.jacobian_tensor(torch.from_numpy(q), ret_eef_pose=True, all_transforms=frames)
         J, T_frame = J.numpy(), T_frame.numpy()
     tool = T_frame @ np.asarray(T_frame_tool, dtype=np.float64)
     # v_tool = v_frame + w x (p_tool - p_frame)
     lever = tool[:, :3, 3] - T_frame[:, :3, 3]
     J_v = J[:, :3] + np.cross(J[:, 3:], lever[:, :, None], axis=1)
-    return tool, np.concatenate([J_v, J[:, 3:]], axis=1)
+    J_tool = np.concatenate([J_v, J[:, 3:]], axis=1)
+    if not with_joint_positions:
+        return tool, J_tool
+    return tool, J_tool, np.swapaxes(frames.numpy()[_joint_point_indices(arm, 3), :, :3, 3], 0, 1)
