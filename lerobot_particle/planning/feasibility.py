@@ -245,6 +245,8 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     radius = float(np.linalg.norm(target[:, :2] - axis_xy, axis=1).max())
     top = float(target[:, 2].max())
     checked = np.ones((B, K), dtype=bool) if checked is None else np.asarray(checked, dtype=bool)
+    if checked.shape != (B, K):
+        raise GeometryError(f"checked: expected a (B, K) = {(B, K)} mask of the steps to check, got shape {checked.shape}")
     inside = np.zeros((B, K), dtype=bool)
     if checked.any():
         joints = joint_positions(arm, q[checked])  # (C, J, 3): the checked steps only

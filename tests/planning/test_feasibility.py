@@ -222,6 +222,8 @@ def test_checking_only_some_steps_answers_those_steps_as_checking_all_does():
     nothing = target_clearance_failures(arm, q, tool, under, clearance_m=0.05, held_radius_m=0.02,
                                         checked=np.zeros_like(checked))
     assert (nothing == -1).all()
+    with pytest.raises(GeometryError, match="checked"):
+        target_clearance_failures(arm, q, tool, under, clearance_m=0.05, held_radius_m=0.02, checked=checked[:, :-1])
 
 
 def test_a_bad_target_clearance_is_refused():
