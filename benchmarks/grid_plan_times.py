@@ -2,7 +2,7 @@
 
 For each pair ``NEW=REFERENCE`` of ``report.json`` files (the same checkpoint, configurations
 and seed, run at two commits), checks that every trial record is equal in every field but the
-timings (``runner.TIMING_FIELDS``), then summarises ``plan_s`` of both: median, 90th
+timings (the trials of ``grid.comparable``), then summarises ``plan_s`` of both: median, 90th
 percentile, largest, the trials over the issue's 1.5 s, and the same over the trials whose
 feasibility search went past the first candidate (``candidates_tried`` > 1).
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_particle.evaluation.runner import TIMING_FIELDS
+from lerobot_particle.evaluation.grid import comparable
 
 LIMIT_S = 1.5
 
@@ -37,11 +37,11 @@ def summary(trials: list[dict]) -> dict:
 
 def compare(new_path: Path, ref_path: Path) -> dict:
     new, ref = (json.loads(Path(p).read_text()) for p in (new_path, ref_path))
-    ref_trials = {(t["configuration"], t["trial"]): t for t in ref["trials"]}
+    ref_trials = {(t["configuration"], t["trial"]): t for t in comparable(ref)["trials"]}
     differ = []
-    for t in new["trials"]:
+    for t in comparable(new)["trials"]:
         r = ref_trials.get((t["configuration"], t["trial"]))
-        fields = sorted(k for k in set(t) | set(r or {}) if k not in TIMING_FIELDS and (r is None or t.get(k) != r.get(k)))
+        fields = sorted(k for k in set(t) | set(r or {}) if r is None or t.get(k) != r.get(k))
         if fields:
             differ.append({"configuration": t["configuration"], "trial": t["trial"], "fields": fields})
     meta = {k: new["meta"].get(k) for k in ("commit", "machine", "seed")}

@@ -43,16 +43,24 @@ class TrackIK:
     def feasible(self) -> np.ndarray:
         return self.first_failure < 0
 
+    def failed_steps(self, min_margin_rad: float) -> np.ndarray:
+        """(B, K) the steps that fail: unreached, within ``min_margin_rad`` of a limit, or (with
+        the floor) too low; ``first_true`` of it is ``first_failure``."""
+        return _failed_steps(self.reached, self.margin_rad, self.above_floor, min_margin_rad)
+
     def restricted(self, rows: slice, length: int, min_margin_rad: float) -> TrackIK:
         """The paths ``rows`` over their first ``length`` steps, as :func:`track_ik` of those alone
         returns them: a path's steps depend only on its own earlier steps, so padding a short
         path with more steps (to batch it with longer ones) changes nothing before them."""
         cut = {f: None if getattr(self, f) is None else getattr(self, f)[rows, :length]
                for f in ("q", "reached", "margin_rad", "spin_rad", "tool_poses", "above_floor")}
-        bad = ~cut["reached"] | (cut["margin_rad"] < min_margin_rad)
-        if cut["above_floor"] is not None:
-            bad |= ~cut["above_floor"]
+        bad = _failed_steps(cut["reached"], cut["margin_rad"], cut["above_floor"], min_margin_rad)
         return TrackIK(**cut, first_failure=first_true(bad))
+
+
+def _failed_steps(reached, margin_rad, above_floor, min_margin_rad: float) -> np.ndarray:
+    bad = ~reached | (margin_rad < min_margin_rad)
+    return bad if above_floor is None else bad | ~above_floor
 
 
 def tool_offset_from_observation(arm: ArmKinematics, q, T_base_tool) -> np.ndarray:
@@ -199,9 +207,7 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
             alive = ~failed
             above_floor[alive, k] = (points[alive][..., 2] >= floor_z[alive] - 1e-9).all(axis=1)
             failed |= ~above_floor[:, k]
-    bad = ~reached | (margin < min_margin_rad)
-    if floor:
-        bad |= ~above_floor
+    bad = _failed_steps(reached, margin, above_floor if floor else None, min_margin_rad)
     return TrackIK(q=qs, reached=reached, margin_rad=margin, first_failure=first_true(bad),
                    spin_rad=phis if free_spin else None, tool_poses=reached_poses if free_spin else None,
                    above_floor=above_floor if floor else None)

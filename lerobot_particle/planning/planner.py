@@ -403,10 +403,7 @@ class Planner:
             tool_points = (ik_all.tool_poses if spin_axis is not None else batch @ T_tool0)[..., :3, 3]
             # a clash counts only before a path's first kinematic failure: the steps from there on
             # are not checked (the padding's steps are, where no failure comes before them)
-            bad = ~ik_all.reached | (ik_all.margin_rad < min_margin)
-            if ik_all.above_floor is not None:
-                bad |= ~ik_all.above_floor
-            failure = first_true(bad)
+            failure = first_true(ik_all.failed_steps(min_margin))
             checked = np.arange(K)[None, :] < np.where(failure < 0, K, failure)[:, None]
             clash_all = target_clearance_failures(self.arm, ik_all.q, tool_points, target_world,
                                                   clearance_m=cfg.feasibility_target_clearance_m,
