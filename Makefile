@@ -39,7 +39,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle pipeline --output $(RUNS) $(DEMO_FLAGS)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle main-job --output $(RUNS) $(DEMO_FLAGS)
 
 # Thesis 5.4-5.5: robot demos -> LeRobot's diffusion policy -> both policies on the same splits
 # (needs the main job's checkpoint in $(RUNS)).
@@ -70,7 +70,7 @@ baseline-privileged: $(STAMP)
 	  --configurations $(PRIVILEGED_SUBSET) --output $(RUNS)/visual_subset/privileged
 
 demo-synthetic: $(STAMP)
-	$(VENV)/bin/lerobot-particle demo
+	$(VENV)/bin/lerobot-particle synthetic-demo
 
 # The linter first (rules in pyproject.toml), then the fast tests.
 test: lint

@@ -49,7 +49,7 @@ def main() -> int:
     import torch
 
     import gym_pour  # noqa: F401
-    from lerobot_particle.evaluation.grid import load_policy
+    from lerobot_particle.evaluation.trial import load_policy
     from lerobot_particle.planning.closed_loop import PlanServo
     from lerobot_particle.provenance import provenance
 

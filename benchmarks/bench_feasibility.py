@@ -37,13 +37,14 @@ def time_plans(policy_path: str, arm: str, variant: dict, tasks, start_lift_m: f
     from lerobot.envs.utils import preprocess_observation
 
     import gym_pour  # noqa: F401  (registers the envs)
-    from lerobot_particle.evaluation.grid import ENV_IDS, _batched, env_kwargs_for_policy, load_policy
+    from lerobot_particle.evaluation.grid import env_id
+    from lerobot_particle.evaluation.trial import _batched, env_kwargs_for_policy, load_policy
 
     policy, pre, _ = load_policy(policy_path, {"feasibility_arm": arm, **variant})
     rows = []
     # the env grid-eval runs (evaluation/runner.py), 60 grains; tasks[0] twice: the first plan warms up
     for i, (configuration, seed) in enumerate([tasks[0], *tasks]):
-        env = gym.make(ENV_IDS[arm], configuration=configuration, start_lift_m=start_lift_m, n_grains=60,
+        env = gym.make(env_id(arm), configuration=configuration, start_lift_m=start_lift_m, n_grains=60,
                        **env_kwargs_for_policy(policy.config))
         obs, _ = env.reset(seed=seed)
         policy.reset()

@@ -22,18 +22,19 @@ def main(argv=None) -> int:
 
     import gym_pour
     from lerobot_particle import geometry as g
-    from lerobot_particle.evaluation.grid import ENV_IDS
+    from lerobot_particle.evaluation.grid import env_id
+    from lerobot_particle.evaluation.protocol import ARMS
     from lerobot_particle.evaluation.seeds import trial_seed
     from lerobot_particle.provenance import provenance
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--robot", default="franka", choices=sorted(ENV_IDS))
+    p.add_argument("--robot", default="franka", choices=ARMS)
     p.add_argument("--trials", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--points", type=int, default=25, help="N, as the policy resamples the cloud")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    env = gym.make(ENV_IDS[args.robot], n_grains=10, obs_every=0, start_lift_m=0.09).unwrapped
+    env = gym.make(env_id(args.robot), n_grains=10, obs_every=0, start_lift_m=0.09).unwrapped
     rng = np.random.default_rng(args.seed)
     errors = {m: [] for m in g.CUP_CENTRES}
     for name in gym_pour.configuration_names():

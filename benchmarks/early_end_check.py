@@ -4,8 +4,8 @@ rule (``grid.run_trial``: the plan executed and the grains settled for ``SETTLED
 steps) would have ended them, and counts the trials whose outcome, success and grain counts
 there equal the final ones.
 
-    python benchmarks/early_end_check.py docs/results/early_end/franka_grid docs/results/early_end/kinova_row2 \\
-        --json docs/results/early_end/check.json
+    python benchmarks/early_end_check.py docs/results/archive/early_end/franka_grid docs/results/archive/early_end/kinova_row2 \\
+        --json docs/results/archive/early_end/check.json
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ percentile, largest, the trials over the issue's 1.5 s, and the same over the tr
 feasibility search went past the first candidate (``candidates_tried`` > 1).
 
     python benchmarks/grid_plan_times.py runs/now/ur5e_grid/report.json=runs/main/ur5e_grid/report.json ... \
-        [--json docs/results/arms/grid_plan_times.json]
+        [--json docs/results/archive/arms/grid_plan_times.json]
 """
 
 from __future__ import annotations

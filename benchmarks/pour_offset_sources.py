@@ -41,8 +41,8 @@ def main(argv=None) -> int:
     import torch
 
     import gym_pour
-    from lerobot_particle.evaluation.grid import load_policy
     from lerobot_particle.evaluation.seeds import trial_seed
+    from lerobot_particle.evaluation.trial import load_policy
     from lerobot_particle.provenance import provenance
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

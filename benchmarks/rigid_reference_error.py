@@ -66,13 +66,14 @@ def main(argv=None) -> int:
 
     import gym_pour
     from lerobot_particle import geometry as g
-    from lerobot_particle.evaluation.grid import ENV_IDS
+    from lerobot_particle.evaluation.grid import env_id
+    from lerobot_particle.evaluation.protocol import ARMS
     from lerobot_particle.evaluation.seeds import trial_seed
     from lerobot_particle.policy.rigid_motion import RIGID_REFERENCES, reference_points
     from lerobot_particle.provenance import provenance
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--robot", default="franka", choices=sorted(ENV_IDS))
+    p.add_argument("--robot", default="franka", choices=ARMS)
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--grains", type=int, default=60, help="as the grid run (the grains draw from the same rng)")
@@ -81,7 +82,7 @@ def main(argv=None) -> int:
     p.add_argument("--report", nargs="*", default=[], help="grid-eval report.json files on the same seeds to regress")
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
-    env = gym.make(ENV_IDS[args.robot], n_grains=args.grains, obs_every=0, start_lift_m=0.09,
+    env = gym.make(env_id(args.robot), n_grains=args.grains, obs_every=0, start_lift_m=0.09,
                    action_frame="relative").unwrapped
     in_bottle = {m: [] for m in RIGID_REFERENCES}
     rows = []

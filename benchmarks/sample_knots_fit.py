@@ -1,7 +1,7 @@
 """How closely K knots in time hold the demonstrations' rigid motions (``--policy.sample_knots``).
 
     python benchmarks/sample_knots_fit.py --dataset runs/main/prepared --knots 8 12 16 20 24 28 \
-        --output docs/results/sample_knots_fit.json
+        --output docs/results/archive/main_job_current/sample_knots_fit.json
 
 For every prepared sample (training and validation): its rigid motion (centroid displacement
 and Kabsch rotation from frame 0, as the rigid model's training target), the least-squares knots,

@@ -20,8 +20,9 @@ METRICS = ("mahalanobis_sq", "endpoint_error_m", "centroid_trajectory_error_m")
 
 
 def main(argv=None) -> int:
-    from lerobot_particle.evaluation.grid import apply_policy_overrides, read_policy_config
-    from lerobot_particle.policy.validation import evaluate_policy, load_particle_policy, load_prepared_episodes
+    from lerobot_particle.evaluation.trial import apply_policy_overrides, read_policy_config
+    from lerobot_particle.policy.checkpoint import load_particle_policy
+    from lerobot_particle.policy.validation import evaluate_policy, load_prepared_episodes
     from lerobot_particle.provenance import provenance
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

@@ -135,72 +135,6 @@ def check_repo_id(repo_id: str, flag: str = "--repo-id") -> str:
     return str(repo_id)
 
 
-CHECKPOINT_FIX = "; pass a checkpoint folder written by lerobot-train (.../checkpoints/<step>/pretrained_model)"
-
-
-def check_checkpoint(path, *, processors: bool = False, parse_config: bool = True,
-                     policy_type: str | None = None) -> Path | str:
-    """Check a policy checkpoint the user named (``--policy.path``) before anything loads it.
-
-    A local folder must hold a JSON ``config.json`` with a policy ``type`` that LeRobot can
-    parse (``parse_config``: through ``PreTrainedConfig.from_pretrained``, which imports
-    LeRobot) and a complete ``model.safetensors`` (and, with ``processors``, LeRobot's
-    ``policy_preprocessor.json`` and ``policy_postprocessor.json``; with ``policy_type``, the
-    config's type must be that one). A path that is no local folder is accepted only as a
-    well-formed hub id (``namespace/name``) that can be fetched: online, or found in the
-    local cache when ``HF_HUB_OFFLINE`` is set. Raises ``ParticlePolicyError``.
-    """
-    from .policy.errors import ParticlePolicyError
-
-    p = Path(str(path)).expanduser()
-    if p.exists():
-        if not p.is_dir():
-            raise ParticlePolicyError(f"{p}: a file, not a checkpoint folder{CHECKPOINT_FIX}")
-        config = read_json_file(p / "config.json", "policy config", ParticlePolicyError, CHECKPOINT_FIX)
-        if not isinstance(config, dict) or not isinstance(config.get("type"), str):
-            raise ParticlePolicyError(f"{p / 'config.json'}: no policy 'type' field; not a LeRobot policy config{CHECKPOINT_FIX}")
-        if policy_type is not None and config["type"] != policy_type:
-            raise ParticlePolicyError(f"{p / 'config.json'}: a checkpoint of policy type {config['type']!r}, not {policy_type!r}"
-                                      f"{CHECKPOINT_FIX}")
-        if parse_config:
-            import lerobot.policies.factory  # noqa: F401  (registers LeRobot's policy types)
-            from lerobot.configs.policies import PreTrainedConfig
-
-            from . import policy  # noqa: F401  (registers "particle")
-
-            # ValueError / TypeError here: LeRobot rejecting the file's content (an unregistered type, ...)
-            with reading(p / "config.json", "not a valid policy config", ParticlePolicyError, CHECKPOINT_FIX,
-                         also=(ValueError, TypeError)):
-                PreTrainedConfig.from_pretrained(p)
-        weights = p / "model.safetensors"
-        if not weights.is_file():
-            raise ParticlePolicyError(f"{weights}: not found; the checkpoint has no weights (an interrupted save?){CHECKPOINT_FIX}")
-        from safetensors import safe_open
-
-        with reading(weights, "not a complete safetensors file (truncated or corrupt?)", ParticlePolicyError,
-                     CHECKPOINT_FIX), safe_open(str(weights), "np") as f:
-            f.keys()
-        if processors:
-            for name in ("policy_preprocessor.json", "policy_postprocessor.json"):
-                read_json_file(p / name, "LeRobot processor config", ParticlePolicyError,
-                               "; checkpoints written by lerobot-train carry their processors")
-        return p
-    text = str(path)
-    if text.startswith((".", "/", "~")) or text.count("/") != 1 or (os.sep != "/" and os.sep in text):
-        raise ParticlePolicyError(f"{text}: no such checkpoint folder{CHECKPOINT_FIX}")
-    try:
-        check_repo_id(text, "--policy.path")
-    except ParticleUsageError:
-        raise ParticlePolicyError(f"{text}: no such checkpoint folder and not a hub id{CHECKPOINT_FIX}") from None
-    if os.environ.get("HF_HUB_OFFLINE", "").strip().lower() in ("1", "true", "yes", "on"):
-        from huggingface_hub import try_to_load_from_cache
-
-        if not isinstance(try_to_load_from_cache(text, "config.json"), str):
-            raise ParticlePolicyError(f"{text}: no such checkpoint folder, and HF_HUB_OFFLINE is set with no cached "
-                                      f"download of that hub id{CHECKPOINT_FIX}")
-    return text
-
-
 def check_output_path(path, flag: str = "--output", *, inputs: dict | None = None) -> Path:
     """An output path that overlaps none of ``inputs`` (``{description: path}``): writing it
     must never destroy what the command reads."""
@@ -212,3 +146,82 @@ def check_output_path(path, flag: str = "--output", *, inputs: dict | None = Non
             raise ParticleUsageError(f"{flag} {path}: {relation} the {name} {given}; writing it would destroy the input; "
                                      "choose an output folder outside it")
     return out
+
+
+class HubError(ParticleError):
+    """The Hugging Face hub could not take a push: unreachable, offline mode, no or a bad token, a repo
+    the token may not write to. The message says which, and how to retry."""
+
+
+def _hub_class(name: str):
+    cls = getattr(sys.modules.get("huggingface_hub.errors"), name, None)
+    return cls if isinstance(cls, type) else None
+
+
+def _unreachable(exc: BaseException) -> bool:
+    """A connection that never reached the hub (httpx / requests / the socket layer)."""
+    for e in _chain(exc):
+        module = type(e).__module__.split(".")[0]
+        if module in ("httpx", "httpcore") and type(e).__name__ in ("ConnectError", "ConnectTimeout", "ReadTimeout",
+                                                                     "TimeoutException", "ProxyError", "NetworkError"):
+            return True
+        if (module in ("requests", "urllib3") and "Connect" in type(e).__name__) or isinstance(e, ConnectionError):
+            return True
+    return False
+
+
+@contextlib.contextmanager
+def hub_errors(repo_id: str, what: str = "push"):
+    """Turn what ``huggingface_hub`` raises while it talks to the hub about ``repo_id`` into one
+    :class:`HubError` line naming the cause and the retry; a :class:`ParticleError` passes through."""
+    try:
+        yield
+    except ParticleError:
+        raise
+    except Exception as exc:
+        endpoint = os.environ.get("HF_ENDPOINT", "https://huggingface.co")
+        retry = f"then run the {what} again"
+        offline, no_token, http = (_hub_class(n) for n in ("OfflineModeIsEnabled", "LocalTokenNotFoundError",
+                                                           "HfHubHTTPError"))
+        if offline is not None and isinstance(exc, offline):
+            raise HubError(f"{repo_id}: HF_HUB_OFFLINE is set, so the hub cannot be reached; unset it once you are "
+                           f"online, {retry}") from exc
+        if no_token is not None and isinstance(exc, no_token):
+            raise HubError(f"{repo_id}: no Hugging Face token found; log in with `hf auth login` or set HF_TOKEN, "
+                           f"{retry}") from exc
+        status = getattr(getattr(exc, "response", None), "status_code", None)
+        if http is not None and isinstance(exc, http) and status is not None:
+            causes = {401: "the hub refused the token (invalid or expired); log in again with `hf auth login` or set "
+                           "HF_TOKEN",
+                      403: "the token may not write there: the repo belongs to another owner, or the token is "
+                           "read-only; push to a repo of your own (your-name/<repo>) or use a token with write access",
+                      404: "no such repo or owner on the hub; check the repo id's owner (your user or an organisation "
+                           "you belong to)"}
+            cause = causes.get(status, f"the hub answered HTTP {status} ({one_line(exc, 200)}); it may be down, "
+                                       "try again later")
+            raise HubError(f"{repo_id}: {cause}, {retry}") from exc
+        if _unreachable(exc):
+            raise HubError(f"{repo_id}: could not reach the hub at {endpoint} ({type(exc).__name__}: "
+                           f"{one_line(exc, 200)}); check the network and any proxy (HTTPS_PROXY), {retry}") from exc
+        raise
+
+
+def install_lerobot_excepthook() -> None:
+    """In LeRobot's own commands (``lerobot-train``, ``lerobot-eval``), print one of our typed input
+    errors, wherever it sits in the exception chain, as one line on stderr and exit with status 2,
+    as ``lerobot-particle`` does; anything else keeps LeRobot's traceback. Set
+    ``LEROBOT_PARTICLE_TRACEBACK=1`` to see the traceback of ours too."""
+    program = Path(sys.argv[0]).name if sys.argv and sys.argv[0] else ""
+    if not program.startswith(("lerobot-", "lerobot_")) or program.startswith(("lerobot-particle", "lerobot_particle")):
+        return
+    previous = sys.excepthook
+
+    def one_line_error(kind, exc, tb):
+        ours = next((e for e in _chain(exc) if is_user_error(e)), None)
+        if ours is None or os.environ.get(TRACEBACK_ENV, "") not in ("", "0"):
+            return previous(kind, exc, tb)
+        sys.stdout.flush()
+        print(f"{program}: error: {one_line(ours, 2000)}", file=sys.stderr, flush=True)
+        os._exit(2)  # an excepthook cannot set the exit status any other way
+
+    sys.excepthook = one_line_error

@@ -61,6 +61,12 @@ class ParticleScene:
 # --- scenes ----------------------------------------------------------------------------
 
 
+
+def _dataset_name(root, kind: str) -> str:
+    """'prepared' for a folder named so, 'prepared pour_v2' for another: the kind said once."""
+    name = Path(root).resolve().name
+    return name if kind in name else f"{kind} {name}"
+
 def scene_from_raw(root, episode: int = 0) -> ParticleScene:
     """A raw demonstration: every object's tracked particles (invalid readings hidden), the phase as caption."""
     from .data.raw import load_raw_episodes
@@ -70,7 +76,7 @@ def scene_from_raw(root, episode: int = 0) -> ParticleScene:
     ep = episodes[episode]
     moving = {name: np.where(ep.valid[name][..., None], ep.tracks[name], np.nan) for name in ep.tracks}
     captions = [f"episode {episode}, frame {t}: {phase}" for t, phase in enumerate(ep.phases)]
-    return ParticleScene(title=f"raw {Path(root).name} episode {episode} ({meta.frame} frame)", moving=moving,
+    return ParticleScene(title=f"{_dataset_name(root, 'raw')} episode {episode} ({meta.frame} frame)", moving=moving,
                          captions=captions)
 
 
@@ -82,7 +88,7 @@ def scene_from_prepared(root, sample: int = 0) -> ParticleScene:
     eps = load_prepared_episodes(root)
     _check_index(sample, len(eps.tracks), "sample", root)
     meta = load_particle_meta(root)
-    return ParticleScene(title=f"prepared {Path(root).name} sample {sample}: {eps.tasks[sample]} (cup frame)",
+    return ParticleScene(title=f"{_dataset_name(root, 'prepared')} sample {sample}: {eps.tasks[sample]} (cup frame)",
                          moving={meta.moving: eps.tracks[sample]}, static={meta.target: eps.targets[sample]},
                          captions=[f"{eps.tasks[sample]}, t = {t}" for t in range(eps.tracks.shape[1])])
 

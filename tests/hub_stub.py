@@ -48,6 +48,9 @@ class _Handler(BaseHTTPRequestHandler):
         path = self.path.split("?")[0]
         body = self._body()
         hub = self.server
+        if hub.refuse is not None and path.startswith("/api/"):  # a hub that says no: 401, 403, 503, ...
+            hub.requests.append(("refused", path))
+            return self._json({"error": f"stub: refused with {hub.refuse}"}, hub.refuse)
         if path == "/api/repos/create":
             req = json.loads(body or b"{}")
             name = req.get("name")
@@ -109,14 +112,17 @@ class _Server(ThreadingHTTPServer):
     files: dict[str, dict[str, bytes]]
     requests: list
     endpoint: str
+    refuse: int | None
 
 
 class HubStub(contextlib.AbstractContextManager):
     """Run the stub on 127.0.0.1 on a free port for the duration of a ``with`` block."""
 
-    def __init__(self):
+    def __init__(self, refuse: int | None = None):
+        """``refuse``: answer every API POST with this HTTP status (401: a bad token, 403: a repo of
+        another owner, 503: the hub down) instead of serving it."""
         self.server = _Server(("127.0.0.1", 0), _Handler)
-        self.server.files, self.server.requests = {}, []
+        self.server.files, self.server.requests, self.server.refuse = {}, [], refuse
         self.endpoint = f"http://127.0.0.1:{self.server.server_address[1]}"
         self.server.endpoint = self.endpoint
         self._thread = threading.Thread(target=self.server.serve_forever, daemon=True)

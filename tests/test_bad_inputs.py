@@ -26,6 +26,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent / "data"))
 sys.path.insert(0, str(Path(__file__).parent / "policy"))
+sys.path.insert(0, str(Path(__file__).parent))
 
 from demo_factory import look_at, synthetic_demo
 
@@ -343,6 +344,49 @@ def check_prepare_counts(fx, tmp, out):
     assert row["tracks"] == 3 * 60 and row["kept"] + row["invalid_depth"] + row["median_outlier"] + row["far_from_mean"] == 180
 
 
+def report_folder(text, name="franka_grid"):
+    """A results case: ``<tmp>/runs/<name>/report.json`` holding ``text`` (a dict is written as JSON)."""
+    def argv(fx, tmp):
+        (tmp / "runs" / name).mkdir(parents=True)
+        (tmp / "runs" / name / "report.json").write_text(text if isinstance(text, str) else json.dumps(text))
+        return ["results", "--runs", str(tmp / "runs"), "--output", str(tmp / "page.md")]
+    return argv
+
+
+def results_with(extra, files=None):
+    """A results case on a good report with ``extra`` arguments ({tmp} filled in) and ``files``
+    ({name: text}) written into tmp first."""
+    def argv(fx, tmp):
+        for name, text in (files or {}).items():
+            (tmp / name).write_text(text)
+        report_folder(GOOD_REPORT)(fx, tmp)
+        return ["results", "--runs", str(tmp / "runs"), *[a.format(tmp=tmp) for a in extra]]
+    return argv
+
+
+#: a real grid-eval report (the current default's Franka grid)
+GOOD_REPORT = (Path(__file__).resolve().parents[1] / "docs" / "results" / "current" / "franka_grid" / "report.json").read_text()
+
+
+def split_names(name, index, at=-1):
+    """A validate case whose meta/particle.json split ``name`` names sample ``index`` at position ``at``
+    (the splits' sizes unchanged)."""
+    def mutate(ds):
+        path = ds / "meta" / "particle.json"
+        meta = json.loads(path.read_text())
+        meta["splits"][name][at] = index
+        path.write_text(json.dumps(meta))
+    return prepared_copy(mutate)
+
+
+def main_job_over(make):
+    """A main-job case on an output that ``make(tmp)`` prepares."""
+    def argv(fx, tmp):
+        out = make(tmp)
+        return ["main-job", "--output", str(out), "--resume", "--demos", "2", "--val-demos", "1"]
+    return argv
+
+
 VAL = ["validate", "--policy.path={ckpt}", "--dataset.root={prepared}", "--output", "{out}"]
 COLLECT = ["collect", "--output", "{out}", "--demos", "1"]
 PREP = ["prepare", "--raw", "{raw}", "--output", "{out}", "--val-demos", "1"]
@@ -368,11 +412,11 @@ CASES = [
     Case("prepare-cup-centre-unknown", PREP + ["--cup-centre", "median"], ("--cup-centre", "'median'", "axis")),
     Case("collect-lost-tracks-text", COLLECT + ["--lost-tracks", "many"], ("--lost-tracks",), argparse=True),
     # --- demo
-    Case("demo-demos-0", ["demo", "--demos", "0"], ("--demos 0",)),
-    Case("demo-demos-negative", ["demo", "--demos", "-3"], ("--demos -3",)),
-    Case("demo-demos-2", ["demo", "--demos", "2"], ("--demos 2", "at least 3")),
-    Case("demo-candidates-0", ["demo", "--candidates", "0"], ("--candidates 0",)),
-    Case("demo-seed-negative", ["demo", "--seed", "-1"], ("--seed -1",)),
+    Case("synthetic-demo-demos-0", ["synthetic-demo", "--demos", "0"], ("--demos 0",)),
+    Case("synthetic-demo-demos-negative", ["synthetic-demo", "--demos", "-3"], ("--demos -3",)),
+    Case("synthetic-demo-demos-2", ["synthetic-demo", "--demos", "2"], ("--demos 2", "at least 3")),
+    Case("synthetic-demo-candidates-0", ["synthetic-demo", "--candidates", "0"], ("--candidates 0",)),
+    Case("synthetic-demo-seed-negative", ["synthetic-demo", "--seed", "-1"], ("--seed -1",)),
     # --- validate: the checkpoint
     Case("validate-relative-missing-ckpt", ["validate", "--policy.path", "../nonexist/ckpt", "--dataset.root={prepared}"],
          ("../nonexist/ckpt", "no such checkpoint")),
@@ -649,19 +693,55 @@ CASES = [
          ("policy_preprocessor.json",)),
     Case("grid-output-is-file", GRID[:-1] + ["{cam}"], ("--output",)),
     Case("grid-start-lift", GRID + ["--start-lift", "5"], ("start_lift",)),
+    # --- results on reports that are not what it reads
+    Case("results-report-not-json", report_folder("{not json"), ("report.json", "grid-eval")),
+    Case("results-report-no-meta", report_folder({"summary": {}, "trials": []}), ("report.json", "'meta'")),
+    Case("results-report-no-summary", report_folder({"meta": {}, "trials": []}), ("report.json", "'summary'")),
+    Case("results-report-a-list", report_folder("[1, 2]"), ("report.json", "not a grid-eval report")),
+    Case("results-unknown-split-name", report_folder(GOOD_REPORT, name="my_franka_run"),
+         ("my_franka_run", "no split name", "franka_grid")),
+    Case("results-runs-is-empty", lambda fx, tmp: (tmp / "runs").mkdir() or ["results", "--runs", str(tmp / "runs"),
+                                                                             "--output", str(tmp / "p.md")],
+         ("no <split>/report.json",)),
+    Case("results-output-is-folder", results_with(["--output", "{tmp}"]), ("--output", "a folder")),
+    Case("results-readme-missing", results_with(["--output", "{tmp}/p.md", "--readme", "{tmp}/nope.md"]),
+         ("--readme", "nope.md")),
+    Case("results-readme-no-markers", results_with(["--output", "{tmp}/p.md", "--readme", "{tmp}/R.md"],
+                                                   files={"R.md": "# no table here\n"}), ("--readme", "headline-table:start")),
+    Case("results-validation-not-json", results_with(["--output", "{tmp}/p.md", "--validation", "{tmp}/v.json"],
+                                                     files={"v.json": "{"}), ("v.json", "validate")),
+    # --- outputs that are no plain new folder
+    Case("collect-output-dot", ["collect", "--output", ".", "--demos", "1"], (".", "the working folder")),
+    Case("collect-output-dot-slash", ["collect", "--output", "./", "--demos", "1"], ("the working folder",)),
+    Case("collect-output-parent", ["collect", "--output", "..", "--demos", "1"], ("..", "above the working folder")),
+    Case("collect-output-root", ["collect", "--output", "/", "--demos", "1", "--overwrite"], ("above the working folder",)),
+    Case("prepare-output-dot", ["prepare", "--raw", "{raw}", "--output", ".", "--val-demos", "1", "--overwrite"],
+         ("the working folder",)),
+    Case("record-output-dot", ["record-robot-demos", "--output", ".", "--demos", "1"], ("the working folder",)),
+    Case("main-job-output-is-file", ["main-job", "--output", "{cam}"], ("cam.json", "a file, not a folder")),
+    Case("main-job-output-below-file", ["main-job", "--output", "{cam}/run"], ("cam.json", "a file, not a folder")),
+    Case("main-job-resume-empty-raw", main_job_over(lambda tmp: (tmp / "run" / "raw").mkdir(parents=True) or tmp / "run"),
+         ("--resume", "raw", "no complete raw dataset")),
+    Case("main-job-resume-raw-without-data", main_job_over(
+        lambda tmp: (tmp / "run" / "raw" / "meta").mkdir(parents=True) or tmp / "run"),
+         ("--resume", "particle_raw.json", "run without --resume")),
+    # --- validate on splits naming samples that are not there
+    Case("validate-split-index-missing", split_names("validation", 999), ("'validation' split", "999")),
+    Case("validate-split-index-negative", split_names("validation", -1, at=0), ("'validation' split", "-1")),
+    Case("validate-train-split-index-missing", split_names("train", 4000), ("'train' split", "4000")),
     # --- the other commands owned elsewhere (each fails fast: nothing to run on)
     Case("results-missing-runs", ["results", "--runs", "{tmp}/nope", "--output", "{tmp}/r.md"], ("nope",)),
     Case("experiments-missing-runs", ["experiments", "--runs", "{tmp}/nope"], ("nope",)),
     Case("experiments-only-unknown", ["experiments", "--runs", "{root}", "--only", "bogus"], ("bogus",)),
     Case("baseline-eval-missing", ["baseline-eval", "--runs", "{tmp}/nope", "--baseline", "{tmp}/nope2"], ("nope",)),
     # an --output below a file makes the pipeline fail at once even where --train-steps is not checked yet
-    Case("pipeline-train-steps-0", ["pipeline", "--output", "{cam}/run", "--train-steps", "0"], ("train",)),
-    Case("pipeline-val-demos", ["pipeline", "--output", "{cam}/run", "--demos", "3", "--val-demos", "3"], ("val",)),
-    Case("pipeline-position-jitter", ["pipeline", "--output", "{cam}/run", "--position-jitter", "0.5"],
+    Case("main-job-train-steps-0", ["main-job", "--output", "{cam}/run", "--train-steps", "0"], ("train",)),
+    Case("main-job-val-demos", ["main-job", "--output", "{cam}/run", "--demos", "3", "--val-demos", "3"], ("val",)),
+    Case("main-job-position-jitter", ["main-job", "--output", "{cam}/run", "--position-jitter", "0.5"],
          ("--position-jitter", "0.5", "[0, 0.10]")),
-    Case("pipeline-cup-centre", ["pipeline", "--output", "{cam}/run", "--cup-centre", "median"],
+    Case("main-job-cup-centre", ["main-job", "--output", "{cam}/run", "--cup-centre", "median"],
          ("--cup-centre", "'median'", "axis")),
-    Case("pipeline-workers-0", ["pipeline", "--output", "{cam}/run", "--workers", "0"], ("--workers 0", "at least 1")),
+    Case("main-job-workers-0", ["main-job", "--output", "{cam}/run", "--workers", "0"], ("--workers 0", "at least 1")),
     Case("record-demos-0", ["record-robot-demos", "--output", "{out}", "--demos", "0"], ("num_demos",)),
     Case("record-image-size-0", ["record-robot-demos", "--output", "{out}", "--image-size", "0"], ("image_size",)),
     Case("record-appearance-unknown", ["record-robot-demos", "--output", "{out}", "--appearance", "neon"], ("neon",)),
@@ -727,8 +807,57 @@ def test_bad_input(case: Case, fx, tmp_path, capsys):
     assert after == before, "files changed: " + str(sorted(set(after.items()) ^ set(before.items()))[:6])
 
 
+#: push-dataset against a hub that cannot take it: (id, HubStub refusal status or None for no hub at all, HF_HUB_OFFLINE,
+#: what the one line must name)
+HUB_CASES = [
+    ("push-offline-mode", None, True, ("HF_HUB_OFFLINE", "unset it")),
+    ("push-hub-unreachable", None, False, ("could not reach the hub", "proxy")),
+    ("push-token-refused", 401, False, ("refused the token", "hf auth login")),
+    ("push-repo-of-another-owner", 403, False, ("another owner", "your-name/")),
+    ("push-owner-not-found", 404, False, ("no such repo or owner",)),
+    ("push-hub-down", 503, False, ("HTTP 503", "try again later")),
+]
+
+
+@pytest.mark.parametrize(("status", "offline", "names"), [c[1:] for c in HUB_CASES], ids=[c[0] for c in HUB_CASES])
+@pytest.mark.parametrize("what", ["dataset", "policy"])
+def test_a_push_the_hub_cannot_take_is_one_line(what, status, offline, names, fx, tmp_path, monkeypatch, capsys):
+    """The hub offline, unreachable, refusing the token or the repo: one line, exit 2, nothing changed."""
+    import socket
+
+    from hub_stub import HubStub, patched_endpoint
+    from huggingface_hub import constants
+
+    from lerobot_particle.errors import HubError
+
+    with HubStub(refuse=status) as hub:
+        endpoint = hub.endpoint
+        if status is None:  # a port nothing listens on
+            with socket.socket() as s:
+                s.bind(("127.0.0.1", 0))
+                endpoint = f"http://127.0.0.1:{s.getsockname()[1]}"
+        with patched_endpoint(monkeypatch, endpoint):
+            monkeypatch.setattr(constants, "HF_HUB_OFFLINE", offline)
+            before = snapshot(fx["root"], tmp_path)
+            if what == "dataset":
+                rc = main(["push-dataset", str(fx["prepared"]), "--repo-id", "someone/pour"])
+                err = strip_noise(capsys.readouterr().err).strip().splitlines()
+                assert rc == 2 and len(err) == 1 and err[0].startswith("lerobot-particle push-dataset: error: someone/pour")
+                line = err[0]
+            else:
+                from lerobot_particle.policy.checkpoint import push_particle_policy
+
+                with pytest.raises(HubError) as info:
+                    push_particle_policy(fx["ckpt"], "someone/particle")
+                line = str(info.value)
+                assert "\n" not in line
+    for name in names:
+        assert name in line, line
+    assert snapshot(fx["root"], tmp_path) == before
+
+
 def test_the_table_is_large():
-    assert len(CASES) + len(ENV_CASES) + len(SUBPROCESS_CASES) + len(TRAIN_CASES) + 1 >= 150
+    assert len(CASES) + len(ENV_CASES) + len(SUBPROCESS_CASES) + len(TRAIN_CASES) + 2 * len(HUB_CASES) + 1 >= 150
 
 
 # ----------------------------------------------------------------------------- the environment
@@ -841,7 +970,7 @@ def test_only_input_errors_are_translated(tmp_path):
 def test_traceback_env_shows_our_error_too(monkeypatch, capsys):
     monkeypatch.setenv("LEROBOT_PARTICLE_TRACEBACK", "1")
     with pytest.raises(ParticleError, match="--demos 0"):
-        main(["demo", "--demos", "0"])
+        main(["synthetic-demo", "--demos", "0"])
 
 
 # ----------------------------------------------------------------------------- lerobot-train --policy.x=bad

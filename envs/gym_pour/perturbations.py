@@ -51,6 +51,8 @@ MAX_CUP_SHIFT_DURATION_S = 2.0
 MAX_SLIP_OFFSET_M = 0.05
 MAX_SLIP_ROTATION_DEG = 45.0
 MAX_FIRST_FRAME_NOISE = 100.0
+#: depth noise std at 1 m (m): 25 x the default 2 mm; beyond it a cloud is noise
+MAX_DEPTH_NOISE_STD_M = 0.05
 # the cup's slide joints: an armature this large (kg) leaves grains no say in the cup's motion
 # (the joints are driven kinematically anyway)
 CUP_SLIDE_ARMATURE_KG = 100.0
@@ -176,8 +178,6 @@ def check_first_frame_noise(v, depth_noise_std: float):
     if not _real(v) or not 0.0 <= v <= MAX_FIRST_FRAME_NOISE:
         _bad("first_frame_noise", v, f"it must be a factor in [0, {MAX_FIRST_FRAME_NOISE:g}] on depth_noise_std "
              "for the first observation", "pass e.g. first_frame_noise=5.0 (or None for none)")
-    from .tasks import MAX_DEPTH_NOISE_STD_M
-
     if depth_noise_std * v > MAX_DEPTH_NOISE_STD_M:
         _bad("first_frame_noise", v, f"depth_noise_std {depth_noise_std} x {v} exceeds {MAX_DEPTH_NOISE_STD_M} m",
              "pass a smaller factor")

@@ -48,11 +48,11 @@ class MotionLimits:
 # libfranka's rate limiter holds commands to). Joint speeds 2.175 (1-4) / 2.61 (5-7) rad/s.
 PANDA_LIMITS = MotionLimits(1.7, 13.0, 2.5, 25.0, "Franka FCI 'Limits for Panda': Cartesian 1.7 m/s, 13 m/s^2, "
                                                   "2.5 rad/s, 25 rad/s^2")
-# Kinova Gen3: maximum Cartesian translation speed 0.5 m/s (Gen3 specifications). Kinova
-# publishes no Cartesian angular speed or acceleration limit we could source: the angular
-# speed is held to the small actuators' joint speed 70 deg/s = 1.2218 rad/s (joints 5-7,
-# Kinova's ros_kortex gen3 description; the grasp from behind makes the pouring tilt a
-# rotation of joint 7 alone), the accelerations to the Panda's.
+# Kinova Gen3: maximum Cartesian translation speed 0.5 m/s (Gen3 specifications). They give
+# no Cartesian angular speed or acceleration limit, so the angular speed is held to the small
+# actuators' joint speed 70 deg/s = 1.2218 rad/s (joints 5-7, Kinova's ros_kortex gen3
+# description; the grasp from behind makes the pouring tilt a rotation of joint 7 alone), the
+# accelerations to the Panda's.
 GEN3_LIMITS = MotionLimits(0.5, 13.0, 1.2218, 25.0, "Kinova Gen3: Cartesian translation 0.5 m/s; angular speed = "
                                                      "joint 5-7 speed 1.2218 rad/s (ros_kortex); accelerations: "
                                                      "the Panda's")

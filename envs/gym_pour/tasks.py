@@ -9,6 +9,7 @@ from gymnasium.envs.registration import register
 
 from . import perturbations, scene
 from .errors import PourEnvError
+from .perturbations import MAX_DEPTH_NOISE_STD_M
 
 TASK_DESCRIPTION = "Pour the grains from the bottle into the cup."
 # robot envs: 15 s at 10 Hz, the oracle pour (8.7 s, up to 10.4 s with an OracleVariation)
@@ -169,8 +170,6 @@ MAX_START_LIFT_M = 0.3
 # episodes draw exactly what they always drew).
 MAX_POSITION_JITTER_M = 0.10
 MIN_OBJECT_SEPARATION_M = 0.115
-# depth noise std at 1 m: 5 cm is 25 x the default (2 mm); beyond that a cloud is noise
-MAX_DEPTH_NOISE_STD_M = 0.05
 
 
 def check_n_grains(v, bottle: str) -> int:

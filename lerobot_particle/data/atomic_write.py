@@ -13,8 +13,15 @@ from .errors import ParticleDataError
 def check_output(root, overwrite: bool) -> Path:
     """Raise :class:`ParticleDataError` unless a dataset may be written at ``root``: it does not
     exist, or ``overwrite`` is given and it is an empty folder or a LeRobot dataset (never a
-    file, never a folder of something else: ``--overwrite`` replaces datasets only)."""
-    root = Path(root)
+    file, never a folder of something else: ``--overwrite`` replaces datasets only), nor the
+    working folder or a folder above it."""
+    given = root
+    root = Path(root).expanduser().resolve()
+    here = Path.cwd().resolve()
+    if root == here or root in here.parents:
+        what = "the working folder" if root == here else "a folder above the working folder"
+        raise ParticleDataError(f"{given}: {what}; a dataset is written into a folder of its own, so name a new one "
+                                f"(e.g. {Path(given) / 'dataset'})")
     if root.exists() or root.is_symlink():
         if not root.is_dir():
             raise ParticleDataError(f"{root}: exists and is not a folder; choose another output")

@@ -36,7 +36,7 @@ def check_lerobot_dataset_files(root, kind: str | None = None) -> Path:
     if not root.is_dir():
         raise ParticleDataError(f"{root}: a file, not a dataset folder")
     if kind == "raw":
-        from .raw import load_raw_meta
+        from .raw_meta import load_raw_meta
 
         load_raw_meta(root)
     elif kind == "prepared":

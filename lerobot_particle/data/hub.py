@@ -150,11 +150,14 @@ def push_particle_dataset(root, repo_id: str, *, private: bool = False, tags: li
     the validation split's folder too) and this plugin's dataset card; returns the kind."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from ..errors import hub_errors
+
     kind = dataset_kind(root)
     description = dataset_description(root, repo_id)
     ds = LeRobotDataset(repo_id, root=root)
-    ds.push_to_hub(tags=["lerobot-particle", f"particle-{kind}", *(tags or [])], private=private, license="apache-2.0",
-                   dataset_description=description, url=REPOSITORY_URL,
-                   paper="Particle-based Object-centric Motion Policy Learning (the thesis this plugin implements)",
-                   citation_bibtex=CITATION)
+    with hub_errors(repo_id, "push"):
+        ds.push_to_hub(tags=["lerobot-particle", f"particle-{kind}", *(tags or [])], private=private,
+                       license="apache-2.0", dataset_description=description, url=REPOSITORY_URL,
+                       paper="Particle-based Object-centric Motion Policy Learning (the thesis this plugin implements)",
+                       citation_bibtex=CITATION)
     return kind

@@ -21,9 +21,9 @@ only, so ``lerobot-train --dataset.root=<root>`` trains on them without ``--data
 the validation samples are a second LeRobotDataset in ``<root>/validation``. Sample indices
 (``splits``) number the training samples first (= the root's episode indices), then the
 validation samples. The root's ``meta/stats.json`` keeps the min / max / mean / std of
-``action`` and the clouds over *all* samples, the range the policy's bounds are fitted to
-(as when the split lived in metadata only), so the training numerics do not depend on where
-the validation samples are stored. Format-1 datasets (every sample at the root) still load.
+``action`` and the clouds over *all* samples, the range the policy's bounds are fitted to, so
+that the training numerics do not depend on where the validation samples are stored.
+Format-1 datasets (every sample at the root) still load.
 """
 
 from __future__ import annotations
@@ -138,7 +138,8 @@ def load_particle_meta(root) -> ParticleMeta:
     try:
         return ParticleMeta.from_json(json.loads(path.read_text()), str(path))
     except json.JSONDecodeError as exc:
-        raise ParticleDataError(f"{path}: invalid JSON ({exc})") from None
+        raise ParticleDataError(f"{path}: invalid JSON ({exc}); write the dataset again with `lerobot-particle "
+                                "prepare --raw RAW --output ... --overwrite`") from None
 
 
 def _write_episodes(samples: list[PreparedSample], root: Path, repo_id: str, N: int, T: int, moving: str, target: str,

@@ -22,19 +22,17 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import check_repo_id, read_json_file
+from ..errors import check_repo_id
 from .atomic_write import begin_write, discard_partial, finish_write
 from .camera import CameraModel
+from .dataset_files import open_lerobot_dataset
 from .errors import ParticleDataError
 from .prepared import ACTIONS, particle_key
 from .quality import add_counts, reading_counts
-
-RAW_META_FILE = "meta/particle_raw.json"
-RAW_FORMAT_VERSION = 1
+from .raw_meta import RAW_META_FILE, RawMeta, load_raw_meta
 
 
 def valid_key(obj: str) -> str:
@@ -97,37 +95,6 @@ class RawEpisode:
         for key, arr, nd in (("rgb", self.rgb, 4), ("depth", self.depth, 3)):
             if arr is not None and (np.ndim(arr) != nd or len(arr) != T):
                 raise ParticleDataError(f"{where}: {key} has shape {np.shape(arr)}, expected {T} frames")
-
-
-@dataclass
-class RawMeta:
-    objects: list[str]
-    frame: str
-    camera: CameraModel | None
-    source: dict
-    fps: int
-    format_version: int = RAW_FORMAT_VERSION
-    invalid: dict | None = None  # per phase and object: invalid readings and tracks (quality.reading_counts)
-
-    def to_json(self) -> dict:
-        out = {"format_version": self.format_version, "objects": self.objects, "frame": self.frame,
-               "camera": self.camera.to_dict() if self.camera else None, "source": self.source, "fps": self.fps}
-        if self.invalid is not None:
-            out["invalid"] = self.invalid
-        return out
-
-    @classmethod
-    def from_json(cls, d: dict, where: str) -> RawMeta:
-        try:
-            return cls(objects=list(d["objects"]), frame=str(d["frame"]),
-                       camera=CameraModel.from_dict(d["camera"], where) if d.get("camera") else None,
-                       source=dict(d.get("source", {})), fps=int(d["fps"]),
-                       format_version=int(d.get("format_version", RAW_FORMAT_VERSION)),
-                       invalid=dict(d["invalid"]) if d.get("invalid") is not None else None)
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            if isinstance(exc, ParticleDataError):
-                raise
-            raise ParticleDataError(f"{where}: malformed raw particle metadata ({exc!r})") from None
 
 
 def write_raw_dataset(
@@ -205,19 +172,8 @@ def write_raw_dataset(
     return LeRobotDataset(repo_id, root=root)
 
 
-def load_raw_meta(root) -> RawMeta:
-    path = Path(root) / RAW_META_FILE
-    if not path.is_file():
-        raise ParticleDataError(f"{path}: not found; {root} is not a raw particle-track dataset "
-                                "(make one with `lerobot-particle collect` or `lerobot-particle ingest`)")
-    return RawMeta.from_json(read_json_file(path, "raw particle metadata", ParticleDataError,
-                                            "; write the dataset again with `lerobot-particle collect` or `ingest`"), str(path))
-
-
 def load_raw_episodes(root, repo_id: str = "local/raw") -> tuple[RawMeta, list[RawEpisode]]:
     """Read every episode of a raw dataset (particles, validity and phases; no images)."""
-    from .dataset_files import open_lerobot_dataset
-
     meta = load_raw_meta(root)
     ds = open_lerobot_dataset(repo_id, root, kind="raw")
     missing = [k for o in meta.objects for k in (particle_key(o), valid_key(o)) if k not in ds.features]

@@ -8,3 +8,7 @@ EPISODE_STEPS = 200
 START_LIFT_M = 0.09
 #: Thesis 5.6 evaluates the Kinova on the second row of the grid.
 KINOVA_ROW2 = ("A2->B2", "A2->C2", "B2->A2", "B2->C2", "C2->A2", "C2->B2")
+#: The arms the evaluation runs (gym_pour's robots; a test keeps the two lists equal).
+ARMS = ("franka", "kinova", "ur5e")
+#: The closed loop's rate in ``closed-loop-eval`` (Hz; the env acts at 10 Hz).
+LOOP_REPLAN_HZ = 5.0

@@ -13,164 +13,44 @@ two intervals do not overlap (``stats.compare_rates``).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .errors import EvaluationError
+from .registry import CLOSED_LOOP, FRANKA_ROW2, RESULT_ROWS, VISUAL, VISUAL_THESIS_PARTICLE
 from .report import NOT_EXECUTED, summarize, table_5_3
 from .stats import compare_rates, format_rate
 
-#: experiment folder name -> (what, thesis figure as a fraction or None, thesis reference)
-EXPERIMENTS = {
-    "franka_grid": ("Franka grid", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "franka_grid_seed7": ("Franka grid, seed 7 (never used for tuning)", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "kinova_row2": ("Kinova (no retraining), row-2 configurations", 0.625, "Table 5.7: 62.5 %"),
-    "franka_row2": ("Franka, row-2 configurations", 0.542, "5.6: 54.2 %"),  # derived from franka_grid
-    "ablation_full": ("ablation: full pipeline", 1.0, "Table 5.4: 8/8 (A1->C1, A2->C2)"),
-    "ablation_no_rotation": ("ablation: no rotation correction", 0.875, "Table 5.4: 7/8 (A1->C1, A2->C2)"),
-    "ablation_single": ("ablation: single inference", 0.75, "Table 5.4: 6/8 (A1->C1, A2->C2)"),
-    "ablation_no_feasibility": ("ablation: no feasibility filter (the thesis' planner)", None, "–"),
-    "cup_white": ("unseen white cup (8.5 cm)", 0.25, "Table 5.6: 25 %"),
-    "cup_green": ("unseen green cup (8.5 cm, other shape)", 0.50, "Table 5.6: 50 %"),
-    "cup_yellow": ("unseen yellow cup (7.2 cm)", 0.0, "Table 5.6: 0 %"),
-    "bottle_tall": ("unseen bottle (24.5 cm, 2.8 cm opening)", 0.25, "Table 5.6: 2/8"),
-    "random_order": ("ablation: random point order (5.3.1)", None, "5.3.1: erratic, not executable"),
-    "off_grid": ("off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)", None, "–"),
-    # the same checkpoint with the planner's clearances (hand out of the cup, elbow and wrist off the table:
-    # feasibility_target_clearance_m=0.05, feasibility_floor_clearance_m=0.08; the default since then)
-    "clearances_franka_grid": ("Franka grid, the planner's clearances (hand out of the cup, wrist off the table)", 0.662,
-                               "Table 5.3: 51/77 = 66.2 %"),
-    "clearances_kinova_row2": ("Kinova row 2, the planner's clearances", 0.625, "Table 5.7: 62.5 %"),
-    "clearances_kinova_grid": ("Kinova, all configurations, the planner's clearances", None,
-                               "– (the thesis ran row 2 only)"),
-    "clearances_ur5e_grid": ("UR5e, the planner's clearances", None, "– (not in the thesis)"),
-    # the main job's previous default, 8000 training steps (6000 since), the same data, seed and planner
-    "steps8000_franka_grid": ("Franka grid, the 8000-step checkpoint (the previous default)", 0.662,
-                              "Table 5.3: 51/77 = 66.2 %"),
-    "steps8000_kinova_row2": ("Kinova row 2, the 8000-step checkpoint", 0.625, "Table 5.7: 62.5 %"),
-    "steps8000_ur5e_grid": ("UR5e grid, the 8000-step checkpoint", None, "– (not in the thesis)"),
-    # the main job on the demonstrations of the previous collect (one generator shared by all of them, in
-    # turn; each demonstration has its own since), the same steps, seed and planner
-    "shared_rng_franka_grid": ("Franka grid, the previous collect's demonstrations (one shared generator)", 0.662,
-                               "Table 5.3: 51/77 = 66.2 %"),
-    "shared_rng_kinova_row2": ("Kinova row 2, the previous collect's demonstrations", 0.625, "Table 5.7: 62.5 %"),
-    "shared_rng_ur5e_grid": ("UR5e grid, the previous collect's demonstrations", None, "– (not in the thesis)"),
-    # the same checkpoint and seeds without the pour-point correction (pour_point_correction=[]: the previous default)
-    "ablation_no_pour_point": ("ablation: no pour-point correction (pour_point_correction=[])", 0.662,
-                               "Table 5.3: 51/77 = 66.2 %"),
-    "kinova_row2_no_pour_point": ("Kinova row 2, no pour-point correction", 0.625, "Table 5.7: 62.5 %"),
-    "off_grid_no_pour_point": ("off the grid, no pour-point correction", None, "–"),
-    "franka_grid_seed7_no_pour_point": ("Franka grid, seed 7, no pour-point correction", 0.662,
-                                        "Table 5.3: 51/77 = 66.2 %"),
-    "cup_yellow_no_pour_point": ("unseen yellow cup (7.2 cm), no pour-point correction", 0.0, "Table 5.6: 0 %"),
-    "bottle_tall_no_pour_point": ("unseen bottle (24.5 cm, 2.8 cm opening), no pour-point correction", 0.25,
-                                  "Table 5.6: 2/8"),
-    "franka_free_spin": ("Franka grid, execution_free_spin (the generated spin about the bottle axis dropped)", None, "–"),
-    "kinova_free_spin": ("Kinova row 2, execution_free_spin", None, "–"),
-    # the main job trained on demonstrations at continuous placements (pipeline --position-jitter 0.10)
-    "continuous_franka_grid": ("Franka grid, trained on continuous placements", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "continuous_off_grid": ("off the grid, trained on continuous placements", None, "–"),
-    # the default model against the thesis' choices it replaced, same checkpoint or same data and seeds
-    "points_franka_grid": ("Franka grid, the thesis' free-point model (trajectory_representation=points)", 0.662,
-                           "Table 5.3: 51/77 = 66.2 %"),
-    "points_kinova_row2": ("Kinova row 2, the thesis' free-point model", 0.625, "Table 5.7: 62.5 %"),
-    "thesis_correction_franka_grid": ("Franka grid, the thesis' rotation correction (correction_target=mean)", 0.662,
-                                      "Table 5.3: 51/77 = 66.2 %"),
-    "no_smoothing_franka_grid": ("Franka grid, no execution smoothing (execution_smoothing_window=0)", None, "–"),
-    "points_off_grid": ("off the grid, the thesis' free-point model", None, "–"),
-    "knots_franka_grid": ("Franka grid, the rigid model through 20 knots in time (sample_knots=20)", 0.662,
-                          "Table 5.3: 51/77 = 66.2 %"),
-    "knots_no_smoothing_franka_grid": ("Franka grid, sample_knots=20 and no execution smoothing", None, "–"),
-    # one checkpoint on every arm; the planner variants that use the bottle's free spin and keep the arm off the table
-    "kinova_grid": ("Kinova (no retraining), all configurations", None, "– (the thesis ran row 2 only)"),
-    "ur5e_grid": ("UR5e, 6 joints (no retraining)", None, "– (not in the thesis)"),
-    "franka_grid_free_spin": ("Franka grid, feasibility_free_spin (the bottle's spin free at every IK step)", 0.662,
-                              "Table 5.3: 51/77 = 66.2 %"),
-    "kinova_row2_free_spin": ("Kinova row 2, feasibility_free_spin", 0.625, "Table 5.7: 62.5 %"),
-    "ur5e_grid_free_spin": ("UR5e, feasibility_free_spin", None, "–"),
-    "ur5e_grid_floor": ("UR5e, feasibility_floor_clearance_m=0.08 (elbow and wrist kept above the table)", None, "–"),
-    "kinova_row2_tool_axis": ("Kinova row 2, feasibility_spin_axis=tool", 0.625, "Table 5.7: 62.5 %"),
-    "kinova_row2_floor": ("Kinova row 2, feasibility_floor_clearance_m=0.08", 0.625, "Table 5.7: 62.5 %"),
-    "franka_grid_floor": ("Franka grid, feasibility_floor_clearance_m=0.08", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "kinova_row2_free_spin_tool_axis": ("Kinova row 2, feasibility_free_spin about the tool's axis", 0.625,
-                                        "Table 5.7: 62.5 %"),
-    # what limits the learned motion, one change at a time against the main job: 4x the demonstrations
-    # at continuous placements for the same 8000 steps (pipeline --demos 200 --position-jitter 0.10),
-    # and the cup frame's origin on the cup's axis (--cup-centre axis)
-    "data200_franka_grid": ("Franka grid, trained on 200 demonstrations at continuous placements", 0.662,
-                            "Table 5.3: 51/77 = 66.2 %"),
-    "data200_off_grid": ("off the grid, trained on 200 demonstrations at continuous placements", None, "–"),
-    "axis_franka_grid": ("Franka grid, cup frame on the cup's axis (cup_centre=axis), the main job's data", 0.662,
-                         "Table 5.3: 51/77 = 66.2 %"),
-    "axis_kinova_row2": ("Kinova row 2, cup frame on the cup's axis (cup_centre=axis), the main job's data", 0.625,
-                         "Table 5.7: 62.5 %"),
-    "axis_ur5e_grid": ("UR5e, cup frame on the cup's axis (cup_centre=axis), the main job's data", None, "–"),
-    # the generated rigid motion turning about the bottle's axis instead of its visible centroid
-    # (--policy.rigid_reference=axis), on top of the cup's-axis frame; the main job's default
-    "axisref_franka_grid": ("Franka grid, motion about the bottle's axis (rigid_reference=axis) and cup frame on "
-                            "the cup's axis, the main job's data", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "axisref_kinova_row2": ("Kinova row 2, motion about the bottle's axis and cup frame on the cup's axis, the main "
-                            "job's data", 0.625, "Table 5.7: 62.5 %"),
-    "axisref_off_grid": ("off the grid, motion about the bottle's axis and cup frame on the cup's axis, the main "
-                         "job's data", None, "–"),
-    "axisref_ur5e_grid": ("UR5e, motion about the bottle's axis and cup frame on the cup's axis, the main job's "
-                          "data", None, "–"),
-    # both data changes together: 200 demonstrations at continuous placements in the cup's-axis frame
-    "both_franka_grid": ("Franka grid, 200 demonstrations at continuous placements, cup frame on the cup's axis",
-                         0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "both_off_grid": ("off the grid, 200 demonstrations at continuous placements, cup frame on the cup's axis",
-                      None, "–"),
-    "axisref_kinova_grid": ("Kinova, all 24 configurations, motion about the bottle's axis and cup frame on the "
-                            "cup's axis, the main job's data", None, "–"),
-    # the UR5e mounted 0.30 m (not 0.15 m) behind the Franka's base, the axisref checkpoint unchanged
-    "ur030_ur5e_grid": ("UR5e mounted at x = -0.30 m, motion about the bottle's axis and cup frame on the cup's axis, "
-                        "the main job's data", None, "–"),
-    # and with the planner keeping the hand clear of the cup (feasibility_target_clearance_m), and the
-    # elbow and wrist clear of the table too (feasibility_floor_clearance_m)
-    "urclear_ur5e_grid": ("UR5e mounted at x = -0.30 m, feasibility_target_clearance_m=0.05 (hand kept out of the "
-                          "cup), the axisref checkpoint", None, "–"),
-    "urboth_ur5e_grid": ("UR5e mounted at x = -0.30 m, feasibility_target_clearance_m=0.05 and "
-                         "feasibility_floor_clearance_m=0.08, the axisref checkpoint", None, "–"),
-    # the same two planner flags on the other arms (the same checkpoint): do they cost the Franka or the Kinova?
-    "clear3_franka_grid": ("Franka grid, feasibility_target_clearance_m=0.05 and feasibility_floor_clearance_m=0.08, "
-                           "the axisref checkpoint", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "clear3_kinova_row2": ("Kinova row 2, feasibility_target_clearance_m=0.05 and feasibility_floor_clearance_m=0.08, "
-                           "the axisref checkpoint", 0.625, "Table 5.7: 62.5 %"),
-    # the motion about the point on the bottle's axis halfway between the cloud's ends
-    # (--policy.rigid_reference=axis_middle), the main job's data
-    "axismid_franka_grid": ("Franka grid, motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
-                            "and cup frame on the cup's axis, the main job's data", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    # 200 demonstrations at continuous placements with the motion about the bottle's axis
-    "bothref_franka_grid": ("Franka grid, 200 demonstrations at continuous placements, motion about the bottle's "
-                            "axis, cup frame on the cup's axis", 0.662, "Table 5.3: 51/77 = 66.2 %"),
-    "bothref_off_grid": ("off the grid, 200 demonstrations at continuous placements, motion about the bottle's axis, "
-                         "cup frame on the cup's axis", None, "–"),
-}
+#: every split a row or a comparison may name, by name
+_ROWS = {**RESULT_ROWS, FRANKA_ROW2.name: FRANKA_ROW2}
 
 
-#: visual-baseline split -> (what, thesis baseline, thesis particle policy, thesis reference)
-VISUAL_SPLITS = {
-    "subset": ("A->B, A->C, B->C subset (12 configurations)", 0.594, 0.722, "Table 5.5 / 5.4: 59.4 % vs 72.2 %"),
-    "cup_white": ("unseen white cup", 0.0, 0.25, "Table 5.6"),
-    "cup_green": ("unseen green cup", 0.0, 0.50, "Table 5.6"),
-    "cup_yellow": ("unseen yellow cup", 0.0, 0.0, "Table 5.6"),
-    "bottle_tall": ("unseen bottle", None, 0.25, "Table 5.6 (baseline not run: fixed fingertips)"),
-    "table_dark": ("appearance: dark table", None, None, "–"),
-    "table_texture": ("appearance: textured table", None, None, "–"),
-    "background": ("appearance: backdrop changed", 0.0, None, "5.5: curtain removed, baseline fails completely"),
-    "lighting": ("appearance: other lighting", None, None, "–"),
-}
+def _read_json(path: Path, what: str, command: str):
+    from ..errors import read_json_file
+
+    return read_json_file(path, what, EvaluationError, f"; write it again with `lerobot-particle {command}`, or remove it")
+
+
+def read_report(path: Path) -> dict:
+    """A grid-eval ``report.json``; anything else is an :class:`EvaluationError` naming the file."""
+    report = _read_json(path, "grid-eval report", "grid-eval")
+    missing = [k for k in ("meta", "summary", "trials") if not isinstance(report, dict) or k not in report]
+    if missing:
+        raise EvaluationError(f"{path}: not a grid-eval report (no {', '.join(repr(k) for k in missing)}); "
+                              "run grid-eval again into that folder or remove it")
+    return report
 
 
 def _visual_section(runs_dir: Path) -> str:
     """Thesis 5.4-5.5: the visual baseline beside the particle policy, same splits and seeds."""
     rows = []
-    for split, (what, thesis_base, thesis_ours, ref) in VISUAL_SPLITS.items():
+    for split, entry in VISUAL.items():
+        what, thesis_base, thesis_ours, ref = (entry.label, entry.thesis, VISUAL_THESIS_PARTICLE.get(split),
+                                               entry.thesis_reference)
         reports = {}
         for name in ("baseline", "particle"):
             path = runs_dir / f"visual_{split}" / name / "report.json"
             if path.is_file():
-                reports[name] = json.loads(path.read_text())
+                reports[name] = read_report(path)
         if not reports:
             continue
         cells = []
@@ -192,7 +72,7 @@ def _visual_section(runs_dir: Path) -> str:
         overrides = ", ".join(f"{k}={v}" for k, v in base_meta.get("policy_overrides", {}).items())
         base_type = base_meta.get("policy_type", "–") + (f" ({overrides})" if overrides else "")
         wall = " / ".join(_minutes(reports.get(name)) for name in ("baseline", "particle"))
-        rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {verdict} | {_pct(thesis_base)} | {_pct(thesis_ours)} | "
+        rows.append(f"| {what} | {base_type} | {' | '.join(cells)} | {verdict} | {percent(thesis_base)} | {percent(thesis_ours)} | "
                     f"{ref} | {meta.get('seed')} | {commits} | {wall} |")
     if not rows:
         return ""
@@ -213,17 +93,6 @@ def _minutes(report: dict | None) -> str:
     return "–" if wall is None else f"{wall / 60:.1f}"
 
 
-#: closed-loop split -> (what, the issue's target for the closed loop's success over all trials)
-LOOP_SPLITS = {
-    "main": ("main grid, 24 configurations x 4", None),
-    "cup_shift": ("cup shifted 5 cm at tilt onset, 12 x 4", 0.80),
-    "grasp_slip": ("bottle slips 1.5 cm / 10 deg mid-transport (step 5), 12 x 4", 0.80),
-    "first_frame_noise": ("first frame 5x noisier, 12 x 4", 0.80),
-    "cup_yellow": ("unseen yellow cup (7.2 cm), 12 x 4", 0.70),
-    "bottle_tall": ("unseen tall bottle, 12 x 4", 0.70),
-}
-
-
 def _closed_loop_row(what: str, reports: dict[str, dict], target) -> str:
     cells = []
     for mode in ("open", "closed"):
@@ -237,14 +106,15 @@ def _closed_loop_row(what: str, reports: dict[str, dict], target) -> str:
     wall = " / ".join(_minutes(reports.get(mode)) for mode in ("open", "closed"))
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
     seed = next(iter(reports.values()))["meta"].get("seed")
-    return f"| {what} | {' | '.join(cells)} | {verdict} | {_pct(target)} | {hz} | {wall} | {seed} | {commits} |"
+    return f"| {what} | {' | '.join(cells)} | {verdict} | {percent(target)} | {hz} | {wall} | {seed} | {commits} |"
 
 
 def _closed_loop_section(runs_dir: Path) -> str:
     """Open loop (the thesis) and closed loop on the same splits and seeds (``closed-loop-eval``)."""
     rows, found = [], {}
-    for split, (what, target) in LOOP_SPLITS.items():
-        reports = {m: json.loads(p.read_text()) for m in ("open", "closed")
+    for split, entry in CLOSED_LOOP.items():
+        what, target = entry.label, entry.target
+        reports = {m: read_report(p) for m in ("open", "closed")
                    if (p := runs_dir / f"loop_{split}" / m / "report.json").is_file()}
         if reports:
             found[split] = reports
@@ -273,7 +143,7 @@ def _closed_loop_section(runs_dir: Path) -> str:
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
-def _grid_size(trials: list[dict]) -> str:
+def grid_size(trials: list[dict]) -> str:
     """'24 configurations x 4' (trials per configuration; a range where they differ)."""
     per: dict[str, int] = {}
     for t in trials:
@@ -286,11 +156,12 @@ def _privileged_section(runs_dir: Path) -> str:
     """The privileged-state baseline (robot demonstrations, true object poses + arm state, no
     images) beside the particle policy and the visual baseline on the same split and seeds."""
     rows = []
-    for split, (what, *_rest) in VISUAL_SPLITS.items():
+    for split, entry in VISUAL.items():
+        what = entry.label
         path = runs_dir / f"visual_{split}" / "privileged" / "report.json"
         if not path.is_file():
             continue
-        priv = json.loads(path.read_text())
+        priv = read_report(path)
         cells = [_all(priv["summary"]), str(priv["summary"]["infeasible"])]
         for other in ("particle", "baseline"):
             # the same trials: this split's report of that policy, or (particle) the main grid's matching trials
@@ -299,7 +170,7 @@ def _privileged_section(runs_dir: Path) -> str:
                 sources.append(runs_dir / "franka_grid" / "report.json")
             matched = None
             for source in sources:
-                if source.is_file() and (matched := _matched(json.loads(source.read_text()), priv)) is not None:
+                if source.is_file() and (matched := _matched(read_report(source), priv)) is not None:
                     break
             if matched is None:
                 cells += ["–", "no report on the same seeds"]
@@ -323,26 +194,10 @@ def _privileged_section(runs_dir: Path) -> str:
 
 #: reports whose trials carry pour offsets, in the order the page shows them
 POUR_OFFSET_SOURCES = {"human_pours": "scripted human (the training data's demonstrator)",
-                       "franka_grid": "Franka grid",
+                       "franka_grid": "Franka grid", "franka_grid_seed7": "Franka grid, seed 7",
                        "ablation_no_pour_point": "Franka grid, no pour-point correction",
-                       "franka_grid_seed7": "Franka grid, seed 7",
-                       "franka_grid_seed7_no_pour_point": "Franka grid, seed 7, no pour-point correction",
-                       "kinova_row2": "Kinova, row 2", "kinova_row2_no_pour_point": "Kinova, row 2, no pour-point correction",
-                       "franka_free_spin": "Franka grid, execution_free_spin",
-                       "kinova_free_spin": "Kinova, row 2, execution_free_spin", "off_grid": "off the grid (Franka)",
-                       "off_grid_no_pour_point": "off the grid (Franka), no pour-point correction",
-                       "continuous_off_grid": "off the grid, trained on continuous placements",
-                       "points_franka_grid": "Franka grid, the thesis' free-point model",
-                       "points_off_grid": "off the grid, the thesis' free-point model",
-                       "thesis_correction_franka_grid": "Franka grid, the thesis' rotation correction",
-                       "knots_franka_grid": "Franka grid, sample_knots=20",
-                       "kinova_grid": "Kinova, all configurations", "ur5e_grid": "UR5e grid",
-                       "clearances_franka_grid": "Franka grid, the planner's clearances",
-                       "clearances_kinova_grid": "Kinova, all configurations, the planner's clearances",
-                       "clearances_ur5e_grid": "UR5e grid, the planner's clearances",
-                       "franka_grid_free_spin": "Franka grid, feasibility_free_spin",
-                       "kinova_row2_free_spin": "Kinova, row 2, feasibility_free_spin",
-                       "ur5e_grid_free_spin": "UR5e grid, feasibility_free_spin"}
+                       "kinova_row2": "Kinova, row 2", "kinova_grid": "Kinova, all configurations",
+                       "ur5e_grid": "UR5e grid", "off_grid": "off the grid (Franka)"}
 
 
 def _cm(q: dict | None, degrees: bool = False) -> str:
@@ -363,7 +218,7 @@ def _pour_offset_section(runs_dir: Path) -> str:
         path = runs_dir / name / "report.json"
         if not path.is_file():
             continue
-        report = json.loads(path.read_text())
+        report = read_report(path)
         meta = report["meta"]
         kinds = [("pour_geometry", "demonstrated" if name == "human_pours" else "executed")]
         if name != "human_pours":
@@ -395,6 +250,12 @@ def _pour_offset_section(runs_dir: Path) -> str:
             "| seed | commit |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
+def _checkpoint(meta: dict) -> str:
+    """The first 8 hex digits of the report's checkpoint hash (``grid.policy_source``); "–" before reports had it."""
+    sha = meta.get("policy_sha256")
+    return f"`{sha[:8]}`" if sha else "–"
+
+
 def _valid(s: dict) -> str:
     """Success over the executed trials with its 95 % interval and counts."""
     return f"{format_rate(s['success'], s['valid_trials'])} ({s['success']}/{s['valid_trials']})"
@@ -411,73 +272,8 @@ def _verdict(name: str, k_a: int, n_a: int, k_b: int, n_b: int) -> str:
     return f"{name} {result}" if result in ("higher", "lower") else result
 
 
-def _pct(x) -> str:
+def percent(x) -> str:
     return "–" if x is None or x != x else f"{100 * x:.1f} %"
-
-
-#: Variant -> the experiments it may be compared with, in order of preference: the first whose
-#: trials include all of the variant's (the same configurations and trial seeds).
-COMPARISONS = {
-    **{name: ("ablation_full", "franka_grid")
-       for name in ("ablation_no_rotation", "ablation_single", "ablation_no_feasibility", "random_order",
-                    "cup_white", "cup_green", "cup_yellow", "bottle_tall", "off_grid")},
-    "kinova_row2": ("franka_row2",),
-    "ablation_no_pour_point": ("franka_grid",),
-    "steps8000_franka_grid": ("franka_grid",),
-    "steps8000_kinova_row2": ("kinova_row2",),
-    "steps8000_ur5e_grid": ("ur5e_grid",),
-    "shared_rng_franka_grid": ("franka_grid",),
-    "shared_rng_kinova_row2": ("kinova_row2",),
-    "shared_rng_ur5e_grid": ("ur5e_grid",),
-    "clearances_franka_grid": ("franka_grid",),
-    "clearances_kinova_row2": ("kinova_row2",),
-    "clearances_ur5e_grid": ("ur5e_grid",),
-    "kinova_row2_no_pour_point": ("kinova_row2",),
-    "off_grid_no_pour_point": ("off_grid",),
-    "franka_grid_seed7_no_pour_point": ("franka_grid_seed7",),
-    "cup_yellow_no_pour_point": ("cup_yellow",),
-    "bottle_tall_no_pour_point": ("bottle_tall",),
-    "franka_free_spin": ("franka_grid",),
-    "kinova_free_spin": ("kinova_row2",),
-    "continuous_franka_grid": ("franka_grid",),
-    "continuous_off_grid": ("off_grid",),
-    **{name: ("franka_grid",) for name in ("points_franka_grid", "thesis_correction_franka_grid", "no_smoothing_franka_grid",
-                                           "knots_franka_grid")},
-    "knots_no_smoothing_franka_grid": ("knots_franka_grid", "no_smoothing_franka_grid"),
-    "points_kinova_row2": ("kinova_row2",),
-    "franka_grid_free_spin": ("franka_grid",),
-    "kinova_row2_free_spin": ("kinova_row2",),
-    "ur5e_grid_free_spin": ("ur5e_grid",),
-    "ur5e_grid_floor": ("ur5e_grid",),
-    "kinova_row2_tool_axis": ("kinova_row2",),
-    "kinova_row2_floor": ("kinova_row2",),
-    "franka_grid_floor": ("franka_grid",),
-    "kinova_row2_free_spin_tool_axis": ("kinova_row2_free_spin", "kinova_row2"),
-    "ur5e_grid": ("franka_grid",),
-    "kinova_grid": ("franka_grid",),
-    "points_off_grid": ("off_grid",),
-    "data200_franka_grid": ("franka_grid",),
-    # off the grid against on the grid for the same model: how far it generalises between the grid points
-    "data200_off_grid": ("data200_franka_grid",),
-    "axis_franka_grid": ("franka_grid",),
-    "axis_kinova_row2": ("kinova_row2",),
-    "axis_ur5e_grid": ("ur5e_grid",),
-    "axisref_franka_grid": ("axis_franka_grid",),
-    "axisref_kinova_row2": ("axis_kinova_row2",),
-    "axisref_off_grid": ("axisref_franka_grid",),
-    "axisref_ur5e_grid": ("axis_ur5e_grid",),
-    "both_franka_grid": ("axis_franka_grid", "data200_franka_grid"),
-    "both_off_grid": ("both_franka_grid",),
-    "axisref_kinova_grid": ("axisref_franka_grid",),
-    "ur030_ur5e_grid": ("axisref_ur5e_grid",),
-    "urclear_ur5e_grid": ("ur030_ur5e_grid",),
-    "urboth_ur5e_grid": ("urclear_ur5e_grid", "ur030_ur5e_grid"),
-    "clear3_franka_grid": ("axisref_franka_grid",),
-    "clear3_kinova_row2": ("axisref_kinova_row2",),
-    "axismid_franka_grid": ("axisref_franka_grid",),
-    "bothref_franka_grid": ("axisref_franka_grid", "both_franka_grid"),
-    "bothref_off_grid": ("bothref_franka_grid", "axisref_off_grid"),
-}
 
 
 def _matched(reference: dict, variant: dict) -> list[dict] | None:
@@ -492,8 +288,9 @@ def _differences_section(reports: dict[str, dict]) -> str:
     """Each variant beside its reference on the same trials; a difference only where the 95 %
     intervals do not overlap."""
     rows = []
-    for variant, references in COMPARISONS.items():
-        if variant not in reports:
+    for variant, split in _ROWS.items():
+        references = split.compare_with
+        if variant not in reports or not references:
             continue
         for reference in references:
             if reference in reports and (trials := _matched(reports[reference], reports[variant])) is not None:
@@ -502,7 +299,7 @@ def _differences_section(reports: dict[str, dict]) -> str:
             continue
         a, b = reports[variant]["summary"], summarize(trials)
         subset = "" if len(trials) == len(reports[reference]["trials"]) else f" (its {len(trials)} matching trials)"
-        rows.append(f"| {EXPERIMENTS[variant][0]} | {EXPERIMENTS[reference][0]}{subset} | {_valid(a)} | {_valid(b)} | "
+        rows.append(f"| {_ROWS[variant].label} | {_ROWS[reference].label}{subset} | {_valid(a)} | {_valid(b)} | "
                     f"{compare_rates(a['success'], a['valid_trials'], b['success'], b['valid_trials'])} | "
                     f"{_all(a)} | {_all(b)} | {compare_rates(a['success'], a['trials'], b['success'], b['trials'])} |")
     if not rows:
@@ -524,40 +321,14 @@ THESIS_VALIDATION = {"endpoint_error_m": (0.0740, 0.0844), "trajectory_length_er
                      "mahalanobis_sq": (5.2226, 1.8902)}
 
 
-#: a second validation shown when ``<runs>/<folder>/validation.json`` exists: folder -> its heading
-OTHER_VALIDATIONS = {"steps8000_validation": "the 8000-step checkpoint (the previous default), the same data, "
-                                             "held-out split and seed",
-                     "shared_rng_validation": "the previous collect's demonstrations (one generator shared by all "
-                                              "of them), the same steps and seed, its own held-out split",
-                     "points_validation": "the thesis' free-point model (trajectory_representation=points), same data "
-                                          "and seed",
-                     "knots_validation": "the rigid model through 20 knots in time (sample_knots=20), same data and "
-                                         "seed",
-                     "data200_validation_main_split": "trained on 200 demonstrations at continuous placements, on the "
-                                                      "main job's held-out demonstrations",
-                     "data200_validation": "trained on 200 demonstrations at continuous placements, on its own "
-                                           "held-out demonstrations (continuous placements)",
-                     "axis_validation": "cup frame on the cup's axis (cup_centre=axis), the main job's data and "
-                                        "held-out split",
-                     "axisref_validation": "motion about the bottle's axis (rigid_reference=axis) and cup frame on the "
-                                           "cup's axis, the main job's data and held-out split",
-                     "both_validation_main_split": "200 demonstrations at continuous placements, cup frame on the "
-                                                   "cup's axis, on the main job's held-out demonstrations",
-                     "axismid_validation": "motion about the middle of the bottle's axis (rigid_reference=axis_middle) "
-                                           "and cup frame on the cup's axis, the main job's data and held-out split",
-                     "bothref_validation": "200 demonstrations at continuous placements, motion about the bottle's "
-                                           "axis, cup frame on the cup's axis, on its own held-out demonstrations "
-                                           "(continuous placements)",
-                     "bothref_validation_main_split": "200 demonstrations at continuous placements, motion about the "
-                                                      "bottle's axis, cup frame on the cup's axis, on the main job's "
-                                                      "held-out demonstrations"}
-
-
 def _validation_section(path: Path | None, what: str = "") -> str:
     """Table 5.1 / 5.2 analogue from a ``validate`` run's ``validation.json``, the thesis beside it."""
     if path is None or not path.is_file():
         return ""
-    v = json.loads(path.read_text())
+    v = _read_json(path, "validation file", "validate")
+    if not isinstance(v, dict) or not {"variants", "mean"} <= set(v):
+        raise EvaluationError(f"{path}: not a validation.json of `lerobot-particle validate` (no 'variants' / 'mean'); "
+                              "run validate again or remove the file")
     meta, variants = v.get("meta", {}), v.get("variants", [])
     heading = "Validation (thesis 5.1, Tables 5.1 / 5.2)" + (f": {what}" if what else "")
     lines = [f"\n## {heading}\n\n`{path}`: {v.get('count')} held-out samples, "
@@ -599,53 +370,77 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         validation = next((p for p in (runs_dir / "validation" / "validation.json",
                                        runs_dir.parent / "validation" / "validation.json") if p.is_file()), None)
     rows, sections, reports = [], [], {}
-    for name, (what, thesis, ref) in EXPERIMENTS.items():
+    for name, split in RESULT_ROWS.items():
+        what, thesis, ref = split.label, split.thesis, split.thesis_reference
         path = runs_dir / name / "report.json"
         if not path.is_file():
             continue
-        report = reports[name] = json.loads(path.read_text())
+        report = reports[name] = read_report(path)
         s, meta = report["summary"], report["meta"]
-        what = f"{what}, {_grid_size(report['trials'])}"
+        what = f"{what}, {grid_size(report['trials'])}"
         rows.append(
-            f"| {what} | {_valid(s)} | {_pct(s['perfect_rate'])} | "
-            f"{s['infeasible']} | {_all(s)} | {_pct(thesis)} | {ref} | {meta.get('seed')} | `{meta.get('commit')}` |"
+            f"| {what} | {_valid(s)} | {percent(s['perfect_rate'])} | "
+            f"{s['infeasible']} | {_all(s)} | {percent(thesis)} | {ref} | {meta.get('seed')} | `{meta.get('commit')}` | "
+            f"{_checkpoint(meta)} |"
         )
         sections.append(f"### {what}\n\n`{name}/report.json` — "
                         f"{meta.get('machine')}, {meta.get('utc')} UTC, {meta.get('wall_s', 0):.0f} s\n\n"
                         f"```\n{table_5_3(report['trials'])}\n```\n")
     grid = runs_dir / "franka_grid" / "report.json"
     if grid.is_file():  # thesis 5.6 compares the Kinova with the Franka on the row-2 subset
-        report = json.loads(grid.read_text())
+        report = read_report(grid)
         row2 = [t for t in report["trials"] if t["configuration"].count("2") == 2]
         if row2:
             s, meta = summarize(row2), report["meta"]
-            what, thesis, ref = EXPERIMENTS["franka_row2"]
+            what, thesis, ref = FRANKA_ROW2.label, FRANKA_ROW2.thesis, FRANKA_ROW2.thesis_reference
             reports["franka_row2"] = {"summary": s, "trials": row2, "meta": meta}
             rows.append(
                 f"| {what} (subset of franka_grid) | {_valid(s)} | "
-                f"{_pct(s['perfect_rate'])} | {s['infeasible']} | {_all(s)} | {_pct(thesis)} | {ref} | {meta.get('seed')} | "
-                f"`{meta.get('commit')}` |")
+                f"{percent(s['perfect_rate'])} | {s['infeasible']} | {_all(s)} | {percent(thesis)} | {ref} | {meta.get('seed')} | "
+                f"`{meta.get('commit')}` | {_checkpoint(meta)} |")
     if not rows:
-        raise EvaluationError(f"{runs_dir}: no <experiment>/report.json found; run the experiments first (docs/experiments.md)")
+        if not runs_dir.is_dir():
+            raise EvaluationError(f"--runs {runs_dir}: no such folder; pass the folder grid-eval wrote its reports under "
+                                  "(make demo: runs/main)")
+        others = sorted(str(q.parent.relative_to(runs_dir)) for q in runs_dir.glob("*/report.json"))
+        known = ", ".join(RESULT_ROWS)
+        if others:
+            raise EvaluationError(f"{runs_dir}: its reports ({', '.join(others)}) are under no split name the page knows "
+                                  f"({known}); rename the folders, or evaluate into those names")
+        raise EvaluationError(f"{runs_dir}: no <split>/report.json found (splits: {known}); run the main job or the "
+                              "experiments first (docs/experiments.md)")
     head = (
         f"# {title}\n\nGenerated by `{command}` from the grid-eval reports; do not edit.\n"
         "Success = perfect (no spill) or near (< 10 % spilled) over the executed trials; infeasible trials are not graded "
         "(thesis 5.2); 'success, all trials' counts them as failures. [low–high]: the 95 % Wilson score interval of a "
         "rate. The thesis figures are real-robot results with chickpeas (Table 5.3: 51 successes of 77 executed, "
-        "96 trials).\n\n"
-        "| experiment | success | perfect | infeasible | success, all trials | thesis | thesis reference | seed | commit |\n"
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
+        "96 trials). checkpoint: the first digits of the SHA-256 of the checkpoint's weights and config the "
+        "report evaluated (rows of one checkpoint share it).\n\n"
+        "| experiment | success | perfect | infeasible | success, all trials | thesis | thesis reference | seed | commit "
+        "| checkpoint |\n"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
-    others = "".join(_validation_section(runs_dir / folder / "validation.json", what)
-                     for folder, what in OTHER_VALIDATIONS.items())
-    return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None) + others
+    return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
             + _closed_loop_section(runs_dir) + _pour_offset_section(runs_dir)
+            + _missing_section(runs_dir, reports)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
 
-def write_results_page(runs_dir, output, validation=None, title: str = "Results in simulation (gym_pour)") -> Path:
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    output.write_text(build_results_page(runs_dir, validation=validation, title=title))
-    return output
+def _missing_section(runs_dir: Path, reports: dict) -> str:
+    """The registry's splits with no report here, and the commands that measure them."""
+    from .registry import MAIN_JOB
+
+    missing = {"`lerobot-particle main-job`": [n for n in MAIN_JOB if n not in reports],
+               "`lerobot-particle experiments`": [n for n in RESULT_ROWS if n not in MAIN_JOB and n not in reports],
+               "`lerobot-particle closed-loop-eval`": [n for n in CLOSED_LOOP
+                                                       if not (runs_dir / f"loop_{n}").is_dir()],
+               "`lerobot-particle baseline-eval` (after `make baseline`)": [n for n in VISUAL
+                                                                             if not (runs_dir / f"visual_{n}").is_dir()]}
+    lines = [f"- {command}: {', '.join(names)}" for command, names in missing.items() if names]
+    if not lines:
+        return ""
+    return ("\n## Not measured on this checkpoint\n\n"
+            "The registry's splits (`lerobot_particle/evaluation/registry.py`) this page has no report of. Each "
+            "command writes them into the main job's run folder (`--runs`); earlier checkpoints' figures for them are "
+            "in [the archive](results/archive/README.md).\n\n" + "\n".join(lines) + "\n")

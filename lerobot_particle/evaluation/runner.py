@@ -44,7 +44,7 @@ class RunSpec:
     env_id: str
     env_kwargs: dict  # gym.make keyword arguments other than the configuration
     torch_threads: int = 1
-    stop_when_settled: bool = True  # grid.run_trial: end a trial once the plan is executed and the grains settled
+    stop_when_settled: bool = True  # trial.run_trial: end a trial once the plan is executed and the grains settled
 
 
 class TrialRunner:
@@ -53,7 +53,7 @@ class TrialRunner:
     def __init__(self, spec: RunSpec):
         import torch
 
-        from .grid import load_policy
+        from .trial import load_policy
 
         self.spec = spec
         torch.set_num_threads(spec.torch_threads)
@@ -73,7 +73,7 @@ class TrialRunner:
         return self._env
 
     def run(self, task: TrialTask) -> dict:
-        from .grid import run_trial
+        from .trial import run_trial
 
         record = run_trial(self._env_for(task.configuration), self.policy, self.pre, self.post, task.seed,
                            stop_when_settled=self.spec.stop_when_settled)

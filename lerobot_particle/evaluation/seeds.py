@@ -2,8 +2,8 @@
 
 A trial's seed does not depend on which other configurations the run evaluates or in which
 order: ``grid-eval --configurations A1->C1`` and the full grid run A1->C1's trials with the
-same seeds, and trial 150 of a cell cannot collide with trial 49 of the next one (the old
-``seed * 1_000_003 + position * 101 + k`` did both).
+same seeds, and trial 150 of a cell cannot collide with trial 49 of the next one (an arithmetic
+seed such as ``seed * 1_000_003 + position * 101 + k`` would do both).
 
 The seed is the first 53 bits of SHA-256 over the JSON text ``[run_seed, "A1->C1", k]``: stable
 across Python versions, processes and machines (Python's ``hash()`` of a string is salted per

@@ -38,10 +38,9 @@ def opening_point(points) -> np.ndarray:
 
     The axis (:func:`~lerobot_particle.geometry.rigid.vertical_axis_xy`, unbiased by the half
     of the object a camera sees) is fitted to the lower half of the points by height: a bottle
-    narrows at its neck, and one circle through body and neck is pulled towards the camera (1 cm
-    in gym_pour; 0.15 cm from the body alone). The top is the highest point: of the 25 points
-    the model sees, a quantile lies centimetres below the opening (measured in gym_pour: the
-    95th percentile 1.2 ± 1.0 cm low, the maximum 0.35 ± 0.6 cm).
+    narrows at its neck, and one circle through body and neck is pulled towards the camera. The
+    top is the highest point: of the 25 points the model sees, a quantile lies centimetres below
+    the opening.
     """
     pts = _checks.points(points, "points", min_points=3)
     tilt = float(np.degrees(np.arccos(np.clip(moving_axis(pts) @ UP, -1.0, 1.0))))
@@ -143,9 +142,9 @@ def pour_point_shift(track, target_points, goal_offset_m, components=(True, True
     shift[first: last + 1, :2] = per_frame[first: last + 1, :2]
     shift[last + 1:, :2] = per_frame[last, :2]
     # the height: ramped in while the object tilts (from half the flow tilt to the deepest tilt)
-    # and kept. Held from the first pouring frame it lowered the bottle by up to 6 cm while it was
-    # still carried (22 of 96 Franka trials infeasible, against 3); ramped in from the first frame,
-    # it lowered the carried bottle onto the table (4 tracking failures)
+    # and kept, so that the bottle is not lowered while it is carried: held from the first pouring
+    # frame, or ramped in from the first frame, it lowered the carried bottle into plans the arm
+    # could not follow or onto the table (docs/history.md, step 11)
     start = int(np.nonzero(tilt >= 0.5 * min(float(tilt[k]), FLOW_TILT_DEG))[0][0])
     tau = np.clip((np.arange(len(trk)) - start) / max(k - start, 1), 0.0, 1.0)
     shift[:, 2] = min_jerk(tau) * per_frame[k, 2]

@@ -8,8 +8,9 @@ corrects what is executed, for the two ways the world can differ from the first 
 - **The cup moved.** The plan is relative to the cup (thesis 4.3.1: the cup frame), so the
   rest of the motion is moved with the cup's observed displacement since the first frame,
   ``A'_k = Tr(Δ) A_k``. The cup's position is the axis of a circle fitted to its cloud
-  (:func:`~lerobot_particle.geometry.vertical_axis_xy`). The cloud's centroid would be wrong
-  by up to 28 mm while the bottle hides part of the cup, the fitted axis by less than 2 mm.
+  (:func:`~lerobot_particle.geometry.vertical_axis_xy`): the cloud's centroid moves off the
+  cup's axis while the bottle hides part of the cup, the fitted axis hardly does
+  (docs/policy.md, "Closed loop").
 - **The bottle moved in the hand** (optional, ``ServoConfig.correct_slip``; off by default, its
   estimate is too noisy here, see :class:`ServoConfig`). Its axis and top (:func:`~lerobot_particle.geometry.
   round_object_axis`) are compared with the first frame's. First the cloud is brought back by
@@ -43,15 +44,13 @@ class ServoConfig:
     """Deadbands (what perception noise reaches), ramp rates (per control step) and when the
     plan waits; metres and degrees.
 
-    Measured by ``benchmarks/bench_servo_estimates.py`` (``docs/results/servo_estimates.json``)
-    on oracle pours in gym_pour, with 2 mm depth noise at 1 m. The cup's axis estimate stays within
-    1.8 mm of the truth (median 0.6 mm), even while the bottle hides part of the cup; its centroid
-    is off by up to 28 mm. The bottle's in-hand estimate is much noisier, because the hand hides
-    part of the bottle. With no slip, before the tilt, its median / 90th percentile / largest error
-    were 4 / 10 / 11 mm sideways, 6 / 15 / 25 mm along the axis and 1.6 / 3.0 / 4.1 degrees. With a
-    1.5 cm / 10 degree slip it read 11 / 22 / 45 mm, 16 / 35 / 49 mm and 4.6 / 7.1 / 9.3 degrees. So
-    ``correct_slip`` is off by default: an open-loop pour tolerates that slip (docs/results.md), and
-    a falsely detected slip moves a good pour off the cup.
+    The deadbands sit above the estimates' errors on oracle pours in gym_pour
+    (``benchmarks/bench_servo_estimates.py`` writes them to ``docs/results/servo_estimates.json``):
+    the cup's fitted axis stays within a few millimetres of the truth even while the bottle hides
+    part of the cup. ``correct_slip`` is off by default because the hand hides part of the bottle,
+    so the in-hand estimate is as noisy as the slip it would correct, and a falsely detected slip
+    moves a good pour off the cup while an open-loop pour tolerates a 1.5 cm / 10 degree slip
+    (docs/policy.md, "Closed loop").
     """
 
     correct_slip: bool = False

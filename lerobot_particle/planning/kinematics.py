@@ -6,8 +6,8 @@ path). pytorch-kinematics builds the serial chain from the file's root to the to
 link, body or site; "tcp" by default) and gives batched forward kinematics and geometric
 Jacobians in float64 on the CPU. The poses are in the chain root's frame, the frame
 ``observation.state`` reports the tool in: for an MJCF the world body (gym_pour's descriptions
-place their base in the world: the Franka at the origin, the Kinova and the UR5e 0.15 m behind
-it), for a URDF its root link (put the mounting in the URDF as a fixed joint from a root link
+place their base in the world: the Franka at the origin, the Kinova 0.15 m and the UR5e 0.30 m
+behind it), for a URDF its root link (put the mounting in the URDF as a fixed joint from a root link
 when the tool pose is reported in a frame other than the base).
 """
 

@@ -30,9 +30,9 @@ POSE_REFERENCES = ("first", "previous")
 SPIN_AXES = ("cloud", "tool")
 
 
-@dataclass(frozen=True)
+@dataclass
 class PlannerConfig:
-    """What the planner does with the candidates; the policy config carries the same fields.
+    """What the planner does with the candidates; the policy config inherits these fields.
 
     Thesis 4.4 / 4.3.2: ``use_selection`` (eq. 4.10; off: candidate 0, single inference),
     ``use_rotation_correction`` over the final ``correction_fraction`` of the steps.
@@ -75,11 +75,8 @@ class PlannerConfig:
     ``feasibility_target_clearance_m`` (0.05 m; None: off): the elbow, the wrist and the hand must
     stay this far outside the target object (its observed cloud as an upright cylinder); a path
     that drives the hand into the cup fails, so the search turns the grasp about the bottle
-    instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`). Both on by
-    default since the pour-point correction: the same checkpoint and seeds poured the UR5e grid
-    96/96 with them, 74/96 without (22 tracking failures; the one diagnosed, A2->B1: the wrist
-    housing on the table, a finger on the cup), and the Franka and the Kinova as well as without
-    (docs/policy.md, "Hand clear of the cup").
+    instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`); docs/policy.md,
+    "Hand clear of the cup".
 
     ``pour_point_correction`` (beyond the thesis): the labels whose execution is shifted so that
     the opening pours where the demonstrations' does on average at their deepest tilt, held
@@ -91,9 +88,7 @@ class PlannerConfig:
     use_selection: bool = True
     use_rotation_correction: bool = True
     correction_fraction: float = 0.25
-    # least_d2: the thesis' target (the mean θ_rel) over-tilted the pour by 16 degrees on the main job
-    # (θ_rel is spread 137 ± 25 deg in the demonstrations) and raised D² 3.0 -> 8.1
-    correction_target: str = "least_d2"
+    correction_target: str = "least_d2"  # the thesis' "mean" over-tilts the pour (docs/policy.md)
     selection_distance_conditioned: bool = False
     execution_smoothing_window: int = 21
     pose_reference: str = "first"
@@ -110,10 +105,7 @@ class PlannerConfig:
     feasibility_spin_axis: str = "cloud"
     feasibility_floor_clearance_m: float | None = 0.08
     feasibility_target_clearance_m: float | None = 0.05
-    # a feasible candidate was always among the 10 of lowest D_M² on the Franka grid
     feasibility_max_candidates: int = 10
-    # measured on the Franka grid (seed 0, 96 trials, the same checkpoint): 96/96 with it, 73/96 without
-    # (docs/results.md, docs/results/pour_point_variants/)
     pour_point_correction: tuple[str, ...] = ("pour",)
 
     @classmethod

@@ -14,6 +14,7 @@ import math
 from importlib.resources import files
 from pathlib import Path
 
+from .. import geometry as g
 from ..data.hub import INSTALL, REPOSITORY_URL
 from .errors import ParticlePolicyError
 
@@ -48,10 +49,27 @@ def _pct(x) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f} %"
 
 
+def metrics_table(summary: dict, title: str = "") -> str:
+    """Markdown table: one row per Table 5.1 metric, one column per variant."""
+    variants = summary["variants"]
+    lines = [title] if title else []
+    lines += ["| metric | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
+    for k in g.METRIC_NAMES:
+        lines.append(f"| {k} | " + " | ".join(f"{summary['mean'][v].get(k, math.nan):.4f}" for v in variants) + " |")
+    if "nearest_demonstration" in variants:
+        lines.append("\nnearest_demonstration: not the policy's; the nearest training demonstration of the same action, "
+                     "moved to the held-out start (what a perfect sampler of the demonstrations scores)")
+    if "demonstration_mahalanobis_sq" in summary:
+        lines.append(f"\nmahalanobis_sq of the held-out demonstrations themselves (the floor): "
+                     f"{summary['demonstration_mahalanobis_sq']:.4f}")
+    if not math.isnan(summary.get("demonstration_peak_step_rotation_deg", math.nan)):
+        lines.append(f"peak_step_rotation_deg of the held-out demonstrations themselves: "
+                     f"{summary['demonstration_peak_step_rotation_deg']:.4f}")
+    return "\n".join(lines)
+
+
 def results_markdown(paths) -> str:
     """One section per result file: validation metrics as validate's table, grid success rates."""
-    from .validation import metrics_table
-
     parts = []
     for path in paths:
         data = _read(path)
@@ -163,31 +181,3 @@ def particle_model_card(policy, dataset_repo_id: str | None = None, *, license: 
 #: The checkpoint files a push uploads (never the validation or evaluation folders beside them).
 CHECKPOINT_FILES = ("config.json", "model.safetensors", "train_config.json", "policy_preprocessor.json",
                     "policy_postprocessor.json")
-
-
-def push_particle_policy(checkpoint, repo_id: str, *, results=None, private: bool = False) -> str:
-    """Upload a checkpoint folder (``.../pretrained_model``) as model ``repo_id`` in one commit:
-    its files as written by ``lerobot-train``, the result files the card shows (under
-    ``results/``) and the card as ``README.md``. Returns the commit URL."""
-    from huggingface_hub import CommitOperationAdd, HfApi
-
-    from .validation import load_particle_policy
-
-    checkpoint = Path(checkpoint)
-    policy = load_particle_policy(checkpoint)
-    cfg = None
-    if (checkpoint / "train_config.json").is_file():
-        from lerobot.configs.train import TrainPipelineConfig
-
-        cfg = TrainPipelineConfig.from_pretrained(checkpoint)
-    results = find_results(checkpoint) if results is None else [Path(p) for p in results]
-    card = particle_model_card(policy, cfg=cfg, repo_id=repo_id, results=results)
-    names = [p.name for p in checkpoint.iterdir() if p.name in CHECKPOINT_FILES or p.name.endswith(".safetensors")]
-    ops = [CommitOperationAdd(path_in_repo=name, path_or_fileobj=str(checkpoint / name)) for name in sorted(names)]
-    ops += [CommitOperationAdd(path_in_repo=f"results/{p.parent.name}_{p.name}", path_or_fileobj=str(p)) for p in results]
-    ops.append(CommitOperationAdd(path_in_repo="README.md", path_or_fileobj=str(card).encode()))
-    api = HfApi()
-    repo = api.create_repo(repo_id=repo_id, private=private, exist_ok=True).repo_id
-    info = api.create_commit(repo_id=repo, repo_type="model", operations=ops,
-                             commit_message="Upload particle policy checkpoint, results and card")
-    return info.commit_url

@@ -25,12 +25,10 @@ ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
 TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
 
-_PLANNER = PlannerConfig()
-
 
 @PreTrainedConfig.register_subclass("particle")
 @dataclass
-class ParticleDiffusionConfig(PreTrainedConfig):
+class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     """Configuration class for :class:`ParticleDiffusionPolicy`.
 
     The policy generates the moving object's particle trajectory X ∈ R^{3×N×T} (cup frame,
@@ -97,10 +95,10 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         policy's ``update()``), with diffusers' warm-up ``min(ema_decay, (1 + n) / (10 + n))``;
         sampling then uses the averaged weights. 0 disables it (the thesis trains without).
 
-    Planning (4.3.2, 4.4) and execution: num_candidates M, then the fields of
-        :class:`~lerobot_particle.planning.PlannerConfig` (selection, rotation correction,
-        smoothing, anchoring, retiming, pose reference, the arm's feasibility search), and
-        plan_chains.
+    Planning (4.3.2, 4.4) and execution: num_candidates M, plan_chains, and the fields it
+        inherits from :class:`~lerobot_particle.planning.PlannerConfig` (selection, rotation
+        correction, smoothing, anchoring, retiming, pose reference, the arm's feasibility
+        search), defined there once.
 
     Closed loop (beyond the thesis, its 6.3): replan_hz > 0 re-reads the clouds and the arm
         state that often while the plan runs and corrects its execution for the cup's and the
@@ -143,9 +141,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     drop_n_last_frames: int = 0
 
     # What the model generates: "rigid" (the object's rigid motion, 9 x T, applied to the observed
-    # cloud; see policy/rigid_motion.py) or "points" (the thesis' 3 x N x T). Rigid, measured on
-    # the main job's data (seed 0, AMD EPYC): validation D² single / selected 3.4 / 3.0 against
-    # 67.9 / 45.9 for points (the held-out demonstrations' own: 3.05); docs/results/main_job_rigid.md.
+    # cloud; see policy/rigid_motion.py) or "points" (the thesis' 3 x N x T). Rigid, because a
+    # generated free-point cloud deforms and Kabsch reads that as rotation (docs/policy.md,
+    # "What is generated").
     trajectory_representation: str = "rigid"
     # rigid only: the point the motion turns about (rigid_motion.RIGID_REFERENCES); None reads
     # "centroid", which every checkpoint trained before the option used.
@@ -198,31 +196,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     # Exponential moving average of the weights, used for sampling (0: off).
     ema_decay: float = 0.0
 
-    # Planning and execution: the fields of planning.PlannerConfig (its docstring says what
-    # each does), with its defaults.
+    # Planning and execution: M, then the fields inherited from planning.PlannerConfig.
     num_candidates: int = 20
-    use_selection: bool = _PLANNER.use_selection
-    use_rotation_correction: bool = _PLANNER.use_rotation_correction
-    correction_fraction: float = _PLANNER.correction_fraction
-    correction_target: str = _PLANNER.correction_target
-    selection_distance_conditioned: bool = _PLANNER.selection_distance_conditioned
-    execution_smoothing_window: int = _PLANNER.execution_smoothing_window
-    max_rotation_step_deg: float = _PLANNER.max_rotation_step_deg
-    max_translation_step_m: float = _PLANNER.max_translation_step_m
-    start_anchor_fraction: float = _PLANNER.start_anchor_fraction
-    execution_free_spin: bool = _PLANNER.execution_free_spin
-    pose_reference: str = _PLANNER.pose_reference
-    feasibility_arm: str | None = _PLANNER.feasibility_arm
-    feasibility_tool_frame: str = _PLANNER.feasibility_tool_frame
-    feasibility_min_margin_deg: float = _PLANNER.feasibility_min_margin_deg
-    feasibility_spins_deg: tuple[float, ...] = _PLANNER.feasibility_spins_deg
-    feasibility_spin_fraction: float = _PLANNER.feasibility_spin_fraction
-    feasibility_free_spin: bool = _PLANNER.feasibility_free_spin
-    feasibility_spin_axis: str = _PLANNER.feasibility_spin_axis
-    feasibility_floor_clearance_m: float | None = _PLANNER.feasibility_floor_clearance_m
-    feasibility_target_clearance_m: float | None = _PLANNER.feasibility_target_clearance_m
-    feasibility_max_candidates: int = _PLANNER.feasibility_max_candidates
-    pour_point_correction: tuple[str, ...] = _PLANNER.pour_point_correction
     # A task label -> the labels planned and executed in turn, e.g. {"pour": ["pick", "pour"]}:
     # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
     # the table. Off by default: with the bottle starting in the hand the pour alone does better.
@@ -233,8 +208,8 @@ class ParticleDiffusionConfig(PreTrainedConfig):
     replan_hz: float = 0.0
     control_hz: float = 10.0
     # closed loop: hold the object still until the first observation tick and plan from that fresh
-    # frame, so that one bad first frame does not decide the episode (off: measured no better on a
-    # 5x noisier first frame, 12/24 against 16/24 planned from it; docs/policy.md)
+    # frame, so that one bad first frame does not decide the episode (off: it planned no better than
+    # the reset frame on a noisy first frame; docs/policy.md, "Closed loop")
     plan_at_first_tick: bool = False
     # closed loop: also correct a slip of the bottle in the hand (off: its estimate is noisy, see
     # planning.closed_loop.ServoConfig)
@@ -408,12 +383,28 @@ class ParticleDiffusionConfig(PreTrainedConfig):
         return self.cup_centre or "mean"
 
     def validate_features(self) -> None:
-        """The inputs must hold both objects' clouds (N, 3); a dataset's ``action`` must be (N, 3)."""
-        expected = (self.n_particles, 3)
+        """The inputs must hold both objects' clouds (N, 3); a dataset's ``action`` must be (T, N, 3).
+
+        A new policy takes N and T from the dataset it is trained on (``prepare --points``,
+        ``--timesteps``), as LeRobot's policies take their input shapes from the data; a
+        pretrained one keeps its own, and a dataset of another size is an error naming both."""
         action = (self.output_features or {}).get("action")
         # In lerobot-eval the env's (7,) pose action replaces the dataset's, and the env's
         # clouds may have any number of points >= 3 (the policy resamples them to N).
         env_side = action is not None and tuple(action.shape) == (7,)
+        if not env_side and action is not None and len(action.shape) == 3 and self.pretrained_path is None:
+            horizon, n_particles = int(action.shape[0]), int(action.shape[1])
+            if (horizon, n_particles) != (self.horizon, self.n_particles):
+                logging.getLogger(__name__).info(
+                    "particle policy: N=%d points, T=%d steps, read from the dataset (config: N=%d, T=%d)",
+                    n_particles, horizon, self.n_particles, self.horizon)
+                self.n_particles, self.horizon = n_particles, horizon
+                self.check_values()
+        if not env_side and action is None and any(k.endswith(".valid") for k in self.input_features or {}):
+            raise ParticlePolicyError("the dataset is a raw particle-track dataset (per-frame clouds with validity, no "
+                                      "(T, N, 3) track as 'action'); prepare it first: `lerobot-particle prepare --raw "
+                                      "RAW --output PREPARED`, then train on PREPARED")
+        expected = (self.n_particles, 3)
         for key in (self.moving_key, self.target_key):
             ft = self.input_features.get(key) if self.input_features else None
             if ft is None:
@@ -424,7 +415,9 @@ class ParticleDiffusionConfig(PreTrainedConfig):
             shape = tuple(ft.shape)
             ok = (len(shape) == 2 and shape[1] == 3 and shape[0] >= 3) if env_side else shape == expected
             if not ok:
-                raise ParticlePolicyError(f"input feature {key!r}: expected shape {expected}, got {shape}")
+                raise ParticlePolicyError(f"input feature {key!r}: expected shape {expected}, got {shape}; the policy "
+                                          f"has N={self.n_particles} points: prepare the dataset with --points "
+                                          f"{self.n_particles}, or train a new policy on it")
         track = (self.horizon, self.n_particles, 3)
         if action is not None and action.type is FeatureType.ACTION and tuple(action.shape) not in (track, (7,)):
             raise ParticlePolicyError(

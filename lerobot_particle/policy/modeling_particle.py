@@ -32,12 +32,12 @@ from torch import Tensor, nn
 
 from .. import geometry as g
 from ..geometry import FeatureStats
-from ..planning import ArmState, Planner, PlannerConfig, PlanResult, load_arm
-from ..planning.closed_loop import PlanServo, ServoConfig
+from ..planning import Planner, PlannerConfig, PlanResult
 from . import augmentation as aug
 from . import rigid_motion, time_knots
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
+from .execution import PlanExecution, arm_states, as_cloud_batch
 from .statistics import ParticleStatistics, as_numpy
 from .unet1d import ConditionalUnet1D
 
@@ -52,21 +52,6 @@ def image_to_track(image: Tensor) -> Tensor:
     return image.permute(0, 3, 2, 1)
 
 
-def as_cloud_batch(x, key: str) -> Tensor:
-    """Clouds (B, n, 3) or one cloud (n, 3), metres, as a finite (B, n >= 3, 3) tensor."""
-    if not isinstance(x, Tensor):
-        x = torch.as_tensor(np.asarray(x))
-    if x.ndim == 2:
-        x = x[None]
-    if x.ndim != 3 or x.shape[-1] != 3:
-        raise ParticlePolicyError(f"{key}: expected (B, N, 3) points (metres), got shape {tuple(x.shape)}")
-    if x.shape[1] < 3:
-        raise ParticlePolicyError(f"{key}: {x.shape[1]} points; at least 3 are needed (shape {tuple(x.shape)})")
-    if not torch.isfinite(x).all():
-        raise ParticlePolicyError(f"{key}: non-finite values (NaN or inf)")
-    return x
-
-
 def one_hot_labels(config: ParticleDiffusionConfig, tasks, batch_size: int, device) -> Tensor:
     """e_a (B, L) from a batch's ``task`` strings (eq. 4.2)."""
     if tasks is None:
@@ -76,6 +61,35 @@ def one_hot_labels(config: ParticleDiffusionConfig, tasks, batch_size: int, devi
         raise ParticlePolicyError(f"{TASK!r}: {len(tasks)} labels for a batch of {batch_size}")
     idx = torch.tensor([config.label_index(t) for t in tasks], device=device)
     return F.one_hot(idx, len(config.action_labels)).float()
+
+
+def prepare_observation(config: ParticleDiffusionConfig, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Env clouds (B, n ≥ 3, 3) world frame → model inputs (B, N, 3) cup frame + cup centres (B, 3).
+
+    Thesis 4.3.1 / 4.3.2 through the same :func:`~lerobot_particle.geometry.prepare_cloud`
+    and :func:`~lerobot_particle.geometry.to_cup_frame` as training samples (grid order
+    skipped with ``random_point_order``); ``rng`` (default: seed 0) draws synthetic points
+    when a cloud has fewer than N.
+    """
+    cfg = config
+    moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
+    target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
+    if moving.shape[0] != target.shape[0]:
+        raise ParticlePolicyError(f"batch sizes differ: {cfg.moving_key} {moving.shape}, {cfg.target_key} {target.shape}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    ordered = not cfg.random_point_order
+    out_m, out_t, centres = [], [], []
+    for m, t in zip(moving, target):
+        m_n = g.prepare_cloud(m, cfg.n_particles, rng, ordered=ordered)
+        t_n = g.prepare_cloud(t, cfg.n_particles, rng, ordered=ordered)
+        try:
+            m_cup, centre = g.to_cup_frame(m_n, t_n, cfg.cup_frame_origin)
+        except g.GeometryError as exc:
+            raise ParticlePolicyError(f"{cfg.target_key}: {exc}") from None
+        out_m.append(m_cup)
+        out_t.append(t_n - centre)
+        centres.append(centre)
+    return np.stack(out_m), np.stack(out_t), np.stack(centres)
 
 
 class ParticleDiffusionPolicy(PreTrainedPolicy):
@@ -141,11 +155,13 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
     def reset(self):
         """Forget the plan; the next ``select_action`` plans again. Call on ``env.reset()``."""
-        self._plan_actions: Tensor | None = None  # (B, K, 7)
-        self._calls = 0  # select_action calls since the reset
         self.last_plans: list[PlanResult] | None = None
-        self.servos: list[PlanServo] | None = None  # closed loop: one per scene
-        self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
+        self._execution = PlanExecution(self.config, self.predict_action_chunk, lambda: self.last_plans)
+
+    @property
+    def servos(self):
+        """The closed loop's :class:`~lerobot_particle.planning.closed_loop.PlanServo` per scene (None: open loop)."""
+        return self._execution.servos
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a (eq. 4.8) of an action label or a task sentence naming one."""
@@ -222,57 +238,19 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return torch.as_tensor(self.config.rigid_translation_scale_m).to(like)
 
     def _check_rigid_reach(self, traj: Tensor, index: Tensor | None = None) -> None:
-        """Refuse a training track (B, T, N, 3), before augmentation, whose reference point's displacement
-        the rigid sample's clip range cannot hold (sampling would clamp it). The augmentation's rotation
-        and up-scaling may carry a displacement a little past it; sampling clips that to the range.
-        ``index`` (B,): the tracks' dataset indices; a track is checked the first time it is seen
-        (the check costs as much as a twelfth of a training step and its answer never changes)."""
-        if index is not None:
-            ids = [int(i) for i in torch.as_tensor(index).reshape(-1)]
-            new = [k for k, i in enumerate(ids) if i not in self._reach_checked]
-            if not new:
-                return
-            traj = traj[new]
-        _, d = rigid_motion.reference_displacements(traj, self.config.rigid_reference_point)  # (B, T, 3)
-        reach = (d.abs() / self._translation_scale(traj)).amax(dim=(0, 1))
-        if self.config.clip_sample and float(reach.max()) > self.config.clip_sample_range:
-            scale = np.asarray(self.config.rigid_translation_scale_m)
-            need = np.maximum(scale, 1.1 * scale * reach.cpu().double().numpy() / self.config.clip_sample_range)
-            raise ParticlePolicyError(
-                f"a training track moves its {self.config.rigid_reference_point} point up to {float(reach.max()):.2f}x "
-                f"rigid_translation_scale_m="
-                f"{tuple(float(v) for v in scale)} m, beyond the sample's clip range; pass "
-                f"--policy.rigid_translation_scale_m='[{need[0]:.2f}, {need[1]:.2f}, {need[2]:.2f}]'")
-        if index is not None:
+        """:func:`~.rigid_motion.check_reach` on the training tracks (B, T, N, 3) not seen yet
+        (``index``: their dataset indices; the check's answer never changes)."""
+        ids = None if index is None else [int(i) for i in torch.as_tensor(index).reshape(-1)]
+        new = list(range(len(traj))) if ids is None else [k for k, i in enumerate(ids) if i not in self._reach_checked]
+        if new:
+            rigid_motion.check_reach(traj[new], self._translation_scale(traj), self.config)
+        if ids is not None:
             self._reach_checked.update(ids[k] for k in new)
 
     def prepare_observation(self, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Env clouds (B, n ≥ 3, 3) world frame → model inputs (B, N, 3) cup frame + cup centres (B, 3).
-
-        Thesis 4.3.1 / 4.3.2 through the same :func:`~lerobot_particle.geometry.prepare_cloud`
-        and :func:`~lerobot_particle.geometry.to_cup_frame` as training samples (grid order
-        skipped with ``random_point_order``); ``rng`` (default: seed 0) draws synthetic points
-        when a cloud has fewer than N.
-        """
-        cfg = self.config
-        moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
-        target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
-        if moving.shape[0] != target.shape[0]:
-            raise ParticlePolicyError(f"batch sizes differ: {cfg.moving_key} {moving.shape}, {cfg.target_key} {target.shape}")
-        rng = np.random.default_rng(0) if rng is None else rng
-        ordered = not cfg.random_point_order
-        out_m, out_t, centres = [], [], []
-        for m, t in zip(moving, target):
-            m_n = g.prepare_cloud(m, cfg.n_particles, rng, ordered=ordered)
-            t_n = g.prepare_cloud(t, cfg.n_particles, rng, ordered=ordered)
-            try:
-                m_cup, centre = g.to_cup_frame(m_n, t_n, cfg.cup_frame_origin)
-            except g.GeometryError as exc:
-                raise ParticlePolicyError(f"{cfg.target_key}: {exc}") from None
-            out_m.append(m_cup)
-            out_t.append(t_n - centre)
-            centres.append(centre)
-        return np.stack(out_m), np.stack(out_t), np.stack(centres)
+        """Env clouds (B, n ≥ 3, 3) world frame → model inputs (B, N, 3) cup frame + cup centres (B, 3)
+        (:func:`prepare_observation`)."""
+        return prepare_observation(self.config, moving_world, target_world, rng)
 
     @torch.no_grad()
     def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None,
@@ -289,7 +267,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
         target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
         tasks = [tasks] * len(moving) if isinstance(tasks, str) else list(tasks)
-        arm_states = self._arm_states(robot_state, len(moving))
+        arms = arm_states(cfg, robot_state, len(moving))
         planner = Planner(PlannerConfig.from_config(cfg))
 
         def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str):
@@ -301,25 +279,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         for b in range(len(moving)):
             label = cfg.action_labels[cfg.label_index(tasks[b])]
             chain = dict(cfg.plan_chains).get(label, (label,))
-            plans.append(planner.plan_chain(chain, moving[b], target[b], sample, self.feature_stats, arm_states[b]))
+            plans.append(planner.plan_chain(chain, moving[b], target[b], sample, self.feature_stats, arms[b]))
         return plans
-
-    def _arm_states(self, robot_state, batch_size: int) -> list[ArmState | None]:
-        """Per scene the observed arm, or None when the feasibility filter is off."""
-        if not self.config.feasibility_arm:
-            return [None] * batch_size
-        if robot_state is None:
-            raise ParticlePolicyError(
-                f"feasibility_arm={self.config.feasibility_arm!r} needs the robot state (observation.state: tool "
-                f"xyz, quaternion wxyz, the joint angles); the batch has none. Set --policy.feasibility_arm=null "
-                f"to plan without the feasibility filter")
-        state = as_numpy(robot_state)
-        state = state.reshape(-1, state.shape[-1])
-        n = load_arm(self.config.feasibility_arm, self.config.feasibility_tool_frame).n_joints
-        if state.shape != (batch_size, 7 + n):
-            raise ParticlePolicyError(f"{OBS_STATE}: expected ({batch_size}, {7 + n}) (tool xyz, quaternion wxyz, "
-                                      f"{n} joint angles of {self.config.feasibility_arm!r}), got {state.shape}")
-        return [ArmState.from_observation_state(s) for s in state]
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
@@ -354,81 +315,13 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         Later ticks correct what is executed
         (:class:`~lerobot_particle.planning.closed_loop.PlanServo`).
         """
-        cfg = self.config
-        call = self._calls
-        self._calls += 1
-        if cfg.replan_hz <= 0:
-            if self._plan_actions is None:
-                self._plan_actions = self.predict_action_chunk(batch, **kwargs)
-            return self._plan_actions[:, min(call + 1, self._plan_actions.shape[1] - 1)]
-        period = self.observation_period
-        if call == 0:
-            self._first_tools = self._tool_poses(batch, len(self._world_clouds(batch)[0]))
-        if self.servos is None:
-            if cfg.plan_at_first_tick and call < period:
-                return self._hold(batch)
-            self._plan_actions = self.predict_action_chunk(batch, **kwargs)
-            self.servos = self._start_servos(batch)
-        elif call % period == 0:
-            moving, target = self._world_clouds(batch)
-            tools = self._tool_poses(batch, len(self.servos))
-            for servo, cup, bottle, tool in zip(self.servos, target, moving, tools):
-                servo.observe(cup, bottle, tool)
-        actions = np.stack([servo.next_action() for servo in self.servos])
-        return torch.as_tensor(actions, device=self._plan_actions.device)
+        return self._execution.next_action(batch, **kwargs)
 
     @property
     def plan_executed(self) -> bool:
         """Whether every scene's plan has been commanded to its last frame (what follows holds it)."""
-        if self.config.replan_hz > 0:
-            return self.servos is not None and all(servo.finished for servo in self.servos)
-        return self._plan_actions is not None and self._calls >= self._plan_actions.shape[1] - 1
+        return self._execution.finished
 
-    def _hold(self, batch) -> Tensor:
-        """Identity displacements (B, 7): the object stays where it was at the first frame."""
-        moving = batch[self.config.moving_key]
-        hold = torch.zeros((len(moving), 7), dtype=torch.float32)
-        hold[:, 3] = 1.0
-        return hold.to(moving.device if isinstance(moving, Tensor) else "cpu")
-
-    @property
-    def observation_period(self) -> int:
-        """Control steps between the observations the closed loop reads (``control_hz / replan_hz``)."""
-        return max(1, round(self.config.control_hz / self.config.replan_hz)) if self.config.replan_hz > 0 else 0
-
-    def _world_clouds(self, batch) -> tuple[np.ndarray, np.ndarray]:
-        cfg = self.config
-        for key in (cfg.moving_key, cfg.target_key):
-            if key not in batch:
-                raise ParticlePolicyError(f"closed loop (replan_hz={cfg.replan_hz}): observation {key!r} missing (have "
-                                          f"{sorted(batch)})")
-        return (as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key)),
-                as_numpy(as_cloud_batch(batch[cfg.target_key], cfg.target_key)))
-
-    @staticmethod
-    def _tool_poses(batch, batch_size: int) -> list[np.ndarray | None]:
-        """The hand's world pose per scene from ``observation.state``; None without an arm (no
-        state, or the human env's zeros)."""
-        state = batch.get(OBS_STATE)
-        if state is None:
-            return [None] * batch_size
-        state = as_numpy(state).reshape(batch_size, -1)
-        if state.shape[1] < 14:
-            return [None] * batch_size
-        return [ArmState.from_observation_state(s[:14]).T_base_tool
-                if np.all(np.isfinite(s[:7])) and np.linalg.norm(s[3:7]) > 0.5 else None for s in state]
-
-    def _start_servos(self, batch) -> list[PlanServo]:
-        """One servo per scene for the plan just made from this observation, which starts where
-        the object is now: its motion since the first frame is the hand's observed motion
-        (identity without an arm, or when nothing moved yet)."""
-        moving, target = self._world_clouds(batch)
-        tools = self._tool_poses(batch, len(moving))
-        starts = [tool @ np.linalg.inv(first) if tool is not None and first is not None else None
-                  for tool, first in zip(tools, self._first_tools)]
-        servo_config = ServoConfig(correct_slip=self.config.servo_correct_slip)
-        return [PlanServo(plan.actions, cup, bottle, tool, servo_config, start_displacement=start)
-                for plan, cup, bottle, tool, start in zip(self.last_plans, target, moving, tools, starts)]
 
 
 # ---------------------------------------------------------------------------------------

@@ -16,11 +16,11 @@ so its centroid lies off the axis toward the camera (2.4 cm for gym_pour's bottl
 fixed in the camera's frame; the training augmentation's rotations about the vertical turn
 that vector every way, which hides from the model on which side of the object its points are.
 On the axis, the displacement d_t is the object's own, whichever side the camera saw
-(measured: docs/policy.md, "What the rigid motion turns about"). Along the axis, the centroid's
-height follows which of the visible points the N are (the resampling keeps 25 of gym_pour's
-~64): its height moves by 1.15 cm (sd) from frame to frame, where the middle of the cloud's
-extent, set by its two ends, moves by 0.40 cm. Every error of the point turns with the tilt
-into an error of the planned opening, (I - R_t) e.
+(docs/policy.md, "What the rigid motion turns about"). Along the axis, the centroid's height
+follows which of the visible points the N are (the resampling keeps 25 of gym_pour's ~64),
+while the middle of the cloud's extent is set by its two ends and moves less (the same
+section). Every error of the point turns with the tilt into an error of the planned opening,
+(I - R_t) e.
 """
 
 from __future__ import annotations
@@ -139,3 +139,21 @@ def track_from_motion(motion: Tensor, translation_scale_m: Tensor, cloud0: Tenso
     d = d - d[:, :1]
     p0 = reference_points(cloud0, reference)[:, None]  # (B, 1, 3)
     return torch.einsum("btij,bnj->btni", R, cloud0 - p0) + (p0 + d)[:, :, None, :]
+
+
+def check_reach(track: Tensor, translation_scale_m: Tensor, config) -> None:
+    """Refuse training tracks (B, T, N, 3), before augmentation, whose reference point moves further
+    than the sample's clip range can hold at ``rigid_translation_scale_m`` (sampling would clamp it);
+    the fix names the scale that would. The augmentation's rotation and up-scaling may carry a
+    displacement a little past it; sampling clips that to the range."""
+    import numpy as np
+
+    _, d = reference_displacements(track, config.rigid_reference_point)  # (B, T, 3)
+    reach = (d.abs() / translation_scale_m).amax(dim=(0, 1))
+    if config.clip_sample and float(reach.max()) > config.clip_sample_range:
+        scale = np.asarray(config.rigid_translation_scale_m)
+        need = np.maximum(scale, 1.1 * scale * reach.cpu().double().numpy() / config.clip_sample_range)
+        raise ParticlePolicyError(
+            f"a training track moves its {config.rigid_reference_point} point up to {float(reach.max()):.2f}x "
+            f"rigid_translation_scale_m={tuple(float(v) for v in scale)} m, beyond the sample's clip range; pass "
+            f"--policy.rigid_translation_scale_m='[{need[0]:.2f}, {need[1]:.2f}, {need[2]:.2f}]'")

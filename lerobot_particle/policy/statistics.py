@@ -108,7 +108,8 @@ class ParticleStatistics(nn.Module):
         if n_particles != meta.N or horizon != meta.T:
             raise ParticlePolicyError(
                 f"dataset {root}: N={meta.N}, T={meta.T} but the policy has n_particles={n_particles}, "
-                f"horizon={horizon}; pass --policy.n_particles / --policy.horizon")
+                f"horizon={horizon}; prepare the data again with `lerobot-particle prepare --points {n_particles} "
+                f"--timesteps {horizon}`, or train a new policy on it (a new one takes N and T from the dataset)")
         prepared_centre = meta.source.get("cup_centre", "mean")  # datasets prepared before the option: the mean
         if cup_centre is not None and prepared_centre != cup_centre:
             raise ParticlePolicyError(
@@ -155,34 +156,3 @@ class ParticleStatistics(nn.Module):
                          pour_point_cov=self.pour_point_cov[i].cpu().numpy())
         return FeatureStats(mean=self.feature_mean[i].cpu().numpy(), cov=self.feature_cov[i].cpu().numpy(),
                             count=int(self.feature_count[i]), **extra)
-
-
-def refresh_statistics(policy_path, dataset_root, output) -> dict:
-    """Write to ``output`` the checkpoint at ``policy_path`` with its feature statistics re-read
-    from the prepared dataset at ``dataset_root`` (the one it was trained on; N, T and the cup
-    frame are checked): the weights, the normalisation bounds, the config and the processors
-    are copied unchanged. A checkpoint trained before a statistic was kept (the pour point)
-    gains it without retraining. Returns, per action, whether μ_a, Σ_a stayed the same and the
-    pour point's mean (cm) now kept."""
-    import shutil
-
-    from .modeling_particle import ParticleDiffusionPolicy
-
-    src, out = Path(policy_path), Path(output)
-    policy = ParticleDiffusionPolicy.from_pretrained(str(src))
-    stats = policy.statistics
-    before = (stats.feature_mean.clone(), stats.feature_cov.clone())
-    cfg = policy.config
-    stats.set_feature_stats_from_dataset(str(dataset_root), cfg.n_particles, cfg.horizon, cfg.cup_centre)
-    out.mkdir(parents=True, exist_ok=True)
-    for f in src.iterdir():  # the processors, train_config.json, ...: copied as they are
-        if f.is_file() and f.name not in ("model.safetensors", "config.json"):
-            shutil.copy2(f, out / f.name)
-    policy.save_pretrained(out)
-    actions = {}
-    for i, label in enumerate(stats.action_labels):
-        same = bool(torch.allclose(before[0][i], stats.feature_mean[i], rtol=1e-9, atol=1e-12)
-                    and torch.allclose(before[1][i], stats.feature_cov[i], rtol=1e-9, atol=1e-12))
-        pour = [round(100 * float(v), 2) for v in stats.pour_point_mean[i]] if int(stats.pour_point_count[i]) else None
-        actions[label] = {"features_unchanged": same, "pour_point_mean_cm": pour}
-    return {"output": str(out), "actions": actions}

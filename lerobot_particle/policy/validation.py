@@ -28,6 +28,8 @@ import torch
 from .. import geometry as g
 from ..data import load_particle_meta
 from ..planning import plan_from_candidates
+from .card import metrics_table
+from .checkpoint import load_particle_policy
 from .errors import ParticlePolicyError
 
 VARIANTS = ("single", "selected", "selected_corrected", "nearest_demonstration")
@@ -46,6 +48,11 @@ class PreparedEpisodes:
         idx = self.meta.splits.get(name)
         if idx is None:
             raise ParticlePolicyError(f"dataset has no {name!r} split (have {sorted(self.meta.splits)})")
+        n = len(self.tracks)
+        bad = [i for i in idx if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n]
+        if bad:
+            raise ParticlePolicyError(f"meta/particle.json: the {name!r} split names sample(s) {bad[:5]} that are not in "
+                                      f"the dataset (it holds samples 0..{n - 1}); re-run `lerobot-particle prepare`")
         return list(idx)
 
 
@@ -186,25 +193,6 @@ def _floors(rows: list[dict]) -> dict[str, float]:
     return out
 
 
-def metrics_table(summary: dict, title: str = "") -> str:
-    """Markdown table: one row per Table 5.1 metric, one column per variant."""
-    variants = summary["variants"]
-    lines = [title] if title else []
-    lines += ["| metric | " + " | ".join(variants) + " |", "|---|" + "---|" * len(variants)]
-    for k in g.METRIC_NAMES:
-        lines.append(f"| {k} | " + " | ".join(f"{summary['mean'][v].get(k, math.nan):.4f}" for v in variants) + " |")
-    if "nearest_demonstration" in variants:
-        lines.append("\nnearest_demonstration: not the policy's; the nearest training demonstration of the same action, "
-                     "moved to the held-out start (what a perfect sampler of the demonstrations scores)")
-    if "demonstration_mahalanobis_sq" in summary:
-        lines.append(f"\nmahalanobis_sq of the held-out demonstrations themselves (the floor): "
-                     f"{summary['demonstration_mahalanobis_sq']:.4f}")
-    if not math.isnan(summary.get("demonstration_peak_step_rotation_deg", math.nan)):
-        lines.append(f"peak_step_rotation_deg of the held-out demonstrations themselves: "
-                     f"{summary['demonstration_peak_step_rotation_deg']:.4f}")
-    return "\n".join(lines)
-
-
 def trajectory_figure(pred, truth, cup, title: str = ""):
     """Figure 5.1 analogue: generated (left) and ground-truth (right) particle trajectories in 3D.
 
@@ -263,29 +251,6 @@ def json_ready(summary: dict) -> dict:
     return out
 
 
-def load_particle_policy(path, device: str = "cpu", config=None):
-    """A trained particle policy from a checkpoint folder (``.../pretrained_model``) or hub id;
-    ``config``: the checkpoint's config as edited by the caller (e.g. ``--policy-override``).
-
-    A checkpoint of another policy type is a :class:`ParticlePolicyError`."""
-    from lerobot.configs.policies import PreTrainedConfig
-
-    from ..errors import check_checkpoint, reading
-    from .modeling_particle import ParticleDiffusionPolicy
-
-    check_checkpoint(path, policy_type="particle")
-    with reading(path, "not a readable policy checkpoint", ParticlePolicyError,
-                 "re-save it with save_pretrained or train it again"):
-        config = config if config is not None else PreTrainedConfig.from_pretrained(path)
-        if config.type != "particle":
-            raise ParticlePolicyError(f"{path}: a checkpoint of policy type {config.type!r}, not 'particle'")
-        config.device = device
-        policy = ParticleDiffusionPolicy.from_pretrained(path, config=config)
-    policy.to(device)
-    policy.eval()
-    return policy
-
-
 def run_validation(policy_path, dataset_root, *, output=None, num_candidates: int = 20, split: str = "validation",
                    seed: int = 0, n_plots: int = 3, actions: str = "all", config=None,
                    policy_overrides: dict | None = None) -> dict:
@@ -299,7 +264,8 @@ def run_validation(policy_path, dataset_root, *, output=None, num_candidates: in
         raise ParticlePolicyError(f"{dataset_root}: N={episodes.meta.N}, T={episodes.meta.T} but the policy was trained "
                                   f"for N={policy.config.n_particles}, T={policy.config.horizon}")
     indices = [i for i in episodes.split(split) if actions == "all" or episodes.tasks[i] in actions.split(",")]
-    reference = [i for i in episodes.meta.splits.get("train", []) if i not in set(indices)]
+    train = episodes.split("train") if "train" in episodes.meta.splits else []
+    reference = [i for i in train if i not in set(indices)]
     summary = evaluate_policy(policy, episodes, indices, num_candidates=num_candidates, seed=seed,
                               reference_indices=reference or None)
     output = Path(output) if output is not None else Path(policy_path) / "validation"

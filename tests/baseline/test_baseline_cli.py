@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_particle.evaluation.grid import env_kwargs_for_policy
+from lerobot_particle.evaluation.trial import env_kwargs_for_policy
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "policy"))
@@ -71,7 +71,7 @@ def test_the_cpu_config_sees_one_camera_and_two_observations():
 
 
 def test_grid_eval_runs_the_trained_diffusion_policy_closed_loop(diffusion_checkpoint, tmp_path):
-    from lerobot_particle.evaluation.grid import read_policy_config
+    from lerobot_particle.evaluation.trial import read_policy_config
 
     config = read_policy_config(diffusion_checkpoint)
     kwargs = env_kwargs_for_policy(config)

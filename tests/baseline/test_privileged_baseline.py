@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from lerobot_particle.evaluation.errors import EvaluationError
-from lerobot_particle.evaluation.grid import env_kwargs_for_policy, read_policy_config
+from lerobot_particle.evaluation.trial import env_kwargs_for_policy, read_policy_config
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "policy"))
@@ -61,14 +61,14 @@ def test_make_baseline_privileged_evaluates_the_baseline_subset_with_the_subset_
 
     from gym_pour import get_configuration
     from lerobot_particle.baseline.record import BASELINE_CONFIGURATIONS
-    from lerobot_particle.pipeline import BASELINE_SPLITS
+    from lerobot_particle.evaluation.registry import VISUAL
 
     makefile = (REPO / "Makefile").read_text()
     subset = re.search(r"^PRIVILEGED_SUBSET := (.+)$", makefile, re.M).group(1).split()
     assert [get_configuration(c).name for c in subset] == list(BASELINE_CONFIGURATIONS)
     recipe = makefile[makefile.index("\nbaseline-privileged:"):].split("\n\n")[0]
     assert "--observation state" in recipe and "configs/diffusion_privileged.json" in recipe
-    trials = BASELINE_SPLITS["subset"][2]  # baseline-eval --seed 0: the same trials as the other two policies
+    trials = VISUAL["subset"].trials  # baseline-eval --seed 0: the same trials as the other two policies
     assert f"--trials {trials} --seed 0" in recipe and "$(RUNS)/visual_subset/privileged" in recipe
 
 

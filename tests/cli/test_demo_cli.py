@@ -19,19 +19,19 @@ def _cli() -> list[str]:
 
 
 def test_demo_prints_the_pipeline_and_is_reproducible():
-    out = subprocess.run(_cli() + ["demo", "--json", "--seed", "3", "--demos", "8"], capture_output=True, text=True, check=True)
+    out = subprocess.run(_cli() + ["synthetic-demo", "--json", "--seed", "3", "--demos", "8"], capture_output=True, text=True, check=True)
     report = json.loads(out.stdout)
     assert report["poses"] == [100, 4, 4]
     assert 100 < report["feature_mean"]["theta_rot_deg"] < 160
     assert report["selected_mahalanobis_sq"] <= report["median_mahalanobis_sq"]
     assert abs(report["final_relative_angle_deg"] - report["feature_mean"]["theta_rel_deg"]) < 1e-6
-    again = json.loads(subprocess.run(_cli() + ["demo", "--json", "--seed", "3", "--demos", "8"],
+    again = json.loads(subprocess.run(_cli() + ["synthetic-demo", "--json", "--seed", "3", "--demos", "8"],
                                       capture_output=True, text=True, check=True).stdout)
     assert again["metrics_vs_held_out"] == report["metrics_vs_held_out"]
 
 
 def test_demo_text_output():
-    out = subprocess.run(_cli() + ["demo", "--demos", "5"], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(_cli() + ["synthetic-demo", "--demos", "5"], capture_output=True, text=True, check=True).stdout
     assert "Table 4.1 analogue" in out and "endpoint_error_m" in out
 
 

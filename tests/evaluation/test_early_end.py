@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import gym_pour  # noqa: F401  (registers the envs)
-from lerobot_particle.evaluation.grid import SETTLED_STEPS_TO_END, run_trial
+from lerobot_particle.evaluation.trial import SETTLED_STEPS_TO_END, run_trial
 
 STEPS = 60
 

@@ -65,7 +65,7 @@ def test_results_page_without_reports_is_an_error(tmp_path):
     from lerobot_particle.evaluation.errors import EvaluationError
     from lerobot_particle.evaluation.results_page import build_results_page
 
-    with pytest.raises(EvaluationError, match="no <experiment>/report.json"):
+    with pytest.raises(EvaluationError, match="no <split>/report.json"):
         build_results_page(tmp_path)
 
 
@@ -120,12 +120,12 @@ def test_results_page_calls_a_difference_only_where_the_intervals_do_not_overlap
 
 
 def test_results_page_reads_archived_reports_without_intervals(tmp_path):
-    """Reports written before the intervals (docs/results/grid/) get them from their counts."""
+    """Reports written before the intervals (docs/results/archive/free_point_model/) get them from their counts."""
     from pathlib import Path
 
     from lerobot_particle.evaluation.results_page import build_results_page
 
-    archive = Path(__file__).resolve().parents[2] / "docs" / "results" / "grid"
+    archive = Path(__file__).resolve().parents[2] / "docs" / "results" / "archive" / "free_point_model"
     runs = tmp_path / "runs"
     for name in ("franka_grid", "ablation_single", "visual_subset/baseline", "visual_subset/particle"):
         report = json.loads((archive / name / "report.json").read_text())

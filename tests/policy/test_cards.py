@@ -12,7 +12,8 @@ from policy_helpers import REPO
 
 from lerobot_particle.data.hub import INSTALL, REPOSITORY_URL, push_particle_dataset
 from lerobot_particle.policy import ParticleDiffusionPolicy
-from lerobot_particle.policy.card import find_results, particle_model_card, push_particle_policy
+from lerobot_particle.policy.card import find_results, particle_model_card
+from lerobot_particle.policy.checkpoint import push_particle_policy
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +52,7 @@ def test_model_card_push_carries_install_env_output_and_measured_results(checkpo
     assert "lerobot-eval --policy.path=user/particle-card" in card and "--env.type=pour" in card
     assert "| action (to the env) | (7,) float32 | `relative_pose_wxyz`" in card
     # the numbers and commits come from the result files themselves
-    from lerobot_particle.policy.validation import metrics_table
+    from lerobot_particle.policy.card import metrics_table
 
     val = json.loads((ckpt / "validation" / "validation.json").read_text())
     assert metrics_table(val) in card and f"commit `{val['meta']['commit']}`" in card

@@ -75,7 +75,7 @@ def test_select_action_plans_once_and_holds_the_final_pose(policy, scene):
     torch.manual_seed(0)
     first = policy.select_action(dict(obs))
     plan = policy.last_plans
-    chunk = policy._plan_actions
+    chunk = policy._execution.actions
     torch.testing.assert_close(first, chunk[:, 1])
     K = chunk.shape[1]
     for t in range(2, K + 5):

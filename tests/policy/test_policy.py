@@ -168,7 +168,7 @@ def test_checkpoint_of_another_policy_type(tmp_path):
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 
-    from lerobot_particle.policy.validation import load_particle_policy
+    from lerobot_particle.policy.checkpoint import load_particle_policy
 
     cfg = DiffusionConfig(device="cpu", input_features={"observation.state": PolicyFeature(FeatureType.STATE, (2,))},
                           output_features={"action": PolicyFeature(FeatureType.ACTION, (2,))})

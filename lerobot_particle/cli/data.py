@@ -1,0 +1,128 @@
+"""Data subcommands of ``lerobot-particle``: collect, ingest, prepare, push-dataset."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+
+def _collect(args) -> int:
+    from ..data.quality import counts_table
+    from ..data.raw import load_raw_meta
+    from ..sim.collect import CollectConfig, collect_human_demos
+    from ..sim.tracker import TrackerNoise
+
+    noise = TrackerNoise(depth_std_at_1m_m=args.depth_noise, drift_std_m=args.drift, lost_track_fraction=args.lost_tracks)
+    cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
+                        configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite, workers=workers)
+    rate = 60.0 * cfg.num_demos / max(stats["seconds"], 1e-9)
+    print(f"Wrote {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) to {args.output} "
+          f"in {stats['seconds']:.1f} s ({rate:.1f} demos/min, {stats['workers']} worker process(es)); "
+          f"demonstrator outcomes {stats['outcomes']}")
+    print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
+    print(counts_table(load_raw_meta(args.output).invalid or {}, INVALID_COLUMNS))
+    return 0
+
+
+#: what ingest and collect print per phase and object (quality.reading_counts)
+INVALID_COLUMNS = ("invalid_readings", "readings", "tracks_without_valid_reading", "tracks_with_invalid_readings", "tracks")
+
+
+def _ingest(args) -> int:
+    from ..data.ingest import ingest_demonstrations
+    from ..data.quality import counts_table
+
+    ds, report = ingest_demonstrations(args.demos, args.output, camera_file=args.camera, fmt=args.format,
+                                       objects=args.objects, moving=args.moving, fps=args.fps, repo_id=args.repo_id,
+                                       overwrite=args.overwrite)
+    print(f"Ingested {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) into {args.output}")
+    print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
+    print(counts_table(report.invalid, INVALID_COLUMNS))
+    return 0
+
+
+def _prepare(args) -> int:
+    from ..data.prepare import prepare_dataset
+    from ..data.quality import counts_table
+
+    ds, report = prepare_dataset(args.raw, args.output, args.repo_id, N=args.points, T=args.timesteps,
+                                 val_demos=args.val_demos, seed=args.seed, overwrite=args.overwrite,
+                                 cup_centre=args.cup_centre)
+    print(f"Prepared {report.samples} samples ({len(report.train_demos)} training / {len(report.val_demos)} "
+          f"validation demonstrations) into {args.output}")
+    if report.cleaning:
+        print("Tracks kept and dropped by cleaning, per phase (stored in meta/particle.json):")
+        print(counts_table(report.cleaning, ("kept", "tracks", "invalid_depth", "median_outlier", "far_from_mean")))
+    print("Feature statistics of the training split (Table 4.1 analogue):")
+    print(report.table)
+    return 0
+
+
+def _push(args) -> int:
+    from ..data.dataset_files import check_lerobot_dataset_files
+    from ..data.hub import dataset_kind, push_particle_dataset
+    from ..errors import check_repo_id
+
+    check_repo_id(args.repo_id)
+    check_lerobot_dataset_files(args.root, kind=dataset_kind(args.root) if Path(args.root).is_dir() else None)
+    kind = push_particle_dataset(args.root, args.repo_id, private=args.private)
+    print(f"Pushed the {kind} particle dataset at {args.root} to {args.repo_id}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("collect", help="record human demonstrations in gym_pour/PourHuman-v0 as a raw particle dataset")
+    p.add_argument("--output", required=True, help="dataset folder to create")
+    p.add_argument("--repo-id", default="local/pour_human_raw")
+    p.add_argument("--demos", type=int, default=50, help="number of demonstrations (thesis: 50)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--cup", default="original")
+    p.add_argument("--bottle", default="original")
+    p.add_argument("--configurations", nargs="*", default=None, help="grid configurations like A1->C1 (default: all 24)")
+    p.add_argument("--position-jitter", type=float, default=0.003, metavar="METRES",
+                   help="objects uniformly within this many metres (per axis) of their grid points (0.003; up to 0.10: "
+                        "continuous placements, anywhere between the grid points)")
+    p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std at 1 m (m)")
+    p.add_argument("--drift", type=float, default=0.0005, help="tracker drift per frame (m)")
+    p.add_argument("--lost-tracks", type=float, default=0.03, help="fraction of particles that slip off the object")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes that record demonstrations (default: one per CPU; 1: this process). The dataset is "
+                        "the same for any number: each demonstration has its own seeds")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_collect)
+
+    p = sub.add_parser("ingest", help="turn real tracker output into a raw particle dataset")
+    p.add_argument("demos", nargs="+", help="one folder per demonstration with <object>.npz (+ optional phases.json/csv)")
+    p.add_argument("--format", choices=["spatialtracker", "tapip3d"], required=True)
+    p.add_argument("--camera", required=True, help="JSON with K, dist, T_world_cam, width, height")
+    p.add_argument("--objects", nargs="+", default=["bottle", "cup"])
+    p.add_argument("--moving", default="bottle", help="object whose motion segments the phases")
+    p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--output", required=True)
+    p.add_argument("--repo-id", default="local/pour_tracked_raw")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_ingest)
+
+    p = sub.add_parser("prepare", help="raw particle dataset -> the training dataset of the particle policy")
+    p.add_argument("--raw", required=True)
+    p.add_argument("--output", required=True)
+    p.add_argument("--repo-id", default="local/pour_prepared")
+    p.add_argument("--points", type=int, default=25, help="N particles per object (thesis: 25)")
+    p.add_argument("--timesteps", type=int, default=100, help="T timesteps per sample (thesis: 100)")
+    p.add_argument("--val-demos", type=int, default=9, help="held-out demonstrations (thesis: 9)")
+    p.add_argument("--cup-centre", default="mean", metavar="mean|axis",
+                   help="the cup frame's origin: the cup cloud's mean (thesis 4.3.1) or its symmetry axis (circle fit; "
+                        "the camera sees only the cup's near half, so the mean lies off the axis)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_prepare)
+
+    p = sub.add_parser("push-dataset", help="push a raw or prepared particle dataset to the hub")
+    p.add_argument("root")
+    p.add_argument("--repo-id", required=True)
+    p.add_argument("--private", action="store_true")
+    p.set_defaults(func=_push)

@@ -1,0 +1,116 @@
+"""The experiments beyond the main job, each a set of ``grid-eval`` runs of ``registry`` splits
+with the main job's checkpoint (``<runs>/train``):
+
+- ``lerobot-particle experiments``: the thesis' ablations (Table 5.4), random point order (5.3.1),
+  unseen cups and bottle (Table 5.6), the Kinova on all 24, seed 7, off the grid;
+- ``lerobot-particle closed-loop-eval``: open loop (the thesis) against closed loop (its 6.3);
+- ``lerobot-particle baseline-eval``: the visual baseline beside the particle policy (5.4-5.5).
+
+Each writes ``report.json`` files under ``<runs>``; then ``lerobot-particle results``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .commands import executable, logs_folder, main_job_checkpoint, run_flags, run_logged
+from .errors import EvaluationError
+from .grid import check_run_options
+from .registry import CLOSED_LOOP, EXPERIMENTS, LOOP_REPLAN_HZ, VISUAL
+
+
+def _check_names(only: list[str] | None, table: dict, what: str) -> None:
+    unknown = set(only or []) - set(table)
+    if unknown:
+        raise EvaluationError(f"unknown {what}(s) {sorted(unknown)}; valid: {sorted(table)}")
+
+
+def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
+                    workers: int | None = None, ray_address: str | None = None) -> dict:
+    """``registry.EXPERIMENTS`` (or the names in ``only``) on the Franka, each into
+    ``<runs>/<name>/report.json``. ``workers`` / ``ray_address``: as ``grid-eval``'s, for each."""
+    check_run_options(trials=trials, workers=workers, ray_address=ray_address)
+    _check_names(only, EXPERIMENTS, "experiment")
+    runs_dir = Path(runs)
+    checkpoint = main_job_checkpoint(runs_dir)
+    logs = logs_folder(runs_dir)
+    particle = executable("lerobot-particle")
+    times = {}
+    for name, split in EXPERIMENTS.items():
+        if only and name not in only:
+            continue
+        cmd = [particle, "grid-eval", f"--policy.path={checkpoint}",
+               *split.grid_eval_args(seed=seed, trials=split.trials or trials), "--output", str(runs_dir / name),
+               *run_flags(workers, ray_address)]
+        times[name] = run_logged(cmd, logs / f"{name}.log")
+    return times
+
+
+def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
+                               modes: tuple[str, ...] = ("open", "closed"), replan_hz: float = LOOP_REPLAN_HZ,
+                               workers: int | None = None, ray_address: str | None = None) -> dict:
+    """The main job's particle checkpoint open loop (the thesis) and closed loop (``replan_hz``)
+    on ``registry.CLOSED_LOOP``'s splits and seeds, Franka, into
+    ``<runs>/loop_<split>/<open|closed>/report.json``."""
+    check_run_options(trials=trials, workers=workers, ray_address=ray_address)
+    _check_names(only, CLOSED_LOOP, "split")
+    unknown = set(modes) - {"open", "closed"}
+    if unknown or not modes:
+        raise EvaluationError(f"modes {list(modes)}: expected 'open' and/or 'closed'")
+    if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
+        raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
+    runs_dir = Path(runs)
+    checkpoint = main_job_checkpoint(runs_dir)
+    logs = logs_folder(runs_dir)
+    particle = executable("lerobot-particle")
+    times = {}
+    for name, split in CLOSED_LOOP.items():
+        if only and name not in only:
+            continue
+        for mode in modes:
+            cmd = [particle, "grid-eval", f"--policy.path={checkpoint}",
+                   *split.grid_eval_args(seed=seed, trials=split.trials or trials),
+                   "--output", str(runs_dir / f"loop_{name}" / mode), *run_flags(workers, ray_address)]
+            if mode == "closed":
+                cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
+            times[f"{name}/{mode}"] = run_logged(cmd, logs / f"loop_{name}_{mode}.log")
+    return times
+
+
+def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 0, only: list[str] | None = None,
+                            trial_scale: float = 1.0, policies: tuple[str, ...] = ("particle", "baseline"),
+                            baseline_overrides: list[str] | None = None, workers: int | None = None,
+                            ray_address: str | None = None) -> dict:
+    """Thesis 5.4-5.5 in gym_pour: the visual baseline (``baseline_checkpoint``, e.g. LeRobot's
+    ``diffusion`` trained on ``record-robot-demos``) and the main job's particle checkpoint on
+    ``registry.VISUAL``'s splits and seeds, into ``<runs>/visual_<split>/<policy>/report.json``.
+    ``baseline_overrides``: ``KEY=VALUE`` config overrides for the baseline (e.g. its sampler)."""
+    check_run_options(workers=workers, ray_address=ray_address)
+    if isinstance(trial_scale, bool) or not isinstance(trial_scale, int | float) or not trial_scale > 0:
+        raise EvaluationError(f"trial scale must be a positive number, got {trial_scale!r}")
+    runs_dir = Path(runs)
+    checkpoints = {"particle": runs_dir / "train" / "checkpoints" / "last" / "pretrained_model",
+                   "baseline": Path(baseline_checkpoint)}
+    unknown = set(policies) - set(checkpoints)
+    if unknown:
+        raise EvaluationError(f"unknown policies {sorted(unknown)}; valid: {sorted(checkpoints)}")
+    for name in policies:
+        if not (checkpoints[name] / "config.json").is_file():
+            raise EvaluationError(f"{checkpoints[name]}: no checkpoint (config.json); train it first "
+                                  f"(docs/experiments.md)")
+    _check_names(only, VISUAL, "split")
+    logs = logs_folder(runs_dir)
+    particle = executable("lerobot-particle")
+    times = {}
+    for split_name, split in VISUAL.items():
+        if only and split_name not in only:
+            continue
+        trials = max(1, round(split.trials * trial_scale))
+        for name in policies:
+            cmd = [particle, "grid-eval", f"--policy.path={checkpoints[name]}",
+                   *split.grid_eval_args(seed=seed, trials=trials),
+                   "--output", str(runs_dir / f"visual_{split_name}" / name), *run_flags(workers, ray_address)]
+            if name == "baseline":
+                cmd += [arg for item in baseline_overrides or [] for arg in ("--policy-override", item)]
+            times[f"{split_name}/{name}"] = run_logged(cmd, logs / f"visual_{split_name}_{name}.log")
+    return times

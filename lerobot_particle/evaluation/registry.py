@@ -1,0 +1,152 @@
+"""Every evaluation split, defined once: its grid-eval flags, its label and the thesis' figure.
+
+The main job (``main_job.py``), the experiment runners (``experiments.py``) and the results page
+(``results_page.py``) all read these tables. A split's report lives in
+``<runs>/<folder>/report.json``; ``folder`` is the split's name, prefixed by its group where
+the group runs several policies or modes (``loop_<name>/<mode>``, ``visual_<name>/<policy>``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..baseline.record import BASELINE_CONFIGURATIONS
+from .protocol import KINOVA_ROW2, LOOP_REPLAN_HZ  # noqa: F401  (the loop runs' rate)
+
+#: Thesis Table 5.3 (66.2 %), the figure every Franka-grid row is set beside.
+_TABLE_5_3 = (0.662, "Table 5.3: 51/77 = 66.2 %")
+_TABLE_5_7 = (0.625, "Table 5.7: 62.5 %")
+#: The off-grid split: each object uniformly within this many metres (per axis) of its grid point.
+OFF_GRID_JITTER_M = 0.10
+_SUBSET = tuple(BASELINE_CONFIGURATIONS)
+
+
+@dataclass(frozen=True)
+class Split:
+    """One grid evaluation: what runs (robot, configurations, grid-eval flags) and how the
+    results page labels it beside the thesis.
+
+    ``configurations``: None for all 24. ``trials``: per configuration (None: the runner's
+    ``--trials``; ``baseline-eval`` scales it by ``--trial-scale``). ``seed``: None for the
+    runner's ``--seed``. ``thesis``: the thesis' success rate as a fraction (None: not in the
+    thesis). ``compare_with``: the splits it changes one thing of, in order of preference (the
+    results page's differences section).
+    """
+
+    name: str
+    label: str
+    robot: str = "franka"
+    configurations: tuple[str, ...] | None = None
+    flags: tuple[str, ...] = ()
+    trials: int | None = None
+    seed: int | None = None
+    thesis: float | None = None
+    thesis_reference: str = "–"
+    compare_with: tuple[str, ...] = ()
+    target: float | None = None  # closed loop: the success over all trials it should reach
+
+    def grid_eval_args(self, *, seed: int, trials: int) -> list[str]:
+        """The ``lerobot-particle grid-eval`` arguments of this split (without policy and output):
+        ``trials`` per configuration, and ``seed`` unless the split names its own."""
+        args = ["--robot", self.robot, "--trials", str(trials),
+                "--seed", str(seed if self.seed is None else self.seed), *self.flags]
+        if self.configurations is not None:
+            args += ["--configurations", *self.configurations]
+        return args
+
+
+def _table(*splits: Split) -> dict[str, Split]:
+    return {s.name: s for s in splits}
+
+
+_ABLATION_REFERENCE = ("ablation_full", "franka_grid")
+
+#: The main job's grids (``make demo``): one checkpoint on every arm.
+MAIN_JOB = _table(
+    Split("franka_grid", "Franka grid", thesis=_TABLE_5_3[0], thesis_reference=_TABLE_5_3[1]),
+    Split("kinova_row2", "Kinova (no retraining), row-2 configurations", robot="kinova", configurations=KINOVA_ROW2,
+          thesis=_TABLE_5_7[0], thesis_reference=_TABLE_5_7[1], compare_with=("franka_row2",)),
+    Split("ur5e_grid", "UR5e, 6 joints (no retraining)", robot="ur5e", thesis_reference="– (not in the thesis)",
+          compare_with=("franka_grid",)),
+)
+
+#: ``lerobot-particle experiments``: the thesis' further experiments with the main job's checkpoint.
+#: The thesis ran its ablations and unseen objects on 2 configurations x 4 trials; here the ablations
+#: run on the whole grid and the unseen objects on the 12-configuration subset, on the main grid's seeds.
+EXPERIMENTS = _table(
+    Split("franka_grid_seed7", "Franka grid, seed 7 (never used for tuning)", seed=7, thesis=_TABLE_5_3[0],
+          thesis_reference=_TABLE_5_3[1]),
+    Split("kinova_grid", "Kinova (no retraining), all configurations", robot="kinova",
+          thesis_reference="– (the thesis ran row 2 only)", compare_with=("franka_grid",)),
+    Split("ablation_full", "ablation: full pipeline", thesis=1.0, thesis_reference="Table 5.4: 8/8 (A1->C1, A2->C2)"),
+    Split("ablation_no_rotation", "ablation: no rotation correction", flags=("--no-rotation-correction",),
+          thesis=0.875, thesis_reference="Table 5.4: 7/8 (A1->C1, A2->C2)", compare_with=_ABLATION_REFERENCE),
+    Split("ablation_single", "ablation: single inference", flags=("--single-inference",), thesis=0.75,
+          thesis_reference="Table 5.4: 6/8 (A1->C1, A2->C2)", compare_with=_ABLATION_REFERENCE),
+    Split("ablation_no_feasibility", "ablation: no feasibility filter (the thesis' planner)",
+          flags=("--no-feasibility-filter",), compare_with=_ABLATION_REFERENCE),
+    Split("random_order", "ablation: random point order (5.3.1)", flags=("--random-point-order",),
+          thesis_reference="5.3.1: erratic, not executable", compare_with=_ABLATION_REFERENCE),
+    Split("ablation_no_pour_point", "ablation: no pour-point correction (pour_point_correction=[])",
+          flags=("--policy-override", "pour_point_correction=[]"), thesis=_TABLE_5_3[0],
+          thesis_reference=_TABLE_5_3[1], compare_with=("franka_grid",)),
+    Split("cup_white", "unseen white cup (8.5 cm)", configurations=_SUBSET, flags=("--cup", "white"), thesis=0.25,
+          thesis_reference="Table 5.6: 25 %", compare_with=_ABLATION_REFERENCE),
+    Split("cup_green", "unseen green cup (8.5 cm, other shape)", configurations=_SUBSET, flags=("--cup", "green"),
+          thesis=0.50, thesis_reference="Table 5.6: 50 %", compare_with=_ABLATION_REFERENCE),
+    Split("cup_yellow", "unseen yellow cup (7.2 cm)", configurations=_SUBSET, flags=("--cup", "yellow"), thesis=0.0,
+          thesis_reference="Table 5.6: 0 %", compare_with=_ABLATION_REFERENCE),
+    Split("bottle_tall", "unseen bottle (24.5 cm, 2.8 cm opening)", configurations=_SUBSET,
+          flags=("--bottle", "tall"), thesis=0.25, thesis_reference="Table 5.6: 2/8", compare_with=_ABLATION_REFERENCE),
+    Split("off_grid", "off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)",
+          flags=("--position-jitter", str(OFF_GRID_JITTER_M)), compare_with=_ABLATION_REFERENCE),
+)
+
+#: A row the results page derives from the Franka grid's report (thesis 5.6 compares the arms on row 2).
+FRANKA_ROW2 = Split("franka_row2", "Franka, row-2 configurations", configurations=KINOVA_ROW2, thesis=0.542,
+                    thesis_reference="5.6: 54.2 %")
+
+#: ``lerobot-particle closed-loop-eval``: open loop (the thesis) and closed loop on the same splits
+#: and seeds, Franka (reports in ``loop_<name>/<open|closed>``). ``target``: the closed loop's aim.
+CLOSED_LOOP = _table(
+    Split("main", "main grid, 24 configurations x 4"),
+    Split("cup_shift", "cup shifted 5 cm at tilt onset, 12 x 4", configurations=_SUBSET,
+          flags=("--cup-shift", '{"offset_m": [0.05, 0.0], "at": "tilt_onset"}'), target=0.80),
+    Split("grasp_slip", "bottle slips 1.5 cm / 10 deg mid-transport (step 5), 12 x 4", configurations=_SUBSET,
+          flags=("--grasp-slip", '{"offset_m": [0.0, 0.0, -0.015], "rotation_deg": [0.0, 10.0, 0.0], "at": 5}'),
+          target=0.80),
+    Split("first_frame_noise", "first frame 5x noisier, 12 x 4", configurations=_SUBSET,
+          flags=("--first-frame-noise", "5"), target=0.80),
+    Split("cup_yellow", "unseen yellow cup (7.2 cm), 12 x 4", configurations=_SUBSET, flags=("--cup", "yellow"),
+          target=0.70),
+    Split("bottle_tall", "unseen tall bottle, 12 x 4", configurations=_SUBSET, flags=("--bottle", "tall"), target=0.70),
+)
+
+#: ``lerobot-particle baseline-eval`` (thesis 5.4-5.5): the visual baseline and the particle policy on
+#: the same splits and seeds (reports in ``visual_<name>/<policy>``). ``thesis``: the thesis' baseline;
+#: ``thesis_particle``: its particle policy on the same split.
+VISUAL = _table(
+    Split("subset", "A->B, A->C, B->C subset (12 configurations)", configurations=_SUBSET, trials=2, thesis=0.594,
+          thesis_reference="Table 5.5 / 5.4: 59.4 % vs 72.2 %"),
+    Split("cup_white", "unseen white cup", configurations=_SUBSET, flags=("--cup", "white"), trials=4, thesis=0.0,
+          thesis_reference="Table 5.6"),
+    Split("cup_green", "unseen green cup", configurations=_SUBSET, flags=("--cup", "green"), trials=4, thesis=0.0,
+          thesis_reference="Table 5.6"),
+    Split("cup_yellow", "unseen yellow cup", configurations=_SUBSET, flags=("--cup", "yellow"), trials=4, thesis=0.0,
+          thesis_reference="Table 5.6"),
+    Split("bottle_tall", "unseen bottle", configurations=_SUBSET, flags=("--bottle", "tall"), trials=4,
+          thesis_reference="Table 5.6 (baseline not run: fixed fingertips)"),
+    Split("table_dark", "appearance: dark table", configurations=_SUBSET, flags=("--appearance", "table_dark"),
+          trials=4),
+    Split("table_texture", "appearance: textured table", configurations=_SUBSET,
+          flags=("--appearance", "table_texture"), trials=4),
+    Split("background", "appearance: backdrop changed", configurations=_SUBSET, flags=("--appearance", "background"),
+          trials=4, thesis=0.0, thesis_reference="5.5: curtain removed, baseline fails completely"),
+    Split("lighting", "appearance: other lighting", configurations=_SUBSET, flags=("--appearance", "lighting"),
+          trials=4),
+)
+#: The thesis' particle policy on the visual splits (Tables 5.4, 5.6).
+VISUAL_THESIS_PARTICLE = {"subset": 0.722, "cup_white": 0.25, "cup_green": 0.50, "cup_yellow": 0.0, "bottle_tall": 0.25}
+
+#: Every split the results page shows as a row of its main table, in order.
+RESULT_ROWS: dict[str, Split] = {**MAIN_JOB, **EXPERIMENTS}

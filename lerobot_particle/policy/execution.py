@@ -1,0 +1,153 @@
+"""A plan executed step by step: open loop (the thesis) or closed loop, and the arm's observed state.
+
+The policy plans (:meth:`ParticleDiffusionPolicy.predict_action_chunk`); a :class:`PlanExecution`
+hands out one action per control step. Open loop (``replan_hz`` = 0) replays the plan's
+displacements; closed loop reads the clouds and the hand's pose every ``control_hz / replan_hz``
+steps and corrects the rest of the plan (:class:`~lerobot_particle.planning.closed_loop.PlanServo`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from lerobot.utils.constants import OBS_STATE
+from torch import Tensor
+
+from ..planning import ArmState, PlanResult, load_arm
+from ..planning.closed_loop import PlanServo, ServoConfig
+from .configuration_particle import ParticleDiffusionConfig
+from .errors import ParticlePolicyError
+from .statistics import as_numpy
+
+
+def as_cloud_batch(x, key: str) -> Tensor:
+    """Clouds (B, n, 3) or one cloud (n, 3), metres, as a finite (B, n >= 3, 3) tensor."""
+    if not isinstance(x, Tensor):
+        x = torch.as_tensor(np.asarray(x))
+    if x.ndim == 2:
+        x = x[None]
+    if x.ndim != 3 or x.shape[-1] != 3:
+        raise ParticlePolicyError(f"{key}: expected (B, N, 3) points (metres), got shape {tuple(x.shape)}")
+    if x.shape[1] < 3:
+        raise ParticlePolicyError(f"{key}: {x.shape[1]} points; at least 3 are needed (shape {tuple(x.shape)})")
+    if not torch.isfinite(x).all():
+        raise ParticlePolicyError(f"{key}: non-finite values (NaN or inf)")
+    return x
+
+
+def arm_states(config: ParticleDiffusionConfig, robot_state, batch_size: int) -> list[ArmState | None]:
+    """Per scene the observed arm (``observation.state``: tool xyz, quaternion wxyz, the joint
+    angles), or None when the feasibility filter is off."""
+    if not config.feasibility_arm:
+        return [None] * batch_size
+    if robot_state is None:
+        raise ParticlePolicyError(
+            f"feasibility_arm={config.feasibility_arm!r} needs the robot state (observation.state: tool "
+            f"xyz, quaternion wxyz, the joint angles); the batch has none. Set --policy.feasibility_arm=null "
+            f"to plan without the feasibility filter")
+    state = as_numpy(robot_state)
+    state = state.reshape(-1, state.shape[-1])
+    n = load_arm(config.feasibility_arm, config.feasibility_tool_frame).n_joints
+    if state.shape != (batch_size, 7 + n):
+        raise ParticlePolicyError(f"{OBS_STATE}: expected ({batch_size}, {7 + n}) (tool xyz, quaternion wxyz, "
+                                  f"{n} joint angles of {config.feasibility_arm!r}), got {state.shape}")
+    return [ArmState.from_observation_state(s) for s in state]
+
+
+def tool_poses(batch, batch_size: int) -> list[np.ndarray | None]:
+    """The hand's world pose (4, 4) per scene from ``observation.state``; None without an arm
+    (no state, or the human env's zeros)."""
+    state = batch.get(OBS_STATE)
+    if state is None:
+        return [None] * batch_size
+    state = as_numpy(state).reshape(batch_size, -1)
+    if state.shape[1] < 14:
+        return [None] * batch_size
+    return [ArmState.from_observation_state(s[:14]).T_base_tool
+            if np.all(np.isfinite(s[:7])) and np.linalg.norm(s[3:7]) > 0.5 else None for s in state]
+
+
+class PlanExecution:
+    """The actions of one episode's plans, step by step (reset with the policy).
+
+    ``plan_chunk(batch)`` makes the plans (B, K, 7) from an observation and leaves them in
+    ``last_plans()``; the execution calls it once (open loop, or closed loop at its first tick).
+    """
+
+    def __init__(self, config: ParticleDiffusionConfig, plan_chunk: Callable[..., Tensor],
+                 last_plans: Callable[[], list[PlanResult] | None]):
+        self.config = config
+        self._plan_chunk = plan_chunk
+        self._last_plans = last_plans
+        self.actions: Tensor | None = None  # (B, K, 7)
+        self.calls = 0  # select_action calls since the reset
+        self.servos: list[PlanServo] | None = None  # closed loop: one per scene
+        self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
+
+    @property
+    def observation_period(self) -> int:
+        """Control steps between the observations the closed loop reads (``control_hz / replan_hz``)."""
+        cfg = self.config
+        return max(1, round(cfg.control_hz / cfg.replan_hz)) if cfg.replan_hz > 0 else 0
+
+    def next_action(self, batch, **plan_kwargs) -> Tensor:
+        """The next step's action (B, 7); see :meth:`ParticleDiffusionPolicy.select_action`.
+        ``plan_kwargs`` go to ``plan_chunk`` when this step plans."""
+        cfg = self.config
+        call = self.calls
+        self.calls += 1
+        if cfg.replan_hz <= 0:
+            if self.actions is None:
+                self.actions = self._plan_chunk(batch, **plan_kwargs)
+            return self.actions[:, min(call + 1, self.actions.shape[1] - 1)]
+        if call == 0:
+            self._first_tools = tool_poses(batch, len(self._world_clouds(batch)[0]))
+        if self.servos is None:
+            if cfg.plan_at_first_tick and call < self.observation_period:
+                return self._hold(batch)
+            self.actions = self._plan_chunk(batch, **plan_kwargs)
+            self.servos = self._start_servos(batch)
+        elif call % self.observation_period == 0:
+            moving, target = self._world_clouds(batch)
+            tools = tool_poses(batch, len(self.servos))
+            for servo, cup, bottle, tool in zip(self.servos, target, moving, tools):
+                servo.observe(cup, bottle, tool)
+        actions = np.stack([servo.next_action() for servo in self.servos])
+        return torch.as_tensor(actions, device=self.actions.device)
+
+    @property
+    def finished(self) -> bool:
+        """Whether every scene's plan has been commanded to its last frame (what follows holds it)."""
+        if self.config.replan_hz > 0:
+            return self.servos is not None and all(servo.finished for servo in self.servos)
+        return self.actions is not None and self.calls >= self.actions.shape[1] - 1
+
+    def _hold(self, batch) -> Tensor:
+        """Identity displacements (B, 7): the object stays where it was at the first frame."""
+        moving = batch[self.config.moving_key]
+        hold = torch.zeros((len(moving), 7), dtype=torch.float32)
+        hold[:, 3] = 1.0
+        return hold.to(moving.device if isinstance(moving, Tensor) else "cpu")
+
+    def _world_clouds(self, batch) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.config
+        for key in (cfg.moving_key, cfg.target_key):
+            if key not in batch:
+                raise ParticlePolicyError(f"closed loop (replan_hz={cfg.replan_hz}): observation {key!r} missing (have "
+                                          f"{sorted(batch)})")
+        return (as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key)),
+                as_numpy(as_cloud_batch(batch[cfg.target_key], cfg.target_key)))
+
+    def _start_servos(self, batch) -> list[PlanServo]:
+        """One servo per scene for the plan just made from this observation, which starts where
+        the object is now: its motion since the first frame is the hand's observed motion
+        (identity without an arm, or when nothing moved yet)."""
+        moving, target = self._world_clouds(batch)
+        tools = tool_poses(batch, len(moving))
+        starts = [tool @ np.linalg.inv(first) if tool is not None and first is not None else None
+                  for tool, first in zip(tools, self._first_tools)]
+        servo_config = ServoConfig(correct_slip=self.config.servo_correct_slip)
+        return [PlanServo(plan.actions, cup, bottle, tool, servo_config, start_displacement=start)
+                for plan, cup, bottle, tool, start in zip(self._last_plans(), target, moving, tools, starts)]
