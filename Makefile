@@ -26,7 +26,7 @@ PRIVILEGED_STEPS ?= 2000
 # the baseline subset (baseline.record.BASELINE_CONFIGURATIONS: A->B, A->C, B->C, both rows), as grid-eval reads it
 PRIVILEGED_SUBSET := a1-b1 a1-c1 a1-b2 a1-c2 b1-c1 b1-c2 a2-b1 a2-c1 a2-b2 a2-c2 b2-c1 b2-c2
 
-.PHONY: demo demo-synthetic baseline baseline-privileged test lint test-slow bench venv clean
+.PHONY: demo results demo-synthetic baseline baseline-privileged test lint test-slow bench venv clean
 
 $(STAMP): pyproject.toml
 	@python_bin=$$(scripts/find_python.sh) || exit 1; \
@@ -40,6 +40,13 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle main-job --output $(RUNS) $(DEMO_FLAGS)
+	$(MAKE) results
+
+# The current default's page: the reports of $(RUNS) (the main job and the experiments run into it)
+# copied to docs/results/current, docs/results.md and the README's table made from them.
+results: $(STAMP)
+	$(VENV)/bin/lerobot-particle results --runs $(RUNS) --archive docs/results/current --output docs/results.md \
+	  --readme README.md
 
 # Thesis 5.4-5.5: robot demos -> LeRobot's diffusion policy -> both policies on the same splits
 # (needs the main job's checkpoint in $(RUNS)).
@@ -72,15 +79,18 @@ baseline-privileged: $(STAMP)
 demo-synthetic: $(STAMP)
 	$(VENV)/bin/lerobot-particle synthetic-demo
 
-# The linter first (rules in pyproject.toml), then the fast tests.
+# The linter first (rules in pyproject.toml), then the fast tests, one worker per CPU (pytest-xdist;
+# a test file stays on one worker, so its module fixtures are built once).
+TEST_WORKERS ?= auto
 test: lint
-	$(PY) -m pytest -m "not slow" $(PYTEST_FLAGS)
+	$(PY) -m pytest -m "not slow" -n $(TEST_WORKERS) --dist loadfile $(PYTEST_FLAGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# The slow tier: end-to-end runs the fast tests cover in smaller pieces (CI runs both).
 test-slow: $(STAMP)
-	$(PY) -m pytest -m slow $(PYTEST_FLAGS)
+	$(PY) -m pytest -m slow -n $(TEST_WORKERS) --dist loadfile $(PYTEST_FLAGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_planning.py

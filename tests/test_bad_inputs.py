@@ -980,13 +980,38 @@ TRAIN_CASES = [
     ("train-num-candidates-0", "--policy.num_candidates=0", "num_candidates"),
     ("train-backbone-unknown", "--policy.backbone=transformer9000", "backbone"),
 ]
-def _lerobot_train(fx, out: Path, flag: str) -> subprocess.CompletedProcess:
+def _lerobot_train(fx, out: Path, flag: str | None, root=None) -> subprocess.CompletedProcess:
     from policy_helpers import cli_env, lerobot_train_exe
 
-    cmd = [lerobot_train_exe(), "--policy.type=particle", "--dataset.repo_id=local/tiny", f"--dataset.root={fx['prepared']}",
-           "--policy.device=cpu", "--num_workers=0", "--policy.push_to_hub=false", "--steps=1", f"--output_dir={out}",
-           "--dataset.video_backend=pyav", flag]
+    cmd = [lerobot_train_exe(), "--policy.type=particle", "--dataset.repo_id=local/tiny",
+           f"--dataset.root={root or fx['prepared']}", "--policy.device=cpu", "--num_workers=0", "--policy.push_to_hub=false",
+           "--steps=1", f"--output_dir={out}", "--dataset.video_backend=pyav", *([flag] if flag else [])]
     return subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), timeout=300)
+
+
+def _corrupt_particle_meta(fx, tmp):
+    ds = copy_tree(fx["prepared"], tmp / "prepared")
+    (ds / "meta" / "particle.json").write_text("{not json")
+    return ds
+
+
+#: lerobot-train on data the particle policy cannot train on: (id, dataset maker, what the one line names)
+TRAIN_DATA_CASES = [
+    ("train-on-a-raw-dataset", lambda fx, tmp: fx["raw"], ("raw particle-track dataset", "lerobot-particle prepare")),
+    ("train-on-corrupt-particle-meta", _corrupt_particle_meta, ("particle.json", "invalid JSON", "prepare")),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("make, names", [pytest.param(m, n, id=i) for i, m, n in TRAIN_DATA_CASES])
+def test_lerobot_train_on_data_it_cannot_read_is_one_line(make, names, fx, tmp_path):
+    """Our error, raised inside LeRobot's training script, is one line and exit 2, as in our own CLI."""
+    root = make(fx, tmp_path)
+    proc = _lerobot_train(fx, tmp_path / "train", None, root=root)
+    err = [ln for ln in strip_noise(proc.stderr).splitlines() if ln.strip() and not ln.startswith("INFO ")]
+    assert proc.returncode == 2 and "Traceback" not in strip_noise(proc.stderr), proc.stderr[-3000:]
+    assert err[-1].startswith("lerobot-train: error: ") and all(n in err[-1] for n in names), err[-3:]
+    assert not (tmp_path / "train").exists()
 
 
 @pytest.mark.slow

@@ -44,6 +44,7 @@ def _pour(closed_loop: bool, every: int = 2) -> dict:
         env.close()
 
 
+@pytest.mark.slow
 def test_cup_shift_missed_open_loop_recovered_closed_loop():
     open_loop = _pour(closed_loop=False)
     assert open_loop["perturbations"]["cup_shift"] is not None  # the cup really moved

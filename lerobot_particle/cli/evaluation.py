@@ -60,24 +60,14 @@ def _grid_eval(args) -> int:
 
 
 def _results(args) -> int:
-    from ..evaluation.publish import write_results_page
+    from ..evaluation.publish import archive_reports, write_results_page
 
-    path = write_results_page(args.runs, args.output, validation=args.validation, title=args.title, readme=args.readme)
+    runs = args.runs
+    if args.archive:  # the page is made from the copies, so that it regenerates from the repository alone
+        runs = archive_reports(args.runs, args.archive)
+        print(f"copied the reports of {args.runs} to {args.archive}")
+    path = write_results_page(runs, args.output, validation=args.validation, title=args.title, readme=args.readme)
     print(f"wrote {path}" + (f" and the headline table of {args.readme}" if args.readme else ""))
-    if args.archive:  # keep the reports the page was made from beside it, so it can be regenerated
-        import shutil
-        from pathlib import Path
-
-        runs = Path(args.runs)
-        for report in sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json"),
-                              *runs.glob("loop_*/*/report.json")]):
-            dest = Path(args.archive) / report.parent.relative_to(runs)
-            dest.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(report, dest / "report.json")
-            for extra in ("table.txt", "heatmap.png"):
-                if (report.parent / extra).is_file():
-                    shutil.copy2(report.parent / extra, dest / extra)
-        print(f"copied the reports to {args.archive}")
     return 0
 
 
@@ -114,7 +104,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("results", help="write the results page from grid-eval reports (<runs>/<experiment>/report.json)")
     p.add_argument("--runs", required=True, help="folder holding one sub-folder per experiment")
     p.add_argument("--output", default="docs/results.md")
-    p.add_argument("--archive", default=None, help="also copy the reports here (e.g. docs/results/current)")
+    p.add_argument("--archive", default=None, help="first replace this folder by copies of the reports, the validation "
+                   "and pipeline.json (e.g. docs/results/current), and make the page from them")
     p.add_argument("--title", default="Results in simulation (gym_pour)", help="the page's heading")
     p.add_argument("--readme", default=None, help="also rewrite this README's headline table (between its "
                    "<!-- headline-table:start --> and <!-- headline-table:end --> lines) from the main job's reports")

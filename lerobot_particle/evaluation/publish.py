@@ -69,3 +69,45 @@ def readme_with_table(readme, runs_dir) -> str:
     head, rest = text.split(README_TABLE_START, 1)
     _, tail = rest.split(README_TABLE_END, 1)
     return f"{head}{README_TABLE_START}\n{headline_table(runs_dir)}{README_TABLE_END}{tail}"
+
+
+#: What ``archive_reports`` copies of each report folder, besides ``report.json``.
+REPORT_EXTRAS = ("table.txt", "heatmap.png")
+
+
+def archive_reports(runs_dir, archive) -> Path:
+    """Replace the folder ``archive`` by copies of the reports under ``runs_dir`` (``<split>/``,
+    ``visual_<split>/<policy>/``, ``loop_<split>/<mode>/``), its ``validation/`` and its
+    ``pipeline.json`` (as ``main_job.json``): what the page of one checkpoint is made from, and
+    nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
+    import shutil
+
+    runs, archive = Path(runs_dir), Path(archive)
+    if archive.resolve() == runs.resolve() or runs.resolve() in archive.resolve().parents:
+        raise EvaluationError(f"--archive {archive}: inside --runs {runs}; name a folder outside the run")
+    reports = sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json"), *runs.glob("loop_*/*/report.json")])
+    if not reports:
+        raise EvaluationError(f"--runs {runs}: no reports to archive; run the main job or the experiments first")
+    partial = archive.with_name(archive.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    try:
+        for report in reports:
+            read_report(report)  # a broken report is refused before anything is replaced
+            dest = partial / report.parent.relative_to(runs)
+            dest.mkdir(parents=True, exist_ok=True)
+            for name in ("report.json", *REPORT_EXTRAS):
+                if (report.parent / name).is_file():
+                    shutil.copy2(report.parent / name, dest / name)
+        for name in ("validation.json", "validation.md"):
+            if (runs / "validation" / name).is_file():
+                (partial / "validation").mkdir(parents=True, exist_ok=True)
+                shutil.copy2(runs / "validation" / name, partial / "validation" / name)
+        if (runs / "pipeline.json").is_file():
+            shutil.copy2(runs / "pipeline.json", partial / "main_job.json")
+        if archive.exists():
+            shutil.rmtree(archive)
+        partial.rename(archive)
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    return archive

@@ -70,6 +70,7 @@ def test_the_cpu_config_sees_one_camera_and_two_observations():
     assert cfg.noise_scheduler_type == "DDPM" and cfg.num_inference_steps == cfg.num_train_timesteps == 100
 
 
+@pytest.mark.slow
 def test_grid_eval_runs_the_trained_diffusion_policy_closed_loop(diffusion_checkpoint, tmp_path):
     from lerobot_particle.evaluation.trial import read_policy_config
 
@@ -96,6 +97,7 @@ def test_baseline_eval_needs_both_checkpoints(tmp_path):
     assert res.returncode != 0 and "no checkpoint" in (res.stdout + res.stderr)
 
 
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_diffusion_policy_on_the_pour_env(diffusion_checkpoint, tmp_path):
     exe = str(Path(sys.executable).with_name("lerobot-eval"))
     res = subprocess.run([exe, f"--policy.path={diffusion_checkpoint}", "--env.type=pour", "--env.task=PourFranka-v0",

@@ -72,6 +72,7 @@ def test_make_baseline_privileged_evaluates_the_baseline_subset_with_the_subset_
     assert f"--trials {trials} --seed 0" in recipe and "$(RUNS)/visual_subset/privileged" in recipe
 
 
+@pytest.mark.slow
 def test_state_demos_are_a_lerobot_dataset_of_poses_without_images(state_demos):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -94,6 +95,7 @@ def test_state_demos_are_a_lerobot_dataset_of_poses_without_images(state_demos):
     assert 0.08 < bottle[2] < 0.11  # grasped 9 cm above the table
 
 
+@pytest.mark.slow
 def test_grid_eval_runs_the_privileged_policy_closed_loop(privileged_checkpoint, tmp_path):
     config = read_policy_config(privileged_checkpoint)
     assert set(config.input_features) == {"observation.environment_state", "observation.state"}
@@ -110,6 +112,7 @@ def test_grid_eval_runs_the_privileged_policy_closed_loop(privileged_checkpoint,
     assert trial["outcome"] in ("perfect", "near", "fail", "none", "infeasible", "sim_fault")
 
 
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_privileged_policy_on_the_pour_env(privileged_checkpoint, tmp_path):
     exe = str(Path(sys.executable).with_name("lerobot-eval"))
     res = subprocess.run([exe, f"--policy.path={privileged_checkpoint}", "--env.type=pour", "--env.task=PourFranka-v0",
@@ -121,6 +124,7 @@ def test_lerobot_eval_runs_the_privileged_policy_on_the_pour_env(privileged_chec
     assert info["overall"]["n_episodes"] == 1
 
 
+@pytest.mark.slow
 def test_a_policy_with_neither_images_nor_the_poses_is_still_refused(privileged_checkpoint):
     config = read_policy_config(privileged_checkpoint)
     del config.input_features["observation.environment_state"]

@@ -92,6 +92,7 @@ def test_gives_up_and_leaves_nothing(tmp_path):
     assert not root.exists() and not root.with_name("demos.partial").exists()
 
 
+@pytest.mark.slow
 def test_cli_rejects_bad_options(tmp_path):
     cli = [str(Path(sys.executable).with_name("lerobot-particle")), "record-robot-demos", "--output",
            str(tmp_path / "x"), "--demos", "1"]

@@ -144,6 +144,7 @@ def test_a_failed_overwrite_keeps_the_old_dataset(tmp_path, camera):
     assert len(eps) == 1 and meta.source == {"kind": "synthetic"}
 
 
+@pytest.mark.slow
 def test_raw_task_indices_do_not_depend_on_the_process(tmp_path, camera):
     """LeRobot orders an episode's new tasks through a set; the phase labels are registered first."""
     import subprocess

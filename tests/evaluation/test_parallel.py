@@ -37,6 +37,7 @@ def test_a_configuration_alone_replays_its_trials(serial_report, eval_checkpoint
     assert alone == [t for t in comparable(serial_report)["trials"] if t["configuration"] == "A1->C1"][:1]
 
 
+@pytest.mark.slow
 def test_two_worker_processes_give_the_same_report(serial_report, eval_checkpoint, tmp_path):
     assert main(["grid-eval", f"--policy.path={eval_checkpoint}", *CLI_GRID, "--workers", "2", "--output", str(tmp_path)]) == 0
     report = json.loads((tmp_path / "report.json").read_text())
@@ -47,6 +48,7 @@ def test_two_worker_processes_give_the_same_report(serial_report, eval_checkpoin
 
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None,
                     reason="Ray is the optional 'ray' extra (pip install -e '.[ray]') and is not installed")
+@pytest.mark.slow
 def test_a_local_ray_instance_of_two_workers_gives_the_same_report(serial_report, eval_checkpoint, tmp_path):
     assert main(["grid-eval", f"--policy.path={eval_checkpoint}", *CLI_GRID, "--ray-address", "local", "--workers", "2",
                  "--output", str(tmp_path)]) == 0

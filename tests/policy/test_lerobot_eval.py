@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from policy_helpers import REPO, cli_env
 
 
@@ -24,6 +25,7 @@ def test_lerobot_eval_runs_the_particle_policy_on_the_pour_env(trained_checkpoin
     assert videos and videos[0].stat().st_size > 1000  # LeRobot's own episode video
 
 
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_closed_loop_on_a_perturbed_env(trained_checkpoint, tmp_path):
     """The closed-loop policy (``--policy.replan_hz``) and a perturbation of every episode
     (``--env.cup_shift``, JSON) go through the real CLI unchanged."""
@@ -39,6 +41,7 @@ def test_lerobot_eval_runs_the_closed_loop_on_a_perturbed_env(trained_checkpoint
     assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
 
 
+@pytest.mark.slow
 def test_lerobot_eval_plans_with_a_urdf_given_by_path(trained_checkpoint, tmp_path):
     """``--policy.feasibility_arm=<path to a URDF>``: the planner's feasibility search runs on
     the arm read from that file (here a URDF of the Panda) through the real CLI; a path that

@@ -34,6 +34,7 @@ def test_the_notice_is_dropped_and_everything_else_kept(tiny_dataset):
     assert proc.returncode == 1 and "Traceback" in proc.stderr  # and so do real errors
 
 
+@pytest.mark.slow
 def test_without_the_filter_lerobot_prints_the_notice(tiny_dataset):
     loads = _run("import torchcodec").returncode == 0
     if loads:

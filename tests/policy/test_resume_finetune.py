@@ -20,6 +20,9 @@ TINY_FLAGS = ["--policy.unet1d_down_dims=[16,32,64]", "--policy.num_inference_st
 COMMON = ["--num_workers=0", "--policy.push_to_hub=false", "--dataset.video_backend=pyav", "--log_freq=1"]
 LOG = re.compile(r"step:(\d+) .*?loss:([0-9.]+) .*?lr:([0-9.e+-]+)")
 
+# two lerobot-train runs and a fine-tune (about 30 s): the slow tier
+pytestmark = pytest.mark.slow
+
 
 def _train(args: list[str]) -> list[tuple[int, float, float]]:
     """Run lerobot-train; returns the logged (step, loss, lr) rows."""

@@ -6,6 +6,7 @@ import json
 import subprocess
 
 import numpy as np
+import pytest
 import torch
 from policy_helpers import REPO, cli_env, lerobot_train_exe
 from safetensors.torch import load_file
@@ -42,6 +43,7 @@ def _train(root, out, extra=()):
     return out / "checkpoints" / "000003" / "pretrained_model"
 
 
+@pytest.mark.slow
 def test_split_on_disk_trains_identically_and_validates_the_same_samples(tmp_path):
     from lerobot_particle.cli import main
 

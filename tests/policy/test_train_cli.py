@@ -7,7 +7,7 @@ import subprocess
 import numpy as np
 import pytest
 import torch
-from policy_helpers import REPO, cli_env, lerobot_train_exe
+from policy_helpers import REPO, cli_env, lerobot_train_exe, tiny_train_command
 
 from lerobot_particle.policy import ParticleDiffusionPolicy
 
@@ -161,3 +161,28 @@ def test_refresh_stats_gives_an_old_checkpoint_the_pour_point(trained_checkpoint
     for k, v in kept.items():
         assert torch.equal(after[k], v), k
     assert (tmp_path / "new" / "policy_preprocessor.json").is_file()
+
+
+@pytest.mark.slow
+def test_a_dataset_of_another_size_trains_a_policy_of_that_size_which_plans(tmp_path):
+    """``prepare --points 10``: lerobot-train reads N and T from the dataset, and the checkpoint plans with 10 points."""
+    import json
+
+    from lerobot_particle.data.synthetic_dataset import make_synthetic_prepared_dataset
+    from lerobot_particle.policy.checkpoint import load_particle_policy
+
+    root = tmp_path / "p10"
+    make_synthetic_prepared_dataset(root, n_demos=4, seed=0, repo_id="local/p10", N=10, T=40)
+    out = tmp_path / "run"
+    proc = subprocess.run(tiny_train_command(root, out, 2), capture_output=True, text=True, env=cli_env(), cwd=REPO,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ckpt = out / "checkpoints" / "000002" / "pretrained_model"
+    config = json.loads((ckpt / "config.json").read_text())
+    assert (config["n_particles"], config["horizon"]) == (10, 40)
+    policy = load_particle_policy(ckpt)
+    rng = np.random.default_rng(0)
+    bottle = rng.normal([0.0, -0.2, 0.1], 0.02, (60, 3))
+    cup = rng.normal([0.0, 0.1, 0.05], 0.03, (80, 3))
+    plan = policy.plan(bottle[None], cup[None], "pour")[0]
+    assert plan.candidates.shape[-2:] == (10, 3) and len(plan.poses_world) > 0

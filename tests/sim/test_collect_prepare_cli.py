@@ -28,6 +28,7 @@ def collected(tmp_path_factory):
     return root, raw
 
 
+@pytest.mark.slow
 def test_each_demonstration_is_the_same_for_any_workers_and_count(collected, tmp_path):
     """Demonstration i depends on (seed, i) only: 3 demos recorded in this process are the first
     3 of the 4 recorded by 2 worker processes, number for number."""
