@@ -25,6 +25,12 @@ def _check_names(only: list[str] | None, table: dict, what: str) -> None:
         raise EvaluationError(f"unknown {what}(s) {sorted(unknown)}; valid: {sorted(table)}")
 
 
+def _grid_eval(checkpoint, split, *, seed: int, trials: int, output: Path, workers, ray_address) -> list[str]:
+    """The ``lerobot-particle grid-eval`` command line of ``split`` for ``checkpoint`` into ``output``."""
+    return [executable("lerobot-particle"), "grid-eval", f"--policy.path={checkpoint}",
+            *split.grid_eval_args(seed=seed, trials=trials), "--output", str(output), *run_flags(workers, ray_address)]
+
+
 def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
                     workers: int | None = None, ray_address: str | None = None) -> dict:
     """``registry.EXPERIMENTS`` (or the names in ``only``) on the Franka, each into
@@ -32,16 +38,13 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     check_run_options(trials=trials, workers=workers, ray_address=ray_address)
     _check_names(only, EXPERIMENTS, "experiment")
     runs_dir = Path(runs)
-    checkpoint = main_job_checkpoint(runs_dir)
-    logs = logs_folder(runs_dir)
-    particle = executable("lerobot-particle")
+    checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
     times = {}
     for name, split in EXPERIMENTS.items():
         if only and name not in only:
             continue
-        cmd = [particle, "grid-eval", f"--policy.path={checkpoint}",
-               *split.grid_eval_args(seed=seed, trials=split.trials or trials), "--output", str(runs_dir / name),
-               *run_flags(workers, ray_address)]
+        cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials or trials, output=runs_dir / name,
+                         workers=workers, ray_address=ray_address)
         times[name] = run_logged(cmd, logs / f"{name}.log")
     return times
 
@@ -60,17 +63,14 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
     if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
         raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
     runs_dir = Path(runs)
-    checkpoint = main_job_checkpoint(runs_dir)
-    logs = logs_folder(runs_dir)
-    particle = executable("lerobot-particle")
+    checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
     times = {}
     for name, split in CLOSED_LOOP.items():
         if only and name not in only:
             continue
         for mode in modes:
-            cmd = [particle, "grid-eval", f"--policy.path={checkpoint}",
-                   *split.grid_eval_args(seed=seed, trials=split.trials or trials),
-                   "--output", str(runs_dir / f"loop_{name}" / mode), *run_flags(workers, ray_address)]
+            cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials or trials,
+                             output=runs_dir / f"loop_{name}" / mode, workers=workers, ray_address=ray_address)
             if mode == "closed":
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
             times[f"{name}/{mode}"] = run_logged(cmd, logs / f"loop_{name}_{mode}.log")
@@ -100,16 +100,14 @@ def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 
                                   f"(docs/experiments.md)")
     _check_names(only, VISUAL, "split")
     logs = logs_folder(runs_dir)
-    particle = executable("lerobot-particle")
     times = {}
     for split_name, split in VISUAL.items():
         if only and split_name not in only:
             continue
         trials = max(1, round(split.trials * trial_scale))
         for name in policies:
-            cmd = [particle, "grid-eval", f"--policy.path={checkpoints[name]}",
-                   *split.grid_eval_args(seed=seed, trials=trials),
-                   "--output", str(runs_dir / f"visual_{split_name}" / name), *run_flags(workers, ray_address)]
+            cmd = _grid_eval(checkpoints[name], split, seed=seed, trials=trials,
+                             output=runs_dir / f"visual_{split_name}" / name, workers=workers, ray_address=ray_address)
             if name == "baseline":
                 cmd += [arg for item in baseline_overrides or [] for arg in ("--policy-override", item)]
             times[f"{split_name}/{name}"] = run_logged(cmd, logs / f"visual_{split_name}_{name}.log")

@@ -63,3 +63,9 @@ def test_view_cli_and_bad_indices(tiny_dataset, tmp_path, capsys):
     assert (tmp_path / "v.rrd").is_file() and (tmp_path / "v.png").is_file()
     with pytest.raises(viewer.ViewerError, match="sample 99 out of range"):
         viewer.scene_from_prepared(tiny_dataset, 99)
+
+
+def test_the_title_names_the_kind_once(tmp_path):
+    assert viewer._dataset_name(tmp_path / "prepared", "prepared") == "prepared"
+    assert viewer._dataset_name(tmp_path / "pour_v2", "prepared") == "prepared pour_v2"
+    assert viewer._dataset_name(tmp_path / "raw", "raw") == "raw"
