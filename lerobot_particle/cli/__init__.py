@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
 from ..errors import TRACEBACK_ENV, is_user_error, one_line
 from . import baseline, data, demo, evaluation, experiments, policy, view
@@ -28,8 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     from ..quiet import quiet_torchcodec_fallback
 
     args = build_parser().parse_args(argv)
-    # `datasets` draws a "Map" progress bar for every dataset it opens: not our output (read at its import)
+    # `datasets` draws a "Map" progress bar for every dataset it opens: not our output (read at its import);
+    # LeRobot re-enables them after each metadata write, and `datasets` warns that the variable wins
     os.environ.setdefault("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")
+    warnings.filterwarnings("ignore", message="Cannot enable progress bars", category=UserWarning)
     quiet_torchcodec_fallback()  # LeRobot's ~200-line notice that FFmpeg is missing is not our output
     try:
         return args.func(args)

@@ -11,6 +11,9 @@ from pathlib import Path
 
 from .errors import EvaluationError
 
+#: ``datasets``' warning when LeRobot asks for progress bars the environment disabled (a -W filter)
+QUIET_BARS_WARNING = "ignore:Cannot enable progress bars:UserWarning"
+
 
 def executable(name: str) -> str:
     """``name``'s console script beside this Python (the same environment), else on PATH."""
@@ -18,15 +21,19 @@ def executable(name: str) -> str:
     return str(here) if here.exists() else (shutil.which(name) or name)
 
 
-def run_logged(cmd: list[str], log: Path) -> float:
-    """Run a command, tee its output to ``log``; raise with the log's tail if it fails. Returns seconds."""
+def run_logged(cmd: list[str], log: Path, extra_env: dict[str, str] | None = None) -> float:
+    """Run a command (with ``extra_env`` set), tee its output to ``log``; raise with the log's tail if
+    it fails. Returns seconds."""
     # One torch thread: on a small CPU, a second thread stalls whenever anything else holds a core.
     # No `datasets` progress bars: a "Map" bar per dataset opened is hundreds of lines between ours.
     # A fixed string hash: LeRobot orders an episode's task list and stats.json's keys through sets.
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1"),
            "PYTHONHASHSEED": os.environ.get("PYTHONHASHSEED", "0"),
-           "HF_DATASETS_DISABLE_PROGRESS_BARS": os.environ.get("HF_DATASETS_DISABLE_PROGRESS_BARS", "1")}
+           "HF_DATASETS_DISABLE_PROGRESS_BARS": os.environ.get("HF_DATASETS_DISABLE_PROGRESS_BARS", "1"),
+           # LeRobot re-enables the bars after each metadata write; `datasets` then warns that it may not
+           "PYTHONWARNINGS": ",".join(filter(None, [os.environ.get("PYTHONWARNINGS"), QUIET_BARS_WARNING])),
+           **(extra_env or {})}
     print("$ " + " ".join(cmd), flush=True)
     t0 = time.perf_counter()
     with log.open("w") as f:

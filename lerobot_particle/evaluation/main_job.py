@@ -143,7 +143,8 @@ def run_main_job(cfg: MainJobConfig) -> dict:
             f"--policy.rigid_reference={cfg.rigid_reference}", f"--num_workers={cfg.train_loader_workers}",
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
-            f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log")
+            f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log",
+            extra_env={"TQDM_MININTERVAL": os.environ.get("TQDM_MININTERVAL", "10")})  # the bar every 10 s, not every step
     times["validate_s"] = run_logged([particle, "validate", f"--policy.path={checkpoint}", f"--dataset.root={prepared}",
                                 "--output", str(out / "validation")], logs / "validate.log")
     reports = {}
