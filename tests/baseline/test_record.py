@@ -129,6 +129,7 @@ def test_state_features_have_the_poses_and_no_images():
         "observation.images.front", "observation.images.side"}
 
 
+@pytest.mark.slow
 def test_state_demos_are_the_same_pours_as_the_image_demos(recorded, tmp_path):
     """Same seed and sizes: the same kept pours, frame for frame, with poses instead of images."""
     from gym_pour.transforms import T_to_pose

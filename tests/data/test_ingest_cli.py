@@ -28,6 +28,7 @@ def write_demo(folder: Path, ep, camera, cut_cup: int = 0):
                  intrinsics=np.repeat(camera.K[None], T, 0), extrinsics=np.repeat(np.eye(4)[None], T, 0))
 
 
+@pytest.mark.slow
 def test_ingest_two_demos_with_automatic_phases(tmp_path, camera):
     rng = np.random.default_rng(0)
     truths = []

@@ -17,8 +17,10 @@ from lerobot_particle.data.synthetic_dataset import make_synthetic_samples
 from lerobot_particle.policy.validation import load_prepared_episodes
 
 
-@pytest.fixture
-def prepared(tmp_path, camera):
+@pytest.fixture(scope="module")
+def prepared(tmp_path_factory, camera):
+    """One prepared dataset the read-only tests share."""
+    tmp_path = tmp_path_factory.mktemp("split")
     rng = np.random.default_rng(0)
     eps = [synthetic_demo(rng)[0] for _ in range(6)]
     write_raw_dataset(eps, tmp_path / "raw", "user/raw", objects={"bottle": 60, "cup": 40}, camera=camera,
@@ -89,7 +91,8 @@ def test_prepare_in_the_cup_axis_frame_records_it_and_moves_only_the_origin(prep
     from lerobot_particle.geometry import cup_centre
 
     root_mean, _ = prepared
-    prepare_dataset(tmp_path / "raw", tmp_path / "axis", "local/axis", val_demos=2, seed=1, cup_centre="axis")
+    raw = root_mean.parent / "raw"  # the fixture's raw dataset, prepared again in the axis frame
+    prepare_dataset(raw, tmp_path / "axis", "local/axis", val_demos=2, seed=1, cup_centre="axis")
     assert load_particle_meta(tmp_path / "axis").source["cup_centre"] == "axis"
     assert load_particle_meta(root_mean).source["cup_centre"] == "mean"
     a, m = load_prepared_episodes(tmp_path / "axis"), load_prepared_episodes(root_mean)

@@ -111,6 +111,7 @@ def test_prepare_episode_with_a_vanishing_object(rng):
         prepare_episode(ep, rng, episode_index=7)
 
 
+@pytest.mark.slow
 def test_prepare_dataset_end_to_end(tmp_path, camera):
     write_demos(tmp_path / "raw", camera, 6)
     ds, report = prepare_dataset(tmp_path / "raw", tmp_path / "prepared", "local/prepared", val_demos=2, seed=1)

@@ -23,21 +23,25 @@ def cli_env() -> dict:
 
 @pytest.fixture(scope="session")
 def eval_checkpoint(tmp_path_factory) -> Path:
-    """A 2-step ``lerobot-train --policy.type=particle`` checkpoint of a narrow model (3 DDIM steps)."""
+    """A 2-step ``lerobot-train --policy.type=particle`` checkpoint of a narrow model (3 DDIM steps),
+    built once per test run."""
+    from shared_fixture import build_once
+
     from lerobot_particle.data.synthetic_dataset import make_synthetic_prepared_dataset
 
-    root = tmp_path_factory.mktemp("eval_data") / "tiny"
-    make_synthetic_prepared_dataset(root, n_demos=4, seed=0, repo_id="local/tiny")
-    out = tmp_path_factory.mktemp("eval_train") / "run"
-    exe = Path(sys.executable).with_name("lerobot-train")
-    cmd = [str(exe) if exe.exists() else shutil.which("lerobot-train"), "--policy.type=particle",
-           "--dataset.repo_id=local/tiny", f"--dataset.root={root}", "--policy.device=cpu", "--num_workers=0",
-           "--policy.push_to_hub=false", "--steps=2", "--batch_size=4", f"--output_dir={out}",
-           "--dataset.video_backend=pyav", "--save_freq=2", "--log_freq=1", "--policy.unet1d_down_dims=[16,32,64]",
-           "--policy.num_inference_steps=3", "--policy.condition_dim=32", "--policy.unet1d_step_embed_dim=32",
-           "--policy.num_candidates=4"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    ckpt = out / "checkpoints" / "000002" / "pretrained_model"
+    def train(base: Path) -> None:
+        root = base / "data" / "tiny"
+        make_synthetic_prepared_dataset(root, n_demos=4, seed=0, repo_id="local/tiny")
+        exe = Path(sys.executable).with_name("lerobot-train")
+        cmd = [str(exe) if exe.exists() else shutil.which("lerobot-train"), "--policy.type=particle",
+               "--dataset.repo_id=local/tiny", f"--dataset.root={root}", "--policy.device=cpu", "--num_workers=0",
+               "--policy.push_to_hub=false", "--steps=2", "--batch_size=4", f"--output_dir={base / 'run'}",
+               "--dataset.video_backend=pyav", "--save_freq=2", "--log_freq=1", "--policy.unet1d_down_dims=[16,32,64]",
+               "--policy.num_inference_steps=3", "--policy.condition_dim=32", "--policy.unet1d_step_embed_dim=32",
+               "--policy.num_candidates=4"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=300)
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+    ckpt = build_once(tmp_path_factory, "eval_checkpoint", train) / "run" / "checkpoints" / "000002" / "pretrained_model"
     assert (ckpt / "model.safetensors").is_file()
     return ckpt

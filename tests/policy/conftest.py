@@ -19,11 +19,12 @@ from policy_helpers import REPO, TINY, cli_env, lerobot_train_exe, make_tiny_pol
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory) -> Path:
+    from shared_fixture import build_once
+
     from lerobot_particle.data.synthetic_dataset import make_synthetic_prepared_dataset
 
-    root = tmp_path_factory.mktemp("data") / "tiny"
-    make_synthetic_prepared_dataset(root, n_demos=4, seed=0, repo_id="local/tiny")
-    return root
+    return build_once(tmp_path_factory, "tiny_dataset",
+                      lambda root: make_synthetic_prepared_dataset(root, n_demos=4, seed=0, repo_id="local/tiny"))
 
 
 @pytest.fixture(scope="session")
@@ -35,11 +36,14 @@ def tiny_meta(tiny_dataset):
 
 @pytest.fixture(scope="session")
 def trained_checkpoint(tiny_dataset, tmp_path_factory) -> Path:
-    """A 2-step ``lerobot-train --policy.type=particle`` run through the real CLI."""
-    out = tmp_path_factory.mktemp("train") / "run"
-    cmd = tiny_train_command(tiny_dataset, out, 2, "--log_freq=1")
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    ckpt = out / "checkpoints" / "000002" / "pretrained_model"
-    assert (ckpt / "model.safetensors").is_file(), proc.stderr[-2000:]
+    """A 2-step ``lerobot-train --policy.type=particle`` run through the real CLI (built once per test run)."""
+    from shared_fixture import build_once
+
+    def train(out: Path) -> None:
+        cmd = tiny_train_command(tiny_dataset, out, 2, "--log_freq=1")
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=300)
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+    ckpt = build_once(tmp_path_factory, "trained_checkpoint", train) / "checkpoints" / "000002" / "pretrained_model"
+    assert (ckpt / "model.safetensors").is_file()
     return ckpt

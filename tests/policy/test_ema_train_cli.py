@@ -2,9 +2,11 @@
 
 import subprocess
 
+import pytest
 from policy_helpers import REPO, cli_env, tiny_train_command
 
 
+@pytest.mark.slow
 def test_lerobot_train_updates_the_weight_average(tiny_dataset, tmp_path):
     from safetensors.torch import load_file
 

@@ -68,6 +68,7 @@ def test_wheel_ships_presets_and_project_urls(tmp_path):
     assert any("Repository" in u for u in urls) and any("Issues" in u for u in urls), urls
 
 
+@pytest.mark.slow
 def test_lerobot_train_with_a_preset_from_the_installed_wheel(tmp_path, tiny_dataset):
     """The wheel installed into a folder of its own, used from a directory outside the checkout."""
     wheel = _build_wheel(tmp_path)

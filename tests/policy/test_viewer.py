@@ -38,6 +38,7 @@ def test_a_raw_episode_hides_invalid_readings(tmp_path):
     assert scene.captions[3].endswith("pour")
 
 
+@pytest.mark.slow
 def test_a_plan_shows_candidates_selection_and_poses(tiny_meta, tiny_dataset, tmp_path):
     from policy_helpers import make_tiny_policy
 
