@@ -108,15 +108,15 @@ def run_main_job(cfg: MainJobConfig) -> dict:
     raw, prepared, train = out / "raw", out / "prepared", out / "train"
     if not (cfg.resume and raw.exists()):
         times["collect_s"] = run_logged([particle, "collect", "--output", str(raw), "--demos", str(cfg.demos),
-                                   "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
-                                   f"--workers={cfg.workers or os.cpu_count() or 1}",
-                                   *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)])],
-                                  logs / "collect.log")
+                                         "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
+                                         f"--workers={cfg.workers or os.cpu_count() or 1}",
+                                         *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)])],
+                                        logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
         times["prepare_s"] = run_logged([particle, "prepare", "--raw", str(raw), "--output", str(prepared),
-                                   "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite",
-                                   "--cup-centre", cfg.cup_centre],
-                                  logs / "prepare.log")
+                                         "--val-demos", str(cfg.val_demos), "--seed", str(cfg.seed), "--overwrite",
+                                         "--cup-centre", cfg.cup_centre],
+                                        logs / "prepare.log")
     from ..data import load_particle_meta
 
     prepared_centre = load_particle_meta(prepared).source.get("cup_centre", "mean")
@@ -130,7 +130,6 @@ def run_main_job(cfg: MainJobConfig) -> dict:
             raise EvaluationError(f"{checkpoint} was trained with rigid_reference {trained!r}, not "
                                   f"{cfg.rigid_reference!r}; pass --rigid-reference {trained}, or re-run without --resume")
     if not (cfg.resume and checkpoint.exists()):
-
         shutil.rmtree(train, ignore_errors=True)
         meta = load_particle_meta(prepared)
         # format 2 keeps the validation split in <prepared>/validation, out of lerobot-train's sight;
@@ -146,7 +145,7 @@ def run_main_job(cfg: MainJobConfig) -> dict:
             f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log",
             extra_env={"TQDM_MININTERVAL": os.environ.get("TQDM_MININTERVAL", "10")})  # the bar every 10 s, not every step
     times["validate_s"] = run_logged([particle, "validate", f"--policy.path={checkpoint}", f"--dataset.root={prepared}",
-                                "--output", str(out / "validation")], logs / "validate.log")
+                                      "--output", str(out / "validation")], logs / "validate.log")
     reports = {}
     chosen = {"franka_grid": cfg.franka_configurations, "kinova_row2": cfg.kinova_configurations,
               "ur5e_grid": cfg.ur5e_configurations}
