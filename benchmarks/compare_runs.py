@@ -16,10 +16,10 @@ import json
 import sys
 from pathlib import Path
 
+from lerobot_particle.evaluation.commands import MAIN_JOB_CHECKPOINT as CHECKPOINT
 from lerobot_particle.evaluation.grid import comparable
 from lerobot_particle.provenance import DATASET_CONTENT, content_sha256
 
-CHECKPOINT = Path("train/checkpoints/last/pretrained_model")
 #: report meta fields that name the run (its folder, commit, machine state), not its behaviour
 RUN_FIELDS = ("policy_path", "policy_sha256", "commit", "packages", "python", "machine")
 

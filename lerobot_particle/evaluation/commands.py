@@ -11,6 +11,8 @@ from pathlib import Path
 
 from .errors import EvaluationError
 
+#: Where the main job leaves its checkpoint, relative to its run folder (``lerobot-train``'s last save).
+MAIN_JOB_CHECKPOINT = Path("train", "checkpoints", "last", "pretrained_model")
 #: ``datasets``' warning when LeRobot asks for progress bars the environment disabled (a -W filter)
 QUIET_BARS_WARNING = "ignore:Cannot enable progress bars:UserWarning"
 
@@ -67,7 +69,7 @@ def run_flags(workers: int | None, ray_address: str | None) -> list[str]:
 
 def main_job_checkpoint(runs_dir: Path) -> Path:
     """The main job's particle checkpoint in ``runs_dir`` (an :class:`EvaluationError` if it has none)."""
-    checkpoint = runs_dir / "train" / "checkpoints" / "last" / "pretrained_model"
+    checkpoint = runs_dir / MAIN_JOB_CHECKPOINT
     if not checkpoint.is_dir():
         raise EvaluationError(f"{checkpoint}: no trained checkpoint; run the main job first (make demo)")
     return checkpoint

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .commands import executable, logs_folder, main_job_checkpoint, run_flags, run_logged
+from .commands import MAIN_JOB_CHECKPOINT, executable, logs_folder, main_job_checkpoint, run_flags, run_logged
 from .errors import EvaluationError
 from .grid import check_run_options
 from .registry import CLOSED_LOOP, EXPERIMENTS, LOOP_REPLAN_HZ, VISUAL
@@ -89,7 +89,7 @@ def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 
     if isinstance(trial_scale, bool) or not isinstance(trial_scale, int | float) or not trial_scale > 0:
         raise EvaluationError(f"trial scale must be a positive number, got {trial_scale!r}")
     runs_dir = Path(runs)
-    checkpoints = {"particle": runs_dir / "train" / "checkpoints" / "last" / "pretrained_model",
+    checkpoints = {"particle": runs_dir / MAIN_JOB_CHECKPOINT,
                    "baseline": Path(baseline_checkpoint)}
     unknown = set(policies) - set(checkpoints)
     if unknown:

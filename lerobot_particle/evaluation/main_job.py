@@ -16,7 +16,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .commands import executable, run_flags, run_logged
+from .commands import MAIN_JOB_CHECKPOINT, executable, run_flags, run_logged
 from .errors import EvaluationError
 from .registry import MAIN_JOB
 
@@ -123,7 +123,7 @@ def run_main_job(cfg: MainJobConfig) -> dict:
     if prepared_centre != cfg.cup_centre:  # a resumed job whose prepared data predate the frame asked for
         raise EvaluationError(f"{prepared} was prepared in the cup frame {prepared_centre!r}, not {cfg.cup_centre!r}; "
                               f"pass --cup-centre {prepared_centre}, or re-run without --resume")
-    checkpoint = train / "checkpoints" / "last" / "pretrained_model"
+    checkpoint = out / MAIN_JOB_CHECKPOINT
     if cfg.resume and (checkpoint / "config.json").exists():
         trained = json.loads((checkpoint / "config.json").read_text()).get("rigid_reference") or "centroid"
         if trained != cfg.rigid_reference:  # a resumed job whose checkpoint predates the reference asked for
