@@ -68,8 +68,9 @@ class PourEnv(gym.Env):
       start_lift_m*: robot envs: the bottle starts grasped this high above its grid point
         (default 0: standing on the table). Thesis 5.2 evaluates the pour with the bottle
         already in the hand; 0.09 m is where the human demonstrations' *pour* phase starts.
-      appearance*: visual scene variant, a name in scene.APPEARANCES ("default", "table_dark",
-        "table_texture", "background", "lighting"); physics is the same for all.
+      appearance*: visual scene variant, a name in scene.APPEARANCES ("default", "plain",
+        "table_dark", "table_texture", "background", "lighting"); physics is the same for all.
+        All but "plain" (the original scene) print a trackable label on the bottle and cup.
       extra_cameras: additional fixed RGB cameras (names in cameras.EXTRA_CAMERAS, e.g.
         "side", or Camera objects), rendered on demand with render_rgb(); not in the obs.
       cup_shift*, grasp_slip*, first_frame_noise*: perturbations of every episode (default None:
@@ -299,10 +300,10 @@ class PourEnv(gym.Env):
         return info
 
     # ------------------------------------------------------------------ public helpers
-    def render_views(self):
+    def render_views(self, segmentation: bool = True):
         """(rgb uint8 (H, W, 3), depth float (H, W) m, labels int (H, W)) from the camera;
-        labels follow scene.LABELS."""
-        return self._sim.render_views()
+        labels follow scene.LABELS (None with ``segmentation=False``: one render less)."""
+        return self._sim.render_views(segmentation)
 
     def info_T_world_bottle(self) -> np.ndarray:
         """4x4 pose of the bottle frame (base centre) in the world frame."""

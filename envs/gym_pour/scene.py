@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 
+from . import labels
 from .errors import PourEnvError
 from .transforms import quat_z, quat_zy
 
@@ -216,7 +218,7 @@ def ring_wall_geoms(prefix: str, r0: float, r1: float, z0: float, z1: float, wal
     height z0 to r1 at z1 (m). Boxes are `wall` thick and overlap slightly."""
     slant = math.hypot(r1 - r0, z1 - z0)
     beta = math.atan2(r0 - r1, z1 - z0)  # > 0: the wall leans inward going up
-    half_w = (max(r0, r1) + wall) * math.tan(math.pi / n) * 1.08
+    half_w = labels.ring_half_width_m(r0, r1, wall, n)
     half_l = slant / 2 + wall / 2
     rm, zm = (r0 + r1) / 2, (z0 + z1) / 2
     # box centre: inner surface midpoint pushed outward by wall/2 along the wall normal
@@ -232,10 +234,12 @@ def ring_wall_geoms(prefix: str, r0: float, r1: float, z0: float, z1: float, wal
     return out
 
 
-def cup_body_xml(spec: CupSpec, pos, yaw: float = 0.0, name: str = "cup", slide_armature_kg: float | None = None) -> str:
+def cup_body_xml(spec: CupSpec, pos, yaw: float = 0.0, name: str = "cup", slide_armature_kg: float | None = None,
+                 printed: bool = False) -> str:
     """A static hollow cup (walls as a box ring, 6 mm) standing at `pos` (m). With
     slide_armature_kg, the cup has two slide joints (world x, y: `{name}_x`, `{name}_y`) with
-    that armature, to be driven kinematically (perturbations.py: cup_shift)."""
+    that armature, to be driven kinematically (perturbations.py: cup_shift). printed: with the
+    label geom `{name}_label` (its assets: label_assets_xml)."""
     attrs = f'rgba="{_fmt(spec.rgba)}" class="solid"'
     geoms = [] if slide_armature_kg is None else [
         f'<joint name="{name}_{ax}" type="slide" axis="{axis}" armature="{slide_armature_kg:g}"/>'
@@ -244,20 +248,25 @@ def cup_body_xml(spec: CupSpec, pos, yaw: float = 0.0, name: str = "cup", slide_
              f'{spec.wall_m / 2:.6g}" pos="0 0 {spec.wall_m / 2:.6g}" {attrs}/>']
     geoms += ring_wall_geoms(f"{name}_wall", spec.inner_radius_bottom_m, spec.inner_radius_rim_m,
                              spec.wall_m, spec.height_m, spec.wall_m, spec.n_wall_boxes, attrs)
+    if printed:
+        geoms.append(labels.label_geom_xml(f"{name}_label"))
     return (f'<body name="{name}" pos="{_fmt(pos)}" quat="{_fmt(quat_z(yaw))}">\n  ' + "\n  ".join(geoms)
             + "\n</body>")
 
 
+BOTTLE_BODY_BOXES = 24  # boxes of the bottle's body ring
+
+
 def bottle_geoms_xml(spec: BottleSpec, name: str = "bottle") -> list[str]:
     """Geoms of a hollow bottle in its own frame (base centre at the origin)."""
-    n_geoms = 1 + 24 + 24 + 16
+    n_geoms = 1 + BOTTLE_BODY_BOXES + 24 + 16
     mass = spec.mass_kg / n_geoms
     attrs = f'rgba="{_fmt(spec.rgba)}" class="solid" mass="{mass:.6g}"'
     w = spec.wall_m
     g = [f'<geom name="{name}_bottom" type="cylinder" size="{spec.body_outer_radius_m:.6g} {w / 2:.6g}" '
          f'pos="0 0 {w / 2:.6g}" {attrs}/>']
     g += ring_wall_geoms(f"{name}_body", spec.body_inner_radius_m, spec.body_inner_radius_m, w,
-                         spec.shoulder_start_m, w, 24, attrs)
+                         spec.shoulder_start_m, w, BOTTLE_BODY_BOXES, attrs)
     g += ring_wall_geoms(f"{name}_shoulder", spec.body_inner_radius_m, spec.opening_radius_m,
                          spec.shoulder_start_m, spec.neck_start_m, w, 24, attrs)
     g += ring_wall_geoms(f"{name}_neck", spec.opening_radius_m, spec.opening_radius_m,
@@ -272,6 +281,23 @@ def bottle_body_xml(spec: BottleSpec, pos: str, free: bool) -> str:
     return f'<body name="bottle" pos="{pos}">{joint}' + "\n".join(bottle_geoms_xml(spec)) + "</body>"
 
 
+def label_assets_xml(cup: CupSpec, bottle: BottleSpec | None) -> str:
+    """The <asset> children of the printed labels "cup_label" and "bottle_label" (textures from scene_assets)."""
+    out = labels.label_assets_xml("cup_label", labels.cup_label_tube(cup))
+    if bottle is not None:
+        out += labels.label_assets_xml("bottle_label", labels.bottle_label_tube(bottle, BOTTLE_BODY_BOXES))
+    return out
+
+
+def _add_to_bottle(xml: str, geom: str) -> str:
+    """xml with `geom` as the last child of its <body name="bottle"> (which has no child bodies)."""
+    m = re.search(r'<body name="bottle"[^>]*>', xml)
+    end = xml.find("</body>", m.end()) if m else -1
+    if end < 0 or "<body" in xml[m.end():end]:
+        raise PourEnvError('printed objects: the scene has no <body name="bottle"> without child bodies for its label')
+    return xml[:end] + geom + xml[end:]
+
+
 def grain_bodies_xml(n: int) -> str:
     """n free sphere grains parked below the floor; positions are set at reset."""
     parts = []
@@ -284,12 +310,13 @@ def grain_bodies_xml(n: int) -> str:
 # --------------------------------------------------------------------------- appearance
 @dataclasses.dataclass(frozen=True)
 class Appearance:
-    """Visual-only scene variant (colours, textures, backdrop, lights); physics is unchanged.
+    """Visual-only scene variant (object prints, colours, textures, backdrop, lights); physics is unchanged.
 
-    Fields hold MJCF attribute values verbatim, so "default" reproduces the original scene
-    byte for byte. `table_texture`: (rgb1, rgb2, texrepeat) of a checker texture on the
-    table top, or None for the flat `table_rgba`. `backdrop_rgba`: colour of a vertical
-    visual-only curtain behind the robot (x = -0.6 m), or None for none.
+    Fields hold MJCF attribute values verbatim, so "plain" reproduces the original scene byte
+    for byte. `objects`: "printed" (bottle and cup wear a textured label for point trackers,
+    labels.py) or "plain" (solid colours). `table_texture`: (rgb1, rgb2, texrepeat) of a
+    checker texture on the table top, or None for the flat `table_rgba`. `backdrop_rgba`:
+    colour of a vertical visual-only curtain behind the robot (x = -0.6 m), or None for none.
     """
 
     name: str
@@ -299,6 +326,11 @@ class Appearance:
     backdrop_rgba: str | None = None
     headlight: tuple = ("0.45 0.45 0.45", "0.5 0.5 0.5", "0.1 0.1 0.1")  # ambient, diffuse, specular
     light: tuple = ("0.5 0 2.0", "0 0 -1", "0.6 0.6 0.6")  # pos (m), dir, diffuse
+    objects: str = "printed"
+
+    def __post_init__(self):
+        if self.objects not in ("printed", "plain"):
+            raise PourEnvError(f"appearance {self.name!r}: objects must be 'printed' or 'plain', got {self.objects!r}")
 
     def table_attrs(self) -> str:
         return 'material="table"' if self.table_texture else f'rgba="{self.table_rgba}"'
@@ -320,6 +352,7 @@ class Appearance:
 
 APPEARANCES: dict[str, Appearance] = {
     "default": Appearance("default"),
+    "plain": Appearance("plain", objects="plain"),
     "table_dark": Appearance("table_dark", table_rgba="0.18 0.16 0.15 1"),
     "table_texture": Appearance("table_texture", table_texture=("0.66 0.50 0.33", "0.45 0.31 0.20", "10 12")),
     "background": Appearance("background", backdrop_rgba="0.20 0.45 0.32 1",
@@ -330,25 +363,35 @@ APPEARANCES: dict[str, Appearance] = {
 
 
 def appearance_spec(name: str) -> Appearance:
-    """Appearance variant by name (scene.APPEARANCES: 'default', 'table_dark', 'table_texture',
-    'background', 'lighting')."""
+    """Appearance variant by name (scene.APPEARANCES: 'default' (printed objects), 'plain' (the
+    original scene: solid-coloured objects), 'table_dark', 'table_texture', 'background',
+    'lighting'; all but 'plain' with printed objects)."""
     return _lookup(APPEARANCES, name, "appearance")
 
 
 def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, robot_xml: str = "",
               extra_worldbody: str = "", extra: str = "", cup_pos=(0.5, 0.0, 0.0), cup_yaw: float = 0.0,
               robot_defaults: str = "", offscreen=(640, 480), appearance: str = "default",
-              cup_slide_armature_kg: float | None = None) -> str:
+              cup_slide_armature_kg: float | None = None, bottle: BottleSpec | None = None) -> str:
     """The full MJCF: physics options, defaults, table, floor, cup, bottle, grains, camera.
 
     The robot (if any) comes first in the worldbody so that its joints are dofs 0..6.
     `offscreen` = (width, height) of the offscreen buffer: at least the largest rendered
     image; rendering without MSAA or shadows (they dominate the render cost on a CPU).
-    `appearance`: a name in APPEARANCES (visual only; "default" is the original scene).
+    `appearance`: a name in APPEARANCES (visual only; "plain" is the original scene). Printed
+    objects need MjModel.from_xml_string(xml, scene_assets(cup, bottle, appearance)); `bottle`:
+    the spec of the bottle in bottle_body or robot_xml, for its label (None: no bottle label).
     `cup_slide_armature_kg`: a movable cup (cup_body_xml; it does not touch the table it is
     driven along), None: the static cup.
     """
     look = appearance_spec(appearance)
+    printed = look.objects == "printed"
+    if printed and bottle is not None:
+        geom = labels.label_geom_xml("bottle_label")
+        if '<body name="bottle"' in bottle_body:
+            bottle_body = _add_to_bottle(bottle_body, geom)
+        else:
+            robot_xml = _add_to_bottle(robot_xml, geom)
     tx, ty = TABLE_CENTER_XY_M
     hx, hy = TABLE_HALF_EXTENT_M
     return f"""
@@ -369,7 +412,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
   </default>
   <asset>
     <texture name="grid" type="2d" builtin="checker" width="256" height="256" rgb1="{look.floor_rgb[0]}" rgb2="{look.floor_rgb[1]}"/>
-    <material name="floor" texture="grid" texrepeat="8 8"/>{look.assets_xml()}
+    <material name="floor" texture="grid" texrepeat="8 8"/>{look.assets_xml()}{label_assets_xml(cup, bottle) if printed else ""}
   </asset>
   <worldbody>
     <light name="top" pos="{look.light[0]}" dir="{look.light[1]}" diffuse="{look.light[2]}" castshadow="false"/>{look.backdrop_xml()}
@@ -379,7 +422,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
           {look.table_attrs()} class="solid"/>
     {camera_xml}
     {robot_xml}
-    {cup_body_xml(cup, cup_pos, cup_yaw, slide_armature_kg=cup_slide_armature_kg)}
+    {cup_body_xml(cup, cup_pos, cup_yaw, slide_armature_kg=cup_slide_armature_kg, printed=printed)}
     {bottle_body}
     {extra_worldbody}
     {grain_bodies_xml(n_grains)}
@@ -387,6 +430,18 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
   {extra}{'' if cup_slide_armature_kg is None else '<contact><exclude body1="cup" body2="world"/></contact>'}
 </mujoco>
 """
+
+
+def scene_assets(cup: CupSpec, bottle: BottleSpec | None, appearance: str = "default") -> dict[str, bytes]:
+    """The in-memory files of scene_xml's model (MjModel.from_xml_string's assets): the label
+    prints (PNG, deterministic per object variant), {} for plain objects."""
+    if appearance_spec(appearance).objects == "plain":
+        return {}
+    out = {"cup_label.png": labels.label_png(cup.rgba, f"cup:{cup.name}", labels.cup_label_tube(cup))}
+    if bottle is not None:
+        out["bottle_label.png"] = labels.label_png(bottle.rgba, f"bottle:{bottle.name}",
+                                                   labels.bottle_label_tube(bottle, BOTTLE_BODY_BOXES))
+    return out
 
 
 def _grain_lattice_layers(spec: BottleSpec, radius_m: float):

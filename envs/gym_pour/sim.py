@@ -39,11 +39,12 @@ class Simulation:
         if key == self._key:
             return False
         if key not in self._models:
-            xml = scene.scene_xml(scene.cup_spec(cup_name), n_grains=n_grains, camera_xml=self.cameras.mjcf(),
+            cup, bottle = scene.cup_spec(cup_name), scene.bottle_spec(bottle_name)
+            xml = scene.scene_xml(cup, n_grains=n_grains, camera_xml=self.cameras.mjcf(),
                                   offscreen=self.cameras.offscreen(), appearance=appearance,
                                   cup_slide_armature_kg=CUP_SLIDE_ARMATURE_KG if movable_cup else None,
-                                  **driver.scene_parts(scene.bottle_spec(bottle_name)))
-            self._models[key] = mujoco.MjModel.from_xml_string(xml)
+                                  bottle=bottle, **driver.scene_parts(bottle))
+            self._models[key] = mujoco.MjModel.from_xml_string(xml, scene.scene_assets(cup, bottle, appearance))
         m = self.model = self._models[key]
         self.data = mujoco.MjData(m)
         self.scratch = mujoco.MjData(m)  # kinematics for IK and collision checks, off the simulated state
@@ -118,9 +119,9 @@ class Simulation:
         mujoco.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------------ rendering / perception
-    def render_views(self):
+    def render_views(self, segmentation: bool = True):
         """(rgb uint8 (H, W, 3), depth float (H, W) m, labels int (H, W)) from the observation
-        camera; labels follow scene.LABELS."""
+        camera; labels follow scene.LABELS (None with ``segmentation=False``: one render less)."""
         cam = self.cameras.main
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.model, cam.height, cam.width)
@@ -130,6 +131,8 @@ class Simulation:
         r.enable_depth_rendering()
         depth = r.render().copy()
         r.disable_depth_rendering()
+        if not segmentation:
+            return rgb, depth, None
         r.enable_segmentation_rendering()
         seg = r.render().copy()
         r.disable_segmentation_rendering()

@@ -1,4 +1,4 @@
-"""Data subcommands of ``lerobot-particle``: collect, ingest, prepare, push-dataset."""
+"""Data subcommands of ``lerobot-particle``: collect, ingest, ingest-rgbd, prepare, push-dataset."""
 
 from __future__ import annotations
 
@@ -15,16 +15,35 @@ def _collect(args) -> int:
 
     noise = TrackerNoise(depth_std_at_1m_m=args.depth_noise, drift_std_m=args.drift, lost_track_fraction=args.lost_tracks)
     cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
-                        configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter)
+                        configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter,
+                        tracker=args.tracker, appearance=args.appearance,
+                        image_hw=tuple(args.image_size) if args.image_size else None)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite, workers=workers)
     rate = 60.0 * cfg.num_demos / max(stats["seconds"], 1e-9)
     print(f"Wrote {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) to {args.output} "
           f"in {stats['seconds']:.1f} s ({rate:.1f} demos/min, {stats['workers']} worker process(es)); "
           f"demonstrator outcomes {stats['outcomes']}")
+    print(tracking_table(stats["tracking"], cfg.tracker))
     print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
     print(counts_table(load_raw_meta(args.output).invalid or {}, INVALID_COLUMNS))
     return 0
+
+
+def tracking_table(tracking: dict, tracker: str) -> str:
+    """collect's tracking error against the simulator's truth, one line per object."""
+    lines = [f"Tracking error of the {tracker} tracker against the simulator's truth (stored in meta/particle_raw.json):"]
+    per_demo = tracking.get("tracker_s_per_demo")
+    for name in ("bottle", "cup", "all"):
+        row = tracking[name]
+        if row["median_mm"] is None:
+            lines.append(f"  {name:6s} no valid reading")
+            continue
+        lines.append(f"  {name:6s} median {row['median_mm']:5.1f} mm, p95 {row['p95_mm']:5.1f} mm, "
+                     f"valid readings {100 * row['valid_share']:5.1f} % of {row['readings']}")
+    if per_demo is not None:
+        lines.append(f"  tracker time {per_demo:.2f} s per demonstration")
+    return "\n".join(lines)
 
 
 #: what ingest and collect print per phase and object (quality.reading_counts)
@@ -44,6 +63,22 @@ def _ingest(args) -> int:
     return 0
 
 
+def _ingest_rgbd(args) -> int:
+    from ..data.ingest_rgbd import ingest_rgbd, tracking_lines
+    from ..data.quality import counts_table
+
+    ds, report = ingest_rgbd(args.recordings, args.output, objects=args.objects, particles=args.particles,
+                             moving=args.moving, depth_scale=args.depth_scale, masks=args.masks, fps=args.fps,
+                             repo_id=args.repo_id, overwrite=args.overwrite, seed=args.seed,
+                             yolo_weights=args.yolo_weights, sam_weights=args.sam_weights)
+    print(f"Ingested {ds.meta.total_episodes} recordings ({ds.meta.total_frames} frames at {ds.meta.fps} fps) into "
+          f"{args.output}; tracked by the pixel tracker:")
+    print("\n".join(tracking_lines(report.tracking)))
+    print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
+    print(counts_table(report.invalid, INVALID_COLUMNS))
+    return 0
+
+
 def _prepare(args) -> int:
     from ..data.prepare import prepare_dataset
     from ..data.quality import counts_table
@@ -55,7 +90,8 @@ def _prepare(args) -> int:
           f"validation demonstrations) into {args.output}")
     if report.cleaning:
         print("Tracks kept and dropped by cleaning, per phase (stored in meta/particle.json):")
-        print(counts_table(report.cleaning, ("kept", "tracks", "invalid_depth", "median_outlier", "far_from_mean")))
+        print(counts_table(report.cleaning, ("kept", "tracks", "filled_readings", "invalid_depth", "median_outlier",
+                                             "far_from_mean")))
     print("Feature statistics of the training split (Table 4.1 analogue):")
     print(report.table)
     return 0
@@ -86,6 +122,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--position-jitter", type=float, default=0.003, metavar="METRES",
                    help="objects uniformly within this many metres (per axis) of their grid points (0.003; up to 0.10: "
                         "continuous placements, anywhere between the grid points)")
+    p.add_argument("--tracker", choices=["pixel", "simulated"], default="pixel",
+                   help="pixel: the OpenCV tracker on the rendered RGB-D frames (data/pixel_tracker.py); simulated: "
+                        "the true poses plus a noise model (sim/tracker.py)")
+    p.add_argument("--appearance", default="default",
+                   help="gym_pour scene look: default (printed bottle and cup), plain (solid-coloured objects), ...")
+    p.add_argument("--image-size", type=int, nargs=2, default=None, metavar=("HEIGHT", "WIDTH"),
+                   help="rendered frames in pixels (default: 240 320 for the pixel tracker, 120 160 for the simulated)")
     p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std at 1 m (m)")
     p.add_argument("--drift", type=float, default=0.0005, help="tracker drift per frame (m)")
     p.add_argument("--lost-tracks", type=float, default=0.03, help="fraction of particles that slip off the object")
@@ -106,6 +149,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--repo-id", default="local/pour_tracked_raw")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_ingest)
+
+    p = sub.add_parser("ingest-rgbd", help="track RGB-D recordings (TUM RGB-D layout) into a raw particle dataset")
+    p.add_argument("recordings", nargs="+", metavar="REC_DIR",
+                   help="one folder per recording: rgb.txt, depth.txt, rgb/, depth/, camera.json, masks/<object>.png "
+                        "(+ optional phases.json/csv)")
+    p.add_argument("--output", required=True)
+    p.add_argument("--objects", nargs="+", default=["bottle", "cup"])
+    p.add_argument("--particles", type=int, nargs="+", default=None, metavar="N",
+                   help="particles per object: one N for all, or one per object (default: bottle 160, cup 120)")
+    p.add_argument("--depth-scale", type=float, default=5000.0,
+                   help="depth PNG units per metre (TUM: 5000; RealSense / Azure Kinect exports in mm: 1000)")
+    p.add_argument("--masks", choices=["png", "sam"], default="png",
+                   help="first-frame masks: masks/<object>.png, or YOLO-World + SAM (the perception extra)")
+    p.add_argument("--yolo-weights", default=None, help="--masks sam: YOLO-World weights "
+                   "(default ~/.cache/lerobot_particle/perception/yolov8s-worldv2.pt)")
+    p.add_argument("--sam-weights", default=None, help="--masks sam: SAM weights "
+                   "(default ~/.cache/lerobot_particle/perception/sam_b.pt)")
+    p.add_argument("--moving", default="bottle", help="object whose motion segments the phases")
+    p.add_argument("--fps", type=int, default=None, help="frame rate (default: from the timestamps)")
+    p.add_argument("--seed", type=int, default=0, help="the tracker's RANSAC seed")
+    p.add_argument("--repo-id", default="local/pour_rgbd_raw")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=_ingest_rgbd)
 
     p = sub.add_parser("prepare", help="raw particle dataset -> the training dataset of the particle policy")
     p.add_argument("--raw", required=True)

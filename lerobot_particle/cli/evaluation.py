@@ -52,6 +52,7 @@ def _grid_eval(args) -> int:
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
                          policy_overrides=overrides, torch_threads=args.torch_threads, perturbations=perturbations,
                          position_jitter_m=args.position_jitter, stop_when_settled=not args.full_episodes,
+                         perception=args.perception,
                          **run_options(args))
     report = grid_eval(cfg, args.output)
     print(report["table"])
@@ -124,6 +125,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup", default="original", help="original | white | green | yellow")
     p.add_argument("--bottle", default="original", help="original | tall")
     p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--perception", choices=["tracker", "segmentation"], default=None,
+                   help="how a closed loop (--policy.replan_hz > 0) re-reads the clouds: the pixel tracker on the "
+                        "rendered RGB-D frames (default when the policy replans) or each frame's segmentation buffer")
     p.add_argument("--appearance", default="default",
                    help="scene look: default | table_dark | table_texture | background | lighting")
     p.add_argument("--episode-length", type=int, default=EPISODE_STEPS, help="control steps (10 Hz) per trial")

@@ -19,7 +19,7 @@ def _main_job(args) -> int:
                                ur5e_configurations=args.ur5e_configurations, resume=args.resume,
                                position_jitter_m=args.position_jitter, cup_centre=args.cup_centre,
                                rigid_reference=args.rigid_reference, workers=args.workers,
-                               train_loader_workers=args.train_loader_workers))
+                               train_loader_workers=args.train_loader_workers, tracker=args.tracker))
     return 0
 
 
@@ -112,6 +112,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",
                    help="collect the demonstrations at continuous placements: each object within this many metres "
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")
+    p.add_argument("--tracker", choices=["pixel", "simulated"], default="pixel",
+                   help="collect --tracker: the pixel tracker on the rendered RGB-D video (default) or the simulated "
+                        "tracker (true poses plus a noise model)")
     p.add_argument("--train-loader-workers", type=int, default=0,
                    help="lerobot-train --num_workers (default 0: in the training process; 1: the next batch loads on "
                         "another core, which trains another, equally seeded, checkpoint)")

@@ -44,37 +44,49 @@ class IngestReport:
     invalid: dict  # {phase: {object: counts}} (quality.reading_counts, summed)
 
 
-def _check_arguments(demos, output, camera_file, fmt: str, objects, moving: str, fps: int, repo_id: str,
-                     overwrite: bool) -> list[Path]:
-    if fmt not in FORMATS:
-        raise ParticleUsageError(f"--format {fmt!r}: expected one of {list(FORMATS)}")
+def check_objects(objects, moving: str, names: str = "<object>.npz in every demonstration folder") -> list[str]:
+    """``objects`` as a list, checked: valid distinct names (each names ``names``), ``moving`` among them."""
     objects = list(objects)
     if not objects:
         raise ParticleUsageError("--objects: give at least one object name, e.g. --objects bottle cup")
     bad = [o for o in objects if not OBJECT_NAME.match(str(o))]
     if bad:
         raise ParticleUsageError(f"--objects {bad}: object names are letters, digits, '_' and '-', starting with a letter "
-                                 "(each names <object>.npz in every demonstration folder)")
+                                 f"(each names {names})")
     if len(set(objects)) != len(objects):
         raise ParticleUsageError(f"--objects {objects}: an object is named twice")
     if moving not in objects:
         raise ParticleUsageError(f"--moving {moving!r}: not among --objects {objects}; the moving object's motion "
                                  "segments the phases, so it must be one of them")
-    if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
-        raise ParticleUsageError(f"--fps {fps!r}: expected the video's frame rate, an integer >= 1")
-    check_repo_id(repo_id)
-    dirs = [Path(d) for d in demos]
+    return objects
+
+
+def check_input_folders(folders, what: str = "demonstration", holding: str = "<object>.npz files") -> list[Path]:
+    """The input folders, one per ``what``: each exists, is a folder and is given once."""
+    dirs = [Path(d) for d in folders]
     if not dirs:
-        raise ParticleUsageError("give at least one demonstration folder")
+        raise ParticleUsageError(f"give at least one {what} folder")
     for d in dirs:
         if not d.exists():
-            raise ParticleDataError(f"{d}: no such demonstration folder")
+            raise ParticleDataError(f"{d}: no such {what} folder")
         if not d.is_dir():
-            raise ParticleDataError(f"{d}: not a folder; give one folder per demonstration, holding <object>.npz files")
+            raise ParticleDataError(f"{d}: not a folder; give one folder per {what}, holding {holding}")
     resolved = [d.resolve() for d in dirs]
     twice = sorted({str(d) for d, r in zip(dirs, resolved) if resolved.count(r) > 1})
     if twice:
-        raise ParticleUsageError(f"demonstration folder(s) {twice} given twice; each demonstration once")
+        raise ParticleUsageError(f"{what} folder(s) {twice} given twice; each {what} once")
+    return dirs
+
+
+def _check_arguments(demos, output, camera_file, fmt: str, objects, moving: str, fps: int, repo_id: str,
+                     overwrite: bool) -> list[Path]:
+    if fmt not in FORMATS:
+        raise ParticleUsageError(f"--format {fmt!r}: expected one of {list(FORMATS)}")
+    check_objects(objects, moving)
+    if isinstance(fps, bool) or not isinstance(fps, int) or fps < 1:
+        raise ParticleUsageError(f"--fps {fps!r}: expected the video's frame rate, an integer >= 1")
+    check_repo_id(repo_id)
+    dirs = check_input_folders(demos)
     inputs = {f"demonstration folder {i}": d for i, d in enumerate(dirs)}
     inputs["camera file"] = camera_file
     check_output_path(output, inputs=inputs)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import GeometryError, clean_tracks, kabsch_batch, savgol_smooth
+from ..geometry import GeometryError, clean_tracks, fill_rigid_gaps, kabsch_batch, savgol_smooth
 from .errors import ParticleDataError
 from .prepared import ACTIONS
 
@@ -118,7 +118,7 @@ def segment_phases(
     Raises :class:`ParticleDataError` when the bottle never tilts past ``min_pour_tilt_rad``.
     """
     try:
-        cleaned = clean_tracks(bottle_track, valid)
+        cleaned = clean_tracks(*fill_rigid_gaps(bottle_track, valid)) if valid is not None else clean_tracks(bottle_track)
         trk = cleaned.tracks
         if len(trk) >= 5:
             trk = savgol_smooth(trk)

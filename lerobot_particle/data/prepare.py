@@ -1,6 +1,8 @@
 """Raw particle-track dataset -> prepared training dataset (thesis 4.3.1).
 
-Per demonstration and phase: clean (invalid depth, 3σ median outliers, 20 cm rule) ->
+Per demonstration and phase: the readings a tracker lost completed from the object's measured
+rigid motion (:func:`~lerobot_particle.geometry.fill_rigid_gaps`) -> clean (invalid depth, 3σ
+median outliers, 20 cm rule) ->
 Savitzky-Golay (5, 2) -> resample to T frames and N particles -> grid order at t = 0 ->
 cup-centred frame. The per-action feature statistics (μ_a, Σ_a of eq. 4.8) are fitted on
 the training split only and stored in the prepared dataset's ``meta/particle.json``.
@@ -76,8 +78,10 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
             raise ParticleDataError(f"{where}: phase {action!r} has {end - start} frames; at least {min_phase_frames} are needed")
         sl = slice(start, end)
         try:
-            cup = prepare_target_cloud(episode.tracks[target][sl], episode.valid[target][sl], N, rng)
-            track = prepare_moving_track(episode.tracks[moving][sl], episode.valid[moving][sl], N, T, rng)
+            cup = prepare_target_cloud(*g.fill_rigid_gaps(episode.tracks[target][sl], episode.valid[target][sl],
+                                                                 seen_first=True), N, rng)
+            track = prepare_moving_track(*g.fill_rigid_gaps(episode.tracks[moving][sl], episode.valid[moving][sl],
+                                                                  seen_first=True), N, T, rng)
             track_cup, _ = g.to_cup_frame(track, cup, cup_centre)
             cup_cup, _ = g.to_cup_frame(cup, cup, cup_centre)
         except g.GeometryError as exc:

@@ -46,18 +46,21 @@ def reading_counts(valid: dict[str, np.ndarray], phases: list[str]) -> dict[str,
 
 def cleaning_counts(tracks: dict[str, np.ndarray], valid: dict[str, np.ndarray], phases: list[str],
                     objects: tuple[str, ...]) -> dict[str, dict[str, dict[str, int]]]:
-    """``{phase: {object: {"tracks", "kept", <reason>: dropped}}}``: what ``clean_tracks`` keeps of
-    each object's phase track (reasons: ``invalid_depth``, ``median_outlier``, ``far_from_mean``).
+    """``{phase: {object: {"tracks", "filled_readings", "kept", <reason>: dropped}}}``: the readings
+    ``fill_rigid_gaps`` completes and what ``clean_tracks`` then keeps of each object's phase track
+    (reasons: ``invalid_depth``, ``median_outlier``, ``far_from_mean``), as ``prepare`` does.
     A phase whose cleaning fails (too few tracks survive) is not counted: preparation stops there."""
     out: dict[str, dict[str, dict[str, int]]] = {}
     for phase, sl in phase_slices(phases).items():
         out[phase] = {}
         for obj in objects:
             try:
-                cleaned = g.clean_tracks(tracks[obj][sl], valid[obj][sl])
+                completed, completed_valid = g.fill_rigid_gaps(tracks[obj][sl], valid[obj][sl], seen_first=True)
+                cleaned = g.clean_tracks(completed, completed_valid)
             except g.GeometryError:
                 continue
-            row = {"tracks": int(tracks[obj].shape[1]), "kept": int(len(cleaned.kept))}
+            filled = int((completed_valid & ~np.asarray(valid[obj][sl], dtype=bool)).sum())
+            row = {"tracks": int(tracks[obj].shape[1]), "filled_readings": filled, "kept": int(len(cleaned.kept))}
             row.update({reason: int(len(idx)) for reason, idx in cleaned.dropped.items()})
             out[phase][obj] = row
     return out

@@ -50,6 +50,10 @@ class GridEvalConfig:
     # end a trial once the policy's plan is executed and the grains stayed settled SETTLED_STEPS_TO_END
     # steps (run_trial); False: every trial runs episode_length steps
     stop_when_settled: bool = True
+    # how a closed loop re-reads the clouds: "tracker" (the pixel tracker on the rendered RGB-D frames,
+    # evaluation/tracked_observation.py) or "segmentation" (each frame's segmentation buffer);
+    # None: the tracker when the policy replans (replan_hz > 0)
+    perception: str | None = None
 
 
 def env_id(robot: str) -> str:
@@ -164,6 +168,20 @@ def comparable(report: dict) -> dict:
     return _nan_free({**rest, "meta": meta, "trials": trials})
 
 
+PERCEPTION = ("tracker", "segmentation")
+
+
+def resolve_perception(perception: str | None, config) -> str:
+    """How the trials re-read the clouds (:attr:`GridEvalConfig.perception`); None: the pixel
+    tracker for a particle policy that replans, else the segmentation (nothing is re-read)."""
+    if perception is None:
+        replans = getattr(config, "type", None) == "particle" and getattr(config, "replan_hz", 0.0) > 0
+        return "tracker" if replans else "segmentation"
+    if perception not in PERCEPTION:
+        raise EvaluationError(f"perception (--perception) {perception!r}: expected one of {list(PERCEPTION)}")
+    return perception
+
+
 def policy_source(policy_path, output_dir) -> dict:
     """Where a report's policy came from: a local checkpoint by its path relative to the report's
     folder and the SHA-256 of its files (``provenance.content_sha256``); a hub id as it is."""
@@ -195,12 +213,17 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
         overrides.setdefault("feasibility_arm", cfg.robot)
     config = apply_policy_overrides(config, overrides)  # a bad override fails here, before any worker starts
     env_kwargs = env_kwargs_for_policy(config)
+    perception = resolve_perception(cfg.perception, config)
+    if perception == "tracker":
+        from .tracked_observation import TRACKER_IMAGE_HW
+
+        env_kwargs["image_size"] = TRACKER_IMAGE_HW
     spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device, env_id=env_id(cfg.robot),
                    env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains,
                                "max_episode_steps": cfg.episode_length, "start_lift_m": cfg.start_lift_m,
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
                                **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m})},
-                   torch_threads=cfg.torch_threads, stop_when_settled=cfg.stop_when_settled)
+                   torch_threads=cfg.torch_threads, stop_when_settled=cfg.stop_when_settled, perception=perception)
     tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
     if progress:
@@ -221,7 +244,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
             "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",
-            "torch_threads": cfg.torch_threads, "execution": execution,
+            "torch_threads": cfg.torch_threads, "execution": execution, "perception": perception,
             "episode_length": cfg.episode_length,
             "stop_when_settled": {"settled_steps": SETTLED_STEPS_TO_END} if cfg.stop_when_settled else False,
             "wall_s": time.perf_counter() - t0,

@@ -51,6 +51,9 @@ class MainJobConfig:
     # process on 2 cores (docs/history.md, step 14). 0 and 1 train different checkpoints: torch's global RNG, which
     # draws the noise, is not shared with loader workers
     train_loader_workers: int = 0
+    # collect --tracker: "pixel" (the OpenCV tracker on the rendered RGB-D video) or "simulated" (the true
+    # poses plus a noise model, the datasets before the pixel tracker)
+    tracker: str = "pixel"
 
     def __post_init__(self):
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
@@ -76,6 +79,8 @@ class MainJobConfig:
         if self.rigid_reference not in RIGID_REFERENCES:
             raise EvaluationError(f"--rigid-reference {self.rigid_reference!r}: must be one of {list(RIGID_REFERENCES)}")
 
+        if self.tracker not in ("pixel", "simulated"):
+            raise EvaluationError(f"--tracker {self.tracker!r}: must be 'pixel' or 'simulated'")
         jitter = self.position_jitter_m
         if jitter is not None and (isinstance(jitter, bool) or not isinstance(jitter, int | float)
                                    or not 0.0 <= jitter <= MAX_POSITION_JITTER_M):
@@ -109,7 +114,7 @@ def run_main_job(cfg: MainJobConfig) -> dict:
     if not (cfg.resume and raw.exists()):
         times["collect_s"] = run_logged([particle, "collect", "--output", str(raw), "--demos", str(cfg.demos),
                                          "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
-                                         f"--workers={cfg.workers or os.cpu_count() or 1}",
+                                         "--tracker", cfg.tracker, f"--workers={cfg.workers or os.cpu_count() or 1}",
                                          *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)])],
                                         logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
@@ -162,6 +167,7 @@ def run_main_job(cfg: MainJobConfig) -> dict:
         times[f"{name}_s"] = run_logged(cmd, logs / f"{name}.log")
         reports[name] = json.loads((out / name / "report.json").read_text())
     times["total_s"] = time.perf_counter() - t_all
+    from ..data.raw import load_raw_meta
     from ..provenance import CHECKPOINT_CONTENT, DATASET_CONTENT, content_sha256, provenance
 
     # paths relative to the run folder, so that the record reads the same on any machine
@@ -170,6 +176,8 @@ def run_main_job(cfg: MainJobConfig) -> dict:
                          (("raw", raw), ("prepared", prepared), ("checkpoint", checkpoint))},
                "sha256": {"raw": content_sha256(raw, DATASET_CONTENT), "prepared": content_sha256(prepared, DATASET_CONTENT),
                           "checkpoint": content_sha256(checkpoint, CHECKPOINT_CONTENT)},
+               # the tracks against the simulator's truth, as collect measured them (meta/particle_raw.json)
+               "tracking": (load_raw_meta(raw).source or {}).get("tracking"),
                "success": {k: r["summary"] for k, r in reports.items()}}
     (out / "pipeline.json").write_text(json.dumps(summary, indent=2))
     for name in reports:

@@ -45,6 +45,7 @@ class RunSpec:
     env_kwargs: dict  # gym.make keyword arguments other than the configuration
     torch_threads: int = 1
     stop_when_settled: bool = True  # trial.run_trial: end a trial once the plan is executed and the grains settled
+    perception: str = "segmentation"  # "tracker": the re-read clouds through the pixel tracker (TrackedObservation)
 
 
 class TrialRunner:
@@ -69,6 +70,10 @@ class TrialRunner:
 
             self.close()
             self._env = gym.make(self.spec.env_id, configuration=configuration, **self.spec.env_kwargs)
+            if self.spec.perception == "tracker":
+                from .tracked_observation import TrackedObservation
+
+                self._env = TrackedObservation(self._env)
             self._env_configuration = configuration
         return self._env
 

@@ -14,7 +14,7 @@ from scipy.signal import savgol_filter
 
 from . import _checks
 from .errors import GeometryError
-from .rigid import vertical_axis_xy
+from .rigid import kabsch_umeyama, vertical_axis_xy
 
 #: Thesis 4.3.1: points farther than this from the cloud mean are outliers (metres).
 MAX_DISTANCE_FROM_MEAN_M = 0.20
@@ -124,6 +124,81 @@ def clean_tracks(
     _require(len(idx), "the 20 cm distance-from-mean filter")
 
     return CleanedTracks(tracks=arr[:, idx].copy(), kept=idx, dropped=dropped)
+
+
+#: fill_rigid_gaps: a frame's motion needs this many particles measured in it and in the reference frame
+MIN_MOTION_POINTS = 6
+#: fill_rigid_gaps: a particle is completed only if it was measured in at least this share of the frames
+MIN_MEASURED_SHARE = 0.25
+
+
+def fill_rigid_gaps(tracks, valid, *, min_points: int = MIN_MOTION_POINTS,
+                    min_measured_share: float = MIN_MEASURED_SHARE,
+                    seen_first: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Complete a rigid object's unmeasured readings from the motion of its measured particles.
+
+    A tracker that reads pixels loses a particle while it is occluded or turned away; the
+    thesis' SpatialTracker reports such particles through its rigidity prior. Here: from the
+    reference frame (the one with the most valid readings) outwards, each frame's rigid motion
+    is fitted by :func:`kabsch_umeyama` to the particles already placed on the object and valid
+    in it, and the particles first seen there are placed through it; a particle's place is then
+    the mean of its valid readings carried back by those motions, and its missing readings are
+    that place carried forward. Frames with fewer than ``min_points`` placed particles and
+    particles measured in fewer than ``min_measured_share`` of the frames stay invalid, so
+    :func:`clean_tracks` drops them as before. Valid readings are never changed. With
+    ``seen_first``, only particles measured in the first frame are completed (the others still
+    carry the motion): a sample's starting cloud is then what the camera saw.
+
+    ``tracks`` (T, N, 3) metres, ``valid`` (T, N) bool. Returns (tracks, valid) completed.
+    """
+    try:
+        arr = np.asarray(tracks, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise GeometryError(f"tracks: expected a numeric (T, N, 3) array ({exc})") from None
+    if arr.ndim != 3 or arr.shape[-1] != 3 or 0 in arr.shape:
+        raise GeometryError(f"tracks: expected a non-empty (T, N, 3) array (NaN where unmeasured), got shape {arr.shape}")
+    ok = np.asarray(valid, dtype=bool)
+    if ok.shape != arr.shape[:2]:
+        raise GeometryError(f"valid: expected shape {arr.shape[:2]} to match tracks, got {ok.shape}")
+    ok = ok & np.isfinite(arr).all(axis=-1)
+    n_frames, n_points = ok.shape
+    ref = int(np.argmax(ok.sum(axis=1)))
+    motions = np.full((n_frames, 4, 4), np.nan)
+    motions[ref] = np.eye(4)
+    place = np.where(ok[ref][:, None], arr[ref], np.nan)  # each particle's place in the reference frame
+    # outwards from the reference frame: a frame's motion from the particles already placed, then
+    # the particles first measured there are placed through it (a 120° pour shares no particle
+    # between its upright and its inverted frames, but every two neighbouring frames share many)
+    for t in sorted(range(n_frames), key=lambda k: (abs(k - ref), k)):
+        if t == ref:
+            continue
+        shared = ok[t] & np.isfinite(place).all(axis=1)
+        if shared.sum() < min_points or _checks.spread_rank(place[shared]) < 2:
+            continue
+        R, tr = kabsch_umeyama(place[shared], arr[t, shared])
+        motions[t] = np.eye(4)
+        motions[t, :3, :3], motions[t, :3, 3] = R, tr
+        new = ok[t] & ~np.isfinite(place).all(axis=1)
+        place[new] = (arr[t, new] - tr) @ R
+    known = np.isfinite(motions).all(axis=(1, 2))
+    out, out_valid = arr.copy(), ok.copy()
+    # each place refined to the mean of its valid readings carried back to the reference frame
+    inv = np.linalg.inv(motions[known])
+    back = np.einsum("tij,tnj->tni", inv[:, :3, :3], np.nan_to_num(arr[known])) + inv[:, None, :3, 3]
+    measured = ok[known]
+    counts = measured.sum(axis=0)
+    place = np.where(counts[:, None] > 0, np.where(measured[..., None], back, 0.0).sum(axis=0)
+                     / np.maximum(counts, 1)[:, None], np.nan)
+    eligible = ok.sum(axis=0) >= max(1, math.ceil(min_measured_share * n_frames))
+    if seen_first:
+        eligible &= ok[0]
+        out_valid &= ok[0][None, :]
+    fill = ~ok & known[:, None] & eligible[None, :] & np.isfinite(place).all(axis=1)[None, :]
+    carried = np.einsum("tij,nj->tni", np.nan_to_num(motions[:, :3, :3]), np.nan_to_num(place)) + np.nan_to_num(
+        motions[:, None, :3, 3])
+    out[fill] = carried[fill]
+    out_valid |= fill
+    return out, out_valid
 
 
 def savgol_smooth(tracks, window: int = 5, order: int = 2) -> np.ndarray:

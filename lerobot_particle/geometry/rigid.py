@@ -318,3 +318,41 @@ def remove_spin(poses, axis=(0.0, 0.0, 1.0)) -> np.ndarray:
     out = P.copy()
     out[:, :3, :3] = swing.as_matrix() @ R0
     return out
+
+
+def ransac_rigid(src, dst, *, threshold_m: float, iterations: int = 64, rng: np.random.Generator | None = None):
+    """Robust rigid transform ``dst ≈ R src + t`` for correspondences with outliers.
+
+    RANSAC over three-point samples (:func:`kabsch_batch` on ``iterations`` samples at once),
+    then :func:`kabsch_umeyama` refitted on the largest consensus set (residual below
+    ``threshold_m``, metres) until it stops changing. Returns ``(R, t, inliers (N,) bool)``.
+    Raises :class:`GeometryError` for fewer than 3 points or no non-degenerate sample.
+    """
+    a = _checks.points(src, "src", min_points=3)
+    b = _checks.points(dst, "dst", min_points=3)
+    if a.shape != b.shape:
+        raise GeometryError(f"src and dst must correspond point for point; got shapes {a.shape} and {b.shape}")
+    if not (isinstance(threshold_m, (int, float)) and threshold_m > 0):
+        raise GeometryError(f"threshold_m: expected a positive distance in metres, got {threshold_m!r}")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    n = len(a)
+    samples = np.stack([rng.choice(n, 3, replace=False) for _ in range(int(iterations))])
+    tri = a[samples]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    samples = samples[area > 1e-8]  # a triangle of at least ~0.1 mm on a side
+    if len(samples) == 0:
+        raise GeometryError("src: every sample is collinear; the rotation about the points is undefined")
+    R, t = kabsch_batch(a[samples], b[samples])
+    residual = np.linalg.norm(np.einsum("bij,nj->bni", R, a) + t[:, None, :] - b[None], axis=2)
+    best = int(np.argmax((residual < threshold_m).sum(axis=1)))
+    inliers = residual[best] < threshold_m
+    R, t = R[best], t[best]
+    for _ in range(5):
+        if inliers.sum() < 3 or _checks.spread_rank(a[inliers]) < 2:
+            break
+        R, t = kabsch_umeyama(a[inliers], b[inliers])
+        refit = np.linalg.norm(a @ R.T + t - b, axis=1) < threshold_m
+        if np.array_equal(refit, inliers):
+            break
+        inliers = refit
+    return R, t, inliers

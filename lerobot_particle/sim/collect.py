@@ -1,9 +1,21 @@
 """``lerobot-particle collect``: human demonstrations in ``PourHuman-v0`` -> raw dataset.
 
-Each demonstration: a random configuration of the 24-cell grid; the first frame's
-segmentation gives the object masks; particles are seeded on a grid inside each mask and
-lifted with noisy depth; the :class:`~lerobot_particle.sim.tracker.SimulatedTracker`
-follows them; each frame carries the demonstrator's phase label.
+Each demonstration: a random configuration of the 24-cell grid, rendered as an RGB-D video
+by the front camera (``image_hw``, 240 x 320 pixels by default) at :data:`CAMERA_FPS` (20 frames
+a second: the scripted human turns the bottle by up to ~40° in a tenth of a second, which
+optical flow cannot follow), of which the dataset keeps :data:`DATASET_FPS` (10, every second
+frame, as before); the first frame's segmentation gives the object masks (standing in for the thesis'
+detector and SAM); particles are seeded on a grid inside each mask and followed by one of two
+trackers (``tracker``):
+
+- ``"pixel"`` (default): :class:`~lerobot_particle.data.pixel_tracker.PixelTracker`, which
+  reads only the colour frames, the noisy depth frames and the camera model;
+- ``"simulated"``: :class:`~lerobot_particle.sim.tracker.SimulatedTracker`, the objects' true
+  poses plus a noise model (at 120 x 160 pixels, as the datasets before the pixel tracker).
+
+Every demonstration also measures its tracks against the simulator's truth
+(:func:`tracking_errors`): the seed pixel's surface point, lifted with the true depth, carried
+by the object's true motion. Each frame carries the demonstrator's phase label.
 
 Demonstration ``i`` draws everything random (its configuration, the depth and tracker noise)
 from its own generator, :func:`demo_rng` ``(seed, i)``, and resets the env with its own seed:
@@ -21,12 +33,19 @@ import numpy as np
 from ..data.atomic_write import check_output
 from ..data.camera import CameraModel
 from ..data.errors import ParticleDataError
-from ..data.perception import LabelSegmenter, seed_particles
+from ..data.perception import LabelSegmenter, seed_particles, seed_pixels_in_mask
+from ..data.pixel_tracker import PixelTracker, PixelTrackerConfig, depth_at
 from ..data.raw import RawEpisode, write_raw_dataset
 from ..errors import check_repo_id
 from .tracker import SimulatedTracker, TrackerNoise
 
 OBJECTS = ("bottle", "cup")
+TRACKERS = ("pixel", "simulated")
+#: (height, width) of the rendered frames when ``image_hw`` is left out, per tracker
+DEFAULT_IMAGE_HW = {"pixel": (240, 320), "simulated": (120, 160)}
+#: frames a second the camera records, per tracker; the dataset keeps DATASET_FPS of them
+CAMERA_FPS = {"pixel": 20, "simulated": 10}
+DATASET_FPS = 10
 
 
 @dataclass
@@ -34,7 +53,7 @@ class CollectConfig:
     num_demos: int = 50
     seed: int = 0
     particles: dict = field(default_factory=lambda: {"bottle": 160, "cup": 120})
-    image_hw: tuple = (120, 160)
+    image_hw: tuple | None = None  # (height, width) pixels; None: DEFAULT_IMAGE_HW[tracker]
     n_grains: int = 60
     cup: str = "original"
     bottle: str = "original"
@@ -42,8 +61,16 @@ class CollectConfig:
     # objects uniformly within this many metres (per axis) of their grid points; up to 0.10: off the grid
     position_jitter_m: float = 0.003
     noise: TrackerNoise = field(default_factory=TrackerNoise)
+    tracker: str = "pixel"
+    pixel: PixelTrackerConfig = field(default_factory=PixelTrackerConfig)
+    appearance: str = "default"  # gym_pour.scene.APPEARANCES: "default" (printed objects), "plain", ...
 
     def __post_init__(self):
+        if self.tracker not in TRACKERS:
+            raise ParticleDataError(f"tracker (--tracker) {self.tracker!r}: expected one of {list(TRACKERS)}")
+        if self.image_hw is None:
+            self.image_hw = DEFAULT_IMAGE_HW[self.tracker]
+        self.image_hw = tuple(self.image_hw)
         def whole(v) -> bool:
             return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
@@ -70,6 +97,8 @@ class CollectConfig:
                                     f"{MAX_POSITION_JITTER_M:.2f}: anywhere between them)")
         if not isinstance(self.noise, TrackerNoise):
             raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
+        if not isinstance(self.pixel, PixelTrackerConfig):
+            raise ParticleDataError(f"pixel: expected a PixelTrackerConfig, got {type(self.pixel).__name__}")
 
 
 def camera_model(env) -> CameraModel:
@@ -88,8 +117,32 @@ def demo_env_seed(seed: int, index: int) -> int:
     return int(seed) * 100_003 + int(index)
 
 
+def tracking_errors(tracks: dict, valid: dict, seed_uv: dict, depth0_true_m, poses: list[dict],
+                    camera: CameraModel) -> dict:
+    """Per object, the error (metres) of every valid reading against the simulator's truth.
+
+    The truth of a particle seeded in the first frame: its seed pixel lifted with the true
+    first-frame depth (NaN on a silhouette edge, where the truth is ambiguous), carried by the
+    object's true motion
+    (``poses``: per frame {object: 4x4 T_world_object}). Returns {object: (K,) errors}."""
+    from ..data.camera import lift_uvd
+
+    out = {}
+    for name, trk in tracks.items():
+        uv = seed_uv[name]  # NaN rows: particles seeded after the first frame, not measured here
+        d = depth_at(np.asarray(depth0_true_m, dtype=np.float64), uv, 0.015)
+        anchor = lift_uvd(np.concatenate([uv, d[:, None]], axis=1), camera)
+        T0_inv = np.linalg.inv(poses[0][name])
+        motion = np.stack([p[name] @ T0_inv for p in poses])  # (T, 4, 4)
+        truth = np.einsum("tij,nj->tni", motion[:, :3, :3], anchor) + motion[:, None, :3, 3]
+        err = np.linalg.norm(trk - truth, axis=2)
+        keep = valid[name] & np.isfinite(err)
+        out[name] = err[keep]
+    return out
+
+
 def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, configuration) -> RawEpisode:
-    """Run one human demonstration and track its objects."""
+    """Run one human demonstration, render it and track its objects (``cfg.tracker``)."""
     import gym_pour
     from gym_pour.perception import noisy_depth
 
@@ -101,35 +154,64 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     label_of = {name: gym_pour.scene.LABELS[name] for name in OBJECTS}
     segmenter = LabelSegmenter(label_of)
     rgb, depth, labels = base.render_views()
+    depth0 = depth
     masks = segmenter.set_labels(labels).segment(rgb, depth)
     for name, mask in masks.items():
         if not mask.any():
             raise ParticleDataError(f"demo seed {seed}: the {name} is not visible in the first frame ({configuration})")
-    depth_seen = noisy_depth(depth, rng, cfg.noise.depth_std_at_1m_m)
-    seeds = seed_particles(masks, depth_seen, camera, cfg.particles)
 
     def poses(inf: dict) -> dict:
         return {"bottle": inf["T_world_bottle"], "cup": inf["T_world_cup"]}
 
-    tracker = SimulatedTracker(camera, cfg.noise, rng)
-    tracker.start(seeds, poses(info), num_frames_hint=env.spec.max_episode_steps if env.spec else 150)
-    frames = [tracker.observe(poses(info), depth, labels, label_of)]
+    true_poses = [poses(info)]
+    tracker_s = 0.0
+    if cfg.tracker == "pixel":
+        def sensed(d):  # the depth camera: noise growing with z², and invalid pixels
+            return noisy_depth(d, rng, cfg.noise.depth_std_at_1m_m, cfg.noise.invalid_depth_prob)
+
+        tracker = PixelTracker(camera, cfg.pixel, seed=int(rng.integers(2**31)))
+        t0 = time.perf_counter()
+        frames = [tracker.start(rgb, sensed(depth), masks, cfg.particles)]
+        tracker_s += time.perf_counter() - t0
+        seed_uv = dict(tracker.seed_pixels)
+    else:
+        depth_seen = noisy_depth(depth, rng, cfg.noise.depth_std_at_1m_m)
+        seeds = seed_particles(masks, depth_seen, camera, cfg.particles)
+        seed_uv = {name: seed_pixels_in_mask(masks[name], n) for name, n in cfg.particles.items()}
+        tracker = SimulatedTracker(camera, cfg.noise, rng)
+        tracker.start(seeds, poses(info), num_frames_hint=env.spec.max_episode_steps if env.spec else 150)
+        frames = [tracker.observe(poses(info), depth, labels, label_of)]
     phases = [info["phase"]]
+    keep_every, step = CAMERA_FPS[cfg.tracker] // DATASET_FPS, 0
     action = base.bottle_pose()  # ignored by the human demonstrator
     while True:
         obs, _, terminated, truncated, info = env.step(action)
         if info.get("sim_fault"):
             raise ParticleDataError(f"demo seed {seed}: simulation fault {info['sim_fault']!r} ({configuration})")
-        rgb, depth, labels = base.render_views()
-        frames.append(tracker.observe(poses(info), depth, labels, label_of))
-        phases.append(info["phase"])
+        step += 1
+        if cfg.tracker == "pixel":
+            rgb, depth, _ = base.render_views(segmentation=False)  # the masks were the first frame's
+            d = sensed(depth)
+            t0 = time.perf_counter()
+            reading = tracker.step(rgb, d)
+            tracker_s += time.perf_counter() - t0
+        else:
+            rgb, depth, labels = base.render_views()
+            reading = tracker.observe(poses(info), depth, labels, label_of)
+        if step % keep_every == 0:
+            frames.append(reading)
+            true_poses.append(poses(info))
+            phases.append(info["phase"])
         if terminated or truncated:
             break
     tracks = {n: np.stack([f[n][0] for f in frames]) for n in OBJECTS}
     valid = {n: np.stack([f[n][1] for f in frames]) for n in OBJECTS}
+    errors = tracking_errors(tracks, valid, seed_uv, depth0, true_poses, camera)
     return RawEpisode(tracks=tracks, valid=valid, phases=phases,
                       info={"seed": seed, "configuration": info["configuration"] if "configuration" in info else str(configuration),
-                            "outcome": info.get("outcome"), "grains": info.get("grains")})
+                            "outcome": info.get("outcome"), "grains": info.get("grains"),
+                            "tracking_errors_m": errors, "tracker_s": tracker_s,
+                            "first_frame_particles": {n: np.isfinite(seed_uv[n]).all(axis=1) for n in OBJECTS}})
 
 
 def record_demo_at(env, cfg: CollectConfig, configs: list, index: int) -> RawEpisode:
@@ -144,8 +226,12 @@ def _make_env(cfg: CollectConfig):
     import gymnasium as gym
 
     import gym_pour  # noqa: F401  (registers the envs)
+    from gym_pour.tasks import task_for
 
-    return gym.make("gym_pour/PourHuman-v0", image_size=tuple(cfg.image_hw), obs_every=0)
+    fps = CAMERA_FPS[cfg.tracker]
+    steps = task_for(None).max_episode_steps * fps // DATASET_FPS
+    return gym.make("gym_pour/PourHuman-v0", image_size=tuple(cfg.image_hw), obs_every=0, appearance=cfg.appearance,
+                    control_hz=fps, max_episode_steps=steps)
 
 
 _WORKER: tuple | None = None  # (env, cfg, configs) of a worker process
@@ -181,7 +267,7 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
             raise ParticleDataError(f"{what} (--{what}) {name!r}: unknown; valid: {sorted(valid)}")
     configs = list(cfg.configurations or gym_pour.configuration_names())
     env = _make_env(cfg)
-    camera, fps = camera_model(env), int(env.metadata["render_fps"])
+    camera, fps = camera_model(env), DATASET_FPS
     bar = None
     if progress:
         from tqdm import tqdm
@@ -201,12 +287,39 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
     else:
         recorded = (record_demo_at(env, cfg, configs, i) for i in range(cfg.num_demos))
 
+    errors = {name: [] for name in OBJECTS}
+    readings = {name: [0, 0] for name in OBJECTS}  # valid, all
+    tracker_s = []
+
     def episodes():
         for ep in recorded:
             stats["outcomes"][ep.info["outcome"]] = stats["outcomes"].get(ep.info["outcome"], 0) + 1
+            for name in OBJECTS:
+                errors[name].append(ep.info["tracking_errors_m"][name])
+                first = ep.info["first_frame_particles"][name]
+                readings[name][0] += int(ep.valid[name][:, first].sum())
+                readings[name][1] += int(ep.valid[name][:, first].size)
+            tracker_s.append(ep.info["tracker_s"])
             yield ep
+        # the last demonstration is in: the summary joins the metadata written after the loop
+        source["tracking"] = stats["tracking"] = tracking_summary()
 
-    source = {"kind": "simulation", "env": "gym_pour/PourHuman-v0", "tracker": "SimulatedTracker",
+    def tracking_summary() -> dict:
+        out = {"reference": "the particles seeded in the first frame: the seed pixel's surface point (true "
+                            "first-frame depth) moved by the object's true motion; valid_share over their readings",
+               "tracker_s_per_demo": float(np.mean(tracker_s)) if cfg.tracker == "pixel" else None}
+        for name in (*OBJECTS, "all"):
+            e = np.concatenate([np.concatenate(errors[n]) for n in (OBJECTS if name == "all" else (name,))])
+            v = [sum(readings[n][i] for n in (OBJECTS if name == "all" else (name,))) for i in (0, 1)]
+            out[name] = {"median_mm": float(np.median(e) * 1000) if e.size else None,
+                         "p95_mm": float(np.percentile(e, 95) * 1000) if e.size else None,
+                         "valid_share": v[0] / max(v[1], 1), "readings": v[1]}
+        return out
+
+    tracker = ({"tracker": "PixelTracker", "pixel_tracker": cfg.pixel.to_dict()} if cfg.tracker == "pixel"
+               else {"tracker": "SimulatedTracker"})
+    source = {"kind": "simulation", "env": "gym_pour/PourHuman-v0", **tracker, "image_hw": list(cfg.image_hw),
+              "appearance": cfg.appearance,
               "noise": cfg.noise.to_dict(), "seed": cfg.seed, "seeding": "per demonstration",
               "n_grains": cfg.n_grains, "cup": cfg.cup,
               "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),

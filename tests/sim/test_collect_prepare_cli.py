@@ -52,11 +52,16 @@ def test_collect_writes_an_honest_raw_dataset(collected):
     _, raw = collected
     meta, episodes = load_raw_episodes(raw)
     assert meta.source["kind"] == "simulation" and meta.camera is not None
+    assert meta.source["tracker"] == "PixelTracker" and meta.source["image_hw"] == [240, 320]
+    tracking = meta.source["tracking"]  # against the simulator's truth
+    assert tracking["bottle"]["median_mm"] < 5 and tracking["bottle"]["p95_mm"] < 20
+    assert tracking["cup"]["median_mm"] < 5 and 0.3 < tracking["bottle"]["valid_share"] < 1.0
     assert len(episodes) == 4
     for ep in episodes:
         assert ep.phases[0] == "pick" and ep.phases[-1] == "place" and "pour" in ep.phases
         v = ep.valid["bottle"]
-        assert 0.5 < v.mean() < 1.0  # occlusions, invalid depth and lost tracks all happen
+        assert 0.2 < v.mean() < 1.0  # occlusions, invalid depth, lost tracks and unused reserve particles
+        assert v[0].sum() >= 50 and not v[0].all()  # a reserve is kept back at the first frame
         assert np.isnan(ep.tracks["bottle"][~v]).all()
 
 
