@@ -67,7 +67,8 @@ def _results(args) -> int:
     if args.archive:  # the page is made from the copies, so that it regenerates from the repository alone
         runs = archive_reports(args.runs, args.archive)
         print(f"copied the reports of {args.runs} to {args.archive}")
-    path = write_results_page(runs, args.output, validation=args.validation, title=args.title, readme=args.readme)
+    path = write_results_page(runs, args.output, validation=args.validation, title=args.title, readme=args.readme,
+                              compare=args.compare)
     print(f"wrote {path}" + (f" and the headline table of {args.readme}" if args.readme else ""))
     return 0
 
@@ -112,6 +113,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "<!-- headline-table:start --> and <!-- headline-table:end --> lines) from the main job's reports")
     p.add_argument("--validation", default=None,
                    help="a validate run's validation.json (default: <runs>/validation/ or <runs>/../validation/)")
+    p.add_argument("--compare", default=None, metavar="DIR",
+                   help="an earlier page's reports (e.g. docs/results/archive/<page>): each split beside them, on the "
+                        "same trial seeds")
     p.set_defaults(func=_results)
 
     p = sub.add_parser("grid-eval", help="evaluate a checkpoint on the 24-configuration pouring grid (Table 5.3)")

@@ -78,7 +78,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--only", nargs="*", default=None, help="a subset of the splits (main, cup_shift, grasp_slip, ...)")
-    p.add_argument("--modes", nargs="+", default=["open", "closed"], choices=["open", "closed"])
+    p.add_argument("--modes", nargs="+", default=["open", "closed"], choices=["open", "closed", "closed_segmentation"],
+                   help="open: the thesis; closed: the clouds re-read through the pixel tracker; closed_segmentation: "
+                        "through each frame's segmentation buffer")
     p.add_argument("--replan-hz", type=float, default=LOOP_REPLAN_HZ, help="the closed loop's rate (Hz; the env acts at 10 Hz)")
     add_run_options(p)
     p.set_defaults(func=_closed_loop_eval)

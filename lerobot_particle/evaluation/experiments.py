@@ -49,17 +49,22 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     return times
 
 
+LOOP_MODES = ("open", "closed", "closed_segmentation")
+
+
 def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
                                modes: tuple[str, ...] = ("open", "closed"), replan_hz: float = LOOP_REPLAN_HZ,
                                workers: int | None = None, ray_address: str | None = None) -> dict:
     """The main job's particle checkpoint open loop (the thesis) and closed loop (``replan_hz``)
     on ``registry.CLOSED_LOOP``'s splits and seeds, Franka, into
-    ``<runs>/loop_<split>/<open|closed>/report.json``."""
+    ``<runs>/loop_<split>/<mode>/report.json``; modes (:data:`LOOP_MODES`): ``open``, ``closed``
+    (the clouds re-read through the pixel tracker) and ``closed_segmentation`` (through each
+    frame's segmentation buffer, the closed loop before the tracker)."""
     check_run_options(trials=trials, workers=workers, ray_address=ray_address)
     _check_names(only, CLOSED_LOOP, "split")
-    unknown = set(modes) - {"open", "closed"}
+    unknown = set(modes) - set(LOOP_MODES)
     if unknown or not modes:
-        raise EvaluationError(f"modes {list(modes)}: expected 'open' and/or 'closed'")
+        raise EvaluationError(f"modes {list(modes)}: expected some of {list(LOOP_MODES)}")
     if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
         raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
     runs_dir = Path(runs)
@@ -71,8 +76,10 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
         for mode in modes:
             cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials or trials,
                              output=runs_dir / f"loop_{name}" / mode, workers=workers, ray_address=ray_address)
-            if mode == "closed":
+            if mode != "open":
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
+            if mode == "closed_segmentation":
+                cmd += ["--perception", "segmentation"]
             times[f"{name}/{mode}"] = run_logged(cmd, logs / f"loop_{name}_{mode}.log")
     return times
 

@@ -95,15 +95,15 @@ def _minutes(report: dict | None) -> str:
 
 def _closed_loop_row(what: str, reports: dict[str, dict], target) -> str:
     cells = []
-    for mode in ("open", "closed"):
+    for mode in ("open", "closed", "closed_segmentation"):
         r = reports.get(mode)
         cells += ["–", "–"] if r is None else [_all(r["summary"]), str(r["summary"]["infeasible"])]
     verdict = "–"
-    if len(reports) == 2:
+    if "open" in reports and "closed" in reports:
         o, c = reports["open"]["summary"], reports["closed"]["summary"]
         verdict = _verdict("closed", c["success"], c["trials"], o["success"], o["trials"])
     hz = reports.get("closed", {}).get("meta", {}).get("policy_overrides", {}).get("replan_hz", "–")
-    wall = " / ".join(_minutes(reports.get(mode)) for mode in ("open", "closed"))
+    wall = " / ".join(_minutes(reports.get(mode)) for mode in ("open", "closed", "closed_segmentation"))
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
     seed = next(iter(reports.values()))["meta"].get("seed")
     return f"| {what} | {' | '.join(cells)} | {verdict} | {percent(target)} | {hz} | {wall} | {seed} | {commits} |"
@@ -114,7 +114,7 @@ def _closed_loop_section(runs_dir: Path) -> str:
     rows, found = [], {}
     for split, entry in CLOSED_LOOP.items():
         what, target = entry.label, entry.target
-        reports = {m: read_report(p) for m in ("open", "closed")
+        reports = {m: read_report(p) for m in ("open", "closed", "closed_segmentation")
                    if (p := runs_dir / f"loop_{split}" / m / "report.json").is_file()}
         if reports:
             found[split] = reports
@@ -134,13 +134,15 @@ def _closed_loop_section(runs_dir: Path) -> str:
     return ("\n## Closed loop vs. open loop (beyond the thesis, its 6.3)\n\n"
             "The same checkpoint and seeds, Franka; both plan once from the first frame; open loop then executes the plan "
             "blind (the thesis), closed loop reads the clouds at `replan_hz` and moves the rest of the plan with the cup "
-            "as it is observed (`--policy.replan_hz`, docs/policy.md). Success over all trials, infeasible ones counted "
+            "as it is observed (`--policy.replan_hz`, docs/policy.md), the clouds through the pixel tracker on the "
+            "rendered RGB-D frames ('closed loop') or through each frame's segmentation buffer ('segmentation'). "
+            "Success over all trials, infeasible ones counted "
             "as failures; 'closed vs. open': a difference only where the 95 % intervals do not overlap; wall: minutes "
             "of each grid-eval run as it ran (its worker processes and the machine's load differ between rows: each "
             "report's meta says). Produced by `lerobot-particle closed-loop-eval`.\n\n"
-            "| split | open loop | infeasible | closed loop | infeasible | closed vs. open | target (closed) | replan_hz | "
-            "wall open / closed (min) | seed | commit |\n"
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+            "| split | open loop | infeasible | closed loop | infeasible | segmentation | infeasible | closed vs. open "
+            "| target (closed) | replan_hz | wall open / closed / segmentation (min) | seed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
 
 
 def grid_size(trials: list[dict]) -> str:
@@ -361,11 +363,16 @@ def _validation_section(path: Path | None, what: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pour)", validation=None) -> str:
+def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pour)", validation=None,
+                       compare=None) -> str:
     """The page from ``<runs_dir>/<experiment>/report.json`` files and, when found, a
-    ``validation.json`` (``validation``, or ``<runs_dir>/validation/`` or its sibling ``validation/``)."""
+    ``validation.json`` (``validation``, or ``<runs_dir>/validation/`` or its sibling ``validation/``);
+    with ``compare``, each split beside an earlier page's reports (``results_seeing.comparison_section``)."""
+    from .results_seeing import comparison_section, tracking_section
+
     runs_dir = Path(runs_dir)
-    command = f"lerobot-particle results --runs {runs_dir}" + (f" --validation {validation}" if validation else "")
+    command = (f"lerobot-particle results --runs {runs_dir}" + (f" --validation {validation}" if validation else "")
+               + (f" --compare {compare}" if compare else ""))
     if validation is None:
         validation = next((p for p in (runs_dir / "validation" / "validation.json",
                                        runs_dir.parent / "validation" / "validation.json") if p.is_file()), None)
@@ -420,7 +427,10 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
         "| checkpoint |\n"
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
     )
-    return (head + "\n".join(rows) + "\n" + _validation_section(Path(validation) if validation else None)
+    earlier = {} if compare is None else {name: read_report(p) for name in RESULT_ROWS
+                                          if (p := Path(compare) / name / "report.json").is_file()}
+    return (head + "\n".join(rows) + "\n" + comparison_section(reports, earlier, Path(compare) if compare else None)
+            + tracking_section(runs_dir) + _validation_section(Path(validation) if validation else None)
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
             + _closed_loop_section(runs_dir) + _pour_offset_section(runs_dir)
             + _missing_section(runs_dir, reports)

@@ -168,11 +168,14 @@ def test_results_page_sets_closed_loop_beside_open_loop(tmp_path):
     shifted = [t for t in grid if t["configuration"] == "A1->C1"]
     write_report([{**t, "outcome": "none"} for t in shifted], runs / "loop_cup_shift" / "open", meta)
     write_report(shifted, runs / "loop_cup_shift" / "closed", {**meta, "policy_overrides": {"replan_hz": 5.0}})
+    write_report([{**t, "outcome": "fail"} for t in shifted], runs / "loop_cup_shift" / "closed_segmentation",
+                 {**meta, "policy_overrides": {"replan_hz": 5.0}})
     lines = build_results_page(runs).splitlines()
     assert "## Closed loop vs. open loop (beyond the thesis, its 6.3)" in lines
     cup = next(line for line in lines if line.startswith("| cup shifted 5 cm"))
     assert "| 0.0 % [0.0–49.0] (0/4) |" in cup and "| 100.0 % [51.0–100.0] (4/4) |" in cup
-    assert "| closed higher |" in cup and "| 5.0 | 2.0 / 2.0 | 0 | `abc123` |" in cup  # [0, 49] vs [51, 100]
+    assert "| closed higher |" in cup and "| 5.0 | 2.0 / 2.0 / 2.0 | 0 | `abc123` |" in cup  # [0, 49] vs [51, 100]
+    assert cup.count("| 0.0 % [0.0–49.0] (0/4) |") == 2  # the segmentation-buffer closed loop beside them
     unperturbed = next(line for line in lines if line.startswith("| unperturbed, the same 1 configurations"))
     assert "(4/4)" in unperturbed
 
