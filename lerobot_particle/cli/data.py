@@ -85,9 +85,15 @@ def _prepare(args) -> int:
 
     ds, report = prepare_dataset(args.raw, args.output, args.repo_id, N=args.points, T=args.timesteps,
                                  val_demos=args.val_demos, seed=args.seed, overwrite=args.overwrite,
-                                 cup_centre=args.cup_centre)
+                                 cup_centre=args.cup_centre, strict=args.strict)
     print(f"Prepared {report.samples} samples ({len(report.train_demos)} training / {len(report.val_demos)} "
           f"validation demonstrations) into {args.output}")
+    if report.skipped:
+        by_phase = {}
+        for s in report.skipped:
+            by_phase.setdefault(s["phase"], []).append(s["episode"])
+        print(f"Left out {len(report.skipped)} phase(s) whose object the tracker lost (meta/particle.json, "
+              f"source.skipped_phases): " + "; ".join(f"{p} of episodes {e}" for p, e in by_phase.items()))
     if report.cleaning:
         print("Tracks kept and dropped by cleaning, per phase (stored in meta/particle.json):")
         print(counts_table(report.cleaning, ("kept", "tracks", "filled_readings", "invalid_depth", "median_outlier",
@@ -184,6 +190,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the cup frame's origin: the cup cloud's mean (thesis 4.3.1) or its symmetry axis (circle fit; "
                         "the camera sees only the cup's near half, so the mean lies off the axis)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--strict", action="store_true",
+                   help="a phase whose object the tracker lost is an error (default: left out and listed)")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(func=_prepare)
 

@@ -38,7 +38,7 @@ from .perception import seed_pixels_in_mask
 class PixelTrackerConfig:
     """Lucas-Kanade window (pixels, odd) and pyramid levels; thresholds in pixels and metres."""
 
-    window_px: int = 7
+    window_px: int = 5
     pyramid_levels: int = 3
     forward_backward_px: float = 1.0
     rigid_threshold_m: float = 0.01
@@ -51,6 +51,9 @@ class PixelTrackerConfig:
     # propagated mask shows surface that no particle covers (a turning bottle shows new sides)
     reserve_share: float = 0.3
     new_seed_spacing_px: int = 4
+    # seeds only where the image has texture to follow: the smaller eigenvalue of the structure
+    # tensor over the flow window (cv2.cornerMinEigenVal) at least this; 0: anywhere in the mask
+    min_texture: float = 0.0
 
     def __post_init__(self):
         def whole(v, lo) -> bool:
@@ -66,6 +69,9 @@ class PixelTrackerConfig:
             raise ParticleDataError(f"reserve_share {self.reserve_share!r}: expected a fraction in [0, 1)")
         if not whole(self.new_seed_spacing_px, 1):
             raise ParticleDataError(f"new_seed_spacing_px {self.new_seed_spacing_px!r}: expected an integer >= 1")
+        if isinstance(self.min_texture, bool) or not isinstance(self.min_texture, (int, float)) or not (
+                math.isfinite(self.min_texture) and self.min_texture >= 0):
+            raise ParticleDataError(f"min_texture {self.min_texture!r}: expected a number >= 0")
         for name in ("forward_backward_px", "rigid_threshold_m", "depth_edge_m", "reacquire_depth_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -162,6 +168,9 @@ class PixelTracker:
                 raise ParticleDataError(f"mask of {name!r} covers nothing: the object is not in the first frame's mask")
             eroded = cv2.erode(mask.astype(np.uint8), kernel).astype(bool) if erosion else mask
             seedable = eroded & self._readable(depth)  # no seed where the depth cannot be read
+            if self.config.min_texture > 0:
+                textured = seedable & (cv2.cornerMinEigenVal(gray, self.config.window_px, 3) >= self.config.min_texture)
+                seedable = textured if textured.sum() >= n else seedable
             first = max(3, int(round(n * (1.0 - self.config.reserve_share))))
             uv = np.full((n, 2), np.nan)
             uv[:first] = seed_pixels_in_mask(seedable if seedable.any() else mask, first)

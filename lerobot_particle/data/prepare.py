@@ -63,11 +63,20 @@ def phase_ranges(phases: list[str]) -> dict[str, tuple[int, int]]:
     return ranges
 
 
+#: a phase whose object keeps fewer particles tracked throughout cannot be prepared (clean_tracks' minimum)
+MIN_TRACKED_PARTICLES = 3
+
+
 def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, moving: str = "bottle",
                     target: str = "cup", episode_index: int = -1, min_phase_frames: int = 5,
-                    cup_centre: str = "mean") -> list[PreparedSample]:
+                    cup_centre: str = "mean", skipped: list | None = None) -> list[PreparedSample]:
     """One raw demonstration -> one :class:`PreparedSample` per phase (cup frame, its origin
-    :func:`~lerobot_particle.geometry.cup_centre` of the phase's target cloud)."""
+    :func:`~lerobot_particle.geometry.cup_centre` of the phase's target cloud).
+
+    Each object's phase track is first completed from its measured rigid motion
+    (:func:`~lerobot_particle.geometry.fill_rigid_gaps`, particles seen in the phase's first frame).
+    A phase in which an object keeps fewer than :data:`MIN_TRACKED_PARTICLES` particles (the tracker
+    lost it) raises, or, given a ``skipped`` list, is left out and recorded there."""
     where = f"episode {episode_index}"
     for obj in (moving, target):
         if obj not in episode.tracks:
@@ -78,10 +87,16 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
             raise ParticleDataError(f"{where}: phase {action!r} has {end - start} frames; at least {min_phase_frames} are needed")
         sl = slice(start, end)
         try:
-            cup = prepare_target_cloud(*g.fill_rigid_gaps(episode.tracks[target][sl], episode.valid[target][sl],
-                                                                 seen_first=True), N, rng)
-            track = prepare_moving_track(*g.fill_rigid_gaps(episode.tracks[moving][sl], episode.valid[moving][sl],
-                                                                  seen_first=True), N, T, rng)
+            completed = {obj: g.fill_rigid_gaps(episode.tracks[obj][sl], episode.valid[obj][sl], seen_first=True)
+                         for obj in (moving, target)}
+            tracked = {obj: int(valid.all(axis=0).sum()) for obj, (_, valid) in completed.items()}
+            lost = [obj for obj, n in tracked.items() if n < MIN_TRACKED_PARTICLES]
+            if lost and skipped is not None:
+                skipped.append({"episode": episode_index, "phase": action, "objects": lost,
+                                "tracked_particles": {obj: tracked[obj] for obj in lost}})
+                continue
+            cup = prepare_target_cloud(*completed[target], N, rng)
+            track = prepare_moving_track(*completed[moving], N, T, rng)
             track_cup, _ = g.to_cup_frame(track, cup, cup_centre)
             cup_cup, _ = g.to_cup_frame(cup, cup, cup_centre)
         except g.GeometryError as exc:
@@ -97,6 +112,7 @@ class PrepareReport:
     val_demos: list[int]
     table: str
     cleaning: dict = field(default_factory=dict)  # {phase: {object: kept / dropped by reason}} (quality.cleaning_counts)
+    skipped: list = field(default_factory=list)  # phases left out: the tracker lost an object (prepare_episode)
 
 
 def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[int], list[int]]:
@@ -111,10 +127,12 @@ def split_demonstrations(num_demos: int, num_val: int, seed: int) -> tuple[list[
 
 def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int = 100, val_demos: int = 9,
                     seed: int = 0, moving: str = "bottle", target: str = "cup", overwrite: bool = False,
-                    cup_centre: str = "mean"):
+                    cup_centre: str = "mean", strict: bool = False):
     """Prepare every demonstration of a raw dataset; returns ``(dataset, report)``. ``cup_centre``:
     the cup frame's origin (:data:`~lerobot_particle.geometry.CUP_CENTRES`), kept in ``meta/particle.json``
-    (``source.cup_centre``) so that a policy trained on it reads its observations the same way."""
+    (``source.cup_centre``) so that a policy trained on it reads its observations the same way.
+    A phase whose object the tracker lost is left out, listed in the report and in
+    ``source.skipped_phases`` (``strict``: an error instead)."""
     _check_prepare_arguments(raw_root, output_root, repo_id, N=N, T=T, val_demos=val_demos, seed=seed, moving=moving,
                              target=target, overwrite=overwrite, cup_centre=cup_centre)
     meta, episodes = load_raw_episodes(raw_root)
@@ -122,10 +140,11 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
         raise ParticleDataError(f"{raw_root}: particles are in frame {meta.frame!r}; prepare needs the z-up 'world' frame")
     rng = np.random.default_rng(seed)
     train, val = split_demonstrations(len(episodes), val_demos, seed)
-    samples, sample_demo, cleaning = [], [], {}
+    samples, sample_demo, cleaning, skipped = [], [], {}, []
     for i, ep in enumerate(episodes):
         add_counts(cleaning, cleaning_counts(ep.tracks, ep.valid, ep.phases, (moving, target)))
-        for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i, cup_centre=cup_centre):
+        for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i, cup_centre=cup_centre,
+                                 skipped=None if strict else skipped):
             samples.append(s)
             sample_demo.append(i)
     train_set = set(train)
@@ -144,11 +163,11 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
                                 pour_points_of(samples[k] for k in split["train"]))
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
               "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cup_centre": cup_centre,
-              "cleaning": cleaning}
+              "cleaning": cleaning, "skipped_phases": skipped}
     ds = write_prepared_dataset(samples, output_root, repo_id, feature_stats=stats, splits=split, source=source,
                                 moving=moving, target=target, overwrite=overwrite)
     return ds, PrepareReport(samples=len(samples), train_demos=train, val_demos=val, table=feature_stats_table(stats),
-                             cleaning=cleaning)
+                             cleaning=cleaning, skipped=skipped)
 
 
 def _whole(v) -> bool:
