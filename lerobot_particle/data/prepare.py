@@ -1,8 +1,7 @@
 """Raw particle-track dataset -> prepared training dataset (thesis 4.3.1).
 
-Per demonstration and phase: the readings a tracker lost completed from the object's measured
-rigid motion (:func:`~lerobot_particle.geometry.fill_rigid_gaps`) -> clean (invalid depth, 3σ
-median outliers, 20 cm rule) ->
+Per demonstration: the readings a tracker lost completed from the object's measured rigid motion
+(:func:`complete_episode`); per phase: clean (invalid depth, 3σ median outliers, 20 cm rule) ->
 Savitzky-Golay (5, 2) -> resample to T frames and N particles -> grid order at t = 0 ->
 cup-centred frame. The per-action feature statistics (μ_a, Σ_a of eq. 4.8) are fitted on
 the training split only and stored in the prepared dataset's ``meta/particle.json``.
@@ -63,6 +62,16 @@ def phase_ranges(phases: list[str]) -> dict[str, tuple[int, int]]:
     return ranges
 
 
+def complete_episode(episode: RawEpisode, objects) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{object: (tracks, valid)} of the whole demonstration completed from the object's measured rigid
+    motion (:func:`~lerobot_particle.geometry.fill_rigid_gaps`): every particle seen in the first
+    frame is carried through the frames it was not measured in, as SpatialTracker reports the
+    particles it seeded there (the neck of a bottle, untextured, is seen while it stands and lost
+    once it moves; its place on the bottle is known from then)."""
+    return {obj: g.fill_rigid_gaps(episode.tracks[obj], episode.valid[obj], seen_first=True, min_measured_share=0.0)
+            for obj in objects}
+
+
 #: a phase whose object keeps fewer particles tracked throughout cannot be prepared (clean_tracks' minimum)
 MIN_TRACKED_PARTICLES = 3
 
@@ -73,8 +82,7 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
     """One raw demonstration -> one :class:`PreparedSample` per phase (cup frame, its origin
     :func:`~lerobot_particle.geometry.cup_centre` of the phase's target cloud).
 
-    Each object's phase track is first completed from its measured rigid motion
-    (:func:`~lerobot_particle.geometry.fill_rigid_gaps`, particles seen in the phase's first frame).
+    Each object's track is first completed from its measured rigid motion (:func:`complete_episode`).
     A phase in which an object keeps fewer than :data:`MIN_TRACKED_PARTICLES` particles (the tracker
     lost it) raises, or, given a ``skipped`` list, is left out and recorded there."""
     where = f"episode {episode_index}"
@@ -82,13 +90,16 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
         if obj not in episode.tracks:
             raise ParticleDataError(f"{where}: no particles for object {obj!r}; it has {sorted(episode.tracks)}")
     samples = []
+    try:
+        whole = complete_episode(episode, (moving, target))
+    except g.GeometryError as exc:
+        raise ParticleDataError(f"{where}: {exc}") from None
     for action, (start, end) in phase_ranges(episode.phases).items():
         if end - start < min_phase_frames:
             raise ParticleDataError(f"{where}: phase {action!r} has {end - start} frames; at least {min_phase_frames} are needed")
         sl = slice(start, end)
         try:
-            completed = {obj: g.fill_rigid_gaps(episode.tracks[obj][sl], episode.valid[obj][sl], seen_first=True)
-                         for obj in (moving, target)}
+            completed = {obj: (tracks[sl], valid[sl]) for obj, (tracks, valid) in whole.items()}
             tracked = {obj: int(valid.all(axis=0).sum()) for obj, (_, valid) in completed.items()}
             lost = [obj for obj, n in tracked.items() if n < MIN_TRACKED_PARTICLES]
             if lost and skipped is not None:
@@ -142,7 +153,9 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
     train, val = split_demonstrations(len(episodes), val_demos, seed)
     samples, sample_demo, cleaning, skipped = [], [], {}, []
     for i, ep in enumerate(episodes):
-        add_counts(cleaning, cleaning_counts(ep.tracks, ep.valid, ep.phases, (moving, target)))
+        whole = complete_episode(ep, (moving, target))
+        add_counts(cleaning, cleaning_counts({o: t for o, (t, _) in whole.items()}, {o: v for o, (_, v) in whole.items()},
+                                             ep.phases, (moving, target), measured=ep.valid))
         for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i, cup_centre=cup_centre,
                                  skipped=None if strict else skipped):
             samples.append(s)

@@ -45,21 +45,23 @@ def reading_counts(valid: dict[str, np.ndarray], phases: list[str]) -> dict[str,
 
 
 def cleaning_counts(tracks: dict[str, np.ndarray], valid: dict[str, np.ndarray], phases: list[str],
-                    objects: tuple[str, ...]) -> dict[str, dict[str, dict[str, int]]]:
-    """``{phase: {object: {"tracks", "filled_readings", "kept", <reason>: dropped}}}``: the readings
-    ``fill_rigid_gaps`` completes and what ``clean_tracks`` then keeps of each object's phase track
-    (reasons: ``invalid_depth``, ``median_outlier``, ``far_from_mean``), as ``prepare`` does.
+                    objects: tuple[str, ...], measured: dict[str, np.ndarray] | None = None
+                    ) -> dict[str, dict[str, dict[str, int]]]:
+    """``{phase: {object: {"tracks", "filled_readings", "kept", <reason>: dropped}}}``: what
+    ``clean_tracks`` keeps of each object's phase track (reasons: ``invalid_depth``,
+    ``median_outlier``, ``far_from_mean``), as ``prepare`` does; ``filled_readings``: the valid
+    readings that were not ``measured`` (``prepare.complete_episode`` completed them).
     A phase whose cleaning fails (too few tracks survive) is not counted: preparation stops there."""
     out: dict[str, dict[str, dict[str, int]]] = {}
     for phase, sl in phase_slices(phases).items():
         out[phase] = {}
         for obj in objects:
             try:
-                completed, completed_valid = g.fill_rigid_gaps(tracks[obj][sl], valid[obj][sl], seen_first=True)
-                cleaned = g.clean_tracks(completed, completed_valid)
+                cleaned = g.clean_tracks(tracks[obj][sl], valid[obj][sl])
             except g.GeometryError:
                 continue
-            filled = int((completed_valid & ~np.asarray(valid[obj][sl], dtype=bool)).sum())
+            seen = np.asarray((measured or valid)[obj][sl], dtype=bool)
+            filled = int((np.asarray(valid[obj][sl], dtype=bool) & ~seen).sum())
             row = {"tracks": int(tracks[obj].shape[1]), "filled_readings": filled, "kept": int(len(cleaned.kept))}
             row.update({reason: int(len(idx)) for reason, idx in cleaned.dropped.items()})
             out[phase][obj] = row
