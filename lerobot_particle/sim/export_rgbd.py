@@ -17,7 +17,7 @@ import numpy as np
 
 from ..data.errors import ParticleDataError
 from ..data.rgbd_recording import TUM_DEPTH_SCALE, phase_ranges, write_tum_rgbd
-from .collect import OBJECTS, camera_model
+from .collect import CAMERA_FPS, DATASET_FPS, OBJECTS, camera_model
 
 
 def export_human_demo(folder, *, seed: int, configuration, image_hw=(240, 320), depth_noise_std_at_1m: float = 0.002,
@@ -26,8 +26,8 @@ def export_human_demo(folder, *, seed: int, configuration, image_hw=(240, 320), 
     """Run one human demonstration (env seed ``seed``, a grid ``configuration`` like ``"A1->C1"``)
     and write it as a TUM RGB-D recording at ``folder`` (new or empty).
 
-    ``env``: a ``PourHuman-v0`` env to reuse (its image size and appearance win); None makes
-    one. Returns the true poses per frame: {"bottle": (T, 4, 4), "cup": (T, 4, 4)} world frame."""
+    ``env``: a ``PourHuman-v0`` env to reuse (its image size, appearance and frame rate win); None
+    makes one recording at collect's camera rate (``sim.collect.CAMERA_FPS``, 20 frames a second). Returns the true poses per frame: {"bottle": (T, 4, 4), "cup": (T, 4, 4)} world frame."""
     import gymnasium as gym
 
     import gym_pour
@@ -42,8 +42,12 @@ def export_human_demo(folder, *, seed: int, configuration, image_hw=(240, 320), 
         raise ParticleDataError(f"depth_noise_std_at_1m {depth_noise_std_at_1m!r}: expected metres >= 0")
     gym_pour.get_configuration(configuration)  # PourEnvError naming the valid configurations
     own = env is None
-    if own:
-        env = gym.make("gym_pour/PourHuman-v0", image_size=tuple(image_hw), obs_every=0, appearance=appearance)
+    if own:  # the camera's frame rate is collect's (20 frames a second)
+        from gym_pour.tasks import task_for
+
+        hz = CAMERA_FPS["pixel"]
+        env = gym.make("gym_pour/PourHuman-v0", image_size=tuple(image_hw), obs_every=0, appearance=appearance,
+                       control_hz=hz, max_episode_steps=task_for(None).max_episode_steps * hz // DATASET_FPS)
     try:
         base = env.unwrapped
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x52474244]))  # "RGBD"
