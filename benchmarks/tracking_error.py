@@ -1,5 +1,7 @@
 """Tracking error against the simulator's truth: the pixel tracker on the printed objects, on the
-plain objects, and the simulated tracker's noise model, on the same demonstrations (issue 31).
+plain objects, and the simulated tracker's noise model, on the same demonstrations (issue 31);
+and the pixel tracker seeded in masks that the table-plane segmenter finds without a segmentation
+buffer, with those masks' overlap with the buffer's.
 
 Runs the real ``lerobot-particle collect`` once per setting on the first ``--demos``
 demonstrations of ``--seed`` (demonstration i depends on (seed, i) only, so these are the main
@@ -28,7 +30,35 @@ SETTINGS = (
     ("pixel tracker, printed objects (default)", ["--tracker", "pixel", "--appearance", "default"]),
     ("pixel tracker, plain objects", ["--tracker", "pixel", "--appearance", "plain"]),
     ("simulated tracker (noise model)", ["--tracker", "simulated", "--appearance", "default"]),
+    ("pixel tracker, printed objects, table-plane masks (no segmentation buffer)",
+     ["--tracker", "pixel", "--appearance", "default", "--segmenter", "plane"]),
 )
+
+
+def plane_mask_iou(demos: int, seed: int) -> dict:
+    """Per object, the intersection over union of the table-plane segmenter's first-frame masks with
+    the segmentation buffer's, over the first ``demos`` demonstrations of ``seed`` (median, minimum)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import gym_pour
+    from gym_pour.perception import noisy_depth
+    from lerobot_particle.data.plane_segmenter import TablePlaneSegmenter
+    from lerobot_particle.sim.collect import DEFAULT_IMAGE_HW, OBJECTS, camera_model, demo_env_seed, demo_rng
+
+    env = gym.make("gym_pour/PourHuman-v0", image_size=DEFAULT_IMAGE_HW["pixel"], obs_every=0)
+    names = gym_pour.configuration_names()
+    iou = {name: [] for name in OBJECTS}
+    for i in range(demos):
+        rng = demo_rng(seed, i)
+        env.reset(seed=demo_env_seed(seed, i), options={"configuration": names[int(rng.integers(len(names)))]})
+        rgb, depth, labels = env.unwrapped.render_views()
+        masks = TablePlaneSegmenter(camera_model(env), objects=OBJECTS).segment(rgb, noisy_depth(depth, rng, 0.002, 0.002))
+        for name in OBJECTS:
+            truth = labels == gym_pour.scene.LABELS[name]
+            iou[name].append(float((masks[name] & truth).sum() / max((masks[name] | truth).sum(), 1)))
+    env.close()
+    return {name: {"median": float(np.median(v)), "min": float(np.min(v)), "frames": len(v)} for name, v in iou.items()}
 
 
 def _row(label: str, tracking: dict, demos: int, seconds: float | None) -> dict:
@@ -85,10 +115,13 @@ def main(argv=None) -> int:
             print(f"{label}: bottle {tracking['bottle']['median_mm']:.1f} / {tracking['bottle']['p95_mm']:.1f} mm, "
                   f"cup {tracking['cup']['median_mm']:.1f} / {tracking['cup']['p95_mm']:.1f} mm", file=sys.stderr)
     meta = {**provenance(args.seed), "demos": args.demos}
-    text = markdown(rows, meta)
+    iou = plane_mask_iou(args.demos, args.seed)
+    text = markdown(rows, meta) + ("\nTable-plane masks against the segmentation buffer's, first frames (IoU, median / "
+                                   "lowest): " + ", ".join(f"{k} {v['median']:.2f} / {v['min']:.2f}" for k, v in iou.items())
+                                   + "\n")
     print(text)
     if args.json:
-        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"meta": meta, "rows": rows, "plane_mask_iou": iou}, indent=2) + "\n")
     if args.markdown:
         Path(args.markdown).write_text(text)
     return 0

@@ -16,7 +16,7 @@ def _collect(args) -> int:
     noise = TrackerNoise(depth_std_at_1m_m=args.depth_noise, drift_std_m=args.drift, lost_track_fraction=args.lost_tracks)
     cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
                         configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter,
-                        tracker=args.tracker, appearance=args.appearance,
+                        tracker=args.tracker, appearance=args.appearance, segmenter=args.segmenter,
                         image_hw=tuple(args.image_size) if args.image_size else None)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite, workers=workers)
@@ -133,6 +133,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "the true poses plus a noise model (sim/tracker.py)")
     p.add_argument("--appearance", default="default",
                    help="gym_pour scene look: default (printed bottle and cup), plain (solid-coloured objects), ...")
+    p.add_argument("--segmenter", choices=["buffer", "plane"], default="buffer",
+                   help="first-frame masks: the simulator's segmentation buffer (standing in for a detector + SAM) or "
+                        "the table's plane from depth, then connected components (reads no buffer)")
     p.add_argument("--image-size", type=int, nargs=2, default=None, metavar=("HEIGHT", "WIDTH"),
                    help="rendered frames in pixels (default: 240 320 for the pixel tracker, 120 160 for the simulated)")
     p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std at 1 m (m)")

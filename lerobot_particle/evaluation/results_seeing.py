@@ -53,6 +53,10 @@ def tracking_section(runs_dir: Path) -> str:
             if r["setting"].startswith("main job"):
                 continue
             out.append(row(f"the first {r['demos']}", r["setting"], r, meta.get("seed"), meta.get("commit")))
+        iou = data.get("plane_mask_iou")
+        if iou:
+            out.append("\nThe table-plane segmenter's first-frame masks against the segmentation buffer's (IoU, median / "
+                       "lowest): " + ", ".join(f"{k} {v['median']:.2f} / {v['min']:.2f}" for k, v in iou.items()) + ".")
         out.append(f"\n`{TRACKING_BENCHMARK}`: `benchmarks/tracking_error.py`, {meta.get('machine')}.")
     return "\n".join(out) + "\n"
 

@@ -35,12 +35,14 @@ from ..data.camera import CameraModel
 from ..data.errors import ParticleDataError
 from ..data.perception import LabelSegmenter, seed_particles, seed_pixels_in_mask
 from ..data.pixel_tracker import PixelTracker, PixelTrackerConfig, depth_at
+from ..data.plane_segmenter import TablePlaneSegmenter
 from ..data.raw import RawEpisode, write_raw_dataset
 from ..errors import check_repo_id
 from .tracker import SimulatedTracker, TrackerNoise
 
 OBJECTS = ("bottle", "cup")
 TRACKERS = ("pixel", "simulated")
+SEGMENTERS = ("buffer", "plane")
 #: (height, width) of the rendered frames when ``image_hw`` is left out, per tracker
 DEFAULT_IMAGE_HW = {"pixel": (240, 320), "simulated": (120, 160)}
 #: frames a second the camera records, per tracker; the dataset keeps DATASET_FPS of them
@@ -64,8 +66,13 @@ class CollectConfig:
     tracker: str = "pixel"
     pixel: PixelTrackerConfig = field(default_factory=PixelTrackerConfig)
     appearance: str = "default"  # gym_pour.scene.APPEARANCES: "default" (printed objects), "plain", ...
+    # first-frame masks: "buffer" (the simulator's segmentation, standing in for the thesis' detector and
+    # SAM) or "plane" (data.plane_segmenter: the table's plane from depth, then connected components)
+    segmenter: str = "buffer"
 
     def __post_init__(self):
+        if self.segmenter not in SEGMENTERS:
+            raise ParticleDataError(f"segmenter (--segmenter) {self.segmenter!r}: expected one of {list(SEGMENTERS)}")
         if self.tracker not in TRACKERS:
             raise ParticleDataError(f"tracker (--tracker) {self.tracker!r}: expected one of {list(TRACKERS)}")
         if self.image_hw is None:
@@ -155,7 +162,11 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     segmenter = LabelSegmenter(label_of)
     rgb, depth, labels = base.render_views()
     depth0 = depth
-    masks = segmenter.set_labels(labels).segment(rgb, depth)
+    if cfg.segmenter == "plane":
+        masks = TablePlaneSegmenter(camera, objects=OBJECTS).segment(
+            rgb, noisy_depth(depth, demo_rng(seed, 1 << 20), cfg.noise.depth_std_at_1m_m, cfg.noise.invalid_depth_prob))
+    else:
+        masks = segmenter.set_labels(labels).segment(rgb, depth)
     for name, mask in masks.items():
         if not mask.any():
             raise ParticleDataError(f"demo seed {seed}: the {name} is not visible in the first frame ({configuration})")
@@ -323,7 +334,8 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
               "noise": cfg.noise.to_dict(), "seed": cfg.seed, "seeding": "per demonstration",
               "n_grains": cfg.n_grains, "cup": cfg.cup,
               "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),
-              "segmenter": "LabelSegmenter (simulator segmentation)"}
+              "segmenter": ("TablePlaneSegmenter (depth only)" if cfg.segmenter == "plane"
+                            else "LabelSegmenter (simulator segmentation)")}
     try:
         ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
                                fps=fps, overwrite=overwrite,

@@ -27,7 +27,8 @@ def export_human_demo(folder, *, seed: int, configuration, image_hw=(240, 320), 
     and write it as a TUM RGB-D recording at ``folder`` (new or empty).
 
     ``env``: a ``PourHuman-v0`` env to reuse (its image size, appearance and frame rate win); None
-    makes one recording at collect's camera rate (``sim.collect.CAMERA_FPS``, 20 frames a second). Returns the true poses per frame: {"bottle": (T, 4, 4), "cup": (T, 4, 4)} world frame."""
+    makes one recording at collect's camera rate (``sim.collect.CAMERA_FPS``, 20 frames a second).
+    Returns the true poses per frame: {"bottle": (T, 4, 4), "cup": (T, 4, 4)} world frame."""
     import gymnasium as gym
 
     import gym_pour
