@@ -52,10 +52,10 @@ def test_a_recording_is_tracked_to_the_true_motion(recording, tmp_path, capsys):
     rc, out, err = _cli(["ingest-rgbd", str(folder), "--output", str(tmp_path / "raw")], capsys)
     assert rc == 0, err
     T = len(truth["bottle"])
-    assert f"Ingested 1 recordings ({T} frames at 10 fps)" in out and "valid readings bottle" in out
+    assert f"Ingested 1 recordings ({T} frames at 20 fps)" in out and "valid readings bottle" in out
     assert "Invalid readings and tracks per phase" in out
     meta, (ep,) = load_raw_episodes(tmp_path / "raw")
-    assert meta.fps == 10 and meta.objects == ["bottle", "cup"]
+    assert meta.fps == 20 and meta.objects == ["bottle", "cup"]
     src = meta.source
     assert (src["kind"], src["layout"], src["tracker"], src["depth_scale"]) == ("rgbd recording", "TUM RGB-D",
                                                                                 "PixelTracker", 5000.0)
