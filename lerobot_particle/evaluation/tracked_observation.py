@@ -57,9 +57,8 @@ class TrackedObservation(gym.Wrapper):
         self._last = {name: np.asarray(obs[f"particles.{name}"]) for name in OBJECTS}
         visible = {name: n for name, n in SEEDED_PARTICLES.items() if masks[name].any()}
         self._tracker = PixelTracker(camera, self.config, seed=int(self._rng.integers(2**31)))
-        if visible:
-            self._tracker.start(rgb, self._depth(depth), masks, visible)
-        info["tracked_valid"] = {name: int(name in visible and SEEDED_PARTICLES[name]) for name in OBJECTS}
+        seeded = self._tracker.start(rgb, self._depth(depth), masks, visible) if visible else {}
+        info["tracked_valid"] = {name: int(seeded[name][1].sum()) if name in seeded else 0 for name in OBJECTS}
         return obs, info
 
     def step(self, action):
