@@ -43,10 +43,12 @@ demo: $(STAMP)
 	$(MAKE) results
 
 # The current default's page: the reports of $(RUNS) (the main job and the experiments run into it)
-# copied to docs/results/current, docs/results.md and the README's table made from them.
+# copied to docs/results/current, docs/results.md and the README's table made from them, each split
+# beside the previous default's page (COMPARE; empty: no comparison).
+COMPARE ?= docs/results/archive/simulated_tracker
 results: $(STAMP)
 	$(VENV)/bin/lerobot-particle results --runs $(RUNS) --archive docs/results/current --output docs/results.md \
-	  --readme README.md
+	  --readme README.md $(if $(COMPARE),--compare $(COMPARE))
 
 # Thesis 5.4-5.5: robot demos -> LeRobot's diffusion policy -> both policies on the same splits
 # (needs the main job's checkpoint in $(RUNS)).
