@@ -78,11 +78,13 @@ MIN_TRACKED_PARTICLES = 3
 
 def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, moving: str = "bottle",
                     target: str = "cup", episode_index: int = -1, min_phase_frames: int = 5,
-                    cup_centre: str = "mean", skipped: list | None = None) -> list[PreparedSample]:
+                    cup_centre: str = "mean", skipped: list | None = None,
+                    completed: dict | None = None) -> list[PreparedSample]:
     """One raw demonstration -> one :class:`PreparedSample` per phase (cup frame, its origin
     :func:`~lerobot_particle.geometry.cup_centre` of the phase's target cloud).
 
-    Each object's track is first completed from its measured rigid motion (:func:`complete_episode`).
+    Each object's track is first completed from its measured rigid motion (:func:`complete_episode`;
+    ``completed``: its result, when the caller already has it).
     A phase in which an object keeps fewer than :data:`MIN_TRACKED_PARTICLES` particles (the tracker
     lost it) raises, or, given a ``skipped`` list, is left out and recorded there."""
     where = f"episode {episode_index}"
@@ -91,7 +93,7 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
             raise ParticleDataError(f"{where}: no particles for object {obj!r}; it has {sorted(episode.tracks)}")
     samples = []
     try:
-        whole = complete_episode(episode, (moving, target))
+        whole = completed if completed is not None else complete_episode(episode, (moving, target))
     except g.GeometryError as exc:
         raise ParticleDataError(f"{where}: {exc}") from None
     for action, (start, end) in phase_ranges(episode.phases).items():
@@ -157,7 +159,7 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
         add_counts(cleaning, cleaning_counts({o: t for o, (t, _) in whole.items()}, {o: v for o, (_, v) in whole.items()},
                                              ep.phases, (moving, target), measured=ep.valid))
         for s in prepare_episode(ep, rng, N=N, T=T, moving=moving, target=target, episode_index=i, cup_centre=cup_centre,
-                                 skipped=None if strict else skipped):
+                                 skipped=None if strict else skipped, completed=whole):
             samples.append(s)
             sample_demo.append(i)
     train_set = set(train)

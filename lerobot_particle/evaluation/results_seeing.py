@@ -24,7 +24,8 @@ def tracking_section(runs_dir: Path) -> str:
     and, when found, ``tracking_error.json`` (the printed and plain objects and the simulated
     tracker on the same demonstrations)."""
     job = next((p for p in (runs_dir / "pipeline.json", runs_dir / "main_job.json") if p.is_file()), None)
-    tracking = json.loads(job.read_text()).get("tracking") if job else None
+    record = json.loads(job.read_text()) if job else {}
+    tracking = record.get("tracking")
     bench = runs_dir / TRACKING_BENCHMARK
     if not tracking and not bench.is_file():
         return ""
@@ -42,7 +43,6 @@ def tracking_section(runs_dir: Path) -> str:
                 f"{'–' if per_demo is None else f'{per_demo:.2f}'} | {seed} | `{commit}` |")
 
     if tracking:
-        record = json.loads(job.read_text())
         prov = record.get("provenance", {})
         out.append(row(f"the main job's {record['config']['demos']}", "the collect default", tracking,
                        prov.get("seed"), prov.get("commit")))

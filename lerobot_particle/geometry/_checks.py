@@ -35,6 +35,17 @@ def as_array(x, name: str, ndim: int, last: int | None = 3, dtype=np.float64) ->
     return arr
 
 
+def gappy_track(x, name: str = "tracks") -> np.ndarray:
+    """A non-empty (T, N, 3) float track that may hold NaN or inf where a reading is missing."""
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise GeometryError(f"{name}: expected a numeric (T, N, 3) array ({exc})") from None
+    if arr.ndim != 3 or arr.shape[-1] != 3 or 0 in arr.shape:
+        raise GeometryError(f"{name}: expected a non-empty (T, N, 3) array, got shape {arr.shape}")
+    return arr
+
+
 def points(x, name: str = "points", min_points: int = 1) -> np.ndarray:
     """(N, 3) finite cloud with at least ``min_points`` points."""
     arr = as_array(x, name, ndim=2)

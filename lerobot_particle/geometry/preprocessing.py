@@ -64,12 +64,7 @@ def clean_tracks(
     consistent (T, N_kept, 3) track. Raises :class:`GeometryError` if fewer than
     ``min_points`` particles survive.
     """
-    try:
-        arr = np.asarray(tracks, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise GeometryError(f"tracks: expected a numeric (T, N, 3) array ({exc})") from None
-    if arr.ndim != 3 or arr.shape[-1] != 3 or 0 in arr.shape:
-        raise GeometryError(f"tracks: expected a non-empty (T, N, 3) array, got shape {arr.shape}")
+    arr = _checks.gappy_track(tracks)
     n_frames, n_points, _ = arr.shape
 
     bad = ~np.all(np.isfinite(arr), axis=-1)  # (T, N)
@@ -151,12 +146,7 @@ def fill_rigid_gaps(tracks, valid, *, min_points: int = MIN_MOTION_POINTS,
 
     ``tracks`` (T, N, 3) metres, ``valid`` (T, N) bool. Returns (tracks, valid) completed.
     """
-    try:
-        arr = np.asarray(tracks, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise GeometryError(f"tracks: expected a numeric (T, N, 3) array ({exc})") from None
-    if arr.ndim != 3 or arr.shape[-1] != 3 or 0 in arr.shape:
-        raise GeometryError(f"tracks: expected a non-empty (T, N, 3) array (NaN where unmeasured), got shape {arr.shape}")
+    arr = _checks.gappy_track(tracks)
     ok = np.asarray(valid, dtype=bool)
     if ok.shape != arr.shape[:2]:
         raise GeometryError(f"valid: expected shape {arr.shape[:2]} to match tracks, got {ok.shape}")
