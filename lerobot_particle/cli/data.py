@@ -86,8 +86,11 @@ def _prepare(args) -> int:
     ds, report = prepare_dataset(args.raw, args.output, args.repo_id, N=args.points, T=args.timesteps,
                                  val_demos=args.val_demos, seed=args.seed, overwrite=args.overwrite,
                                  cup_centre=args.cup_centre, strict=args.strict)
+    from ..data.prepared import FORMAT_VERSION
+
     print(f"Prepared {report.samples} samples ({len(report.train_demos)} training / {len(report.val_demos)} "
-          f"validation demonstrations) into {args.output}")
+          f"validation demonstrations) into {args.output} (prepared format {FORMAT_VERSION}: each track stored flat, "
+          f"T x N x 3 = {args.timesteps} x {args.points} x 3 values)")
     if report.skipped:
         by_phase = {}
         for s in report.skipped:

@@ -10,6 +10,7 @@ from .prepared import (
     load_particle_meta,
     particle_key,
     prepared_features,
+    track_from_action,
     write_prepared_dataset,
 )
 
@@ -23,5 +24,6 @@ __all__ = [
     "load_particle_meta",
     "particle_key",
     "prepared_features",
+    "track_from_action",
     "write_prepared_dataset",
 ]

@@ -58,7 +58,9 @@ def _prepared_description(root, repo_id: str) -> str:
     mv, tg = meta.moving, meta.target
     meanings = {particle_key(mv): f"the {mv}'s cloud at t = 0, the condition P_{mv} (eq. 4.2)",
                 particle_key(tg): f"the static {tg}'s cloud at t = 0",
-                "action": f"the {mv}'s whole track, frames 0..T-1 (T = {meta.T}): the trajectory X to learn"}
+                "action": (f"the {mv}'s whole track, frames 0..T-1 (T = {meta.T}): the trajectory X to learn"
+                           + (f", flat in (timestep, particle, xyz) order: reshape to ({meta.T}, {meta.N}, 3)"
+                              if meta.format_version >= 3 else ""))}
     frames = info.get("total_frames"), info.get("total_episodes")
     if meta.format_version >= 2:
         split = (f"The dataset at the repository root holds the **{n_train} training samples**, so `lerobot-train` "

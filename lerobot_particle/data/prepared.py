@@ -7,9 +7,12 @@ t = 0 and carried through the track, the frame holds:
 - ``observation.particles.<moving>`` float32 (N, 3): the moving object's cloud at t = 0,
   the condition P_moving of eq. 4.2;
 - ``observation.particles.<target>`` float32 (N, 3): the static target's cloud at t = 0;
-- ``action`` float32 (T, N, 3): the moving object's whole track, the trajectory X of
-  eq. 4.3 (as an action chunk; one row per sample makes a training batch ~10x cheaper to
-  load than T frames read through delta timestamps);
+- ``action`` float32 (T·N·3,): the moving object's whole track, the trajectory X of
+  eq. 4.3, flat in (timestep, particle, xyz) order (:func:`track_from_action`; format 3).
+  One row per sample makes a training batch ~10x cheaper to load than T frames read through
+  delta timestamps, and a flat list converts to a tensor faster than a nested one: LeRobot's
+  loader turns every stored array into Python lists and back (``benchmarks/bench_train_step.py``).
+  The policy's ``forward`` gives it back its (T, N, 3) shape;
 - ``task``: the action label (``pick``, ``pour`` or ``place``).
 
 ``meta/particle.json`` beside LeRobot's own metadata holds what the policy and the
@@ -23,7 +26,8 @@ the validation samples are a second LeRobotDataset in ``<root>/validation``. Sam
 validation samples. The root's ``meta/stats.json`` keeps the min / max / mean / std of
 ``action`` and the clouds over *all* samples, the range the policy's bounds are fitted to, so
 that the training numerics do not depend on where the validation samples are stored.
-Format-1 datasets (every sample at the root) still load.
+Format-2 datasets (the track stored as (T, N, 3)) and format-1 datasets (every sample at the
+root as well) still load.
 """
 
 from __future__ import annotations
@@ -45,7 +49,8 @@ from .errors import ParticleDataError
 #: The action labels a of eq. 4.2, in one-hot order (also the phase labels of a demonstration).
 ACTIONS = ("pick", "pour", "place")
 PARTICLE_META_FILE = "meta/particle.json"
-FORMAT_VERSION = 2
+#: 3: the track stored flat (T·N·3,); 2: stored (T, N, 3); 1: the validation samples at the root too
+FORMAT_VERSION = 3
 #: Where the validation samples live, relative to the root (a LeRobotDataset of their own).
 VALIDATION_DIR = "validation"
 
@@ -55,11 +60,28 @@ def particle_key(obj: str) -> str:
     return f"observation.particles.{obj}"
 
 
-def prepared_features(N: int, T: int, moving: str = "bottle", target: str = "cup") -> dict:
-    """LeRobot ``features`` of a prepared dataset with ``N`` particles and ``T`` timesteps."""
+def prepared_features(N: int, T: int, moving: str = "bottle", target: str = "cup", *,
+                      format_version: int = FORMAT_VERSION) -> dict:
+    """LeRobot ``features`` of a prepared dataset with ``N`` particles and ``T`` timesteps
+    (``format_version`` 3: the track flat; 2: (T, N, 3))."""
     cloud = {"dtype": "float32", "shape": (N, 3), "names": ["particle", "xyz"]}
-    track = {"dtype": "float32", "shape": (T, N, 3), "names": ["timestep", "particle", "xyz"]}
+    if format_version >= 3:
+        track = {"dtype": "float32", "shape": (T * N * 3,), "names": None}
+    else:
+        track = {"dtype": "float32", "shape": (T, N, 3), "names": ["timestep", "particle", "xyz"]}
     return {particle_key(moving): dict(cloud), particle_key(target): dict(cloud), "action": track}
+
+
+def track_from_action(action, T: int, N: int):
+    """A stored ``action`` (..., T·N·3) (format 3) or (..., T, N, 3) (format 2) as tracks
+    (..., T, N, 3); numpy arrays and torch tensors alike (a view where the memory allows)."""
+    shape = tuple(action.shape)
+    if shape[-3:] == (T, N, 3):
+        return action
+    if not shape or shape[-1] != T * N * 3:
+        raise ParticleDataError(f"action: expected a track of T={T} x N={N} x 3 values, flat ({T * N * 3},) or "
+                                f"({T}, {N}, 3), got shape {shape}; is this a prepared dataset of another N or T?")
+    return action.reshape(*shape[:-1], T, N, 3)
 
 
 @dataclass(frozen=True)
@@ -143,17 +165,18 @@ def load_particle_meta(root) -> ParticleMeta:
 
 
 def _write_episodes(samples: list[PreparedSample], root: Path, repo_id: str, N: int, T: int, moving: str, target: str,
-                    fps: int):
+                    fps: int, format_version: int):
     """One LeRobotDataset at ``root`` (must not exist) with one single-frame episode per sample."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset.create(repo_id, fps=fps, features=prepared_features(N, T, moving, target), root=root,
-                               use_videos=False)
+    features = prepared_features(N, T, moving, target, format_version=format_version)
+    ds = LeRobotDataset.create(repo_id, fps=fps, features=features, root=root, use_videos=False)
     try:
         key_m, key_t = particle_key(moving), particle_key(target)
         for s in samples:
             track = s.track.astype(np.float32)
-            ds.add_frame({key_m: track[0], key_t: s.target.astype(np.float32), "action": track, "task": s.action})
+            ds.add_frame({key_m: track[0], key_t: s.target.astype(np.float32),
+                          "action": track.reshape(features["action"]["shape"]), "task": s.action})
             ds.save_episode()
     except BaseException:
         discard_partial(ds, root)  # closes the parquet writer; the caller removes the rest
@@ -186,6 +209,7 @@ def write_prepared_dataset(
     target: str = "cup",
     fps: int = 10,
     overwrite: bool = False,
+    format_version: int = FORMAT_VERSION,
 ):
     """Write samples as a LeRobotDataset at ``root`` (the training split) plus
     ``<root>/validation`` (the validation split) and ``meta/particle.json`` (see module doc).
@@ -193,12 +217,15 @@ def write_prepared_dataset(
     ``splits`` holds indices into ``samples``; the samples are renumbered training first,
     keeping their order within each split. The dataset is built in ``<root>.partial`` and
     moved into place only when complete, so an interrupted run never leaves a dataset that
-    loads as if whole. Returns the training :class:`~lerobot.datasets.lerobot_dataset.LeRobotDataset`.
+    loads as if whole. ``format_version`` 2 stores the tracks as (T, N, 3), as versions before
+    format 3 did. Returns the training :class:`~lerobot.datasets.lerobot_dataset.LeRobotDataset`.
     """
     from lerobot.datasets.compute_stats import aggregate_feature_stats
     from lerobot.datasets.io_utils import load_stats, write_stats
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    if format_version not in (2, FORMAT_VERSION):
+        raise ParticleDataError(f"format_version {format_version}: write 2 (tracks (T, N, 3)) or {FORMAT_VERSION} (flat)")
     root, partial = begin_write(root, overwrite)
     samples = list(samples)
     if not samples:
@@ -210,17 +237,17 @@ def write_prepared_dataset(
     train, val = _split_order(len(samples), splits)
     order = train + val
     try:
-        _write_episodes([samples[i] for i in train], partial, repo_id, N, T, moving, target, fps)
+        _write_episodes([samples[i] for i in train], partial, repo_id, N, T, moving, target, fps, format_version)
         if val:
             _write_episodes([samples[i] for i in val], partial / VALIDATION_DIR, f"{repo_id}_{VALIDATION_DIR}", N, T,
-                            moving, target, fps)
+                            moving, target, fps, format_version)
             stats, val_stats = load_stats(partial), load_stats(partial / VALIDATION_DIR)
             for key in (particle_key(moving), particle_key(target), "action"):
                 stats[key] = aggregate_feature_stats([stats[key], val_stats[key]])
             write_stats(stats, partial)
         meta = ParticleMeta(N=N, T=T, moving=moving, target=target, feature_stats=feature_stats,
                             splits={"train": list(range(len(train))), "validation": list(range(len(train), len(order)))},
-                            source=source or {})
+                            source=source or {}, format_version=format_version)
         meta_json = meta.to_json()
         meta_json["split_datasets"] = {"train": ".", "validation": VALIDATION_DIR if val else None}
         meta_json["source_episodes"] = [int(samples[i].source_episode) for i in order]

@@ -72,11 +72,28 @@ def tool_offset_from_observation(arm: ArmKinematics, q, T_base_tool) -> np.ndarr
     return np.linalg.inv(frame[0]) @ np.asarray(T_base_tool, dtype=np.float64)
 
 
+def rotation_vectors(R: np.ndarray) -> np.ndarray:
+    """(B, 3) the rotation vectors (axis times angle, rad) of rotation matrices ``R`` (B, 3, 3):
+    the logarithm from the matrix's skew part and trace, and scipy's quaternion route for the
+    angles beyond 150° (where the skew part no longer fixes the axis well)."""
+    skew = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    cos = np.clip(0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0), -1.0, 1.0)
+    sin = np.linalg.norm(skew, axis=1)
+    angle = np.arctan2(sin, cos)
+    # angle / sin(angle), with its series where sin is tiny (1 + angle^2 / 6)
+    scale = np.where(sin > 1e-8, angle / np.maximum(sin, 1e-300), 1.0 + angle ** 2 / 6.0)
+    out = skew * scale[:, None]
+    wide = cos < math.cos(math.radians(150.0))
+    if wide.any():
+        out[wide] = Rotation.from_matrix(R[wide]).as_rotvec()
+    return out
+
+
 def _pose_error(T_target: np.ndarray, T: np.ndarray) -> np.ndarray:
     """(B, 6): position error (m) and rotation-vector error (rad) in the base frame."""
     dp = T_target[:, :3, 3] - T[:, :3, 3]
     dR = T_target[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
-    return np.concatenate([dp, Rotation.from_matrix(dR).as_rotvec()], axis=1)
+    return np.concatenate([dp, rotation_vectors(dR)], axis=1)
 
 
 def spin_about_tool_axis(point_tool, direction_tool, angle_rad) -> np.ndarray:

@@ -3,8 +3,10 @@
 An arm is one robot description file, URDF or MJCF: one of those ``gym_pour`` ships (by name,
 :data:`KNOWN_ARMS`; the env builds its simulated arm from the same file) or a user's own (by
 path). pytorch-kinematics builds the serial chain from the file's root to the tool frame (a
-link, body or site; "tcp" by default) and gives batched forward kinematics and geometric
-Jacobians in float64 on the CPU. The poses are in the chain root's frame, the frame
+link, body or site; "tcp" by default); :class:`SerialKinematics` evaluates it in numpy
+(float64, batched): forward kinematics, joint points and geometric Jacobians, checked against
+pytorch-kinematics' own when the arm is loaded. The IK calls them a few hundred times per plan,
+and numpy skips pytorch-kinematics' per-call overhead (``benchmarks/bench_feasibility.py``). The poses are in the chain root's frame, the frame
 ``observation.state`` reports the tool in: for an MJCF the world body (gym_pour's descriptions
 place their base in the world: the Franka at the origin, the Kinova 0.15 m and the UR5e 0.30 m
 behind it), for a URDF its root link (put the mounting in the URDF as a fixed joint from a root link
@@ -46,9 +48,61 @@ def description_path(arm: str) -> Path:
 
 
 @dataclass(frozen=True)
+class SerialKinematics:
+    """A serial chain's frames, root first, as arrays (:func:`~.pk_compat.serial_chain_arrays`):
+    frame f = frame f-1 · ``offsets[f]`` · the motion of joint ``joint[f]`` (-1: none) about or
+    along ``axes[f]`` (its own coordinates; ``prismatic[f]``: along)."""
+
+    offsets: np.ndarray
+    joint: np.ndarray
+    axes: np.ndarray
+    prismatic: np.ndarray
+
+    def frames(self, q: np.ndarray) -> np.ndarray:
+        """Every frame's pose (F, B, 4, 4), base frame, for joint values ``q`` (B, n) (rad, m)."""
+        B = q.shape[0]
+        out = np.empty((len(self.offsets), B, 4, 4))
+        T = np.broadcast_to(np.eye(4), (B, 4, 4))
+        for f, (offset, j, axis) in enumerate(zip(self.offsets, self.joint, self.axes)):
+            T = T @ offset
+            if j >= 0:
+                T = T @ _joint_motion(axis, q[:, j], bool(self.prismatic[f]))
+            out[f] = T
+        return out
+
+    def jacobian(self, frames: np.ndarray, point: np.ndarray, n: int) -> np.ndarray:
+        """Geometric Jacobians (B, 6, n) of ``point`` (B, 3) (base frame, m) rigidly moved with the
+        last frame: rows the point's linear velocity (m per rad or m), then the angular velocity."""
+        B = frames.shape[1]
+        J = np.zeros((B, 6, n))
+        for f in np.nonzero(self.joint >= 0)[0]:
+            z = frames[f, :, :3, :3] @ self.axes[f]  # (B, 3) the joint axis, base frame
+            if self.prismatic[f]:
+                J[:, :3, self.joint[f]] = z
+            else:
+                J[:, :3, self.joint[f]] = np.cross(z, point - frames[f, :, :3, 3])
+                J[:, 3:, self.joint[f]] = z
+        return J
+
+
+def _joint_motion(axis: np.ndarray, value: np.ndarray, prismatic: bool) -> np.ndarray:
+    """(B, 4, 4) the motion of a joint by ``value`` (B,): a rotation (rad, Rodrigues) about the unit
+    ``axis`` (3,), or a translation (m) along it."""
+    M = np.repeat(np.eye(4)[None], len(value), axis=0)
+    if prismatic:
+        M[:, :3, 3] = value[:, None] * axis
+        return M
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(value)[:, None, None], np.cos(value)[:, None, None]
+    M[:, :3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    return M
+
+
+@dataclass(frozen=True)
 class ArmKinematics:
     """A serial arm read from ``path``: ``joint_names`` in chain order, ``joint_limits_rad``
-    (n, 2) (+-inf for continuous joints) and the pytorch-kinematics chain to ``tool_frame``."""
+    (n, 2) (+-inf for continuous joints), the pytorch-kinematics chain to ``tool_frame`` and
+    the same chain as numpy arrays (``serial``)."""
 
     name: str
     path: Path
@@ -56,6 +110,7 @@ class ArmKinematics:
     joint_names: tuple[str, ...]
     joint_limits_rad: np.ndarray = field(repr=False)
     chain: object = field(repr=False, compare=False)
+    serial: SerialKinematics = field(repr=False, compare=False)
 
     @property
     def n_joints(self) -> int:
@@ -85,8 +140,24 @@ def load_arm(arm: str, tool_frame: str = DEFAULT_TOOL_FRAME) -> ArmKinematics:
         raise GeometryError(f"arm {arm!r}: cannot read the robot description {path} ({type(err).__name__}: {err})") from err
     if len(names) < 6:
         raise GeometryError(f"arm {arm!r}: the chain to {tool_frame!r} has {len(names)} joints; a pose in 3-D needs >= 6")
+    serial = SerialKinematics(*pk_compat.serial_chain_arrays(chain))
+    _check_against_chain(serial, chain, len(names), f"arm {arm!r} ({path})")
     return ArmKinematics(name=arm if arm in KNOWN_ARMS else path.stem, path=path, tool_frame=tool_frame,
-                         joint_names=tuple(names), joint_limits_rad=limits, chain=chain)
+                         joint_names=tuple(names), joint_limits_rad=limits, chain=chain, serial=serial)
+
+
+def _check_against_chain(serial: SerialKinematics, chain, n: int, what: str) -> None:
+    """The numpy kinematics give pytorch-kinematics' tool poses (to 1e-9 m / rad) at a few
+    seeded joint vectors, else a GeometryError: a description they read differently is refused."""
+    import torch
+
+    q = np.random.default_rng(0).uniform(-2.0, 2.0, (4, n))
+    with torch.inference_mode():
+        expected = chain.forward_kinematics(torch.from_numpy(q)).get_matrix().numpy()
+    got = serial.frames(q)[-1]
+    if not np.allclose(got, expected, atol=1e-9):
+        raise GeometryError(f"{what}: the chain's numpy kinematics disagree with pytorch-kinematics' by "
+                            f"{np.abs(got - expected).max():.2e}; is a joint of an unsupported type in the chain?")
 
 
 def get_arm(name: str) -> ArmKinematics:
@@ -104,29 +175,19 @@ def _joint_angles(arm: ArmKinematics, q) -> np.ndarray:
 
 def forward_kinematics(arm: ArmKinematics, q) -> np.ndarray:
     """Poses (B, 4, 4) of the arm's tool frame for joint angles ``q`` (B, n) (rad), base frame."""
-    import torch
-
-    q = _joint_angles(arm, q)
-    with torch.inference_mode():
-        return arm.chain.forward_kinematics(torch.from_numpy(q)).get_matrix().numpy().copy()
+    return arm.serial.frames(_joint_angles(arm, q))[-1]
 
 
-def _joint_point_indices(arm: ArmKinematics, first_joint: int) -> list[int]:
-    """pytorch-kinematics' frame indices of the joints from ``first_joint`` (1-based) on."""
-    serial = arm.chain._serial_frames  # pytorch-kinematics' frames of the serial chain, root first
-    names = [f.name for f in serial if f.joint.joint_type != "fixed"][first_joint - 1:]
-    return [arm.chain.frame_to_idx[name] for name in names]
+def _joint_point_indices(arm: ArmKinematics, first_joint: int) -> np.ndarray:
+    """The serial frames of the joints from ``first_joint`` (1-based) on."""
+    return np.nonzero(arm.serial.joint >= 0)[0][first_joint - 1:]
 
 
 def joint_positions(arm: ArmKinematics, q, first_joint: int = 3) -> np.ndarray:
     """Positions (B, n - first_joint + 1, 3) (m, base frame) of the joint axes' points from
     joint ``first_joint`` (1-based) on, for ``q`` (B, n): the elbow and the wrist of an arm,
     the parts that can swing into the table (joints 1 and 2 stay at the mounting)."""
-    import torch
-
-    q = _joint_angles(arm, q)
-    with torch.inference_mode():
-        frames = arm.chain.forward_kinematics_tensor(torch.from_numpy(q)).numpy()
+    frames = arm.serial.frames(_joint_angles(arm, q))
     return np.swapaxes(frames[_joint_point_indices(arm, first_joint), :, :3, 3], 0, 1)
 
 
@@ -135,18 +196,9 @@ def tool_pose_and_jacobian(arm: ArmKinematics, q, T_frame_tool, *, with_joint_po
     point in m/rad, then angular velocity), base frame, of the tool ``T_frame_tool`` (4, 4)
     rigidly attached to the arm's tool frame, for ``q`` (B, n). ``with_joint_positions``: also
     :func:`joint_positions` (B, n - 2, 3), from the same forward kinematics (no second call)."""
-    import torch
-
-    q = _joint_angles(arm, q)
-    with torch.inference_mode():
-        frames = arm.chain.forward_kinematics_tensor(torch.from_numpy(q))
-        J, T_frame = arm.chain.jacobian_tensor(torch.from_numpy(q), ret_eef_pose=True, all_transforms=frames)
-        J, T_frame = J.numpy(), T_frame.numpy()
-    tool = T_frame @ np.asarray(T_frame_tool, dtype=np.float64)
-    # v_tool = v_frame + w x (p_tool - p_frame)
-    lever = tool[:, :3, 3] - T_frame[:, :3, 3]
-    J_v = J[:, :3] + np.cross(J[:, 3:], lever[:, :, None], axis=1)
-    J_tool = np.concatenate([J_v, J[:, 3:]], axis=1)
+    frames = arm.serial.frames(_joint_angles(arm, q))
+    tool = frames[-1] @ np.asarray(T_frame_tool, dtype=np.float64)
+    J = arm.serial.jacobian(frames, tool[:, :3, 3], arm.n_joints)
     if not with_joint_positions:
-        return tool, J_tool
-    return tool, J_tool, np.swapaxes(frames.numpy()[_joint_point_indices(arm, 3), :, :3, 3], 0, 1)
+        return tool, J
+    return tool, J, np.swapaxes(frames[_joint_point_indices(arm, 3), :, :3, 3], 0, 1)

@@ -9,6 +9,9 @@
 - **Joint limits of MJCF.** pytorch-kinematics reads ``range`` but not ``limited``, so a
   continuous joint (no range) would come back limited to [0, 0]; the limits are read from
   the compiled MuJoCo model instead.
+- **The chain as arrays.** :func:`serial_chain_arrays` reads each serial frame's fixed offset and
+  joint (pytorch-kinematics' ``Frame`` objects) once, for the numpy kinematics of
+  :class:`~lerobot_particle.planning.kinematics.SerialKinematics`.
 - **float64.** Chains are moved to float64 (pytorch-kinematics builds its frames in float32:
   its forward kinematics of our arms agree with MuJoCo's to ~2e-8 m, far below the IK's
   tolerance of 2 mm).
@@ -71,3 +74,25 @@ def serial_chain_from_urdf(path: Path, tool_frame: str):
     serial = _serial(pk.build_chain_from_urdf(Path(path).read_bytes()), tool_frame, path)
     low, high = serial.get_joint_limits()
     return serial, serial.get_joint_parameter_names(), np.stack([low, high], axis=1).astype(np.float64)
+
+
+def serial_chain_arrays(chain):
+    """A pytorch-kinematics serial chain as arrays, one row per frame from the root to the tool:
+    the fixed offset (F, 4, 4) (the link's offset times the joint's, as pytorch-kinematics
+    composes them), the joint index driving the frame (F,) (-1: fixed), the joint axis in the
+    frame (F, 3) and whether the joint is prismatic (F,)."""
+    frames = chain._serial_frames  # pytorch-kinematics' frames of the serial chain, root first
+    names = list(chain.get_joint_parameter_names())
+    offsets = np.repeat(np.eye(4)[None], len(frames), axis=0)
+    joint = np.full(len(frames), -1)
+    axes = np.zeros((len(frames), 3))
+    prismatic = np.zeros(len(frames), dtype=bool)
+    for i, f in enumerate(frames):
+        for offset in (f.link.offset, f.joint.offset):
+            if offset is not None:
+                offsets[i] = offsets[i] @ offset.get_matrix().detach().cpu().double().numpy()[0]
+        if f.joint.joint_type != "fixed":
+            joint[i] = names.index(f.joint.name)
+            axes[i] = f.joint.axis.detach().cpu().double().numpy()
+            prismatic[i] = f.joint.joint_type == "prismatic"
+    return offsets, joint, axes, prismatic

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
-from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
+from lerobot.optim import AdamConfig, DiffuserSchedulerConfig, OptimizerConfig
 
 from ..data.prepared import ACTIONS
 from ..geometry import CUP_CENTRES
@@ -24,6 +24,14 @@ NOISE_SCHEDULERS = ("DDIM", "DDPM", "DPMSolver")
 ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
 TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
+
+
+@OptimizerConfig.register_subclass("adam_fused")
+@dataclass
+class FusedAdamConfig(AdamConfig):
+    """LeRobot's ``adam`` with torch's fused kernel (``torch.optim.Adam(fused=True)``, CPU and CUDA)."""
+
+    fused: bool = True
 
 
 @PreTrainedConfig.register_subclass("particle")
@@ -231,6 +239,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     optimizer_betas: tuple[float, float] = (0.9, 0.999)
     optimizer_eps: float = 1e-8
     optimizer_weight_decay: float = 0.0
+    # torch's fused Adam: one kernel for every parameter instead of a Python loop over them, the
+    # same update (benchmarks/bench_train_step.py); False: torch's per-parameter default
+    optimizer_fused: bool = True
     scheduler_name: str = "cosine"
     scheduler_warmup_steps: int = 500
 
@@ -366,8 +377,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
 
     # --- LeRobot hooks ------------------------------------------------------------------
     def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.optimizer_lr, betas=self.optimizer_betas, eps=self.optimizer_eps,
-                          weight_decay=self.optimizer_weight_decay)
+        kind = FusedAdamConfig if self.optimizer_fused else AdamConfig
+        return kind(lr=self.optimizer_lr, betas=self.optimizer_betas, eps=self.optimizer_eps,
+                    weight_decay=self.optimizer_weight_decay)
 
     def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
         return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
@@ -392,8 +404,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
         # In lerobot-eval the env's (7,) pose action replaces the dataset's, and the env's
         # clouds may have any number of points >= 3 (the policy resamples them to N).
         env_side = action is not None and tuple(action.shape) == (7,)
-        if not env_side and action is not None and len(action.shape) == 3 and self.pretrained_path is None:
-            horizon, n_particles = int(action.shape[0]), int(action.shape[1])
+        track_shape = None if env_side or action is None else self._track_shape(tuple(action.shape))
+        if track_shape is not None and self.pretrained_path is None:
+            horizon, n_particles = track_shape
             if (horizon, n_particles) != (self.horizon, self.n_particles):
                 logging.getLogger(__name__).info(
                     "particle policy: N=%d points, T=%d steps, read from the dataset (config: N=%d, T=%d)",
@@ -419,10 +432,25 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
                                           f"has N={self.n_particles} points: prepare the dataset with --points "
                                           f"{self.n_particles}, or train a new policy on it")
         track = (self.horizon, self.n_particles, 3)
-        if action is not None and action.type is FeatureType.ACTION and tuple(action.shape) not in (track, (7,)):
+        flat = (self.horizon * self.n_particles * 3,)
+        if action is not None and action.type is FeatureType.ACTION and tuple(action.shape) not in (track, flat, (7,)):
             raise ParticlePolicyError(
-                f"output feature 'action': expected {track} (a prepared particle dataset's track) or (7,) "
-                f"(an env pose), got {tuple(action.shape)}")
+                f"output feature 'action': expected {flat} or {track} (a prepared particle dataset's track, stored "
+                f"flat or not) or (7,) (an env pose), got {tuple(action.shape)}")
+
+    def _track_shape(self, shape: tuple) -> tuple[int, int] | None:
+        """(T, N) of a dataset's ``action`` feature: (T, N, 3) (prepared format 2), or (T·N·3,)
+        (format 3, flat) with N read from the clouds' (N, 3); None for any other shape (checked later)."""
+        if len(shape) == 3:
+            return int(shape[0]), int(shape[1])
+        cloud = (self.input_features or {}).get(self.moving_key)
+        if len(shape) != 1 or cloud is None or len(cloud.shape) != 2:
+            return None
+        n = int(cloud.shape[0])
+        if n < 1 or shape[0] % (3 * n):
+            raise ParticlePolicyError(f"output feature 'action': {shape[0]} values are no track of the {n} points of "
+                                      f"{self.moving_key!r} (T x {n} x 3); re-run `lerobot-particle prepare`")
+        return shape[0] // (3 * n), n
 
     @property
     def observation_delta_indices(self) -> None:

@@ -170,7 +170,9 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Training loss of eq. 4.5 on a batch of prepared samples, with the augmentation of 4.3.1.
 
-        ``batch["action"]`` (B, T, N, 3) is the trajectory (cup frame, metres);
+        ``batch["action"]`` (B, T, N, 3) is the trajectory (cup frame, metres), or (B, T·N·3) as
+        prepared format 3 stores it (shaped here, so that a LeRobotDataset's batches train
+        with or without LeRobot's preprocessor, and a checkpoint of any version resumes on it);
         ``batch[moving_key]`` / ``batch[target_key]`` (B, N, 3) the clouds at frame 0;
         ``batch["task"]`` the B action labels.
         """
@@ -180,9 +182,12 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
                 raise ParticlePolicyError(f"batch: missing {key!r} (have {sorted(batch)}); train on a prepared particle dataset")
         traj = batch[ACTION]
         T, N = cfg.horizon, cfg.n_particles
+        if traj.ndim == 2 and traj.shape[1] == T * N * 3:  # prepared format 3 stores each track flat
+            traj = traj.reshape(-1, T, N, 3)
         if traj.ndim != 4 or tuple(traj.shape[1:]) != (T, N, 3):
             raise ParticlePolicyError(
-                f"batch['action']: expected (B, T={T}, N={N}, 3) (each sample's stored track), got {tuple(traj.shape)}")
+                f"batch['action']: expected (B, T={T}, N={N}, 3) or (B, {T * N * 3}) (each sample's stored track, "
+                f"format 2 or 3), got {tuple(traj.shape)}")
         moving, target = batch[cfg.moving_key], batch[cfg.target_key]
         if moving.ndim == 4:  # (B, 1, N, 3) if an observation time axis was kept
             moving, target = moving[:, 0], target[:, 0]

@@ -58,7 +58,7 @@ class PreparedEpisodes:
 
 def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Tracks (E, T, N, 3), target clouds (E, N, 3) and labels of one LeRobotDataset, by episode."""
-    from ..data import particle_key
+    from ..data import ParticleDataError, particle_key, track_from_action
     from ..data.dataset_files import open_lerobot_dataset
 
     ds = open_lerobot_dataset(repo_id, root)
@@ -71,12 +71,13 @@ def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, lis
         raise ParticlePolicyError(f"{root}: {len(hf)} frames in {ds.meta.total_episodes} episodes; a prepared dataset "
                                   "has one frame per sample (re-run `lerobot-particle prepare`)")
     order = np.argsort(np.asarray(hf["episode_index"]))
-    tracks = np.stack(list(hf["action"])).astype(np.float64)[order]  # (S, T, N, 3)
+    try:  # format 3 stores each track flat, format 2 as (T, N, 3)
+        tracks = track_from_action(np.stack(list(hf["action"])), meta.T, meta.N).astype(np.float64)[order]
+    except ParticleDataError as exc:
+        raise ParticlePolicyError(f"{root}: {exc}") from None
     target = np.stack(list(hf[key_t])).astype(np.float64)[order]
     task_index = np.asarray(hf["task_index"])[order]
     names = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
-    if tracks.ndim != 4 or tracks.shape[1] != meta.T:
-        raise ParticlePolicyError(f"{root}: 'action' has shape {tracks.shape[1:]}; expected ({meta.T}, N, 3) tracks")
     return tracks, target, [names[int(i)] for i in task_index]
 
 

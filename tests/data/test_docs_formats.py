@@ -28,7 +28,7 @@ def _documented_rows(section: str) -> dict[str, tuple[str, tuple[int, ...] | Non
     for line in section.splitlines():
         m = ROW.match(line.strip())
         if m:
-            shape = tuple(int(x) for x in m[3].split(",")) if m[3] else None
+            shape = tuple(int(x) for x in m[3].split(",") if x.strip()) if m[3] else None
             rows[m[1]] = (m[2], shape)
     return rows
 

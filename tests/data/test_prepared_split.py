@@ -11,7 +11,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key, write_prepared_dataset
 from lerobot_particle.data.prepare import prepare_dataset
-from lerobot_particle.data.prepared import VALIDATION_DIR, split_roots
+from lerobot_particle.data.prepared import FORMAT_VERSION, VALIDATION_DIR, split_roots
 from lerobot_particle.data.raw import write_raw_dataset
 from lerobot_particle.data.synthetic_dataset import make_synthetic_samples
 from lerobot_particle.policy.validation import load_prepared_episodes
@@ -32,7 +32,7 @@ def prepared(tmp_path_factory, camera):
 def test_lerobot_sees_only_the_training_samples(prepared):
     root, report = prepared
     meta = load_particle_meta(root)
-    assert meta.format_version == 2
+    assert meta.format_version == FORMAT_VERSION == 3
     assert meta.splits == {"train": list(range(12)), "validation": list(range(12, 18))}
     train, val = LeRobotDataset("local/prepared", root=root), LeRobotDataset("x", root=root / VALIDATION_DIR)
     assert train.meta.total_episodes == len(train) == 12 and val.meta.total_episodes == len(val) == 6
@@ -49,7 +49,7 @@ def test_particle_loader_reads_both_splits_in_order(prepared):
     assert episodes.tracks.shape == (18, 100, 25, 3) and len(episodes.tasks) == 18
     val = LeRobotDataset("x", root=root / VALIDATION_DIR)
     for j, i in enumerate(episodes.split("validation")):
-        np.testing.assert_array_equal(episodes.tracks[i], val[j]["action"].numpy().astype(np.float64))
+        np.testing.assert_array_equal(episodes.tracks[i].ravel(), val[j]["action"].numpy().astype(np.float64))  # stored flat
         assert episodes.tasks[i] == val[j]["task"]
 
 

@@ -7,7 +7,7 @@ import pytest
 from demo_factory import synthetic_demo
 
 from lerobot_particle import geometry as g
-from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key
+from lerobot_particle.data import ParticleDataError, load_particle_meta, particle_key, track_from_action
 from lerobot_particle.data.phases import load_phase_file, phases_from_boundaries, segment_phases
 from lerobot_particle.data.prepare import phase_ranges, prepare_dataset, prepare_episode
 from lerobot_particle.data.raw import load_raw_episodes, load_raw_meta, write_raw_dataset
@@ -125,8 +125,9 @@ def test_prepare_dataset_end_to_end(tmp_path, camera):
     assert pour.count == 4 and 110 < math.degrees(pour.mean[1]) < 150
     item = ds[0]
     assert item[particle_key("bottle")].shape == (25, 3) and item["task"] == "pick"
-    assert item["action"].shape == (100, 25, 3)
-    np.testing.assert_allclose(item["action"][0].numpy(), item[particle_key("bottle")].numpy())
+    assert item["action"].shape == (100 * 25 * 3,)  # format 3: stored flat
+    track = track_from_action(item["action"], 100, 25)
+    np.testing.assert_allclose(track[0].numpy(), item[particle_key("bottle")].numpy())
     assert "pour" in report.table and "±" in report.table
 
 

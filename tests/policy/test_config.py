@@ -28,8 +28,14 @@ def test_sample_episode_indices():
 def test_presets_are_adam_with_cosine_warmup():
     cfg = ParticleDiffusionConfig(optimizer_lr=1e-4)
     opt, sched = cfg.get_optimizer_preset(), cfg.get_scheduler_preset()
-    assert type(opt).__name__ == "AdamConfig" and opt.lr == pytest.approx(1e-4)
+    assert opt.type == "adam_fused" and opt.lr == pytest.approx(1e-4)
     assert sched.name == "cosine" and sched.num_warmup_steps == 500
+    import torch
+
+    params = [torch.nn.Parameter(torch.ones(3))]
+    assert opt.build(params).defaults["fused"] is True  # torch's fused kernel, the same Adam update
+    plain = ParticleDiffusionConfig(optimizer_fused=False).get_optimizer_preset()
+    assert plain.type == "adam" and not plain.build(params).defaults.get("fused")
 
 
 def _policy_fields(name):

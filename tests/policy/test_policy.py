@@ -20,9 +20,12 @@ def policy(tiny_meta):
 def _batch(meta, indices=(0, 1, 2)):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset("local/tiny", root=meta.root)  # each sample's action is its whole (T, N, 3) track
+    from lerobot_particle.data import track_from_action
+
+    ds = LeRobotDataset("local/tiny", root=meta.root)  # each sample's action is its whole track, stored flat
     items = [ds[ds.meta.episodes["dataset_from_index"][i]] for i in indices]
     batch = {k: torch.stack([it[k] for it in items]) for k in ("action", "observation.particles.bottle", "observation.particles.cup")}
+    batch["action"] = track_from_action(batch["action"], 100, 25)  # (B, T, N, 3), as the tests read it
     batch["task"] = [it["task"] for it in items]
     return batch
 
