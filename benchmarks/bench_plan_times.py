@@ -75,8 +75,8 @@ def summary(rows: list[dict]) -> dict:
 
 def main() -> int:
     from before_after import REPO, python, sides
-    from gym_pour.scene import configuration_names
 
+    from gym_pour.scene import configuration_names
     from lerobot_particle.evaluation.registry import MAIN_JOB
     from lerobot_particle.evaluation.seeds import trial_seed
     from lerobot_particle.provenance import provenance

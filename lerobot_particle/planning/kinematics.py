@@ -6,11 +6,12 @@ path). pytorch-kinematics builds the serial chain from the file's root to the to
 link, body or site; "tcp" by default); :class:`SerialKinematics` evaluates it in numpy
 (float64, batched): forward kinematics, joint points and geometric Jacobians, checked against
 pytorch-kinematics' own when the arm is loaded. The IK calls them a few hundred times per plan,
-and numpy skips pytorch-kinematics' per-call overhead (``benchmarks/bench_feasibility.py``). The poses are in the chain root's frame, the frame
-``observation.state`` reports the tool in: for an MJCF the world body (gym_pour's descriptions
-place their base in the world: the Franka at the origin, the Kinova 0.15 m and the UR5e 0.30 m
-behind it), for a URDF its root link (put the mounting in the URDF as a fixed joint from a root link
-when the tool pose is reported in a frame other than the base).
+and numpy skips pytorch-kinematics' per-call overhead (``benchmarks/bench_plan_times.py``).
+The poses are in the chain root's frame, the frame ``observation.state`` reports the tool in:
+for an MJCF the world body (gym_pour's descriptions place their base in the world: the Franka
+at the origin, the Kinova 0.15 m and the UR5e 0.30 m behind it), for a URDF its root link (put
+the mounting in the URDF as a fixed joint from a root link when the tool pose is reported in a
+frame other than the base).
 """
 
 from __future__ import annotations
