@@ -13,7 +13,7 @@ import numpy as np
 
 from . import _checks
 from .errors import GeometryError
-from .rigid import axis_angle_matrix, kabsch_umeyama, principal_axes, rotation_angle
+from .rigid import kabsch_umeyama, principal_axes, rotation_angle
 
 FEATURE_NAMES = ("d_inter_m", "theta_rot_rad", "theta_rel_rad")
 UP = np.array([0.0, 0.0, 1.0])
@@ -251,6 +251,44 @@ def relative_angle(moving_track, target_points, *, up=UP) -> float:
     return float(trajectory_features(moving_track, target_points, up=up)[2])
 
 
+def _correction_geometry(trk: np.ndarray, tgt: np.ndarray, up) -> tuple[np.ndarray, float, np.ndarray]:
+    """(R, θ_rel, n) of a track: the Kabsch rotation from its first to its last frame, the
+    relative angle at the last frame and the axis normal to the moving and target axes about
+    which :func:`correct_rotation` turns (rotating the moving axis about n by +φ adds φ to θ_rel)."""
+    R, _ = kabsch_umeyama(trk[0], trk[-1])
+    a = R @ moving_axis(trk[0], up)
+    c = target_axis(tgt, up)
+    theta = float(np.arccos(np.clip(a @ c, -1.0, 1.0)))
+    normal = np.cross(c, a)
+    if np.linalg.norm(normal) < 1e-9:  # (anti-)parallel axes: any axis normal to c works
+        helper = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        normal = np.cross(c, helper)
+    return R, theta, normal / np.linalg.norm(normal)
+
+
+def _rotations_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) rotations about the unit ``axis`` by ``angles`` (K,) radians (Rodrigues)."""
+    x, y, z = axis
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + np.sin(angles)[:, None, None] * K + (1.0 - np.cos(angles))[:, None, None] * (K @ K)
+
+
+def corrected_features(traj, target_points, relative_angles, *, up=UP) -> np.ndarray:
+    """(K, 3) :func:`trajectory_features` of ``correct_rotation(traj, target_points, angle)`` for
+    each of ``relative_angles`` (K,) (radians), without building the K tracks: the correction
+    turns each late frame about its own centroid (d_inter stays), turns the last frame by
+    δ = angle − θ_rel about the normal n (θ_rot becomes the angle of R_n(δ) R, Kabsch being
+    equivariant to a rotation of its target cloud) and sets θ_rel to the angle."""
+    trk = _checks.track(traj, "traj", min_points=3)
+    tgt = _checks.points(target_points, "target_points", min_points=3)
+    up = np.asarray(up, dtype=np.float64)
+    angles = np.asarray(relative_angles, dtype=np.float64).reshape(-1)
+    d_inter = float(np.linalg.norm(trk.mean(axis=1) - tgt.mean(axis=0), axis=-1).mean())
+    R, theta, normal = _correction_geometry(trk, tgt, up)
+    turned = _rotations_about(normal, angles - theta) @ R
+    return np.stack([np.full(len(angles), d_inter), rotation_angle(turned), angles], axis=1)
+
+
 def correct_rotation(traj, target_points, mean_relative_angle: float, fraction: float = 0.25, *, up=UP) -> np.ndarray:
     """Blend the relative-orientation error out over the final ``fraction`` of timesteps (4.4).
 
@@ -267,23 +305,16 @@ def correct_rotation(traj, target_points, mean_relative_angle: float, fraction: 
     if not np.isfinite(mean_relative_angle) or not (0.0 <= mean_relative_angle <= math.pi):
         raise GeometryError(f"mean_relative_angle: expected radians in [0, pi], got {mean_relative_angle}")
     up = np.asarray(up, dtype=np.float64)
-    R, _ = kabsch_umeyama(trk[0], trk[-1])
-    a = R @ moving_axis(trk[0], up)
-    c = target_axis(tgt, up)
-    theta = float(np.arccos(np.clip(a @ c, -1.0, 1.0)))
+    _, theta, normal = _correction_geometry(trk, tgt, up)
     delta = mean_relative_angle - theta
     out = trk.copy()
     if abs(delta) < 1e-12:
         return out
-    normal = np.cross(c, a)  # rotating a about c x a by +φ increases the angle to c
-    if np.linalg.norm(normal) < 1e-9:  # (anti-)parallel axes: any axis normal to c works
-        helper = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        normal = np.cross(c, helper)
     n_frames = trk.shape[0]
     n_corr = max(1, math.ceil(fraction * n_frames))
     start = n_frames - n_corr
-    for i, t in enumerate(range(start, n_frames), start=1):
-        Rt = axis_angle_matrix(normal, delta * i / n_corr)
-        centroid = trk[t].mean(axis=0)
-        out[t] = (trk[t] - centroid) @ Rt.T + centroid
+    # frame start + i - 1 turns by delta * i / n_corr, i = 1 .. n_corr
+    Rt = _rotations_about(normal, delta * np.arange(1, n_corr + 1) / n_corr)
+    centroid = trk[start:].mean(axis=1, keepdims=True)
+    out[start:] = np.einsum("tnj,tij->tni", trk[start:] - centroid, Rt) + centroid
     return out

@@ -62,41 +62,42 @@ class SerialKinematics:
     def frames(self, q: np.ndarray) -> np.ndarray:
         """Every frame's pose (F, B, 4, 4), base frame, for joint values ``q`` (B, n) (rad, m)."""
         B = q.shape[0]
+        moving = np.nonzero(self.joint >= 0)[0]
+        motion = np.repeat(np.repeat(np.eye(4)[None, None], B, axis=0), len(moving), axis=1)  # (B, J, 4, 4)
+        value = q[:, self.joint[moving]]  # (B, J)
+        axes = self.axes[moving]  # (J, 3)
+        K = np.zeros((len(moving), 3, 3))  # the cross-product matrices of the axes
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+        K = K - np.swapaxes(K, 1, 2)
+        s, c = np.sin(value)[..., None, None], np.cos(value)[..., None, None]
+        rotation = np.eye(3) + s * K + (1.0 - c) * (K @ K)  # Rodrigues, (B, J, 3, 3)
+        slide = self.prismatic[moving]
+        motion[:, ~slide, :3, :3] = rotation[:, ~slide]
+        for i in np.nonzero(slide)[0]:
+            motion[:, i, :3, 3] = value[:, i, None] * axes[i]
         out = np.empty((len(self.offsets), B, 4, 4))
         T = np.broadcast_to(np.eye(4), (B, 4, 4))
-        for f, (offset, j, axis) in enumerate(zip(self.offsets, self.joint, self.axes)):
+        slot = {int(f): i for i, f in enumerate(moving)}
+        for f, offset in enumerate(self.offsets):
             T = T @ offset
-            if j >= 0:
-                T = T @ _joint_motion(axis, q[:, j], bool(self.prismatic[f]))
+            if f in slot:
+                T = T @ motion[:, slot[f]]
             out[f] = T
         return out
 
     def jacobian(self, frames: np.ndarray, point: np.ndarray, n: int) -> np.ndarray:
         """Geometric Jacobians (B, 6, n) of ``point`` (B, 3) (base frame, m) rigidly moved with the
         last frame: rows the point's linear velocity (m per rad or m), then the angular velocity."""
-        B = frames.shape[1]
-        J = np.zeros((B, 6, n))
-        for f in np.nonzero(self.joint >= 0)[0]:
-            z = frames[f, :, :3, :3] @ self.axes[f]  # (B, 3) the joint axis, base frame
-            if self.prismatic[f]:
-                J[:, :3, self.joint[f]] = z
-            else:
-                J[:, :3, self.joint[f]] = np.cross(z, point - frames[f, :, :3, 3])
-                J[:, 3:, self.joint[f]] = z
+        moving = np.nonzero(self.joint >= 0)[0]
+        z = np.einsum("jbkl,jl->bjk", frames[moving, :, :3, :3], self.axes[moving])  # (B, J, 3) axes, base frame
+        r = point[:, None, :] - np.swapaxes(frames[moving, :, :3, 3], 0, 1)  # (B, J, 3) joint to point
+        cross = np.stack([z[..., 1] * r[..., 2] - z[..., 2] * r[..., 1], z[..., 2] * r[..., 0] - z[..., 0] * r[..., 2],
+                          z[..., 0] * r[..., 1] - z[..., 1] * r[..., 0]], axis=-1)
+        slide = self.prismatic[moving][None, :, None]
+        J = np.zeros((frames.shape[1], 6, n))
+        J[:, :3, self.joint[moving]] = np.swapaxes(np.where(slide, z, cross), 1, 2)
+        J[:, 3:, self.joint[moving]] = np.swapaxes(np.where(slide, 0.0, z), 1, 2)
         return J
-
-
-def _joint_motion(axis: np.ndarray, value: np.ndarray, prismatic: bool) -> np.ndarray:
-    """(B, 4, 4) the motion of a joint by ``value`` (B,): a rotation (rad, Rodrigues) about the unit
-    ``axis`` (3,), or a translation (m) along it."""
-    M = np.repeat(np.eye(4)[None], len(value), axis=0)
-    if prismatic:
-        M[:, :3, 3] = value[:, None] * axis
-        return M
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(value)[:, None, None], np.cos(value)[:, None, None]
-    M[:, :3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)
-    return M
 
 
 @dataclass(frozen=True)

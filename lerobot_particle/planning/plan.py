@@ -11,6 +11,7 @@ from ..geometry import (
     GeometryError,
     batch_trajectory_features,
     correct_rotation,
+    corrected_features,
     mahalanobis_select,
     mahalanobis_sq,
     poses_from_track,
@@ -107,16 +108,15 @@ def plan_from_candidates(
 
 def least_d2_correction(track, target_points, stats: FeatureStats, fraction: float = 0.25, shares: int = 10) -> np.ndarray:
     """The rotation correction of 4.4 scaled to the share s ∈ {0, 1/shares, …, 1} of δ = μ_θrel − θ_rel
-    whose corrected track (T, N, 3) has the smallest D_M² under ``stats`` (s = 0: the track unchanged)."""
-    def d2(t):
-        return float(mahalanobis_sq(trajectory_features(t, target_points)[None], stats.mean, stats.cov)[0])
-
+    whose corrected track (T, N, 3) has the smallest D_M² under ``stats`` (s = 0: the track unchanged).
+    The shares' features come from :func:`~lerobot_particle.geometry.corrected_features`; only the
+    chosen track is built."""
     theta = float(trajectory_features(track, target_points)[2])
     goal = float(np.clip(stats.mean[2], 0.0, np.pi))
-    best, best_d2 = track, d2(track)
-    for s in np.arange(1, shares + 1) / shares:
-        corrected = correct_rotation(track, target_points, float(np.clip(theta + s * (goal - theta), 0.0, np.pi)), fraction)
-        score = d2(corrected)
-        if score < best_d2:
-            best, best_d2 = corrected, score
-    return best
+    angles = np.clip(theta + np.arange(1, shares + 1) / shares * (goal - theta), 0.0, np.pi)
+    features = np.concatenate([trajectory_features(track, target_points)[None],
+                               corrected_features(track, target_points, angles)])
+    scores = mahalanobis_sq(features, stats.mean, stats.cov)
+    best = int(np.argmin(scores))  # the first of equal scores, the unchanged track among them
+    return np.asarray(track, dtype=np.float64) if best == 0 else correct_rotation(track, target_points, float(angles[best - 1]),
+                                                                                  fraction)

@@ -193,7 +193,7 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     prediction_type: str = "sample"
     clip_sample: bool = True
     clip_sample_range: float = 1.0
-    num_inference_steps: int = 10
+    num_inference_steps: int = 2
     timestep_spacing: str = "trailing"
     ddim_eta: float = 0.0
 

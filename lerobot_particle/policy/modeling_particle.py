@@ -120,6 +120,10 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if config.ema_decay > 0:  # the averaged weights that sample; not optimised
             self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
             self.register_buffer("ema_updates", torch.zeros((), dtype=torch.long))
+        if config.feasibility_arm:  # the arm's chain is read (and checked) now, not at the first plan
+            from ..planning.kinematics import load_arm
+
+            load_arm(config.feasibility_arm, config.feasibility_tool_frame)
         self.statistics = ParticleStatistics(config.action_labels)
         self._reach_checked: set[int] = set()  # dataset indices of the training tracks _check_rigid_reach passed
         if dataset_stats is not None:

@@ -8,6 +8,7 @@ from lerobot_particle.geometry import (
     GeometryError,
     batch_trajectory_features,
     correct_rotation,
+    corrected_features,
     cylinder_surface_points,
     fit_feature_stats,
     kabsch_umeyama,
@@ -135,6 +136,37 @@ def test_correct_rotation_from_parallel_axes(scene):
     track = bottle[None] + np.linspace(0, 0.1, 20)[:, None, None] * np.array([0, 0, 1.0])
     out = correct_rotation(track, cup, math.radians(30.0))
     assert math.degrees(relative_angle(out, cup)) == pytest.approx(30.0, abs=1e-6)
+
+
+def test_corrected_features_are_those_of_the_corrected_tracks(scene):
+    """The features of each correction, read without building its track, equal those of the
+    track :func:`correct_rotation` builds: a rigid pour, a generated (not quite rigid) one, and
+    a track whose axes start parallel."""
+    bottle, cup = scene
+    rng = np.random.default_rng(4)
+    pour = pour_track(bottle, cup.mean(0), T=100, tilt_rad=math.radians(120))
+    noisy = pour + rng.normal(0.0, 0.004, pour.shape)
+    parallel = bottle[None] + np.linspace(0, 0.1, 20)[:, None, None] * np.array([0, 0, 1.0])
+    angles = np.radians([0.0, 30.0, 100.0, 132.0, 150.0, 180.0])
+    for track in (pour, noisy, parallel):
+        expected = np.stack([trajectory_features(correct_rotation(track, cup, a), cup) for a in angles])
+        np.testing.assert_allclose(corrected_features(track, cup, angles), expected, atol=1e-9)
+
+
+def test_least_d2_correction_picks_the_share_whose_track_scores_least(scene):
+    from lerobot_particle.planning.plan import least_d2_correction
+
+    bottle, cup = scene
+    rng = np.random.default_rng(5)
+    track = pour_track(bottle, cup.mean(0), T=100, tilt_rad=math.radians(110)) + rng.normal(0.0, 0.003, (100, 100, 3))
+    for mean_rel in (100.0, 132.0, 170.0):
+        stats = FeatureStats(mean=np.array([0.2, math.radians(125), math.radians(mean_rel)]),
+                             cov=np.diag([0.02, 0.1, 0.05]) ** 2, count=10)
+        goal, theta = math.radians(mean_rel), relative_angle(track, cup)
+        tracks = [track] + [correct_rotation(track, cup, float(np.clip(theta + s * (goal - theta), 0, np.pi)))
+                            for s in np.arange(1, 11) / 10]
+        scores = [mahalanobis_sq(trajectory_features(t, cup)[None], stats.mean, stats.cov)[0] for t in tracks]
+        np.testing.assert_allclose(least_d2_correction(track, cup, stats), tracks[int(np.argmin(scores))], atol=1e-12)
 
 
 def test_correct_rotation_rejects_degrees(scene):

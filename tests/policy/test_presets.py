@@ -89,8 +89,8 @@ def test_lerobot_train_with_a_preset_from_the_installed_wheel(tmp_path, tiny_dat
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=work, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = json.loads((work / "run" / "checkpoints" / "000001" / "pretrained_model" / "config.json").read_text())
-    # the preset's fields (10 trailing DDIM steps, X_0 prediction), the command line's override
-    assert cfg["num_inference_steps"] == 10 and cfg["prediction_type"] == "sample" and cfg["timestep_spacing"] == "trailing"
+    # the preset's fields (2 trailing DDIM steps, X_0 prediction), the command line's override
+    assert cfg["num_inference_steps"] == 2 and cfg["prediction_type"] == "sample" and cfg["timestep_spacing"] == "trailing"
     assert cfg["unet1d_down_dims"] == [16, 32, 64]
     train_cfg = json.loads((work / "run" / "checkpoints" / "000001" / "pretrained_model" / "train_config.json").read_text())
     assert train_cfg["batch_size"] == 2

@@ -113,7 +113,7 @@ def test_lerobot_train_with_the_shipped_cpu_config(tiny_dataset, tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, env=cli_env(), cwd=REPO, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     cfg = json.loads((tmp_path / "run" / "checkpoints" / "000002" / "pretrained_model" / "config.json").read_text())
-    assert cfg["backbone"] == "unet1d" and cfg["num_inference_steps"] == 10
+    assert cfg["backbone"] == "unet1d" and cfg["num_inference_steps"] == 2
 
 
 def test_validate_takes_policy_overrides_and_refuses_unknown_ones(trained_checkpoint, tiny_dataset, tmp_path, capsys):
