@@ -9,6 +9,7 @@ from .errors import EvaluationError
 from .registry import MAIN_JOB
 from .results_page import build_results_page, grid_size, percent, read_report
 from .results_seeing import TRACKING_BENCHMARK
+from .results_speed import SPEED_BENCHMARKS
 from .stats import wilson_interval
 
 
@@ -103,7 +104,8 @@ REPORT_EXTRAS = ("table.txt", "heatmap.png")
 def archive_reports(runs_dir, archive) -> Path:
     """Replace the folder ``archive`` by copies of the reports under ``runs_dir`` (``<split>/``,
     ``visual_<split>/<policy>/``, ``loop_<split>/<mode>/``), its ``validation/`` and its
-    ``pipeline.json`` (as ``main_job.json``) and its ``tracking_error.json``: what the page of one checkpoint is made from, and
+    ``pipeline.json`` (as ``main_job.json``), its ``tracking_error.json`` and the speed benchmarks'
+    files (``results_speed.SPEED_BENCHMARKS``): what the page of one checkpoint is made from, and
     nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
     import shutil
 
@@ -129,8 +131,9 @@ def archive_reports(runs_dir, archive) -> Path:
                 shutil.copy2(runs / "validation" / name, partial / "validation" / name)
         if (runs / "pipeline.json").is_file():
             shutil.copy2(runs / "pipeline.json", partial / "main_job.json")
-        if (runs / TRACKING_BENCHMARK).is_file():
-            shutil.copy2(runs / TRACKING_BENCHMARK, partial / TRACKING_BENCHMARK)
+        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS):
+            if (runs / name).is_file():
+                shutil.copy2(runs / name, partial / name)
         if archive.exists():
             shutil.rmtree(archive)
         partial.rename(archive)

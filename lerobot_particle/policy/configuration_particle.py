@@ -43,8 +43,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     metres, normalised to [-1, 1]) conditioned on c = φ([P̄_moving, P̄_target, e_a, k])
     (eq. 4.2), then plans with it (thesis 4.3.2, 4.4). Defaults are the compact CPU model
     (``configs/particle_cpu.json``: a 1D temporal UNet (32, 64, 128), X_0-prediction, DDIM with
-    10 trailing steps, Adam 1e-3 — chosen by ``benchmarks/compare_backbones.py``, results in
-    ``docs/results/backbones.md`` — generating the held object's rigid motion, with the
+    2 trailing steps (``benchmarks/sweep_sampler.py``, ``docs/results/denoising_steps``), Adam
+    1e-3 — chosen by ``benchmarks/compare_backbones.py``, results in ``docs/results/backbones.md``
+    — generating the held object's rigid motion, with the
     least-D² rotation correction); ``configs/particle_thesis.json`` is appendix A exactly (free
     points, the thesis' correction to the mean θ_rel).
 

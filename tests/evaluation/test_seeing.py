@@ -80,3 +80,30 @@ def test_the_page_reports_the_tracking_error_and_the_readme_the_job(tmp_path):
     table = headline_table(runs)
     assert "The main job took 41.7 min (collect 4.0, train 25.0 min)." in table
     assert "bottle median 2.1 mm, 95th percentile 9.9 mm" in table
+
+
+def test_the_page_sets_the_speed_benchmarks_before_beside_after(tmp_path):
+    from lerobot_particle.evaluation.publish import archive_reports
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    runs = tmp_path / "runs"
+    write_report(_trials(["perfect"] * 4), runs / "franka_grid", {"seed": 0, "commit": "c", "machine": "x", "utc": "now"})
+    side = {"batch_ms": 60.0, "update_s": 0.13, "data_s": 0.07, "step_s": 0.20}
+    (runs / "bench_train_step.json").write_text(json.dumps({
+        "sides": {"before": {"commit": "old", "prepared_format": 2, **side},
+                  "after": {"commit": "new", "prepared_format": 3, **side, "step_s": 0.12}},
+        "step_ratio": 0.6, "loader_ratio": 0.5, "meta": {"steps": 300, "rounds": 2, "machine": "m", "seed": 0}}))
+    plans = {"median_s": 0.7, "p90_s": 0.9, "max_s": 1.6, "feasible": 23, "trials": 24, "past_first_trials": 2,
+             "past_first_median_s": 1.2, "past_first_max_s": 1.6}
+    (runs / "bench_plan_times.json").write_text(json.dumps({
+        "arms": {"ur5e": {"before": {"commit": "old", "overrides": {}, **plans},
+                          "after": {"commit": "new", "overrides": {"num_inference_steps": 2}, **plans, "median_s": 0.25}}},
+        "meta": {"trials_per_configuration": 1, "machine": "m", "seed": 0}}))
+    page = build_results_page(runs)
+    assert "## Speed: before and after, side by side" in page
+    assert "| after `new` | 3 | 60.0 | 0.130 | 0.070 | 0.120 |" in page and "**0.60**" in page
+    assert "| ur5e | after `new` | 2 | 0.25 | 0.90 | 1.60 | 2, 1.20, 1.60 | 23/24 |" in page
+    assert "bench_closed_loop" not in page  # not run: no table
+    archive = archive_reports(runs, tmp_path / "archive")
+    assert (archive / "bench_train_step.json").is_file() and (archive / "bench_plan_times.json").is_file()
+    assert "| after `new` | 3 | 60.0 | 0.130 | 0.070 | 0.120 |" in build_results_page(archive)  # the page of the archive
