@@ -78,15 +78,18 @@ def rotation_vectors(R: np.ndarray) -> np.ndarray:
     angles beyond 150° (where the skew part no longer fixes the axis well)."""
     skew = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
     cos = np.clip(0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0), -1.0, 1.0)
-    sin = np.linalg.norm(skew, axis=1)
+    sin = np.sqrt(np.einsum("bi,bi->b", skew, skew))
     angle = np.arctan2(sin, cos)
     # angle / sin(angle), with its series where sin is tiny (1 + angle^2 / 6)
-    scale = np.where(sin > 1e-8, angle / np.maximum(sin, 1e-300), 1.0 + angle ** 2 / 6.0)
+    scale = np.where(sin > 1e-8, angle / np.maximum(sin, 1e-300), 1.0 + angle * angle / 6.0)
     out = skew * scale[:, None]
-    wide = cos < math.cos(math.radians(150.0))
+    wide = cos < _COS_150
     if wide.any():
         out[wide] = Rotation.from_matrix(R[wide]).as_rotvec()
     return out
+
+
+_COS_150 = math.cos(math.radians(150.0))
 
 
 def _pose_error(T_target: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -175,7 +178,8 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
 
     def within_tolerance(target, tool):
         e = _pose_error(target, tool)
-        return e, (np.linalg.norm(e[:, :3], axis=1) < tol_pos_m) & (np.linalg.norm(e[:, 3:], axis=1) < tol_rot_rad)
+        sq = e * e
+        return e, (sq[:, :3].sum(axis=1) < tol_pos_m ** 2) & (sq[:, 3:].sum(axis=1) < tol_rot_rad ** 2)
 
     for k in range(K):
         # Only the paths still iterating at this step are computed: a path's update depends on its

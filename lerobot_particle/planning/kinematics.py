@@ -50,54 +50,64 @@ def description_path(arm: str) -> Path:
 
 @dataclass(frozen=True)
 class SerialKinematics:
-    """A serial chain's frames, root first, as arrays (:func:`~.pk_compat.serial_chain_arrays`):
-    frame f = frame f-1 · ``offsets[f]`` · the motion of joint ``joint[f]`` (-1: none) about or
-    along ``axes[f]`` (its own coordinates; ``prismatic[f]``: along)."""
+    """A serial chain as arrays: joint j's frame is the previous joint's frame (the base for the
+    first) times the fixed ``before[j]`` (4, 4) times the joint's motion about or along its axis
+    ``axes[j]`` (its own coordinates; ``prismatic[j]``: along); the tool frame is the last joint's
+    frame times ``after`` (4, 4). Built from the chain's frames by :meth:`from_frames`."""
 
-    offsets: np.ndarray
-    joint: np.ndarray
-    axes: np.ndarray
-    prismatic: np.ndarray
+    before: np.ndarray  # (J, 4, 4)
+    axes: np.ndarray  # (J, 3)
+    prismatic: np.ndarray  # (J,)
+    after: np.ndarray  # (4, 4)
 
-    def frames(self, q: np.ndarray) -> np.ndarray:
-        """Every frame's pose (F, B, 4, 4), base frame, for joint values ``q`` (B, n) (rad, m)."""
-        B = q.shape[0]
-        moving = np.nonzero(self.joint >= 0)[0]
-        motion = np.repeat(np.repeat(np.eye(4)[None, None], B, axis=0), len(moving), axis=1)  # (B, J, 4, 4)
-        value = q[:, self.joint[moving]]  # (B, J)
-        axes = self.axes[moving]  # (J, 3)
-        K = np.zeros((len(moving), 3, 3))  # the cross-product matrices of the axes
-        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
-        K = K - np.swapaxes(K, 1, 2)
-        s, c = np.sin(value)[..., None, None], np.cos(value)[..., None, None]
-        rotation = np.eye(3) + s * K + (1.0 - c) * (K @ K)  # Rodrigues, (B, J, 3, 3)
-        slide = self.prismatic[moving]
-        motion[:, ~slide, :3, :3] = rotation[:, ~slide]
-        for i in np.nonzero(slide)[0]:
-            motion[:, i, :3, 3] = value[:, i, None] * axes[i]
-        out = np.empty((len(self.offsets), B, 4, 4))
-        T = np.broadcast_to(np.eye(4), (B, 4, 4))
-        slot = {int(f): i for i, f in enumerate(moving)}
-        for f, offset in enumerate(self.offsets):
+    @classmethod
+    def from_frames(cls, offsets, joint, axes, prismatic) -> SerialKinematics:
+        """From every frame of the chain, root first (:func:`~.pk_compat.serial_chain_arrays`: the
+        fixed offsets (F, 4, 4), the joint index per frame (-1: fixed), its axis and kind); the
+        fixed frames between two joints fold into one offset."""
+        before, kept_axes, kept_prismatic, T = [], [], [], np.eye(4)
+        for offset, j, axis, slide in zip(offsets, joint, axes, prismatic):
             T = T @ offset
-            if f in slot:
-                T = T @ motion[:, slot[f]]
-            out[f] = T
-        return out
+            if j >= 0:
+                if j != len(before):
+                    raise GeometryError(f"the chain's joints are not in order ({list(joint)})")
+                before.append(T)
+                kept_axes.append(axis)
+                kept_prismatic.append(bool(slide))
+                T = np.eye(4)
+        return cls(np.array(before), np.array(kept_axes), np.array(kept_prismatic), T)
 
-    def jacobian(self, frames: np.ndarray, point: np.ndarray, n: int) -> np.ndarray:
-        """Geometric Jacobians (B, 6, n) of ``point`` (B, 3) (base frame, m) rigidly moved with the
-        last frame: rows the point's linear velocity (m per rad or m), then the angular velocity."""
-        moving = np.nonzero(self.joint >= 0)[0]
-        z = np.einsum("jbkl,jl->bjk", frames[moving, :, :3, :3], self.axes[moving])  # (B, J, 3) axes, base frame
-        r = point[:, None, :] - np.swapaxes(frames[moving, :, :3, 3], 0, 1)  # (B, J, 3) joint to point
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(joint frames (J, B, 4, 4), tool frames (B, 4, 4)), base frame, for joint values ``q``
+        (B, J) (rad, m)."""
+        B, J = q.shape
+        K = np.zeros((J, 3, 3))  # the cross-product matrices of the axes
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -self.axes[:, 2], self.axes[:, 1], -self.axes[:, 0]
+        K = K - np.swapaxes(K, 1, 2)
+        s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
+        motion = np.zeros((J, B, 4, 4))
+        motion[..., 3, 3] = 1.0
+        motion[..., :3, :3] = np.swapaxes(np.eye(3) + s * K + (1.0 - c) * (K @ K), 0, 1)  # Rodrigues
+        for j in np.nonzero(self.prismatic)[0]:
+            motion[j, :, :3, :3] = np.eye(3)
+            motion[j, :, :3, 3] = q[:, j, None] * self.axes[j]
+        out = np.empty((J, B, 4, 4))
+        T = np.broadcast_to(self.before[0], (B, 4, 4))
+        for j in range(J):
+            T = (T if j == 0 else T @ self.before[j]) @ motion[j]
+            out[j] = T
+        return out, T @ self.after
+
+    def jacobian(self, frames: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """Geometric Jacobians (B, 6, J) of ``point`` (B, 3) (base frame, m) rigidly moved with the
+        tool, from the joint frames (J, B, 4, 4): rows the point's linear velocity (m per rad or
+        m), then the angular velocity."""
+        z = np.einsum("jbkl,jl->bjk", frames[:, :, :3, :3], self.axes)  # (B, J, 3) the axes, base frame
+        r = point[:, None, :] - np.swapaxes(frames[:, :, :3, 3], 0, 1)  # (B, J, 3) joint to point
         cross = np.stack([z[..., 1] * r[..., 2] - z[..., 2] * r[..., 1], z[..., 2] * r[..., 0] - z[..., 0] * r[..., 2],
                           z[..., 0] * r[..., 1] - z[..., 1] * r[..., 0]], axis=-1)
-        slide = self.prismatic[moving][None, :, None]
-        J = np.zeros((frames.shape[1], 6, n))
-        J[:, :3, self.joint[moving]] = np.swapaxes(np.where(slide, z, cross), 1, 2)
-        J[:, 3:, self.joint[moving]] = np.swapaxes(np.where(slide, 0.0, z), 1, 2)
-        return J
+        slide = self.prismatic[None, :, None]
+        return np.swapaxes(np.concatenate([np.where(slide, z, cross), np.where(slide, 0.0, z)], axis=2), 1, 2)
 
 
 @dataclass(frozen=True)
@@ -142,7 +152,7 @@ def load_arm(arm: str, tool_frame: str = DEFAULT_TOOL_FRAME) -> ArmKinematics:
         raise GeometryError(f"arm {arm!r}: cannot read the robot description {path} ({type(err).__name__}: {err})") from err
     if len(names) < 6:
         raise GeometryError(f"arm {arm!r}: the chain to {tool_frame!r} has {len(names)} joints; a pose in 3-D needs >= 6")
-    serial = SerialKinematics(*pk_compat.serial_chain_arrays(chain))
+    serial = SerialKinematics.from_frames(*pk_compat.serial_chain_arrays(chain))
     _check_against_chain(serial, chain, len(names), f"arm {arm!r} ({path})")
     return ArmKinematics(name=arm if arm in KNOWN_ARMS else path.stem, path=path, tool_frame=tool_frame,
                          joint_names=tuple(names), joint_limits_rad=limits, chain=chain, serial=serial)
@@ -156,7 +166,7 @@ def _check_against_chain(serial: SerialKinematics, chain, n: int, what: str) -> 
     q = np.random.default_rng(0).uniform(-2.0, 2.0, (4, n))
     with torch.inference_mode():
         expected = chain.forward_kinematics(torch.from_numpy(q)).get_matrix().numpy()
-    got = serial.frames(q)[-1]
+    got = serial.frames(q)[1]
     if not np.allclose(got, expected, atol=1e-9):
         raise GeometryError(f"{what}: the chain's numpy kinematics disagree with pytorch-kinematics' by "
                             f"{np.abs(got - expected).max():.2e}; is a joint of an unsupported type in the chain?")
@@ -177,20 +187,15 @@ def _joint_angles(arm: ArmKinematics, q) -> np.ndarray:
 
 def forward_kinematics(arm: ArmKinematics, q) -> np.ndarray:
     """Poses (B, 4, 4) of the arm's tool frame for joint angles ``q`` (B, n) (rad), base frame."""
-    return arm.serial.frames(_joint_angles(arm, q))[-1]
-
-
-def _joint_point_indices(arm: ArmKinematics, first_joint: int) -> np.ndarray:
-    """The serial frames of the joints from ``first_joint`` (1-based) on."""
-    return np.nonzero(arm.serial.joint >= 0)[0][first_joint - 1:]
+    return arm.serial.frames(_joint_angles(arm, q))[1]
 
 
 def joint_positions(arm: ArmKinematics, q, first_joint: int = 3) -> np.ndarray:
     """Positions (B, n - first_joint + 1, 3) (m, base frame) of the joint axes' points from
     joint ``first_joint`` (1-based) on, for ``q`` (B, n): the elbow and the wrist of an arm,
     the parts that can swing into the table (joints 1 and 2 stay at the mounting)."""
-    frames = arm.serial.frames(_joint_angles(arm, q))
-    return np.swapaxes(frames[_joint_point_indices(arm, first_joint), :, :3, 3], 0, 1)
+    joints, _ = arm.serial.frames(_joint_angles(arm, q))
+    return np.swapaxes(joints[first_joint - 1:, :, :3, 3], 0, 1)
 
 
 def tool_pose_and_jacobian(arm: ArmKinematics, q, T_frame_tool, *, with_joint_positions: bool = False):
@@ -198,9 +203,9 @@ def tool_pose_and_jacobian(arm: ArmKinematics, q, T_frame_tool, *, with_joint_po
     point in m/rad, then angular velocity), base frame, of the tool ``T_frame_tool`` (4, 4)
     rigidly attached to the arm's tool frame, for ``q`` (B, n). ``with_joint_positions``: also
     :func:`joint_positions` (B, n - 2, 3), from the same forward kinematics (no second call)."""
-    frames = arm.serial.frames(_joint_angles(arm, q))
-    tool = frames[-1] @ np.asarray(T_frame_tool, dtype=np.float64)
-    J = arm.serial.jacobian(frames, tool[:, :3, 3], arm.n_joints)
+    joints, frame = arm.serial.frames(_joint_angles(arm, q))
+    tool = frame @ np.asarray(T_frame_tool, dtype=np.float64)
+    J = arm.serial.jacobian(joints, tool[:, :3, 3])
     if not with_joint_positions:
         return tool, J
-    return tool, J, np.swapaxes(frames[_joint_point_indices(arm, 3), :, :3, 3], 0, 1)
+    return tool, J, np.swapaxes(joints[2:, :, :3, 3], 0, 1)
