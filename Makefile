@@ -26,7 +26,7 @@ PRIVILEGED_STEPS ?= 2000
 # the baseline subset (baseline.record.BASELINE_CONFIGURATIONS: A->B, A->C, B->C, both rows), as grid-eval reads it
 PRIVILEGED_SUBSET := a1-b1 a1-c1 a1-b2 a1-c2 b1-c1 b1-c2 a2-b1 a2-c1 a2-b2 a2-c2 b2-c1 b2-c2
 
-.PHONY: demo results demo-synthetic baseline baseline-privileged test lint test-slow bench venv clean
+.PHONY: demo results demo-synthetic baseline baseline-privileged test lint test-slow bench bench-speed venv clean
 
 $(STAMP): pyproject.toml
 	@python_bin=$$(scripts/find_python.sh) || exit 1; \
@@ -98,6 +98,19 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_planning.py
 	$(PY) benchmarks/bench_policy.py --threads 1 --sizes cpu
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) benchmarks/bench_data.py
+
+# Speed, before and after in one run on this machine (issue 35): the code of BEFORE beside this checkout's,
+# into $(RUNS) (the results page's "Speed" section); BEFORE_POLICY: a checkpoint both codes load (one trained
+# before prepared format 3), planned with this checkout's 2 denoising steps against the checkpoint's own.
+BEFORE ?= 51311a8
+BEFORE_POLICY ?= runs/pixel_tracker_main/train/checkpoints/last/pretrained_model
+bench-speed: $(STAMP)
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) benchmarks/bench_closed_loop.py --policy.path $(BEFORE_POLICY) --before $(BEFORE) \
+	  --after-overrides '{"num_inference_steps": 2}' --json $(RUNS)/bench_closed_loop.json
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) benchmarks/bench_plan_times.py --policy.path $(BEFORE_POLICY) --before $(BEFORE) \
+	  --trials 4 --after-overrides '{"num_inference_steps": 2}' --json $(RUNS)/bench_plan_times.json
+	$(PY) benchmarks/bench_train_step.py --raw $(RUNS)/raw --before $(BEFORE) --steps 240 --rounds 3 \
+	  --json $(RUNS)/bench_train_step.json
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis *.egg-info
