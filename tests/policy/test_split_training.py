@@ -23,7 +23,8 @@ def _write_format1(samples, root, repo_id, stats, splits):
     """The layout ``prepare`` wrote before the split moved to disk: every sample at the root."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset.create(repo_id, fps=10, features=prepared_features(25, 100), root=root, use_videos=False)
+    ds = LeRobotDataset.create(repo_id, fps=10, features=prepared_features(25, 100, format_version=2), root=root,
+                               use_videos=False)  # format 1 stored each track as (T, N, 3)
     for s in samples:
         track = s.track.astype(np.float32)
         ds.add_frame({particle_key("bottle"): track[0], particle_key("cup"): s.target.astype(np.float32),
