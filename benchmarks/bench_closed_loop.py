@@ -21,7 +21,7 @@ checkout, one after the other, each in its own process (``before_after.py``);
 
     MUJOCO_GL=egl HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/bench_closed_loop.py \\
         --policy.path runs/main/train/checkpoints/last/pretrained_model [--before 51311a8] \\
-        --json docs/results/bench_closed_loop.json
+        --json runs/main/bench_closed_loop.json   (make results: the page's "Speed" section)
 """
 
 from __future__ import annotations
