@@ -28,37 +28,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+# run under each side's PYTHONPATH: bench_feasibility's timing loop, importing that side's lerobot_particle
 WORKER = """
-import json, sys, time
-import gymnasium as gym
+import json, sys
+sys.path.insert(0, sys.argv[2])
 import torch
-from lerobot.envs.utils import preprocess_observation
-import gym_pour  # noqa: F401
-from lerobot_particle.evaluation.grid import env_id
-from lerobot_particle.evaluation.trial import _batched, env_kwargs_for_policy, load_policy
+from bench_feasibility import time_plans
 
 args = json.loads(sys.argv[1])
 torch.set_num_threads(1)
-policy, pre, _ = load_policy(args["policy_path"], {"feasibility_arm": args["arm"], **args["overrides"]})
-rows = []
-for i, (configuration, seed) in enumerate([args["tasks"][0], *args["tasks"]]):
-    env = gym.make(env_id(args["arm"]), configuration=configuration, start_lift_m=0.09, n_grains=60,
-                   **env_kwargs_for_policy(policy.config))
-    obs, _ = env.reset(seed=seed)
-    policy.reset()
-    torch.manual_seed(seed)
-    batch = preprocess_observation(_batched(obs))
-    batch["task"] = [env.unwrapped.task_description]
-    batch = pre(batch)
-    t0 = time.perf_counter()
-    with torch.inference_mode():
-        policy.select_action(batch)
-    plan_s = time.perf_counter() - t0
-    f = policy.last_plans[0].feasibility
-    env.close()
-    if i:
-        rows.append({"configuration": configuration, "seed": seed, "plan_s": plan_s, "feasible": bool(f.feasible),
-                     "tried": int(f.tried)})
+rows = time_plans(args["policy_path"], args["arm"], args["overrides"], [tuple(t) for t in args["tasks"]], 0.09)
 print("ROWS " + json.dumps(rows))
 """
 
@@ -103,8 +82,8 @@ def main() -> int:
             result["arms"][arm] = {}
             for name, env, commit in code:
                 job = {"policy_path": args.policy_path, "arm": arm, "tasks": tasks, "overrides": overrides[name]}
-                proc = subprocess.run([python(), "-c", WORKER, json.dumps(job)], env=env, capture_output=True, text=True,
-                                      cwd=REPO)
+                proc = subprocess.run([python(), "-c", WORKER, json.dumps(job), str(Path(__file__).resolve().parent)],
+                                      env=env, capture_output=True, text=True, cwd=REPO)
                 lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("ROWS ")]
                 if proc.returncode != 0 or not lines:
                     raise SystemExit(f"{arm} ({name}) failed:\n{proc.stderr[-3000:]}")
