@@ -59,6 +59,24 @@ def arm_contact_excludes(n_joints: int) -> str:
             '<exclude body1="world" body2="link1"/></contact>')
 
 
+def grasp_tcp_in_bottle(spec: robots.RobotSpec, configuration, bottle) -> np.ndarray:
+    """T_bottle_tcp: the TCP on the bottle axis at its grasp height; approach direction (TCP z)
+    horizontal: a side grasp (Franka) from the side away from the cup (thesis 5.2), the others
+    from behind (from the robot base, +x). The lifted protocol's grasp, and the oracle's."""
+    left = configuration.grasp_side == "left"
+    if spec.grasp == "side":
+        approach = np.array([0.0, -1.0, 0.0]) if left else np.array([0.0, 1.0, 0.0])
+    else:
+        approach = np.array([1.0, 0.0, 0.0])
+    # the hand's x axis points down the bottle for a left grasp and up for a right grasp
+    # (mirror images: the Panda's asymmetric wrist (joint 7) keeps room for the pour)
+    roll = 1.0 if spec.grasp != "side" or left else -1.0
+    x_axis = np.array([0.0, 0.0, -1.0]) * roll
+    y_axis = np.cross(approach, x_axis)
+    R = np.stack([x_axis, y_axis, approach], axis=1)
+    return make_T(R, [0.0, 0.0, bottle.grasp_height_m])
+
+
 class AgentDriver:
     """Interface of the agent drivers (see the module docstring); times in seconds."""
 
@@ -193,21 +211,8 @@ class ArmDriver(AgentDriver):
         return make_T(d.site_xmat[self.tcp_site].reshape(3, 3), d.site_xpos[self.tcp_site])
 
     def grasp_tcp_in_bottle(self, configuration, bottle) -> np.ndarray:
-        """T_bottle_tcp: the TCP on the bottle axis at its grasp height; approach direction
-        (TCP z) horizontal: Franka from the side away from the cup (thesis 5.2), Kinova from
-        behind (from the robot base, +x)."""
-        left = configuration.grasp_side == "left"
-        if self.spec.grasp == "side":
-            approach = np.array([0.0, -1.0, 0.0]) if left else np.array([0.0, 1.0, 0.0])
-        else:
-            approach = np.array([1.0, 0.0, 0.0])
-        # the hand's x axis points down the bottle for a left grasp and up for a right grasp
-        # (mirror images: the Panda's asymmetric wrist (joint 7) keeps room for the pour)
-        roll = 1.0 if self.spec.grasp != "side" or left else -1.0
-        x_axis = np.array([0.0, 0.0, -1.0]) * roll
-        y_axis = np.cross(approach, x_axis)
-        R = np.stack([x_axis, y_axis, approach], axis=1)
-        return make_T(R, [0.0, 0.0, bottle.grasp_height_m])
+        """T_bottle_tcp of the lifted protocol (:func:`grasp_tcp_in_bottle`)."""
+        return grasp_tcp_in_bottle(self.spec, configuration, bottle)
 
     def _start_posture(self, T_world_tcp):
         """Joint angles (rad) reaching T_world_tcp, the best of several IK seeds; None if none does."""
@@ -302,8 +307,123 @@ class ArmDriver(AgentDriver):
                 "speed_limited_steps": int(self.limited_steps)}
 
 
-def make_driver(robot: str | None, control_hz: float, n_substeps: int) -> AgentDriver:
-    """The driver of an env: None -> HumanDriver, an arm of robots.ROBOTS -> ArmDriver."""
+#: gripper command (0 open .. 1 closed) at and above which the hand counts as closing on the bottle
+GRIPPER_CLOSED_COMMAND = 0.5
+
+
+class GraspingArmDriver(ArmDriver):
+    """The full task (PourFrankaFull-v0, ...): the arm starts at its home posture with the gripper
+    open, the bottle stands free on the table; each action is the TCP's target pose and the
+    gripper command (0 open .. 1 closed), the fingers are a force-limited position servo
+    (robots.GripperSpec) and the bottle is held by contact and friction alone."""
+
+    def scene_parts(self, bottle):
+        defaults, arm, actuators = robots.gripper_mjcf_parts(self.spec)
+        return {"bottle_body": scene.bottle_body_xml(bottle, "0.3 0 0.0005", free=True), "robot_xml": arm,
+                "extra": actuators + '<contact><exclude body1="world" body2="link1"/></contact>',
+                "robot_defaults": defaults, "cone": scene.GRASP_CONE, "impratio": scene.GRASP_IMPRATIO}
+
+    def bind(self, sim):
+        m = self.model = sim.model
+        self.data, self.scratch, self.bottle_body = sim.data, sim.scratch, sim.bottle_body
+        self.osc = OperationalSpaceController(m, "tcp", self.n, self.spec.torque_limits_nm,
+                                              joint_speed_limits=self.spec.joint_speed_limits_rad_s)
+        lim = self.spec.motion_limits
+        self.limiter = MotionLimiter(lim.v_m_s, lim.a_m_s2, lim.w_rad_s, lim.alpha_rad_s2, scene.TIMESTEP_S)
+        self.tcp_site = m.site("tcp").id
+        self.limits = robots.limits_array(self.spec)
+        # no bottle probes: the free bottle is not where the arm's IK solutions put the hand
+        self.feasibility = FeasibilityMonitor(m, sim.scratch, self.spec, self.tcp_site, self.limits, -1,
+                                              sim.geom_label, self.control_hz)
+        self.gripper_actuator = m.actuator("gripper").id
+        self.finger_qadr = np.array([m.jnt_qposadr[m.joint(f).id] for f in ("finger_left", "finger_right")])
+        self.pad_geoms = (m.geom("finger_left").id, m.geom("finger_right").id)
+        self.bottle_qadr = m.jnt_qposadr[m.joint("bottle").id]
+        self.T_bottle_tcp = None  # no grasp is assumed: the agent chooses it
+
+    def check_start_lift(self, lift_m):
+        if lift_m > 0:
+            raise PourEnvError(f"start_lift_m={lift_m}: in the full task the bottle stands on the table and the arm "
+                               f"grasps it; a bottle that starts in the hand is the lifted protocol "
+                               f"(gym_pour/PourFranka-v0, ... or protocol='lifted')")
+
+    def reset(self, sim, T_world_bottle0, configuration, rng):
+        m, d = self.model, self.data
+        self.feasibility.reset()
+        g = self.spec.gripper
+        q = np.array(self.spec.home_rad)
+        d.qpos[:self.n] = q
+        d.qpos[self.finger_qadr] = g.stroke_m
+        a = self.bottle_qadr
+        d.qpos[a:a + 3] = T_world_bottle0[:3, 3]
+        d.qpos[a + 3:a + 7] = mat_to_quat(T_world_bottle0[:3, :3])
+        self.gripper_command = 0.0
+        self.gripper_ctrl = g.stroke_m
+        d.ctrl[self.gripper_actuator] = g.stroke_m
+        self.q_posture = q.copy()
+        self.feasibility.ik_q = q.copy()
+        mujoco.mj_forward(m, d)
+        T_ref = self.T_world_tcp()
+        self._interp = SegmentInterpolator(T_ref[:3, 3], T_ref[:3, :3])
+        self.limiter.reset(T_ref[:3, 3], T_ref[:3, :3])
+        self.limited_now = self.joint_limited_now = self._counted = False
+        self.limited_steps = 0
+        return {"motion_limits": self.spec.motion_limits.as_dict(), "gripper": g.as_dict()}
+
+    def command(self, pos, quat, clipped, step, gripper: float = 0.0):
+        """A new action: the TCP's target (position m, quaternion wxyz, world) and the gripper
+        command (0 open .. 1 closed)."""
+        if clipped:
+            self.feasibility.flag("out_of_workspace", step)
+        self.gripper_command = float(gripper)
+        T_target = make_T(quat_to_mat(quat), pos)
+        self._pending = self.feasibility.predict(self.data, T_target)
+        self._interp.set_target(T_target[:3, 3], T_target[:3, :3], 1.0 / self.control_hz, self.n_substeps)
+        self.limited_now = self.joint_limited_now = False
+        self._counted = False
+
+    def physics_step(self, time_s, t_in_period_s, hold):
+        g = self.spec.gripper
+        target = g.stroke_m * (1.0 - self.gripper_command)
+        step = g.speed_m_s * scene.TIMESTEP_S
+        if target > self.gripper_ctrl:  # opening starts from where the fingers are, not from the squeeze's set point
+            self.gripper_ctrl = max(self.gripper_ctrl, min(self.gripper_opening_m(), target))
+        self.gripper_ctrl += float(np.clip(target - self.gripper_ctrl, -step, step))
+        self.data.ctrl[self.gripper_actuator] = self.gripper_ctrl
+        super().physics_step(time_s, t_in_period_s, hold)
+
+    def gripper_opening_m(self) -> float:
+        """The mean finger opening (m): 0 closed, the stroke fully open."""
+        return float(np.mean(self.data.qpos[self.finger_qadr]))
+
+    def pads_touching_bottle(self) -> tuple[bool, bool]:
+        """Whether the left and the right pad touch the bottle now."""
+        d, touching = self.data, [False, False]
+        bottle = self.bottle_body
+        body = self.model.geom_bodyid
+        for i in range(d.ncon):
+            c = d.contact[i]
+            for k, pad in enumerate(self.pad_geoms):
+                if (c.geom1 == pad and body[c.geom2] == bottle) or (c.geom2 == pad and body[c.geom1] == bottle):
+                    touching[k] = True
+        return touching[0], touching[1]
+
+    def agent_pose(self):
+        p, qt, q = super().agent_pose()
+        return p, qt, np.append(q, self.gripper_opening_m())
+
+    def info(self, time_s):
+        out = super().info(time_s)
+        left, right = self.pads_touching_bottle()
+        out.update(gripper_command=self.gripper_command, gripper_opening_m=self.gripper_opening_m(),
+                   pads_touching=[bool(left), bool(right)])
+        return out
+
+
+def make_driver(robot: str | None, control_hz: float, n_substeps: int, protocol: str = "lifted") -> AgentDriver:
+    """The driver of an env: None -> HumanDriver, an arm of robots.ROBOTS -> ArmDriver (the
+    lifted protocol: the bottle in the hand) or GraspingArmDriver (the full task)."""
     if robot is None:
         return HumanDriver(control_hz)
-    return ArmDriver(robots.ROBOTS[robot], control_hz, n_substeps)
+    cls = GraspingArmDriver if protocol == "full" else ArmDriver
+    return cls(robots.ROBOTS[robot], control_hz, n_substeps)

@@ -33,12 +33,12 @@ import numpy as np
 
 from . import grading, perturbations, scene, tasks
 from .cameras import EXTRA_CAMERAS, Camera, CameraRig
-from .drivers import make_driver
+from .drivers import GRIPPER_CLOSED_COMMAND, make_driver
 from .errors import PourEnvError
 from .pour_geometry import DeepestTilt, deepest_tilt_offset, pour_direction
 from .sim import Simulation
-from .spaces import action_space, decode_action, environment_state, observation_space
-from .tasks import TASK_DESCRIPTION, merge_options, task_for
+from .spaces import action_space, decode_action, decode_tcp_action, environment_state, observation_space
+from .tasks import PROTOCOLS, TASK_DESCRIPTION, merge_options, task_for
 from .transforms import make_T, mat_to_quat, transform_points
 
 SETTLE_S = 0.4  # the grains start on a loose lattice in the held bottle and settle before step 0
@@ -104,13 +104,20 @@ class PourEnv(gym.Env):
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
-                 grasp_slip=None, first_frame_noise=None, privileged_state=False):
+                 grasp_slip=None, first_frame_noise=None, privileged_state=False, protocol="lifted"):
+        if not isinstance(protocol, str) or protocol not in PROTOCOLS:
+            raise PourEnvError(f"unknown protocol {protocol!r}; valid: 'full' (grasp the bottle from the table, pour, "
+                               f"put it back: the gym_pour/Pour*Full-v0 tasks) or 'lifted' (the bottle starts in the hand: "
+                               f"the thesis' protocol, the Pour*-v0 tasks)")
+        if protocol == "full" and robot is None:
+            raise PourEnvError("protocol='full' is a robot task; the human demonstrator (PourHuman-v0) has no gripper")
+        self.protocol = protocol
         if not isinstance(action_frame, str) or action_frame not in ("world", "absolute", "relative"):
             raise PourEnvError(f"unknown action_frame {action_frame!r}; valid: 'world' (= 'absolute'): the "
                                f"bottle's target pose in the world frame, or 'relative': its displacement "
                                f"since the first frame")
         self.action_frame = "relative" if action_frame == "relative" else "world"
-        self.task = task_for(robot).name  # raises for an unknown robot
+        self.task = task_for(robot, protocol).name  # raises for an unknown robot
         if render_mode not in (None, "rgb_array"):
             raise PourEnvError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array', None")
         # every argument is checked before anything is built (tasks.py)
@@ -134,7 +141,8 @@ class PourEnv(gym.Env):
         self.render_mode = render_mode
         self.control_hz = float(control_hz)
         self.metadata = dict(self.metadata, render_fps=int(round(control_hz)))
-        self._driver = make_driver(robot, self.control_hz, self.n_substeps)
+        self._driver = make_driver(robot, self.control_hz, self.n_substeps, protocol)
+        self.full_task = protocol == "full" and robot is not None
         self.robot = self._driver.spec  # robots.RobotSpec, None for the human
         self.camera = Camera(width=int(image_size[1]), height=int(image_size[0]))
         extra = list(extra_cameras) + [c for c in self.pixels_cameras
@@ -145,8 +153,9 @@ class PourEnv(gym.Env):
         self.task_description = TASK_DESCRIPTION
         self.observation_space = observation_space(self.n_particles, image_size, self.pixels_cameras,
                                                    self.privileged_state,
-                                                   n_joints=7 if self.robot is None else self.robot.n_joints)
-        self.action_space = action_space(self.action_frame)
+                                                   n_joints=7 if self.robot is None else
+                                                   self.robot.n_joints + int(self.full_task))
+        self.action_space = action_space(self.action_frame, gripper=self.full_task)
         self._obs = None
 
     # ------------------------------------------------------------------ the parts' state
@@ -194,6 +203,9 @@ class PourEnv(gym.Env):
             self._physics_step(hold=True)
         sim.data.time = 0.0
         self.T_world_bottle_first = sim.T_world_bottle()  # the frame "relative" actions start from
+        if self.full_task:  # the full task's "relative" actions move the TCP from its first pose
+            self.T_world_tcp_first = self._driver.T_world_tcp()
+            self.hold_monitor = grading.GraspMonitor(1.0 / self.control_hz)
         self._pour = DeepestTilt(self.bottle_spec, self.cup_spec, pour_direction(bottle_xy, cup_xy))
         self._pour.update(self.T_world_bottle_first, sim.T_world_cup, 0)
         self._pour_cup_first = sim.T_world_cup.copy()
@@ -231,8 +243,14 @@ class PourEnv(gym.Env):
         if self._terminated:
             raise PourEnvError(f"step() after the episode terminated at step {self.step_count} ({self._terminated}); "
                                f"call reset() to start a new episode")
-        pos, quat, clipped = decode_action(action, self.action_frame, self.strict_quaternion, self.T_world_bottle_first)
-        self._driver.command(pos, quat, clipped, self.step_count)
+        if self.full_task:
+            pos, quat, clipped, grip = decode_tcp_action(action, self.action_frame, self.strict_quaternion,
+                                                         self.T_world_tcp_first)
+            self._driver.command(pos, quat, clipped, self.step_count, gripper=grip)
+        else:
+            pos, quat, clipped = decode_action(action, self.action_frame, self.strict_quaternion,
+                                               self.T_world_bottle_first)
+            self._driver.command(pos, quat, clipped, self.step_count)
         self._t_in_seg = 0.0
         sim = self._sim
         for k in range(self.n_substeps):
@@ -246,6 +264,10 @@ class PourEnv(gym.Env):
                     break
         if not self.sim_fault:
             self._driver.end_of_period(self.step_count)
+            if self.full_task:
+                drv = self._driver
+                self.hold_monitor.update(drv.T_world_tcp(), sim.T_world_bottle(), drv.pads_touching_bottle(),
+                                         drv.gripper_command >= GRIPPER_CLOSED_COMMAND)
         self.step_count += 1
         if not self.sim_fault:
             self._pour.update(sim.T_world_bottle(), sim.T_world_cup, self.step_count)
@@ -295,9 +317,25 @@ class PourEnv(gym.Env):
             info.update(grains=g, outcome=out, settled=bool(settled),
                         is_success=bool(grading.is_success(out) and settled))
         info.update(self._driver.info(self.time_s))
+        if self.full_task:
+            self._grade_hold(info)
         if self._perturb.active:
             info["perturbations"] = self._perturb.info()
         return info
+
+    def _grade_hold(self, info: dict):
+        """The full task's entries: "hold" (grading.GraspMonitor), "placed_upright", "task_success"
+        (the pour succeeded and the bottle stands upright on the table, released, never dropped or
+        knocked over); a failed pour's outcome names the hold's failure when there is one."""
+        mon = self.hold_monitor
+        placed = mon.placed_upright(self._sim.T_world_bottle(), info["pads_touching"])
+        info["hold"] = mon.info()
+        info["bottle_tilt_deg"] = grading.tilt_deg(self._sim.T_world_bottle())
+        info["placed_upright"] = bool(placed)
+        cause = mon.hold_outcome()
+        if not info["is_success"] and cause and info["outcome"] != "sim_fault":
+            info["outcome"] = cause
+        info["task_success"] = bool(info["is_success"] and placed and not mon.dropped and not mon.knocked_over)
 
     # ------------------------------------------------------------------ public helpers
     def render_views(self, segmentation: bool = True):
@@ -341,6 +379,14 @@ class PourEnv(gym.Env):
         """Current bottle pose as an action-format 7-vector (x, y, z, qw, qx, qy, qz)."""
         T = self._sim.T_world_bottle()
         return np.concatenate([T[:3, 3], mat_to_quat(T[:3, :3])]).astype(np.float32)
+
+    def hold_action(self) -> np.ndarray:
+        """The action that keeps the agent where it is: the bottle's pose (lifted protocol, world
+        frame) or, in the full task, the TCP's pose and the gripper's current command."""
+        if not self.full_task:
+            return self.bottle_pose()
+        T = self._driver.T_world_tcp()
+        return np.concatenate([T[:3, 3], mat_to_quat(T[:3, :3]), [self._driver.gripper_command]]).astype(np.float32)
 
     def render_rgb(self, camera_name: str, size=None) -> np.ndarray:
         """RGB uint8 (H, W, 3) of the current state from a named camera ("front" or one of

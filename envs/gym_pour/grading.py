@@ -141,3 +141,92 @@ class FaultMonitor:
         elif esc_b.any():
             self.fault = f"grain_through_bottle_wall:{int(np.argmax(esc_b))}"
         return self.fault
+
+
+# --------------------------------------------------------------------------- the full task's hold
+#: the bottle counts as put back upright within 10 deg of vertical, its base centre at most 1 cm
+#: above the table top, no pad touching it (issue: "put back upright, standing and released")
+UPRIGHT_MAX_DEG = 10.0
+ON_TABLE_MAX_M = 0.01
+#: the bottle is dropped when it is unheld (no pad touches it) with its base 3 cm or more above the
+#: table for 0.1 s: it is falling
+DROP_HEIGHT_M = 0.03
+DROP_AFTER_S = 0.1
+#: knocked over: unheld and tilted more than 45 deg (it lies on the table)
+KNOCKED_OVER_DEG = 45.0
+#: a grasp's reference is the bottle's pose in the TCP frame once both pads have held it for 0.3 s
+GRASP_SETTLE_S = 0.3
+#: a slip at least this large (m or deg, the bottle in the TCP frame against the grasp's
+#: reference) is named as the cause of a failed pour
+SLIP_SPOILS_M = 0.015
+SLIP_SPOILS_DEG = 10.0
+#: a failed pour's cause, when the hold explains it (in this order)
+HOLD_OUTCOMES = ("dropped", "knocked_over", "slipped")
+
+
+def tilt_deg(T_world_bottle) -> float:
+    """Angle (deg) between the bottle's axis and the vertical."""
+    return float(np.degrees(np.arccos(np.clip(T_world_bottle[2, 2], -1.0, 1.0))))
+
+
+class GraspMonitor:
+    """How the hand held the bottle in one full-task episode, updated once per control step.
+
+    ``slip_m`` / ``slip_deg``: the largest change of the bottle's pose in the TCP frame while both
+    pads hold it, against its pose once the grasp settled (GRASP_SETTLE_S); ``dropped``,
+    ``knocked_over`` (see the constants); ``grasped``: the grasp settled at least once.
+    """
+
+    def __init__(self, dt_s: float):
+        self.dt_s = dt_s
+        self.reset()
+
+    def reset(self):
+        self.grasped = self.dropped = self.knocked_over = False
+        self.slip_m = self.slip_deg = 0.0
+        self.T_tcp_bottle_grasp = None
+        self._held_s = self._unheld_air_s = 0.0
+
+    def update(self, T_world_tcp, T_world_bottle, pads_touching, gripper_closed: bool):
+        held = bool(all(pads_touching)) and gripper_closed
+        T_tcp_bottle = inv_T(T_world_tcp) @ T_world_bottle
+        if held:
+            self._held_s += self.dt_s
+            if self.T_tcp_bottle_grasp is None and self._held_s >= GRASP_SETTLE_S - 1e-9:
+                self.T_tcp_bottle_grasp = T_tcp_bottle
+                self.grasped = True
+            elif self.T_tcp_bottle_grasp is not None:
+                ref = self.T_tcp_bottle_grasp
+                self.slip_m = max(self.slip_m, float(np.linalg.norm(T_tcp_bottle[:3, 3] - ref[:3, 3])))
+                cos = (np.trace(ref[:3, :3].T @ T_tcp_bottle[:3, :3]) - 1.0) / 2.0
+                self.slip_deg = max(self.slip_deg, float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))))
+        else:
+            self._held_s = 0.0
+        unheld = not any(pads_touching)
+        if unheld and T_world_bottle[2, 3] >= DROP_HEIGHT_M:
+            self._unheld_air_s += self.dt_s
+            if self._unheld_air_s >= DROP_AFTER_S - 1e-9:
+                self.dropped = True
+        else:
+            self._unheld_air_s = 0.0
+        if unheld and tilt_deg(T_world_bottle) > KNOCKED_OVER_DEG and T_world_bottle[2, 3] < DROP_HEIGHT_M:
+            self.knocked_over = True
+
+    def placed_upright(self, T_world_bottle, pads_touching) -> bool:
+        """The bottle stands upright on the table and no pad touches it (released)."""
+        return (tilt_deg(T_world_bottle) <= UPRIGHT_MAX_DEG and -0.005 <= T_world_bottle[2, 3] <= ON_TABLE_MAX_M
+                and not any(pads_touching))
+
+    def hold_outcome(self) -> str:
+        """"dropped", "knocked_over" or "slipped" when the hold went wrong that way, else ""."""
+        if self.dropped:
+            return "dropped"
+        if self.knocked_over:
+            return "knocked_over"
+        if self.slip_m >= SLIP_SPOILS_M or self.slip_deg >= SLIP_SPOILS_DEG:
+            return "slipped"
+        return ""
+
+    def info(self) -> dict:
+        return {"grasped": self.grasped, "dropped": self.dropped, "knocked_over": self.knocked_over,
+                "slip_m": round(self.slip_m, 5), "slip_deg": round(self.slip_deg, 3)}

@@ -18,10 +18,13 @@ import math
 import numpy as np
 
 from .control import min_jerk_pose_path
+from .drivers import grasp_tcp_in_bottle
 from .errors import PourEnvError
-from .transforms import mat_to_quat, rot_axis, rot_z, yaw_between
+from .transforms import inv_T, make_T, mat_to_quat, rot_axis, rot_z, yaw_between
 
 POUR_ANGLE_RAD = math.radians(125.0)
+#: the full task: the bottle's base is set down 3 mm above the table top, then released
+PLACE_HEIGHT_M = 0.003
 TALL_POUR_ANGLE_RAD = math.radians(135.0)
 
 
@@ -62,24 +65,18 @@ class OracleVariation:
                 "transport_height_m": float(self.transport_height_m), "yaw_deg": math.degrees(self.yaw_rad)}
 
 
-def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | None = None) -> np.ndarray:
-    """Action sequence (T, 7) float32 (bottle pose xyz + wxyz per control step) for the
-    current episode of a robot PourEnv (call after reset); `variation` perturbs it."""
-    env = env.unwrapped
-    var = variation or OracleVariation()
-    if len(var.duration_scale) != N_SEGMENTS or min(var.duration_scale) <= 0:
-        raise PourEnvError(f"OracleVariation.duration_scale needs {N_SEGMENTS} positive factors, "
-                           f"got {var.duration_scale}")
-    dt = dt_s or 1.0 / env.control_hz
+def _oracle_keys(env, var: OracleVariation, T_world_bottle_start, place: bool):
+    """The oracle's bottle key poses [(position m, R)] and segment durations (s), from
+    T_world_bottle_start; with ``place`` the bottle is carried back and set down upright where
+    it stood (the full task) instead of being held in the air beside the cup."""
     bottle, cup = env.bottle_spec, env.cup_spec
-    T0 = env.T_world_bottle_start
-    b0 = T0[:3, 3].copy()
+    b0 = T_world_bottle_start[:3, 3].copy()
     c = env.T_world_cup[:3, 3].copy()
     up = np.array([0.0, 0.0, 1.0])
     d = np.append(c[:2] - b0[:2], 0.0)
     d /= np.linalg.norm(d)
     a = np.cross(up, d)  # tilting about +a moves the bottle top toward the cup
-    hand = -env.T_bottle_tcp[:3, 2]  # from the bottle axis toward the hand (bottle frame)
+    hand = -grasp_tcp_in_bottle(env.robot, env.configuration, bottle)[:3, 2]  # bottle axis -> hand (bottle frame)
     if env.robot.grasp == "side":
         psi = yaw_between(hand, -d)
     else:
@@ -113,9 +110,29 @@ def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | Non
     durations.append(0.8)
     keys.append((base_pre + up * 0.03, Rz))
     durations.append(0.8)
+    if place:  # back over where it stood, then down onto the table, upright
+        keys.append((b0 + up * (lift + 0.03), Rz))
+        durations.append(1.6)
+        keys.append((b0 + up * PLACE_HEIGHT_M, Rz))
+        durations.append(1.0)
     keys.append(keys[-1])
     durations.append(0.6)  # let the grains settle
-    durations = [t * k for t, k in zip(durations, var.duration_scale)]
+    if not place:  # the full task's oracle is not varied
+        durations = [t * k for t, k in zip(durations, var.duration_scale)]
+    return keys, durations
+
+
+def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | None = None) -> np.ndarray:
+    """Action sequence (T, 7) float32 (bottle pose xyz + wxyz per control step) for the
+    current episode of a robot PourEnv of the lifted protocol (call after reset); `variation`
+    perturbs it."""
+    env = env.unwrapped
+    var = variation or OracleVariation()
+    if len(var.duration_scale) != N_SEGMENTS or min(var.duration_scale) <= 0:
+        raise PourEnvError(f"OracleVariation.duration_scale needs {N_SEGMENTS} positive factors, "
+                           f"got {var.duration_scale}")
+    dt = dt_s or 1.0 / env.control_hz
+    keys, durations = _oracle_keys(env, var, env.T_world_bottle_start, place=False)
     ps, Rs = min_jerk_pose_path(keys, durations, dt)
     acts = np.zeros((len(ps) - 1, 7), dtype=np.float32)
     for i in range(1, len(ps)):
@@ -124,9 +141,86 @@ def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | Non
     return acts
 
 
+# ---------------------------------------------------------------------------- the full task
+#: the approach: to a pre-grasp this far back along the approach direction, reached from above
+#: (this high over the bottle's top), then straight in; after the release, straight back out
+PRE_GRASP_BACK_M = 0.12
+PRE_GRASP_CLEAR_TOP_M = 0.05
+#: seconds: home -> above the pre-grasp, -> pre-grasp, -> grasp; closing; opening
+APPROACH_S = (1.5, 1.0, 1.0)
+CLOSE_S = 0.8
+RELEASE_S = 0.6
+RETREAT_S = (1.0, 0.8)
+RETREAT_UP_M = 0.10
+
+
+def tcp_action(T_world_tcp, gripper: float) -> np.ndarray:
+    """The full task's action (8,) float32: the TCP pose (xyz m, quaternion wxyz) and the gripper command."""
+    return np.concatenate([T_world_tcp[:3, 3], mat_to_quat(T_world_tcp[:3, :3]), [gripper]]).astype(np.float32)
+
+
+def approach_path(T_world_tcp_now, T_world_tcp_grasp, bottle_height_m: float, dt_s: float) -> list[np.ndarray]:
+    """TCP poses (4, 4) every dt_s from the hand's pose to the grasp: over the bottle to above the
+    pre-grasp (PRE_GRASP_BACK_M back along the approach, its TCP z axis), down to it, then
+    straight in. ``bottle_height_m``: the top of the bottle above the table (m, world z)."""
+    pre = T_world_tcp_grasp.copy()
+    pre[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_grasp[:3, 2]
+    high = pre.copy()
+    high[2, 3] = max(pre[2, 3], bottle_height_m + PRE_GRASP_CLEAR_TOP_M, T_world_tcp_now[2, 3])
+    keys = [(T[:3, 3], T[:3, :3]) for T in (T_world_tcp_now, high, pre, T_world_tcp_grasp)]
+    ps, Rs = min_jerk_pose_path(keys, list(APPROACH_S), dt_s)
+    return [make_T(R, p) for p, R in zip(ps[1:], Rs[1:])]
+
+
+def retreat_path(T_world_tcp_release, dt_s: float) -> list[np.ndarray]:
+    """TCP poses from the release straight back out along the approach, then up."""
+    back = T_world_tcp_release.copy()
+    back[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_release[:3, 2]
+    up = back.copy()
+    up[2, 3] += RETREAT_UP_M
+    keys = [(T[:3, 3], T[:3, :3]) for T in (T_world_tcp_release, back, up)]
+    ps, Rs = min_jerk_pose_path(keys, list(RETREAT_S), dt_s)
+    return [make_T(R, p) for p, R in zip(ps[1:], Rs[1:])]
+
+
+def run_oracle_full(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5):
+    """The full task's oracle (gym_pour/Pour*Full-v0): grasp the bottle where it stands (the lifted
+    protocol's grasp, from the true pose: it is the oracle), close, read the hand-to-bottle
+    transform the grasp produced, carry the bottle along the oracle pour and back onto the table,
+    release, retreat. Returns the final info dict."""
+    u = env.unwrapped
+    obs, info = env.reset(seed=seed, options=options)
+    dt = 1.0 / u.control_hz
+    T0 = info["T_world_bottle"]
+    Tg = T0 @ grasp_tcp_in_bottle(u.robot, u.configuration, u.bottle_spec)
+    steps = [tcp_action(T, 0.0) for T in approach_path(info["T_world_tcp"], Tg, T0[2, 3] + u.bottle_spec.height_m, dt)]
+    steps += [tcp_action(Tg, 1.0)] * int(round(CLOSE_S / dt))
+    for act in steps:
+        obs, r, terminated, truncated, info = env.step(act)
+        if terminated or truncated or info.get("infeasible"):
+            return info
+    B, H = info["T_world_bottle"], info["T_world_tcp"]
+    X = inv_T(B) @ H  # the TCP in the bottle frame, as the grasp left it
+    keys, durations = _oracle_keys(u, OracleVariation(), B, place=True)
+    ps, Rs = min_jerk_pose_path(keys, durations, dt)
+    steps = [tcp_action(make_T(R, p) @ X, 1.0) for p, R in zip(ps[1:], Rs[1:])]
+    T_release = make_T(Rs[-1], ps[-1]) @ X
+    steps += [tcp_action(T_release, 0.0)] * int(round(RELEASE_S / dt))
+    steps += [tcp_action(T, 0.0) for T in retreat_path(T_release, dt)]
+    steps += [steps[-1]] * extra_steps
+    for act in steps:
+        obs, r, terminated, truncated, info = env.step(act)
+        if terminated or truncated or info.get("infeasible"):
+            break
+    return info
+
+
 def run_oracle(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5):
     """Reset, execute the oracle pour, hold the last pose for `extra_steps`; returns the final
-    info dict (grains, outcome, is_success, infeasible, sim_fault, ...)."""
+    info dict (grains, outcome, is_success, infeasible, sim_fault, ...). The full task's env
+    (protocol "full") runs :func:`run_oracle_full`."""
+    if getattr(env.unwrapped, "full_task", False):
+        return run_oracle_full(env, seed, options, extra_steps)
     obs, info = env.reset(seed=seed, options=options)
     if info.get("infeasible"):
         return info

@@ -59,6 +59,37 @@ GEN3_LIMITS = MotionLimits(0.5, 13.0, 1.2218, 25.0, "Kinova Gen3: Cartesian tran
 
 
 @dataclasses.dataclass(frozen=True)
+class GripperSpec:
+    """A parallel gripper (full task): two fingers sliding along the hand's y axis, coupled
+    (one moves as the other), driven by one force-limited position servo.
+
+    ``stroke_m``: how far each finger's pad face opens from the hand's centre plane (m);
+    ``force_n``: the squeeze of each pad at the force limit (N); ``speed_m_s``: the fastest a
+    finger's commanded opening moves (m/s); ``pad_friction``: sliding friction of the pads
+    (rubber on plastic), with ``source`` saying where the numbers come from.
+    """
+
+    stroke_m: float
+    force_n: float
+    speed_m_s: float
+    source: str
+    pad_friction: float = 1.0
+
+    def as_dict(self) -> dict:
+        return {"stroke_m": self.stroke_m, "force_n": self.force_n, "speed_m_s": self.speed_m_s,
+                "pad_friction": self.pad_friction, "source": self.source}
+
+
+# Franka Hand (Franka "Product manual, Franka Hand"): stroke 80 mm (40 mm per finger),
+# continuous grasping force 70 N, speed 50 mm/s per finger.
+FRANKA_HAND = GripperSpec(0.040, 70.0, 0.05, "Franka Hand: stroke 80 mm, continuous force 70 N, 50 mm/s per finger")
+# Robotiq 2F-85 (Robotiq 2F-85/2F-140 instruction manual): stroke 85 mm, grip force 20-235 N,
+# closing speed 20-150 mm/s; set here to 70 N and 50 mm/s per finger, the Franka Hand's.
+ROBOTIQ_2F85 = GripperSpec(0.0425, 70.0, 0.05, "Robotiq 2F-85: stroke 85 mm; force (20-235 N) and speed "
+                                                 "(20-150 mm/s) set to 70 N, 50 mm/s per finger")
+
+
+@dataclasses.dataclass(frozen=True)
 class ArmDescription:
     """What gym_pour reads from an arm's robot description file (MJCF).
 
@@ -125,6 +156,7 @@ class RobotSpec:
     grasp: str
     motion_limits: MotionLimits  # the TCP's Cartesian limits (control.MotionLimiter)
     joint_speed_limits_rad_s: tuple  # the makers' joint speed limits (control.OperationalSpaceController)
+    gripper: GripperSpec = FRANKA_HAND  # the hand's gripper (the full task's fingers)
     elbow_body: str = "link4"  # the body whose height the start posture prefers high (away from the table)
 
     @property
@@ -169,6 +201,7 @@ GEN3 = RobotSpec(
     # Kinova ros_kortex gen3 description: large actuators (joints 1-4) 1.3963 rad/s = 80 deg/s,
     # small actuators (5-7) 1.2218 rad/s = 70 deg/s
     joint_speed_limits_rad_s=(1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218),
+    gripper=ROBOTIQ_2F85,
 )
 
 # Universal Robots UR5e: "typical TCP speed 1 m/s" (UR5e technical specifications); every joint
@@ -183,6 +216,7 @@ UR5E = RobotSpec(
     grasp="behind",
     motion_limits=UR5E_LIMITS,
     joint_speed_limits_rad_s=(math.pi,) * 6,
+    gripper=ROBOTIQ_2F85,
     elbow_body="link3",  # joint 3 is the UR's elbow
 )
 
@@ -208,6 +242,55 @@ def arm_mjcf_parts(spec: RobotSpec, bottle_body_xml: str, bottle_radius_m: float
     defaults = "".join(ET.tostring(c, encoding="unicode") for c in root.find("default"))
     bodies = "".join(ET.tostring(b, encoding="unicode") for b in root.find("worldbody"))
     return defaults, bodies, ET.tostring(root.find("actuator"), encoding="unicode")
+
+
+#: the finger slide joints' damping (N s/m) and armature (kg): the fingers come to rest within a
+#: few milliseconds without ringing against the bottle
+FINGER_DAMPING_N_S_M = 20.0
+FINGER_ARMATURE_KG = 0.05
+#: the servo reaches its force limit this far (m) from its commanded opening
+GRIPPER_FULL_FORCE_AT_M = 0.01
+#: the pads' contact: torsional friction too (condim 4), so a pinch resists the bottle turning about it
+PAD_CONDIM = 4
+PAD_TORSIONAL_FRICTION_M = 0.02
+
+
+def gripper_mjcf_parts(spec: RobotSpec) -> tuple[str, str, str]:
+    """The arm's MJCF for the full task: (the ``<default>`` classes, the ``robot_base`` body with
+    the pads "finger_left" / "finger_right" turned into finger bodies that slide along the hand's
+    +y / -y axis from 0 (closed) to the stroke (open) (joints of the same names), the
+    ``<actuator>``, ``<tendon>`` and ``<equality>`` elements: the arm's motors, then the servo
+    "gripper" on the tendon "gripper" (the mean finger opening, m) that the joint coupling
+    keeps both fingers on). The bottle is not part of the arm: it stands free in the scene."""
+    g = spec.gripper
+    root = ET.parse(spec.description_path).getroot()
+    hand = root.find(".//body[@name='hand']")
+    for name, sign in (("finger_left", 1), ("finger_right", -1)):
+        pad = hand.find(f"geom[@name='{name}']")
+        if pad is None:
+            raise PourEnvError(f"robot description {spec.description_path}: the hand has no geom {name!r}")
+        hand.remove(pad)
+        x, _, z = pad.get("pos").split()
+        half_thickness = float(pad.get("size").split()[1])
+        pad.set("pos", f"{x} {sign * half_thickness:.6g} {z}")  # its inner face on the joint's origin
+        pad.set("condim", str(PAD_CONDIM))
+        pad.set("friction", f"{g.pad_friction:g} {PAD_TORSIONAL_FRICTION_M:g} 0.0001")
+        body = ET.SubElement(hand, "body", name=name)
+        ET.SubElement(body, "joint", name=name, type="slide", axis=f"0 {sign} 0", range=f"0 {g.stroke_m:g}",
+                      damping=f"{FINGER_DAMPING_N_S_M:g}", armature=f"{FINGER_ARMATURE_KG:g}")
+        body.append(pad)
+    defaults = "".join(ET.tostring(c, encoding="unicode") for c in root.find("default"))
+    bodies = "".join(ET.tostring(b, encoding="unicode") for b in root.find("worldbody"))
+    actuator = root.find("actuator")
+    # the tendon is the mean opening: a tendon force f squeezes each pad with f / 2
+    kp = 2 * g.force_n / GRIPPER_FULL_FORCE_AT_M
+    ET.SubElement(actuator, "general", name="gripper", tendon="gripper", ctrlrange=f"0 {g.stroke_m:g}",
+                  forcerange=f"{-2 * g.force_n:g} {2 * g.force_n:g}", gainprm=f"{kp:g}", biastype="affine", biasprm=f"0 {-kp:g} 0")
+    tendon = ('<tendon><fixed name="gripper"><joint joint="finger_left" coef="0.5"/>'
+              '<joint joint="finger_right" coef="0.5"/></fixed></tendon>')
+    equality = ('<equality><joint name="finger_coupling" joint1="finger_left" joint2="finger_right" '
+                'polycoef="0 1 0 0 0" solref="0.004 1"/></equality>')
+    return defaults, bodies, ET.tostring(actuator, encoding="unicode") + tendon + equality
 
 
 def reach_radius_m(spec: RobotSpec) -> float:

@@ -33,6 +33,13 @@ TIMESTEP_S = 0.002
 CONTACT_SOLREF = "0.004 1"  # time constant 2 steps, the stiffest MuJoCo integrates stably: grains stay out of walls
 CONTACT_SOLIMP = "0.9 0.95 0.001 0.5 2"
 
+# the full task's grasp (MuJoCo's advice for grasping, "Contact"/"Solver" in its documentation):
+# elliptic friction cones, whose frictional constraint is the true circle, and impratio 10, which
+# makes the friction stiffer than the normal force, so a pinched bottle does not creep out of the
+# pads; noslip is off (it costs about a third of the step and was not needed, docs/gym_pour.md)
+GRASP_CONE = "elliptic"
+GRASP_IMPRATIO = 10.0
+
 TABLE_HALF_EXTENT_M = (0.65, 0.75)  # x, y half sizes of the table top
 TABLE_CENTER_XY_M = (0.45, 0.0)
 TABLE_THICKNESS_M = 0.04
@@ -372,7 +379,8 @@ def appearance_spec(name: str) -> Appearance:
 def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, robot_xml: str = "",
               extra_worldbody: str = "", extra: str = "", cup_pos=(0.5, 0.0, 0.0), cup_yaw: float = 0.0,
               robot_defaults: str = "", offscreen=(640, 480), appearance: str = "default",
-              cup_slide_armature_kg: float | None = None, bottle: BottleSpec | None = None) -> str:
+              cup_slide_armature_kg: float | None = None, bottle: BottleSpec | None = None,
+              cone: str = "pyramidal", impratio: float = 1.0) -> str:
     """The full MJCF: physics options, defaults, table, floor, cup, bottle, grains, camera.
 
     The robot (if any) comes first in the worldbody so that its joints are dofs 0..6.
@@ -381,6 +389,8 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
     `appearance`: a name in APPEARANCES (visual only; "plain" is the original scene). Printed
     objects need MjModel.from_xml_string(xml, scene_assets(cup, bottle, appearance)); `bottle`:
     the spec of the bottle in bottle_body or robot_xml, for its label (None: no bottle label).
+    `cone`, `impratio`: MuJoCo's friction cone and impedance ratio (the full task's grasp:
+    "elliptic", 10; GRASP_CONE, GRASP_IMPRATIO).
     `cup_slide_armature_kg`: a movable cup (cup_body_xml; it does not touch the table it is
     driven along), None: the static cup.
     """
@@ -397,7 +407,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
     return f"""
 <mujoco model="gym_pour">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{TIMESTEP_S}" integrator="implicitfast" cone="pyramidal" solver="CG"
+  <option timestep="{TIMESTEP_S}" integrator="implicitfast" cone="{cone}" impratio="{impratio:g}" solver="CG"
           tolerance="1e-6" iterations="50"/>
   <size memory="64M"/>
   <visual><global offwidth="{offscreen[0]}" offheight="{offscreen[1]}"/><quality shadowsize="0" offsamples="0"/>

@@ -59,16 +59,33 @@ def environment_state(T_world_bottle, T_world_cup) -> np.ndarray:
     return np.concatenate(poses).astype(np.float32)
 
 
-def action_space(action_frame: str) -> Box:
+def action_space(action_frame: str, gripper: bool = False) -> Box:
     """Box (7,) float32: position (m) + quaternion wxyz; "relative": a displacement, whose
-    extent is the workspace's either way."""
+    extent is the workspace's either way. gripper (the full task): (8,), the gripper command
+    in [0, 1] (0 open, 1 closed) last."""
     if action_frame == "relative":
         span = WORKSPACE_HIGH_M - WORKSPACE_LOW_M
         low, high = -span, span
     else:
         low, high = WORKSPACE_LOW_M, WORKSPACE_HIGH_M
-    return Box(np.concatenate([low, [-1] * 4]).astype(np.float32),
-               np.concatenate([high, [1] * 4]).astype(np.float32), dtype=np.float32)
+    extra_lo, extra_hi = ([0.0], [1.0]) if gripper else ([], [])
+    return Box(np.concatenate([low, [-1] * 4, extra_lo]).astype(np.float32),
+               np.concatenate([high, [1] * 4, extra_hi]).astype(np.float32), dtype=np.float32)
+
+
+def decode_tcp_action(action, action_frame: str, strict_quaternion: bool, T_world_tcp_first):
+    """The full task's action (8,): (TCP target position (3,) m clipped to the workspace, unit
+    quaternion wxyz (4,), clipped?, gripper command in [0, 1]). "relative": the pose is the
+    TCP's displacement since T_world_tcp_first (target = D @ T_world_tcp_first)."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (8,):
+        raise PourEnvError(f"the full task's action must have shape (8,) = the TCP's x, y, z (m, world) + quaternion "
+                           f"w, x, y, z + the gripper command (0 open .. 1 closed); got shape {a.shape}. A 7-value "
+                           f"bottle pose is the lifted protocol's action (gym_pour/PourFranka-v0)")
+    if not np.isfinite(a[7]):
+        raise PourEnvError(f"the gripper command (action[7]) must be finite; got {a[7]}")
+    pos, quat, clipped = decode_action(a[:7], action_frame, strict_quaternion, T_world_tcp_first)
+    return pos, quat, clipped, float(np.clip(a[7], 0.0, 1.0))
 
 
 def decode_action(action, action_frame: str, strict_quaternion: bool, T_world_bottle_first):

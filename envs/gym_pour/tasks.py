@@ -20,6 +20,14 @@ DEFAULT_EPISODE_STEPS = 150
 HUMAN_EPISODE_STEPS = 120
 
 
+# the full task (Pour*Full-v0): reach, grasp and close (about 4 s), the particle policy's pick, pour and place
+# (each planned stage at least T = 100 steps: 30 s or more), set down, release, retreat (about 4 s)
+FULL_EPISODE_STEPS = 420
+#: "full": grasp the bottle from the table, pour, put it back (Pour*Full-v0); "lifted": the bottle starts
+#: in the hand (the thesis' protocol, 5.2; Pour*-v0)
+PROTOCOLS = ("full", "lifted")
+
+
 @dataclasses.dataclass(frozen=True)
 class Task:
     """A registered env: `name` (e.g. "PourFranka-v0"), `robot` (None: the human
@@ -28,6 +36,7 @@ class Task:
     name: str
     robot: str | None
     max_episode_steps: int
+    protocol: str = "lifted"
 
     @property
     def env_id(self) -> str:
@@ -37,14 +46,17 @@ class Task:
 TASKS = (Task("PourFranka-v0", "franka", DEFAULT_EPISODE_STEPS),
          Task("PourKinova-v0", "kinova", DEFAULT_EPISODE_STEPS),
          Task("PourUR5e-v0", "ur5e", DEFAULT_EPISODE_STEPS),
+         Task("PourFrankaFull-v0", "franka", FULL_EPISODE_STEPS, "full"),
+         Task("PourKinovaFull-v0", "kinova", FULL_EPISODE_STEPS, "full"),
+         Task("PourUR5eFull-v0", "ur5e", FULL_EPISODE_STEPS, "full"),
          Task("PourHuman-v0", None, HUMAN_EPISODE_STEPS))
 ENV_IDS = tuple(t.env_id for t in TASKS)
 
 
-def task_for(robot) -> Task:
-    """The task of an agent: None (human), "franka", "kinova" or "ur5e"."""
+def task_for(robot, protocol: str = "lifted") -> Task:
+    """The task of an agent: None (human), "franka", "kinova" or "ur5e", and a protocol (PROTOCOLS)."""
     for t in TASKS:
-        if t.robot == robot:
+        if t.robot == robot and (robot is None or t.protocol == protocol):
             return t
     valid = ", ".join(repr(t.robot) for t in TASKS if t.robot)
     raise PourEnvError(f"unknown robot {robot!r}; valid: None (human), {valid}")
@@ -53,8 +65,9 @@ def task_for(robot) -> Task:
 def register_tasks():
     """Register the TASKS with gymnasium (entry point gym_pour.env:PourEnv)."""
     for t in TASKS:
+        kwargs = {"robot": t.robot} if t.protocol == "lifted" else {"robot": t.robot, "protocol": t.protocol}
         register(id=t.env_id, entry_point="gym_pour.env:PourEnv", max_episode_steps=t.max_episode_steps,
-                 kwargs={"robot": t.robot})
+                 kwargs=kwargs)
 
 
 # ---------------------------------------------------------------------------- checking values

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..evaluation.protocol import ARMS, EPISODE_STEPS, START_LIFT_M
+from ..evaluation.protocol import ARMS, EPISODE_STEPS, FULL_EPISODE_STEPS, PROTOCOLS, START_LIFT_M
 
 
 def parse_policy_overrides(items) -> dict:
@@ -46,7 +46,8 @@ def _grid_eval(args) -> int:
     from ..lerobot_env import perturbation_kwargs
 
     perturbations = perturbation_kwargs(args.cup_shift, args.grasp_slip, args.first_frame_noise)
-    cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, configurations=args.configurations,
+    cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, protocol=args.protocol,
+                         configurations=args.configurations,
                          trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
                          episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
@@ -123,6 +124,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="checkpoint folder (.../pretrained_model): the particle policy or a LeRobot visual policy "
                         "trained on record-robot-demos data (e.g. diffusion)")
     p.add_argument("--robot", choices=ARMS, default="franka")
+    p.add_argument("--protocol", choices=PROTOCOLS, default="full",
+                   help="full: the arm grasps the bottle from the table, pours and puts it back (gym_pour's Pour*Full-v0); "
+                        "lifted: the bottle starts in the hand, --start-lift up (the thesis' protocol, Pour*-v0)")
     p.add_argument("--configurations", nargs="*", default=None, help="e.g. A1->C1 A2->C2 (default: all 24)")
     p.add_argument("--trials", type=int, default=4, help="seeded trials per configuration (thesis: 4)")
     p.add_argument("--seed", type=int, default=0)
@@ -134,7 +138,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "rendered RGB-D frames (default when the policy replans) or each frame's segmentation buffer")
     p.add_argument("--appearance", default="default",
                    help="scene look: default | table_dark | table_texture | background | lighting")
-    p.add_argument("--episode-length", type=int, default=EPISODE_STEPS, help="control steps (10 Hz) per trial")
+    p.add_argument("--episode-length", type=int, default=None,
+                   help=f"control steps (10 Hz) per trial (default: {FULL_EPISODE_STEPS} full, {EPISODE_STEPS} lifted)")
     p.add_argument("--full-episodes", action="store_true",
                    help="run every trial for --episode-length steps (default: a trial ends once the policy's plan is "
                         "executed and the grains stayed settled for 1 s; the record's when_settled then says what "

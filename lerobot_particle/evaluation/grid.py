@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import EvaluationError
-from .protocol import ARMS, EPISODE_STEPS, START_LIFT_M
+from .protocol import ARMS, EPISODE_STEPS, FULL_EPISODE_STEPS, PROTOCOLS, START_LIFT_M
 from .report import table_5_3, write_report
 from .runner import TIMING_FIELDS, RunSpec, TrialTask, run_trials
 from .seeds import trial_seed
@@ -28,14 +28,17 @@ from .trial import SETTLED_STEPS_TO_END, apply_policy_overrides, env_kwargs_for_
 class GridEvalConfig:
     policy_path: str
     robot: str = "franka"  # franka | kinova | ur5e
+    # "full": grasp the bottle from the table, pour, put it back (gym_pour's Pour*Full-v0); "lifted": the
+    # bottle starts in the hand, start_lift_m up (the thesis' protocol, Pour*-v0)
+    protocol: str = "full"
     configurations: list[str] | None = None  # default: all 24
     trials: int = 4
     seed: int = 0
     cup: str = "original"
     bottle: str = "original"
     n_grains: int = 60
-    episode_length: int = EPISODE_STEPS
-    start_lift_m: float = START_LIFT_M
+    episode_length: int | None = None  # None: the protocol's (EPISODE_STEPS lifted, FULL_EPISODE_STEPS full)
+    start_lift_m: float = START_LIFT_M  # the lifted protocol's
     feasibility_filter: bool = True  # particle policy: plan with the arm's kinematics (feasibility_arm = robot)
     appearance: str = "default"  # gym_pour scene look (table, background, lighting variants)
     policy_overrides: dict = field(default_factory=dict)  # e.g. {"use_rotation_correction": False}
@@ -56,13 +59,23 @@ class GridEvalConfig:
     perception: str | None = None
 
 
-def env_id(robot: str) -> str:
-    """The gym_pour env id of an arm of :data:`~.protocol.ARMS` (``gym_pour/PourFranka-v0``, ...)."""
+def env_id(robot: str, protocol: str = "lifted") -> str:
+    """The gym_pour env id of an arm of :data:`~.protocol.ARMS` and a protocol (``gym_pour/PourFrankaFull-v0``
+    for the full task, ``gym_pour/PourFranka-v0`` for the lifted one, ...)."""
     if robot not in ARMS:
         raise EvaluationError(f"robot {robot!r}: expected one of {list(ARMS)}")
+    if protocol not in PROTOCOLS:
+        raise EvaluationError(f"protocol {protocol!r}: expected one of {list(PROTOCOLS)}")
     from gym_pour.tasks import task_for
 
-    return task_for(robot).env_id
+    return task_for(robot, protocol).env_id
+
+
+def episode_steps(protocol: str, episode_length: int | None) -> int:
+    """A trial's control steps: ``episode_length``, or the protocol's default."""
+    if episode_length is not None:
+        return episode_length
+    return FULL_EPISODE_STEPS if protocol == "full" else EPISODE_STEPS
 
 
 def _positive_int(what: str, value, *, allow_none: bool = False) -> None:
@@ -132,7 +145,7 @@ def check_grid_config(cfg: GridEvalConfig) -> list[str]:
     """Every option checked before the policy is loaded; returns the canonical configurations."""
     env_id(cfg.robot)
     check_run_options(trials=cfg.trials, workers=cfg.workers, ray_address=cfg.ray_address)
-    _positive_int("episode length", cfg.episode_length)
+    _positive_int("episode length", cfg.episode_length, allow_none=True)
     _positive_int("torch threads", cfg.torch_threads)
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int):
         raise EvaluationError(f"seed must be an integer, got {cfg.seed!r}")
@@ -211,6 +224,10 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     is_particle = config.type == "particle"
     if cfg.feasibility_filter and is_particle:
         overrides.setdefault("feasibility_arm", cfg.robot)
+    if is_particle:
+        overrides.setdefault("protocol", cfg.protocol)
+    full = cfg.protocol == "full"
+    steps = episode_steps(cfg.protocol, cfg.episode_length)
     config = apply_policy_overrides(config, overrides)  # a bad override fails here, before any worker starts
     env_kwargs = env_kwargs_for_policy(config)
     perception = resolve_perception(cfg.perception, config)
@@ -218,9 +235,10 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
         from .tracked_observation import TRACKER_IMAGE_HW
 
         env_kwargs["image_size"] = TRACKER_IMAGE_HW
-    spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device, env_id=env_id(cfg.robot),
+    spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device,
+                   env_id=env_id(cfg.robot, cfg.protocol),
                    env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains,
-                               "max_episode_steps": cfg.episode_length, "start_lift_m": cfg.start_lift_m,
+                               "max_episode_steps": steps, **({} if full else {"start_lift_m": cfg.start_lift_m}),
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
                                **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m})},
                    torch_threads=cfg.torch_threads, stop_when_settled=cfg.stop_when_settled, perception=perception)
@@ -239,13 +257,15 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
             bar.close()
     meta = {**provenance(cfg.seed), "robot": cfg.robot, **policy_source(cfg.policy_path, output_dir), "trials_per_cell": cfg.trials,
             "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
-            "start_lift_m": cfg.start_lift_m, "appearance": cfg.appearance, "perturbations": cfg.perturbations,
+            "protocol": cfg.protocol, "env_id": env_id(cfg.robot, cfg.protocol),
+            "start_lift_m": 0.0 if full else cfg.start_lift_m, "appearance": cfg.appearance,
+            "perturbations": cfg.perturbations,
             **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),
             "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",
             "torch_threads": cfg.torch_threads, "execution": execution, "perception": perception,
-            "episode_length": cfg.episode_length,
+            "episode_length": steps,
             "stop_when_settled": {"settled_steps": SETTLED_STEPS_TO_END} if cfg.stop_when_settled else False,
             "wall_s": time.perf_counter() - t0,
             "title": f"{config.type} on {cfg.robot}: success per configuration ({cfg.cup} cup, "

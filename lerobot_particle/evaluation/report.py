@@ -15,6 +15,8 @@ from pathlib import Path
 from .stats import format_rate, wilson_interval
 
 OUTCOMES = ("perfect", "near", "fail", "none")
+#: the full task's failed pours that the hold explains (gym_pour.grading.HOLD_OUTCOMES): executed, failed
+HOLD_OUTCOMES = ("dropped", "knocked_over", "slipped")
 NOT_EXECUTED = ("infeasible", "sim_fault")
 POSITIONS = ("A1", "B1", "C1", "A2", "B2", "C2")
 
@@ -29,8 +31,16 @@ def summarize(trials: list[dict]) -> dict:
     also over all trials (not executed ones count as failures). Each rate has its 95 % Wilson
     interval ``*_ci95`` = [low, high] (NaN where there are no trials to count)."""
     counts = Counter(t["outcome"] for t in trials)
-    valid = sum(counts[o] for o in OUTCOMES)
+    valid = sum(counts[o] for o in OUTCOMES + HOLD_OUTCOMES)
     success = counts["perfect"] + counts["near"]
+    full = [t for t in trials if "placed_upright" in t]  # the full task's trials
+    placed = sum(1 for t in full if t["placed_upright"] and t["outcome"] in ("perfect", "near"))
+    task = sum(1 for t in full if t.get("task_success"))
+    extra = {} if not full else {
+        "placed_upright_of_successes": placed, "placed_upright_rate": placed / success if success else float("nan"),
+        "placed_upright_ci95": list(wilson_interval(placed, success)),
+        "task_success": task, "task_success_rate_all_trials": task / len(full),
+        "task_success_all_trials_ci95": list(wilson_interval(task, len(full)))}
     return {
         "trials": len(trials),
         "valid_trials": valid,
@@ -44,7 +54,8 @@ def summarize(trials: list[dict]) -> dict:
         "near_rate": counts["near"] / valid if valid else float("nan"),
         "success_rate_all_trials": success / len(trials) if trials else float("nan"),
         "success_all_trials_ci95": list(wilson_interval(success, len(trials))),
-        "counts": {o: counts[o] for o in OUTCOMES + NOT_EXECUTED},
+        "counts": {o: counts[o] for o in OUTCOMES + (HOLD_OUTCOMES if full else ()) + NOT_EXECUTED},
+        **extra,
     }
 
 

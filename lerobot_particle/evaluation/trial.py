@@ -100,6 +100,8 @@ def env_kwargs_for_policy(config) -> dict:
     from lerobot.utils.constants import OBS_ENV_STATE
 
     if getattr(config, "type", None) == "particle":
+        if getattr(config, "protocol", "lifted") == "full":  # TCP + gripper actions, a fresh frame after the grasp
+            return {"action_frame": "world", "obs_every": 1}
         replan_hz = getattr(config, "replan_hz", 0.0)
         return {"action_frame": "relative",
                 "obs_every": max(1, round(config.control_hz / replan_hz)) if replan_hz > 0 else 0}
@@ -214,6 +216,8 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
         **({"pour_geometry": info["pour_geometry"]} if "pour_geometry" in info else {}),
         **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),
+        # the full task: the hold (gym_pour's GraspMonitor), the bottle put back, the whole task's success
+        **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}
                               for name, p in info["perturbations"].items()}} if "perturbations" in info else {}),

@@ -211,6 +211,18 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
     # the table. Off by default: with the bottle starting in the hand the pour alone does better.
     plan_chains: dict = field(default_factory=dict)
+    # What the policy executes. "lifted" (the thesis' protocol, 5.2): the bottle starts in the hand
+    # and the actions (7,) move it (gym_pour's Pour*-v0). "full": grasp the bottle where it stands
+    # (planning/grasp.py), close, plan pick, pour and place from the observation after closing and
+    # execute them through the hand's measured pose, set it down, release, back out; the actions
+    # (8,) are the TCP's world pose and the gripper command (gym_pour's Pour*Full-v0).
+    # Default "lifted"; an env whose action is the full task's (8,) switches it to "full" (validate_features).
+    protocol: str = "lifted"
+    # the full task's approach: "side" (from the side away from the cup) or "behind" (from the
+    # robot's base); None: the feasibility arm's (planning.grasp.GRASP_STYLES)
+    grasp_style: str | None = None
+    # the table top's height in the world frame (m): where the bottle stands and is set down
+    table_z_m: float = 0.0
     # Closed loop (beyond the thesis; planning/closed_loop.py): replan_hz > 0 re-reads the
     # observation at this rate while the plan runs and servos it on the cup's and the bottle's
     # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
@@ -259,6 +271,13 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     def check_values(self) -> None:
         """Normalise the tuple fields and refuse inconsistent values (:class:`ParticlePolicyError`)."""
         self.action_labels = tuple(self.action_labels)
+        if self.protocol not in ("full", "lifted"):
+            raise ParticlePolicyError(f"protocol={self.protocol!r}: expected 'full' (grasp, pour, put back: 8-value TCP + "
+                                      f"gripper actions) or 'lifted' (the bottle starts in the hand: 7-value actions)")
+        if self.grasp_style not in (None, "side", "behind"):
+            raise ParticlePolicyError(f"grasp_style={self.grasp_style!r}: expected 'side', 'behind' or null (the arm's)")
+        if self.protocol == "full" and not all(label in self.action_labels for label in ("pick", "pour", "place")):
+            raise ParticlePolicyError(f"protocol='full' plans pick, pour and place; the policy's labels are {self.action_labels}")
         self.plan_chains = {str(k): tuple(v) for k, v in dict(self.plan_chains).items()}
         for key, chain in self.plan_chains.items():
             unknown = [label for label in (key, *chain) if label not in self.action_labels]
@@ -404,7 +423,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
         action = (self.output_features or {}).get("action")
         # In lerobot-eval the env's (7,) pose action replaces the dataset's, and the env's
         # clouds may have any number of points >= 3 (the policy resamples them to N).
-        env_side = action is not None and tuple(action.shape) == (7,)
+        env_side = action is not None and tuple(action.shape) in ((7,), (8,))
+        if env_side:  # the env's action says which protocol it runs: (8,) TCP + gripper is the full task
+            self.protocol = "full" if tuple(action.shape) == (8,) else "lifted"
         track_shape = None if env_side or action is None else self._track_shape(tuple(action.shape))
         if track_shape is not None and self.pretrained_path is None:
             horizon, n_particles = track_shape
@@ -434,7 +455,7 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
                                           f"{self.n_particles}, or train a new policy on it")
         track = (self.horizon, self.n_particles, 3)
         flat = (self.horizon * self.n_particles * 3,)
-        if action is not None and action.type is FeatureType.ACTION and tuple(action.shape) not in (track, flat, (7,)):
+        if action is not None and action.type is FeatureType.ACTION and tuple(action.shape) not in (track, flat, (7,), (8,)):
             raise ParticlePolicyError(
                 f"output feature 'action': expected {flat} or {track} (a prepared particle dataset's track, stored "
                 f"flat or not) or (7,) (an env pose), got {tuple(action.shape)}")

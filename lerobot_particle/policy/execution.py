@@ -15,6 +15,7 @@ import torch
 from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
+from ..geometry.transforms import pose_from_position_quaternion
 from ..planning import ArmState, PlanResult, load_arm
 from ..planning.closed_loop import PlanServo, ServoConfig
 from .configuration_particle import ParticleDiffusionConfig
@@ -151,3 +152,143 @@ class PlanExecution:
         servo_config = ServoConfig(correct_slip=self.config.servo_correct_slip)
         return [PlanServo(plan.actions, cup, bottle, tool, servo_config, start_displacement=start)
                 for plan, cup, bottle, tool, start in zip(self._last_plans(), target, moving, tools, starts)]
+
+
+#: the full task's plan: the thesis' three action labels, executed in turn
+FULL_TASK_CHAIN = ("pick", "pour", "place")
+#: seconds from the plan's last frame to the set-down pose
+SET_DOWN_S = 1.0
+
+
+def _tcp_actions(poses: np.ndarray, gripper: float) -> np.ndarray:
+    """(K, 8) actions: TCP poses (K, 4, 4) as xyz + quaternion wxyz, then the gripper command."""
+    from ..geometry.transforms import matrix_to_quaternion_wxyz
+
+    P = np.asarray(poses, dtype=np.float64)
+    out = np.empty((len(P), 8), dtype=np.float32)
+    out[:, :3] = P[:, :3, 3]
+    out[:, 3:7] = matrix_to_quaternion_wxyz(P[:, :3, :3])
+    out[:, 7] = gripper
+    return out
+
+
+class FullTaskExecution:
+    """The full task (``protocol="full"``, gym_pour's Pour*Full-v0): per scene, from the first
+    observation a grasp chosen from the bottle's cloud (:func:`~lerobot_particle.planning.grasp.choose_grasp`),
+    the approach, the gripper closing; then, from the observation after closing, the plan of
+    pick, pour and place (:data:`FULL_TASK_CHAIN`), executed by the hand as the plan's
+    displacements D_t of the bottle applied to the hand's pose measured after closing
+    (TCP_t = D_t · TCP_closed: the grasp that the closing produced, not the one that was aimed
+    at), the bottle set down upright on the table, released, and the hand backed out.
+
+    Actions (B, 8): the TCP's world pose (xyz m, quaternion wxyz) and the gripper command
+    (0 open, 1 closed)."""
+
+    def __init__(self, config: ParticleDiffusionConfig, plan_chunk: Callable[..., Tensor],
+                 last_plans: Callable[[], list[PlanResult] | None]):
+        self.config = config
+        self._plan_chunk = plan_chunk
+        self._last_plans = last_plans
+        self.queues: list[list[np.ndarray]] | None = None  # per scene: the actions still to send
+        self.stage = "grasp"  # "grasp" (approach and close), then "task" (the plan, set-down, release, retreat)
+        self.grasps: list = []  # planning.grasp.GraspChoice per scene
+        self.T_closed: list[np.ndarray] = []  # the hand's pose when the plan was made, per scene
+        self.calls = 0
+        self.servos = None  # the closed loop's (not used by the full task)
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.config.control_hz
+
+    def _state(self, batch) -> np.ndarray:
+        state = batch.get(OBS_STATE)
+        if state is None:
+            raise ParticlePolicyError(f"protocol='full' needs the robot state ({OBS_STATE}: tool xyz, quaternion wxyz, "
+                                      f"the joint angles, the gripper opening); the batch has none")
+        return as_numpy(state).reshape(-1, as_numpy(state).shape[-1]).astype(np.float64)
+
+    def _reachable(self, q: np.ndarray, T_tool: np.ndarray):
+        """The arm's IK check of an approach path (None without ``feasibility_arm``)."""
+        cfg = self.config
+        if not cfg.feasibility_arm:
+            return None
+        from ..planning.feasibility import tool_offset_from_observation, track_ik
+        from ..planning.grasp import GRASP_FLOOR_CLEARANCE_M
+
+        arm = load_arm(cfg.feasibility_arm, cfg.feasibility_tool_frame)
+        q = q[:arm.n_joints]
+        T_frame_tool = tool_offset_from_observation(arm, q, T_tool)
+
+        def reachable(path: np.ndarray) -> bool:
+            ik = track_ik(arm, path[None, ::2], q, T_frame_tool, floor_clearance_m=GRASP_FLOOR_CLEARANCE_M)
+            return bool(ik.feasible[0])
+        return reachable
+
+    def _start(self, batch):
+        from ..planning import grasp as g
+
+        cfg = self.config
+        moving = as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key))
+        target = as_numpy(as_cloud_batch(batch[cfg.target_key], cfg.target_key))
+        state = self._state(batch)
+        style = cfg.grasp_style or g.GRASP_STYLES.get(cfg.feasibility_arm or "", "side")
+        self.queues, self.grasps = [], []
+        close_steps = max(1, round(g.CLOSE_S / self.dt_s))
+        for b in range(len(moving)):
+            arm = ArmState.from_observation_state(state[b, :7])
+            bottle = g.standing_bottle(moving[b], cfg.table_z_m)
+            choice = g.choose_grasp(bottle, target[b], style, self.dt_s, arm.T_base_tool,
+                                    self._reachable(state[b, 7:], arm.T_base_tool))
+            self.grasps.append(choice)
+            acts = [_tcp_actions(choice.approach, 0.0), _tcp_actions(choice.T_world_tcp[None], 1.0).repeat(close_steps, 0)]
+            self.queues.append(list(np.concatenate(acts)))
+
+    def _plan_task(self, batch, **plan_kwargs):
+        from ..planning import grasp as g
+
+        cfg = self.config
+        state = self._state(batch)
+        n = load_arm(cfg.feasibility_arm, cfg.feasibility_tool_frame).n_joints if cfg.feasibility_arm else None
+        plan_batch = dict(batch)
+        if n is not None:  # the planner's arm state: tool pose and joints, without the gripper opening
+            plan_batch[OBS_STATE] = torch.as_tensor(state[:, :7 + n], dtype=torch.float32)
+        actions = self._plan_chunk(plan_batch, chain=FULL_TASK_CHAIN, **plan_kwargs)  # (B, K, 7) displacements
+        moving = as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key))
+        self.T_closed = []
+        for b, D7 in enumerate(as_numpy(actions)):
+            H = ArmState.from_observation_state(state[b, :7]).T_base_tool
+            self.T_closed.append(H)
+            D = np.stack([pose_from_position_quaternion(a[:3], a[3:7]) for a in D7])
+            hand = D @ H  # TCP_t = D_t · TCP_closed
+            bottle = g.standing_bottle(moving[b], cfg.table_z_m)  # where it stands now, in the hand
+            B0 = np.eye(4)
+            B0[:3, 3] = bottle.base_m
+            down = g.set_down_pose(D[-1] @ B0, cfg.table_z_m)
+            H_down = down @ np.linalg.inv(B0) @ H
+            set_down = g.min_jerk_path([hand[-1], H_down], [SET_DOWN_S], self.dt_s)
+            release = np.repeat(H_down[None], max(1, round(g.RELEASE_S / self.dt_s)), axis=0)
+            retreat = g.retreat_path(H_down, self.dt_s)
+            acts = [_tcp_actions(hand[1:], 1.0), _tcp_actions(set_down, 1.0), _tcp_actions(release, 0.0),
+                    _tcp_actions(retreat, 0.0)]
+            self.queues[b] = list(np.concatenate(acts))
+        self.stage = "task"
+
+    def next_action(self, batch, **plan_kwargs) -> Tensor:
+        """The next step's action (B, 8)."""
+        self.calls += 1
+        if self.queues is None:
+            self._start(batch)
+        if self.stage == "grasp" and all(len(q) == 0 for q in self.queues):
+            self._plan_task(batch, **plan_kwargs)
+        out = []
+        for b, q in enumerate(self.queues):
+            if q:
+                self._last = getattr(self, "_last", {})
+                self._last[b] = q.pop(0)
+            out.append(self._last[b])
+        return torch.as_tensor(np.stack(out))
+
+    @property
+    def finished(self) -> bool:
+        """Whether every scene's task was commanded to its end (the hand backed out)."""
+        return self.stage == "task" and self.queues is not None and all(len(q) == 0 for q in self.queues)

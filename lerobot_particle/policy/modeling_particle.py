@@ -37,7 +37,7 @@ from . import augmentation as aug
 from . import rigid_motion, time_knots
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
-from .execution import PlanExecution, arm_states, as_cloud_batch
+from .execution import FullTaskExecution, PlanExecution, arm_states, as_cloud_batch
 from .statistics import ParticleStatistics, as_numpy
 from .unet1d import ConditionalUnet1D
 
@@ -160,7 +160,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
     def reset(self):
         """Forget the plan; the next ``select_action`` plans again. Call on ``env.reset()``."""
         self.last_plans: list[PlanResult] | None = None
-        self._execution = PlanExecution(self.config, self.predict_action_chunk, lambda: self.last_plans)
+        cls = FullTaskExecution if self.config.protocol == "full" else PlanExecution
+        self._execution = cls(self.config, self.predict_action_chunk, lambda: self.last_plans)
 
     @property
     def servos(self):
@@ -263,14 +264,15 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None,
-             generator: torch.Generator | None = None, robot_state=None) -> list[PlanResult]:
+             generator: torch.Generator | None = None, robot_state=None, chain=None) -> list[PlanResult]:
         """Plan for B scenes from world-frame clouds (B, n, 3) and task labels (one
         :class:`~lerobot_particle.planning.PlanResult` each).
 
         A label in ``config.plan_chains`` is planned as its chain of labels (e.g. pick, then
         pour from the pick's predicted end). ``robot_state`` (B, 7 + n) (``observation.state``:
         tool xyz, quaternion wxyz, the n joint angles) enables the feasibility filter when
-        ``config.feasibility_arm`` is set.
+        ``config.feasibility_arm`` is set. ``chain``: the labels to plan in turn for every
+        scene, whatever its task (the full task's pick, pour, place).
         """
         cfg = self.config
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
@@ -287,8 +289,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         plans = []
         for b in range(len(moving)):
             label = cfg.action_labels[cfg.label_index(tasks[b])]
-            chain = dict(cfg.plan_chains).get(label, (label,))
-            plans.append(planner.plan_chain(chain, moving[b], target[b], sample, self.feature_stats, arms[b]))
+            labels = tuple(chain) if chain else dict(cfg.plan_chains).get(label, (label,))
+            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, self.feature_stats, arms[b]))
         return plans
 
     @torch.no_grad()
@@ -302,7 +304,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         tasks = batch.get(TASK)
         if tasks is None:
             raise ParticlePolicyError(f"batch has no {TASK!r}; give the action label ({cfg.action_labels})")
-        plans = self.plan(moving, target, tasks, generator=kwargs.get("generator"), robot_state=batch.get(OBS_STATE))
+        plans = self.plan(moving, target, tasks, generator=kwargs.get("generator"), robot_state=batch.get(OBS_STATE),
+                          chain=kwargs.get("chain"))
         self.last_plans = plans
         # retimed plans differ in length: hold each one's final pose up to the longest
         longest = max(len(p.actions) for p in plans)

@@ -27,9 +27,9 @@ def test_spaces_check_env_and_conventions(env_id):
     assert obs in space
     assert obs["particles.bottle"].shape == (64, 3) and obs["particles.bottle"].dtype == np.float32
     assert obs["pixels"].dtype == np.uint8 and obs["pixels"].shape == (120, 160, 3)
-    n_joints = 7 if u.robot is None else u.robot.n_joints  # the human: 7 zeros
+    n_joints = 7 if u.robot is None else u.robot.n_joints + int(u.full_task)  # the human: 7 zeros; + the gripper
     assert obs["agent_pos"].shape == (7 + n_joints,) and obs["agent_pos"].dtype == np.float32
-    assert env.action_space.shape == (7,) and env.action_space.dtype == np.float32
+    assert env.action_space.shape == ((8,) if u.full_task else (7,)) and env.action_space.dtype == np.float32
     assert u.task == env_id.split("/")[1] and isinstance(u.task_description, str)
     assert u.metadata["render_fps"] == 10
     frame = env.render()
@@ -40,7 +40,7 @@ def test_spaces_check_env_and_conventions(env_id):
     cam = u.camera_info()
     assert cam["K"].shape == (3, 3) and cam["T_world_cam"].shape == (4, 4) and cam["distortion"].shape == (5,)
     assert info["grains"]["in_bottle"] == 8 and info["outcome"] == "none" and not info["is_success"]
-    obs, r, term, trunc, info = env.step(u.bottle_pose())
+    obs, r, term, trunc, info = env.step(u.hold_action())
     assert obs in space
     env.close()
 

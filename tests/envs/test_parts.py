@@ -19,9 +19,12 @@ def test_task_table_is_what_gymnasium_registered():
     assert tuple(t.env_id for t in tasks.TASKS) == gym_pour.ENV_IDS
     for t in tasks.TASKS:
         spec = gym.spec(t.env_id)
-        assert spec.max_episode_steps == t.max_episode_steps and spec.kwargs == {"robot": t.robot}
+        protocol = {} if t.protocol == "lifted" else {"protocol": t.protocol}
+        assert spec.max_episode_steps == t.max_episode_steps and spec.kwargs == {"robot": t.robot, **protocol}
     assert gym.spec("gym_pour/PourFranka-v0").max_episode_steps == gym_pour.DEFAULT_EPISODE_STEPS == 150
     assert tasks.task_for("kinova").name == "PourKinova-v0" and tasks.task_for(None).name == "PourHuman-v0"
+    assert tasks.task_for("ur5e", "full").name == "PourUR5eFull-v0"
+    assert gym.spec("gym_pour/PourFrankaFull-v0").max_episode_steps == tasks.FULL_EPISODE_STEPS
     with pytest.raises(PourEnvError, match="unknown robot 'ur5'"):
         tasks.task_for("ur5")
 

@@ -16,6 +16,7 @@ from gym_pour.env import PourEnv
 # (argument, bad value, a regex the message must match beyond the argument's name)
 BAD_KWARGS = [
     ("robot", "ur5", "valid"), ("robot", 3, "valid"), ("robot", True, "valid"),
+    ("protocol", "grasp", "'full'"), ("protocol", None, "'lifted'"),
     ("cup", "mug", "white"), ("cup", 3, "white"), ("cup", ["white"], "white"), ("cup", None, "white"),
     ("bottle", "jar", "tall"), ("bottle", 1.0, "tall"),
     ("configuration", "A1->A2", "A1->B1"), ("configuration", 24, "0..23"), ("configuration", -1, "0..23"),

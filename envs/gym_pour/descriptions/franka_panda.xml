@@ -11,8 +11,9 @@
   Hand: frame turned -pi/4 about the flange z axis; "tcp" = grasp centre 0.1034 m along it.
   Links are capsules between joint origins (+ a housing along each axis), masses approximate the
   maker's data; class "arm" geoms touch the scene and grains, not each other.
-  finger_left / finger_right: their y is set by gym_pour to +-(bottle radius + 9 mm) for the bottle
-  it holds (the values here: the original bottle); the held bottle becomes a child body of "hand".
+  finger_left / finger_right: the pads. In gym_pour's full task they become the Franka Hand's two
+  sliding fingers (robots.GripperSpec); in the lifted protocol their y is set to +-(bottle radius
+  + 9 mm) and the held bottle becomes a child body of "hand".
   Keyframe "home": a comfortable posture (seeds the start-posture IK).
   Numbers are written as the rows evaluate (e.g. d cos(pi/2) = 1.9e-17, quaternions to 9 digits), so
   that the arm compiles bit-identical to the one every published result was measured with.

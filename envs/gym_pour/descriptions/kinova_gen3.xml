@@ -10,8 +10,10 @@
   the z axis. Joint limits (rad): joints 2, 4, 6 +-2.2497, +-2.5796, +-2.0996; 1, 3, 5, 7 continuous.
   Motors: the maker's torque limits (Nm). Hand: a Robotiq 2F-85 style gripper, "tcp" = the fingertip
   pads' centre 0.13 m past the tool interface.
-  finger_left / finger_right: their y is set by gym_pour to +-(bottle radius + 9 mm) for the bottle
-  it holds (the values here: the original bottle); the held bottle becomes a child body of "hand".
+  finger_left / finger_right: the pads (palm top at 0.085 m, pads 0.095-0.155 m: a bottle of up to
+  4.5 cm radius held on the TCP clears the palm). In gym_pour's full task they become the gripper's
+  two sliding fingers (robots.GripperSpec); in the lifted protocol their y is set to +-(bottle
+  radius + 9 mm) and the held bottle becomes a child body of "hand".
   Keyframe "home": a comfortable posture (seeds the start-posture IK).
   Mounting: "robot_base" stands 0.15 m behind the world origin (x = -0.15; the grid is 0.67 m (row 2)
   and 0.47 m (row 1) in front of it). At x = 0 a bottle in row 2, held horizontally from behind, put
@@ -62,9 +64,9 @@
                     <body name="flange" pos="0 0 -0.1674" quat="6.123234e-17 1 0 0">
                       <body name="hand" quat="1 0 0 0">
                         <geom name="hand_coupling" type="cylinder" size="0.04 0.02" pos="0 0 0.02" class="arm" mass="0.3" />
-                        <geom name="hand_palm" type="box" size="0.03 0.045 0.03" pos="0 0 0.07" class="arm" mass="0.46" />
-                        <geom name="finger_left" type="box" size="0.011 0.008 0.047" pos="0 0.045 0.089" class="arm" mass="0.05" />
-                        <geom name="finger_right" type="box" size="0.011 0.008 0.047" pos="0 -0.045 0.089" class="arm" mass="0.05" />
+                        <geom name="hand_palm" type="box" size="0.03 0.045 0.0225" pos="0 0 0.0625" class="arm" mass="0.46" />
+                        <geom name="finger_left" type="box" size="0.011 0.008 0.03" pos="0 0.045 0.125" class="arm" mass="0.05" />
+                        <geom name="finger_right" type="box" size="0.011 0.008 0.03" pos="0 -0.045 0.125" class="arm" mass="0.05" />
                         <site name="tcp" pos="0 0 0.13" size="0.005" rgba="1 0 0 1" group="3" />
                       </body>
                     </body>

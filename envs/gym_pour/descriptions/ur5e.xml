@@ -13,8 +13,10 @@
   Hand: a Robotiq 2F-85 style gripper on the tool flange, "tcp" = the fingertip pads' centre 0.13 m
   past it. Links are capsules between joint origins (+ a housing along each axis); class "arm"
   geoms touch the scene and grains, not each other.
-  finger_left / finger_right: their y is set by gym_pour to +-(bottle radius + 9 mm) for the bottle
-  it holds (the values here: the original bottle); the held bottle becomes a child body of "hand".
+  finger_left / finger_right: the pads (palm top at 0.085 m, pads 0.095-0.155 m: a bottle of up to
+  4.5 cm radius held on the TCP clears the palm). In gym_pour's full task they become the gripper's
+  two sliding fingers (robots.GripperSpec); in the lifted protocol their y is set to +-(bottle
+  radius + 9 mm) and the held bottle becomes a child body of "hand".
   Keyframe "home": a comfortable posture (seeds the start-posture IK).
   Mounting: robot_base stands 0.30 m behind the Franka's (x = -0.30 m): with the grasp from behind,
   the bottles of row 1 in front of the base are otherwise too close for the wrist (at x = 0, 4 of the
@@ -59,9 +61,9 @@
                   <body name="flange" pos="0 0 0.0996" quat="1 0 0 0">
                     <body name="hand" quat="1 0 0 0">
                       <geom name="hand_coupling" type="cylinder" size="0.04 0.02" pos="0 0 0.02" class="arm" mass="0.3" />
-                      <geom name="hand_palm" type="box" size="0.03 0.045 0.03" pos="0 0 0.07" class="arm" mass="0.46" />
-                      <geom name="finger_left" type="box" size="0.011 0.008 0.047" pos="0 0.045 0.089" class="arm" mass="0.05" />
-                      <geom name="finger_right" type="box" size="0.011 0.008 0.047" pos="0 -0.045 0.089" class="arm" mass="0.05" />
+                      <geom name="hand_palm" type="box" size="0.03 0.045 0.0225" pos="0 0 0.0625" class="arm" mass="0.46" />
+                      <geom name="finger_left" type="box" size="0.011 0.008 0.03" pos="0 0.045 0.125" class="arm" mass="0.05" />
+                      <geom name="finger_right" type="box" size="0.011 0.008 0.03" pos="0 -0.045 0.125" class="arm" mass="0.05" />
                       <site name="tcp" pos="0 0 0.13" size="0.005" rgba="1 0 0 1" group="3" />
                     </body>
                   </body>
