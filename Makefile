@@ -75,7 +75,7 @@ baseline-privileged: $(STAMP)
 	  --policy.device=cpu --num_workers=0 --policy.push_to_hub=false --steps=$(PRIVILEGED_STEPS) --log_freq=100 \
 	  --save_freq=$(PRIVILEGED_STEPS) --seed=0 --output_dir=$(PRIVILEGED)/train --job_name=privileged_baseline
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(VENV)/bin/lerobot-particle grid-eval \
-	  --policy.path=$(PRIVILEGED)/train/checkpoints/last/pretrained_model --robot franka --trials 2 --seed 0 \
+	  --policy.path=$(PRIVILEGED)/train/checkpoints/last/pretrained_model --robot franka --protocol lifted --trials 2 --seed 0 \
 	  --configurations $(PRIVILEGED_SUBSET) --output $(RUNS)/visual_subset/privileged
 
 demo-synthetic: $(STAMP)

@@ -41,7 +41,7 @@ import numpy as np
 
 import gym_pour
 from gym_pour import scene
-from gym_pour.oracle import plan_oracle
+from gym_pour.oracle import plan_oracle, run_oracle_full
 from gym_pour.tasks import task_for
 from gym_pour.transforms import inv_T, transform_points
 
@@ -132,20 +132,25 @@ def random_episode(env, seed: int, steps: int) -> dict:
             "cpu_s": round(cpu, 3)}
 
 
-def oracle_speed(arm: str, repeats: int) -> dict:
-    env = gym.make(task_for(arm).env_id, n_grains=60, obs_every=0)
+def oracle_speed(arm: str, repeats: int, protocol: str = "lifted") -> dict:
+    env = gym.make(task_for(arm, protocol).env_id, n_grains=60, obs_every=0)
     rt_wall, rt_cpu, info = [], [], {}
     for _ in range(repeats):
-        env.reset(seed=0, options={"configuration": "A2->C2"})
-        acts = plan_oracle(env)
-        t, c = time.perf_counter(), time.process_time()
-        for a in acts:
-            obs, r, term, trunc, info = env.step(a)
+        if protocol == "full":  # the whole task: reach, grasp, pour, put back, release (the reset timed with it)
+            t, c = time.perf_counter(), time.process_time()
+            info = run_oracle_full(env, seed=0, options={"configuration": "A2->C2"}, extra_steps=0)
+        else:
+            env.reset(seed=0, options={"configuration": "A2->C2"})
+            acts = plan_oracle(env)
+            t, c = time.perf_counter(), time.process_time()
+            for a in acts:
+                obs, r, term, trunc, info = env.step(a)
         wall, cpu = time.perf_counter() - t, time.process_time() - c
         rt_wall.append(info["time_s"] / wall)
         rt_cpu.append(info["time_s"] / cpu)
     env.close()
-    return {"what": "oracle pour A2->C2, 60 grains, obs_every=0, seed 0", "sim_s": round(info["time_s"], 2),
+    return {"what": f"oracle {'full task' if protocol == 'full' else 'pour'} A2->C2, 60 grains, obs_every=0, seed 0",
+            "sim_s": round(info["time_s"], 2),
             "x_real_time_wall": round(statistics.median(rt_wall), 2), "x_real_time_cpu": round(statistics.median(rt_cpu), 2),
             "runs_wall": [round(x, 2) for x in rt_wall], "runs_cpu": [round(x, 2) for x in rt_cpu],
             "outcome": info["outcome"]}
@@ -199,7 +204,9 @@ def summary(rows: list) -> dict:
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--arms", nargs="+", default=["franka", "kinova"], choices=["franka", "kinova"])
+    p.add_argument("--arms", nargs="+", default=["franka", "kinova"], choices=["franka", "kinova", "ur5e"])
+    p.add_argument("--protocol", choices=["lifted", "full"], default="lifted",
+                   help="full: the Pour*Full-v0 tasks (TCP pose + gripper actions, the bottle free on the table)")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--steps", type=int, default=50, help="actions per episode (10 Hz: 50 = 5 s)")
     p.add_argument("--grains", type=int, default=60)
@@ -213,10 +220,10 @@ def main():
     res = {"what": "random-action episodes per arm: uniform samples of the action space every 0.1 s",
            "commit": a.commit or git_commit(), "gym_pour": os.path.dirname(gym_pour.__file__), "machine": machine(),
            "args": {"episodes": a.episodes, "steps": a.steps, "grains": a.grains, "seeds": f"0..{a.episodes - 1}",
-                    "configuration": "seed % 24"}, "arms": {}, "speed": {}}
+                    "configuration": "seed % 24", "protocol": a.protocol}, "arms": {}, "speed": {}}
     t0 = time.perf_counter()
     for arm in a.arms:
-        env = gym.make(task_for(arm).env_id, n_grains=a.grains, obs_every=0)
+        env = gym.make(task_for(arm, a.protocol).env_id, n_grains=a.grains, obs_every=0)
         rows = []
         for seed in range(a.episodes):
             rows.append(random_episode(env, seed, a.steps))
@@ -228,7 +235,7 @@ def main():
         print(arm, json.dumps(res["arms"][arm]["summary"]), flush=True)
     for arm in a.arms:
         if a.speed_repeats:
-            res["speed"][arm] = oracle_speed(arm, a.speed_repeats)
+            res["speed"][arm] = oracle_speed(arm, a.speed_repeats, a.protocol)
             print(arm, "speed", res["speed"][arm], flush=True)
     res["machine"]["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     res["wall_s"] = round(time.perf_counter() - t0, 1)

@@ -1,14 +1,16 @@
 """LeRobot's ``--env.type=pour``: points ``lerobot-eval`` at the ``gym_pour`` environments.
 
 Like ``gym_aloha`` / ``gym_pusht``: ``package_name = "gym_pour"``, ``gym_id =
-"gym_pour/<task>"``, so ``lerobot-eval --env.type=pour --env.task=PourFranka-v0`` imports
-``gym_pour`` and calls ``gym.make`` with :attr:`PourEnvConfig.gym_kwargs`.
+"gym_pour/<task>"``, so ``lerobot-eval --env.type=pour`` (default task ``PourFrankaFull-v0``, the
+full task) imports ``gym_pour`` and calls ``gym.make`` with :attr:`PourEnvConfig.gym_kwargs`.
 
 Observations reach the policy as ``observation.particles.bottle`` / ``observation.particles.cup``
 (N, 3), ``observation.image`` and ``observation.state`` (and, with ``--env.privileged_state=true``,
 ``observation.environment_state``: the bottle's and the cup's true poses); the action is the held
 object's pose (``action_frame="relative"``: the displacement since the episode's first frame,
-which is what the particle policy plans; ``"absolute"``: a world pose), xyz + quaternion wxyz.
+which is what the particle policy plans; ``"absolute"``: a world pose), xyz + quaternion wxyz. In
+the full task (``Pour*Full-v0``) the action is (8,): the TCP's world pose and the gripper command,
+and ``observation.state`` ends with the gripper's opening.
 """
 
 from __future__ import annotations
@@ -20,40 +22,42 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 
-from .evaluation.protocol import EPISODE_STEPS, START_LIFT_M
+from .evaluation.protocol import EPISODE_STEPS, FULL_EPISODE_STEPS, START_LIFT_M
 
 AGENT_POS_DIM = 14  # end-effector xyz + quaternion wxyz + 7 joints (zeros for the human); 6-joint arms: 13
 ENV_STATE_DIM = 14  # privileged_state: bottle then cup pose, xyz (m, world) + quaternion wxyz each
 
 
 def agent_pos_dim(task: str | None) -> int:
-    """observation.state's length for a gym_pour task: 7 + the arm's joints (the human: 7 + 7)."""
+    """observation.state's length for a gym_pour task: 7 + the arm's joints (the human: 7 + 7), + 1 (the
+    gripper's opening) in the full task."""
     from gym_pour import robots
     from gym_pour.tasks import TASKS
 
     for t in TASKS:
         if task in (t.name, t.env_id) and t.robot is not None:
-            return 7 + robots.ROBOTS[t.robot].n_joints
+            return 7 + robots.ROBOTS[t.robot].n_joints + int(t.protocol == "full")
     return AGENT_POS_DIM
 
 
 @EnvConfig.register_subclass("pour")
 @dataclass
 class PourEnvConfig(EnvConfig):
-    task: str | None = "PourFranka-v0"
+    task: str | None = "PourFrankaFull-v0"  # the full task; PourFranka-v0: the lifted protocol (thesis 5.2)
     fps: int = 10
-    episode_length: int = EPISODE_STEPS
+    episode_length: int | None = None  # None: the task's (FULL_EPISODE_STEPS full, EPISODE_STEPS lifted)
     configuration: str = "A1->C1"
     cup: str = "original"
     bottle: str = "original"
     n_grains: int = 60
     n_particles: int = 64
-    action_frame: str = "relative"
+    # None: the task's, "world" for the full task (the particle policy sends TCP poses), "relative" lifted
+    action_frame: str | None = None
     observation_height: int = 120
     observation_width: int = 160
     depth_noise_std: float = 0.002
     obs_every: int = 1  # re-render the observation every k steps; 0: only at reset (open-loop policies)
-    start_lift_m: float = START_LIFT_M  # metres; the bottle starts grasped (thesis 5.2)
+    start_lift_m: float = START_LIFT_M  # metres; the lifted protocol's bottle starts grasped this high (thesis 5.2)
     appearance: str = "default"  # scene look: default | table_dark | table_texture | background | lighting
     # objects within this many metres (per axis) of their grid points; None: gym_pour's 0.003,
     # up to 0.10: off the grid (--env.position_jitter_m=0.10, what grid-eval --position-jitter sets)
@@ -72,10 +76,22 @@ class PourEnvConfig(EnvConfig):
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
+    @property
+    def full_task(self) -> bool:
+        """Whether the task is the full one (``Pour*Full-v0``: TCP pose + gripper actions)."""
+        from gym_pour.tasks import TASKS
+
+        return any(self.task in (t.name, t.env_id) and t.protocol == "full" for t in TASKS)
+
     def __post_init__(self):
         n = self.n_particles
+        full = self.full_task
+        if self.episode_length is None:
+            self.episode_length = FULL_EPISODE_STEPS if full else EPISODE_STEPS
+        if self.action_frame is None:
+            self.action_frame = "world" if full else "relative"
         self.features = {
-            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(7,)),
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(8,) if full else (7,)),
             "particles.bottle": PolicyFeature(type=FeatureType.STATE, shape=(n, 3)),
             "particles.cup": PolicyFeature(type=FeatureType.STATE, shape=(n, 3)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(agent_pos_dim(self.task),)),
@@ -109,7 +125,7 @@ class PourEnvConfig(EnvConfig):
             "image_size": (self.observation_height, self.observation_width),
             "depth_noise_std": self.depth_noise_std,
             "obs_every": self.obs_every,
-            "start_lift_m": self.start_lift_m,
+            **({} if self.full_task else {"start_lift_m": self.start_lift_m}),
             "appearance": self.appearance,
             "pixels_cameras": tuple(self.cameras),
             "privileged_state": self.privileged_state,

@@ -154,7 +154,7 @@ def test_the_arms_are_the_same_everywhere():
     from lerobot_particle.evaluation.protocol import ARMS
     from lerobot_particle.planning.kinematics import KNOWN_ARMS
 
-    assert tuple(ROBOTS) == ARMS == tuple(KNOWN_ARMS) == tuple(t.robot for t in TASKS if t.robot)
+    assert tuple(ROBOTS) == ARMS == tuple(KNOWN_ARMS) == tuple(dict.fromkeys(t.robot for t in TASKS if t.robot))
     assert {name: spec.description_file for name, spec in ROBOTS.items()} == KNOWN_ARMS
 
 

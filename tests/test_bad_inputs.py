@@ -259,7 +259,8 @@ def ckpt_copy(mutate, cmd="validate"):
         ck = copy_tree(fx["ckpt"], tmp / "ckpt")
         mutate(ck)
         if cmd == "grid-eval":
-            return ["grid-eval", f"--policy.path={ck}", "--configurations", "A1->C1", "--trials", "1", "--episode-length", "1",
+            return ["grid-eval", f"--policy.path={ck}", "--protocol", "lifted", "--configurations", "A1->C1", "--trials", "1",
+                    "--episode-length", "1",
                     "--output", str(tmp / "out")]
         return ["validate", f"--policy.path={ck}", f"--dataset.root={fx['prepared']}", "--output", str(tmp / "out")]
     return argv
@@ -390,7 +391,7 @@ def main_job_over(make):
 VAL = ["validate", "--policy.path={ckpt}", "--dataset.root={prepared}", "--output", "{out}"]
 COLLECT = ["collect", "--output", "{out}", "--demos", "1"]
 PREP = ["prepare", "--raw", "{raw}", "--output", "{out}", "--val-demos", "1"]
-GRID = ["grid-eval", "--policy.path={ckpt}", "--configurations", "A1->C1", "--trials", "1", "--episode-length", "1",
+GRID = ["grid-eval", "--policy.path={ckpt}", "--protocol", "lifted", "--configurations", "A1->C1", "--trials", "1", "--episode-length", "1",
         "--output", "{out}"]
 
 #: Cases of commands owned elsewhere that fail today: id -> the fix they need (also in the report).

@@ -183,32 +183,47 @@ def retreat_path(T_world_tcp_release, dt_s: float) -> list[np.ndarray]:
     return [make_T(R, p) for p, R in zip(ps[1:], Rs[1:])]
 
 
-def run_oracle_full(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5):
-    """The full task's oracle (gym_pour/Pour*Full-v0): grasp the bottle where it stands (the lifted
-    protocol's grasp, from the true pose: it is the oracle), close, read the hand-to-bottle
-    transform the grasp produced, carry the bottle along the oracle pour and back onto the table,
-    release, retreat. Returns the final info dict."""
-    u = env.unwrapped
+class FullTaskOracle:
+    """The full task's oracle (gym_pour/Pour*Full-v0), one action per step: grasp the bottle where it
+    stands (the lifted protocol's grasp, from the true pose: it is the oracle), close, read the
+    hand-to-bottle transform the grasp produced, carry the bottle along the oracle pour (with
+    ``variation``) and back onto the table, release, retreat. ``act(info)`` takes the last step's
+    (or the reset's) info and returns the next action (8,), or None when the task is done."""
+
+    def __init__(self, env, variation: OracleVariation | None = None, extra_steps: int = 5):
+        self.env, self.u = env, env.unwrapped
+        self.variation = variation or OracleVariation()
+        self.extra_steps = extra_steps
+        self.queue: list[np.ndarray] | None = None
+        self.carrying = False
+
+    def act(self, info: dict) -> np.ndarray | None:
+        u, dt = self.u, 1.0 / self.u.control_hz
+        if self.queue is None:  # the first call: the approach and the closing
+            T0 = info["T_world_bottle"]
+            Tg = T0 @ grasp_tcp_in_bottle(u.robot, u.configuration, u.bottle_spec)
+            path = approach_path(info["T_world_tcp"], Tg, T0[2, 3] + u.bottle_spec.height_m, dt)
+            self.queue = [tcp_action(T, 0.0) for T in path] + [tcp_action(Tg, 1.0)] * int(round(CLOSE_S / dt))
+        if not self.queue and not self.carrying:  # closed: the rest, through the grasp as it is
+            self.carrying = True
+            B, H = info["T_world_bottle"], info["T_world_tcp"]
+            X = inv_T(B) @ H  # the TCP in the bottle frame, as the grasp left it
+            keys, durations = _oracle_keys(u, self.variation, B, place=True)
+            ps, Rs = min_jerk_pose_path(keys, durations, dt)
+            self.queue = [tcp_action(make_T(R, p) @ X, 1.0) for p, R in zip(ps[1:], Rs[1:])]
+            T_release = make_T(Rs[-1], ps[-1]) @ X
+            self.queue += [tcp_action(T_release, 0.0)] * int(round(RELEASE_S / dt))
+            self.queue += [tcp_action(T, 0.0) for T in retreat_path(T_release, dt)]
+            self.queue += [self.queue[-1]] * self.extra_steps
+        return self.queue.pop(0) if self.queue else None
+
+
+def run_oracle_full(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5,
+                    variation: OracleVariation | None = None):
+    """Reset and run the :class:`FullTaskOracle`; returns the final info dict."""
     obs, info = env.reset(seed=seed, options=options)
-    dt = 1.0 / u.control_hz
-    T0 = info["T_world_bottle"]
-    Tg = T0 @ grasp_tcp_in_bottle(u.robot, u.configuration, u.bottle_spec)
-    steps = [tcp_action(T, 0.0) for T in approach_path(info["T_world_tcp"], Tg, T0[2, 3] + u.bottle_spec.height_m, dt)]
-    steps += [tcp_action(Tg, 1.0)] * int(round(CLOSE_S / dt))
-    for act in steps:
-        obs, r, terminated, truncated, info = env.step(act)
-        if terminated or truncated or info.get("infeasible"):
-            return info
-    B, H = info["T_world_bottle"], info["T_world_tcp"]
-    X = inv_T(B) @ H  # the TCP in the bottle frame, as the grasp left it
-    keys, durations = _oracle_keys(u, OracleVariation(), B, place=True)
-    ps, Rs = min_jerk_pose_path(keys, durations, dt)
-    steps = [tcp_action(make_T(R, p) @ X, 1.0) for p, R in zip(ps[1:], Rs[1:])]
-    T_release = make_T(Rs[-1], ps[-1]) @ X
-    steps += [tcp_action(T_release, 0.0)] * int(round(RELEASE_S / dt))
-    steps += [tcp_action(T, 0.0) for T in retreat_path(T_release, dt)]
-    steps += [steps[-1]] * extra_steps
-    for act in steps:
+    oracle = FullTaskOracle(env, variation, extra_steps)
+    while (act := oracle.act(info)) is not None:
         obs, r, terminated, truncated, info = env.step(act)
         if terminated or truncated or info.get("infeasible"):
             break

@@ -38,6 +38,9 @@ from ..data.errors import ParticleDataError
 from ..evaluation.protocol import START_LIFT_M
 
 ENV_ID = "gym_pour/PourFranka-v0"
+#: the full task's env (protocol "full"): TCP pose + gripper actions, the bottle free on the table
+FULL_ENV_ID = "gym_pour/PourFrankaFull-v0"
+PROTOCOLS = ("lifted", "full")
 KEPT_OUTCOMES = ("perfect", "near")
 META_FILE = "meta/robot_demos.json"
 CAMERAS = ("front", "side")
@@ -47,6 +50,9 @@ DEFAULT_REPO_IDS = {"images": "local/pour_franka_visual", "state": "local/pour_f
 POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 #: observation.state: the env's agent_pos, tool pose then the arm's joint angles (rad)
 STATE_NAMES = [f"tcp_{n}" for n in POSE_NAMES] + [f"joint{i}" for i in range(1, 8)]
+#: the full task's: + the gripper's mean finger opening (m); its action: the TCP pose + the gripper command
+FULL_STATE_NAMES = STATE_NAMES + ["gripper_opening_m"]
+FULL_ACTION_NAMES = [f"tcp_{n}" for n in POSE_NAMES] + ["gripper"]
 
 
 class RobotDemoError(ParticleDataError):
@@ -82,6 +88,9 @@ class RecordConfig:
     max_attempts: int | None = None  # None: 3 x num_demos + 5
     variation_ranges: dict = field(default_factory=dict)  # kwargs of OracleVariation.sample
     observation: str = "images"  # "images": both cameras; "state": the objects' true poses, no images
+    # "lifted": the bottle starts in the hand, actions are its world poses (7,); "full": the arm grasps it
+    # from the table (gym_pour's FullTaskOracle), actions are the TCP's world pose + the gripper (8,)
+    protocol: str = "lifted"
 
     def check(self) -> None:
         from gym_pour import PourEnvError, get_configuration
@@ -91,6 +100,9 @@ class RecordConfig:
             raise RobotDemoError(f"unknown observation {self.observation!r}; valid: {', '.join(OBSERVATIONS)} "
                                  f"('images': both cameras, for the visual baseline; 'state': the objects' true "
                                  f"poses and no images, for the privileged baseline)")
+        if self.protocol not in PROTOCOLS:
+            raise RobotDemoError(f"unknown protocol {self.protocol!r}; valid: {', '.join(PROTOCOLS)} ('full': the arm "
+                                 f"grasps the bottle from the table; 'lifted': it starts in the hand)")
         if self.num_demos < 1:
             raise RobotDemoError(f"num_demos must be >= 1, got {self.num_demos}")
         if not 8 <= self.image_size <= 480:
@@ -103,9 +115,10 @@ class RecordConfig:
             raise RobotDemoError(str(exc)) from None
 
 
-def robot_demo_features(image_size: int, observation: str = "images") -> dict:
+def robot_demo_features(image_size: int, observation: str = "images", protocol: str = "lifted") -> dict:
     """LeRobot ``features`` of a robot demonstration dataset: with S x S images of both cameras
-    (``observation="images"``) or with the objects' true poses (``"state"``)."""
+    (``observation="images"``) or with the objects' true poses (``"state"``); the full task's
+    (``protocol="full"``) state and action carry the gripper."""
     from gym_pour.spaces import ENVIRONMENT_STATE_NAMES
 
     img = {"dtype": "image", "shape": (image_size, image_size, 3), "names": ["height", "width", "channel"]}
@@ -115,8 +128,10 @@ def robot_demo_features(image_size: int, observation: str = "images") -> dict:
                                                    "names": list(ENVIRONMENT_STATE_NAMES)}}
     else:
         feats = {f"observation.images.{c}": dict(img) for c in CAMERAS}
-    feats["observation.state"] = {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)}
-    feats["action"] = dict(pose)
+    state = FULL_STATE_NAMES if protocol == "full" else STATE_NAMES
+    feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
+    feats["action"] = ({"dtype": "float32", "shape": (8,), "names": list(FULL_ACTION_NAMES)} if protocol == "full"
+                       else dict(pose))
     return feats
 
 
@@ -129,9 +144,10 @@ def make_env(cfg: RecordConfig):
 
     s = cfg.image_size
     observed = {"privileged_state": True} if cfg.observation == "state" else {"pixels_cameras": CAMERAS}
-    return gym.make(ENV_ID, image_size=(s, s), start_lift_m=cfg.start_lift_m, appearance=cfg.appearance,
+    lift = {} if cfg.protocol == "full" else {"start_lift_m": cfg.start_lift_m}
+    return gym.make(FULL_ENV_ID if cfg.protocol == "full" else ENV_ID, image_size=(s, s), appearance=cfg.appearance,
                     n_grains=cfg.n_grains, cup=cfg.cup, bottle=cfg.bottle, render_size=(s, s), action_frame="world",
-                    **observed)
+                    **lift, **observed)
 
 
 def _observed(obs: dict) -> dict:
@@ -150,6 +166,16 @@ def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5):
     obs, info = env.reset(seed=seed, options={"configuration": configuration})
     if info.get("infeasible"):
         return [], info
+    if getattr(env.unwrapped, "full_task", False):
+        from gym_pour.oracle import FullTaskOracle
+
+        oracle, frames = FullTaskOracle(env, variation, extra_steps), []
+        while (act := oracle.act(info)) is not None:
+            frames.append({**_observed(obs), "action": np.asarray(act, dtype=np.float32)})
+            obs, _, terminated, truncated, info = env.step(act)
+            if terminated or truncated:
+                break
+        return frames, info
     acts = plan_oracle(env, variation=variation)
     frames = []
     for act in list(acts) + [acts[-1]] * extra_steps:
@@ -161,7 +187,9 @@ def run_demo(env, seed: int, configuration, variation, extra_steps: int = 5):
 
 
 def _kept(info) -> bool:
-    return (info.get("outcome") in KEPT_OUTCOMES and not info.get("infeasible") and not info.get("sim_fault"))
+    """A successful pour with no infeasibility or fault; in the full task also the bottle put back upright."""
+    return (info.get("outcome") in KEPT_OUTCOMES and not info.get("infeasible") and not info.get("sim_fault")
+            and info.get("placed_upright", True))
 
 
 def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str | None = None,
@@ -192,7 +220,8 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str | N
     ds, kept, rejected, attempts = None, [], {}, 0
     try:
         ds = LeRobotDataset.create(repo_id, fps=round(env.unwrapped.control_hz),
-                                   features=robot_demo_features(cfg.image_size, cfg.observation), root=partial,
+                                   features=robot_demo_features(cfg.image_size, cfg.observation, cfg.protocol),
+                                   root=partial,
                                    robot_type="franka", use_videos=False)
         while len(kept) < cfg.num_demos:
             if attempts >= budget:
@@ -223,8 +252,9 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str | N
         seconds = time.perf_counter() - t0
         # "state": no cameras and an "observation" key (the images mode's file keeps its keys)
         seen = {"cameras": [], "observation": "state"} if cfg.observation == "state" else {"cameras": list(CAMERAS)}
-        meta = {"env": ENV_ID, **seen, "image_size": cfg.image_size, "appearance": cfg.appearance,
-                "start_lift_m": cfg.start_lift_m, "seed": cfg.seed, "configurations": configs, "vary": cfg.vary,
+        meta = {"env": FULL_ENV_ID if cfg.protocol == "full" else ENV_ID, **seen, "image_size": cfg.image_size,
+                "appearance": cfg.appearance, "protocol": cfg.protocol,
+                "start_lift_m": 0.0 if cfg.protocol == "full" else cfg.start_lift_m, "seed": cfg.seed, "configurations": configs, "vary": cfg.vary,
                 "kept_outcomes": list(KEPT_OUTCOMES), "attempts": attempts, "rejected": rejected,
                 "seconds": seconds, "episodes": kept}
         (partial / META_FILE).write_text(json.dumps(meta, indent=2))

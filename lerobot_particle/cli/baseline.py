@@ -18,7 +18,7 @@ def _record(args) -> int:
     cfg = RecordConfig(num_demos=args.demos, seed=args.seed, configurations=args.configurations,
                        image_size=args.image_size, appearance=args.appearance, start_lift_m=args.start_lift,
                        n_grains=args.grains, vary=not args.no_variation, max_attempts=args.max_attempts,
-                       observation=args.observation)
+                       observation=args.observation, protocol=args.protocol)
     log = (lambda msg: print(msg, file=sys.stderr, flush=True)) if args.verbose else None
     ds, stats = record_robot_demos(args.output, cfg, repo_id=repo_id, overwrite=args.overwrite, log=log)
     sec = stats["seconds"]
@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="record scripted, varied Franka pours (two RGB cameras, or the objects' true poses) as a "
                             "LeRobotDataset for the visual or the privileged baseline")
     p.add_argument("--output", required=True, help="dataset folder to create")
+    p.add_argument("--protocol", choices=["lifted", "full"], default="lifted",
+                   help="lifted: the bottle starts in the hand, actions are its world poses (the baselines as trained "
+                        "so far); full: the arm grasps it from the table, actions are the TCP pose + the gripper")
     p.add_argument("--observation", choices=OBSERVATIONS, default="images",
                    help="what the frames observe besides observation.state: 'images' (observation.images.front/.side, "
                         "the visual baseline) or 'state' (observation.environment_state (14,): the bottle's and the "

@@ -19,7 +19,8 @@ def _main_job(args) -> int:
                                ur5e_configurations=args.ur5e_configurations, resume=args.resume,
                                position_jitter_m=args.position_jitter, cup_centre=args.cup_centre,
                                rigid_reference=args.rigid_reference, workers=args.workers,
-                               train_loader_workers=args.train_loader_workers, tracker=args.tracker))
+                               train_loader_workers=args.train_loader_workers, tracker=args.tracker,
+                               protocols=tuple(args.protocols)))
     return 0
 
 
@@ -93,7 +94,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--demos", type=int, default=50)
     p.add_argument("--val-demos", type=int, default=9)
     p.add_argument("--train-steps", type=int, default=6000)
-    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--trials", type=int, default=2, help="trials per configuration of every grid (default 2)")
+    p.add_argument("--protocols", nargs="+", choices=["full", "lifted"], default=["full", "lifted"],
+                   help="the grids' protocols: the full task (grasp, pour, put back) and/or the lifted one")
     p.add_argument("--grains", type=int, default=60)
     p.add_argument("--franka-configurations", nargs="*", default=None, help="default: all 24")
     p.add_argument("--kinova-configurations", nargs="*", default=None,

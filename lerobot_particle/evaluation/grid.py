@@ -71,6 +71,24 @@ def env_id(robot: str, protocol: str = "lifted") -> str:
     return task_for(robot, protocol).env_id
 
 
+def check_protocol(config, protocol: str, overrides: dict) -> None:
+    """What the full task cannot run yet, as an :class:`EvaluationError` that says what to pass:
+    a policy trained on the lifted protocol's 7-value bottle poses (the visual and privileged
+    baselines), and the particle policy's closed loop (its servo corrects a held bottle's motion)."""
+    if protocol != "full":
+        return
+    if config.type != "particle":
+        action = (config.output_features or {}).get("action")
+        if action is None or tuple(action.shape) != (8,):
+            shape = None if action is None else tuple(action.shape)
+            raise EvaluationError(f"protocol 'full' needs a policy whose actions are the full task's (8,) TCP pose + "
+                                  f"gripper; this {config.type} policy acts in {shape} (the lifted protocol's bottle "
+                                  f"poses): evaluate it with --protocol lifted")
+    elif float(overrides.get("replan_hz", getattr(config, "replan_hz", 0.0)) or 0.0) > 0:
+        raise EvaluationError("the closed loop (replan_hz > 0) servos a bottle that starts in the hand: evaluate it "
+                              "with --protocol lifted")
+
+
 def episode_steps(protocol: str, episode_length: int | None) -> int:
     """A trial's control steps: ``episode_length``, or the protocol's default."""
     if episode_length is not None:
@@ -227,6 +245,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     if is_particle:
         overrides.setdefault("protocol", cfg.protocol)
     full = cfg.protocol == "full"
+    check_protocol(config, cfg.protocol, overrides)
     steps = episode_steps(cfg.protocol, cfg.episode_length)
     config = apply_policy_overrides(config, overrides)  # a bad override fails here, before any worker starts
     env_kwargs = env_kwargs_for_policy(config)

@@ -2,7 +2,8 @@
 
 collect human demonstrations (PourHuman-v0) -> prepare -> ``lerobot-train --policy.type=particle``
 -> validate -> the main job's grids (``registry.MAIN_JOB``: the Franka grid, the Kinova's row 2,
-the UR5e grid; one checkpoint, no retraining) -> the success tables. Every step's wall time, the
+the UR5e grid, each the full task and the lifted protocol; one checkpoint, no retraining) -> the
+success tables. Every step's wall time, the
 machine, the commit and the content hashes of the dataset and checkpoint go to
 ``<output>/pipeline.json``.
 """
@@ -29,8 +30,12 @@ class MainJobConfig:
     val_demos: int = 9
     train_steps: int = 6000  # so that the job fits 45 min on a 2-core CPU (docs/history.md, step 14)
     batch_size: int = 16
-    trials: int = 4
+    # trials per configuration of every grid: 2 keeps both protocols on all three arms within 45 min
+    # of a 2-core CPU (a full-task trial is about 27 s of simulated time; docs/history.md, step 21)
+    trials: int = 2
     grains: int = 60
+    # the protocols the grids run (registry.MAIN_JOB): the full task and the lifted one
+    protocols: tuple = ("full", "lifted")
     # None: the split's own (registry.MAIN_JOB: all 24, the Kinova's row 2 (thesis 5.6), all 24); [] skips the arm
     franka_configurations: list | None = None
     kinova_configurations: list | None = None
@@ -56,6 +61,9 @@ class MainJobConfig:
     tracker: str = "pixel"
 
     def __post_init__(self):
+        self.protocols = tuple(self.protocols)
+        if not self.protocols or any(p not in ("full", "lifted") for p in self.protocols):
+            raise EvaluationError(f"--protocols {list(self.protocols)}: expected one or both of 'full', 'lifted'")
         checks = {"--demos": (self.demos, self.demos >= 1, "at least 1"),
                   "--val-demos": (self.val_demos, 0 <= self.val_demos < self.demos, f"between 0 and {self.demos - 1}"),
                   "--train-steps": (self.train_steps, self.train_steps >= 1, "at least 1"),
@@ -152,13 +160,15 @@ def run_main_job(cfg: MainJobConfig) -> dict:
     times["validate_s"] = run_logged([particle, "validate", f"--policy.path={checkpoint}", f"--dataset.root={prepared}",
                                       "--output", str(out / "validation")], logs / "validate.log")
     reports = {}
-    chosen = {"franka_grid": cfg.franka_configurations, "kinova_row2": cfg.kinova_configurations,
-              "ur5e_grid": cfg.ur5e_configurations}
+    chosen = {"franka": cfg.franka_configurations, "kinova": cfg.kinova_configurations, "ur5e": cfg.ur5e_configurations}
     for name, split in MAIN_JOB.items():
-        configs = chosen[name]
+        configs = chosen[split.robot]
+        if split.protocol not in cfg.protocols:
+            continue
         if configs == []:
             continue
-        cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", split.robot, "--trials", str(cfg.trials),
+        cmd = [particle, "grid-eval", f"--policy.path={checkpoint}", "--robot", split.robot, "--protocol", split.protocol,
+               "--trials", str(cfg.trials),
                "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--output", str(out / name),
                *run_flags(cfg.workers or os.cpu_count() or 1, None)]
         configs = configs or split.configurations

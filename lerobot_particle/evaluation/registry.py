@@ -44,11 +44,14 @@ class Split:
     thesis_reference: str = "–"
     compare_with: tuple[str, ...] = ()
     target: float | None = None  # closed loop: the success over all trials it should reach
+    # the grid-eval protocol: every split so far is the lifted one (the bottle starts in the hand,
+    # thesis 5.2); "full": the arm grasps it from the table (gym_pour's Pour*Full-v0)
+    protocol: str = "lifted"
 
     def grid_eval_args(self, *, seed: int, trials: int) -> list[str]:
         """The ``lerobot-particle grid-eval`` arguments of this split (without policy and output):
         ``trials`` per configuration, and ``seed`` unless the split names its own."""
-        args = ["--robot", self.robot, "--trials", str(trials),
+        args = ["--robot", self.robot, "--protocol", self.protocol, "--trials", str(trials),
                 "--seed", str(seed if self.seed is None else self.seed), *self.flags]
         if self.configurations is not None:
             args += ["--configurations", *self.configurations]
@@ -61,12 +64,20 @@ def _table(*splits: Split) -> dict[str, Split]:
 
 _ABLATION_REFERENCE = ("ablation_full", "franka_grid")
 
-#: The main job's grids (``make demo``): one checkpoint on every arm.
+#: The main job's grids (``make demo``): one checkpoint on every arm; first the full task (the arm grasps
+#: the bottle from the table, pours, puts it back), then the lifted protocol (the bottle starts in the
+#: hand, thesis 5.2) on the same trial seeds.
 MAIN_JOB = _table(
-    Split("franka_grid", "Franka grid", thesis=_TABLE_5_3[0], thesis_reference=_TABLE_5_3[1]),
-    Split("kinova_row2", "Kinova (no retraining), row-2 configurations", robot="kinova", configurations=KINOVA_ROW2,
-          thesis=_TABLE_5_7[0], thesis_reference=_TABLE_5_7[1], compare_with=("franka_row2",)),
-    Split("ur5e_grid", "UR5e, 6 joints (no retraining)", robot="ur5e", thesis_reference="– (not in the thesis)",
+    Split("franka_full", "Franka grid, full task", protocol="full",
+          thesis_reference="– (thesis 5.2 puts the bottle in the gripper by hand)", compare_with=("franka_grid",)),
+    Split("kinova_row2_full", "Kinova, row-2 configurations, full task", robot="kinova", configurations=KINOVA_ROW2,
+          protocol="full", thesis_reference="–", compare_with=("kinova_row2",)),
+    Split("ur5e_full", "UR5e grid, full task", robot="ur5e", protocol="full", thesis_reference="–",
+          compare_with=("ur5e_grid",)),
+    Split("franka_grid", "Franka grid, lifted", thesis=_TABLE_5_3[0], thesis_reference=_TABLE_5_3[1]),
+    Split("kinova_row2", "Kinova (no retraining), row-2 configurations, lifted", robot="kinova",
+          configurations=KINOVA_ROW2, thesis=_TABLE_5_7[0], thesis_reference=_TABLE_5_7[1], compare_with=("franka_row2",)),
+    Split("ur5e_grid", "UR5e, 6 joints (no retraining), lifted", robot="ur5e", thesis_reference="– (not in the thesis)",
           compare_with=("franka_grid",)),
 )
 

@@ -101,7 +101,9 @@ def env_kwargs_for_policy(config) -> dict:
 
     if getattr(config, "type", None) == "particle":
         if getattr(config, "protocol", "lifted") == "full":  # TCP + gripper actions, a fresh frame after the grasp
-            return {"action_frame": "world", "obs_every": 1}
+            from ..policy.execution import FULL_TASK_OBSERVATION_PERIOD
+
+            return {"action_frame": "world", "obs_every": FULL_TASK_OBSERVATION_PERIOD}
         replan_hz = getattr(config, "replan_hz", 0.0)
         return {"action_frame": "relative",
                 "obs_every": max(1, round(config.control_hz / replan_hz)) if replan_hz > 0 else 0}

@@ -237,6 +237,25 @@ def spin_about_axis(displacements, axis_xy_m, angle_rad: float, fraction: float)
     return D @ Y
 
 
+def resample_poses(poses, count: int) -> np.ndarray:
+    """The pose sequence (T, 4, 4) resampled to ``count`` >= 2 poses evenly in time (rotations
+    slerped, translations interpolated linearly); the first and last poses are kept."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    P = np.asarray(poses, dtype=np.float64)
+    if P.ndim != 3 or P.shape[1:] != (4, 4) or len(P) < 2 or not np.all(np.isfinite(P)):
+        raise GeometryError(f"poses: expected a finite (T >= 2, 4, 4) sequence, got shape {P.shape}")
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 2:
+        raise GeometryError(f"resample_poses: count must be an int >= 2, got {count!r}")
+    s = np.arange(len(P), dtype=np.float64)
+    samples = np.linspace(0.0, len(P) - 1, int(count))
+    out = np.tile(np.eye(4), (int(count), 1, 1))
+    out[:, :3, :3] = Slerp(s, Rotation.from_matrix(P[:, :3, :3]))(samples).as_matrix()
+    for k in range(3):
+        out[:, k, 3] = np.interp(samples, s, P[:, k, 3])
+    return out
+
+
 def retime_poses(poses, max_rotation_step_rad: float, max_translation_step_m: float) -> np.ndarray:
     """Resample a pose sequence (T, 4, 4) so no step turns more than ``max_rotation_step_rad``
     or moves more than ``max_translation_step_m``: slow where the motion is fast, unchanged

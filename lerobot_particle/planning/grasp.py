@@ -29,10 +29,10 @@ PRE_GRASP_CLEAR_TOP_M = 0.05
 #: the line the hand comes in along, from the bottle's surface back to the pre-grasp
 HAND_CLEARANCE_M = 0.05
 #: seconds: to above the pre-grasp, down to it, in to the grasp; closing; opening; out and up
-APPROACH_S = (1.5, 1.0, 1.0)
-CLOSE_S = 0.8
-RELEASE_S = 0.6
-RETREAT_S = (1.0, 0.8)
+APPROACH_S = (1.2, 0.8, 0.8)
+CLOSE_S = 0.6
+RELEASE_S = 0.5
+RETREAT_S = (0.8, 0.6)
 RETREAT_UP_M = 0.10
 #: the bottle is set down with its base this high above the table top, then released
 PLACE_HEIGHT_M = 0.003

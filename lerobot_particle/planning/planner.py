@@ -107,6 +107,10 @@ class PlannerConfig:
     feasibility_target_clearance_m: float | None = 0.05
     feasibility_max_candidates: int = 10
     pour_point_correction: tuple[str, ...] = ("pour",)
+    # control steps a label's T frames are executed over before the velocity-limited retiming (which
+    # still slows the fast parts): the full task's pick and place at 3 s each; a label not named keeps
+    # one frame per step (the thesis: T = 100 steps, 10 s), as the pour does
+    stage_steps: dict = dataclasses.field(default_factory=lambda: {"pick": 30, "place": 30})
 
     @classmethod
     def from_config(cls, config) -> PlannerConfig:
@@ -254,14 +258,15 @@ class Planner:
                 goal, pour_note = None, f"not corrected: {exc}"
                 logging.getLogger("lerobot_particle").warning("pour-point correction skipped for %r: %s", label, exc)
         plan = self.select(candidates, target_cup, stats)
-        poses = self.execution_poses(plan, moving_cup, target_cup, goal)
+        steps = dict(cfg.stage_steps).get(label)
+        poses = self.execution_poses(plan, moving_cup, target_cup, goal, steps)
         D_world = world_displacements(poses, cup_centre)
         feasibility = None
         if arm_state is not None:
             if self.arm is None:
                 raise g.GeometryError("arm_state given but the planner has no feasibility_arm; set one or pass None")
             attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                                                   arm_state, goal)
+                                                   arm_state, goal, steps)
             plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
             ik, k = attempt.ik, attempt.spin_index
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
@@ -286,11 +291,11 @@ class Planner:
                                     correction_target=cfg.correction_target, features=features)
 
     def execution_poses(self, plan: Plan, moving_cup: np.ndarray, target_cup: np.ndarray | None = None,
-                        pour_point_goal_m: np.ndarray | None = None) -> np.ndarray:
+                        pour_point_goal_m: np.ndarray | None = None, steps: int | None = None) -> np.ndarray:
         """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving
         cloud; with ``pour_point_goal_m`` (3,) shifted so that the observed cloud, carried by them,
         pours at that offset from ``target_cup`` (:func:`~lerobot_particle.geometry.pour_point_shift`);
-        then retimed."""
+        resampled to ``steps`` poses (None: kept, one per frame; ``stage_steps``), then retimed."""
         cfg = self.config
         poses = plan.poses
         if cfg.start_anchor_fraction > 0:
@@ -302,6 +307,8 @@ class Planner:
                 raise g.GeometryError("execution_poses: a pour-point goal needs the target cloud target_cup")
             poses = poses.copy()
             poses[:, :3, 3] += g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
+        if steps is not None:
+            poses = g.resample_poses(poses, steps)
         if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses
@@ -310,7 +317,7 @@ class Planner:
         return [0.0] + [a for a in self.config.feasibility_spins_deg if a != 0]
 
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                         arm_state: ArmState, pour_point_goal_m=None) -> tuple[_Attempt, int]:
+                         arm_state: ArmState, pour_point_goal_m=None, steps: int | None = None) -> tuple[_Attempt, int]:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
         it follows longest; and how many candidates were tried.
 
@@ -346,7 +353,7 @@ class Planner:
                 plan_i = dataclasses.replace(tracks[index], poses=g.poses_from_track(tracks[index].track, reference))
             else:
                 plan_i = tracks[index] = self.select(candidates, target_cup, stats, index, reference, plan.features)
-            return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m), reference
+            return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m, steps), reference
 
         follow = functools.partial(self._follow_batch, cup_centre=cup_centre, axis_xy=axis_xy, arm_state=arm_state,
                                    target_world=target_world, held_radius_m=bottle_radius)

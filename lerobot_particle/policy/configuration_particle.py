@@ -279,6 +279,11 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
         if self.protocol == "full" and not all(label in self.action_labels for label in ("pick", "pour", "place")):
             raise ParticlePolicyError(f"protocol='full' plans pick, pour and place; the policy's labels are {self.action_labels}")
         self.plan_chains = {str(k): tuple(v) for k, v in dict(self.plan_chains).items()}
+        self.stage_steps = {str(k): v for k, v in dict(self.stage_steps).items()}
+        for key, steps in self.stage_steps.items():
+            if key not in self.action_labels or isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
+                raise ParticlePolicyError(f"stage_steps[{key!r}] = {steps!r}: expected a label among {self.action_labels} "
+                                          f"and an int >= 2 (control steps)")
         for key, chain in self.plan_chains.items():
             unknown = [label for label in (key, *chain) if label not in self.action_labels]
             if unknown or not chain:

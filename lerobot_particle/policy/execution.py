@@ -156,8 +156,11 @@ class PlanExecution:
 
 #: the full task's plan: the thesis' three action labels, executed in turn
 FULL_TASK_CHAIN = ("pick", "pour", "place")
+#: the full task reads a fresh observation every this many control steps (the env's ``obs_every``):
+#: the first, and the first after the gripper closed, which the plan is made from
+FULL_TASK_OBSERVATION_PERIOD = 5
 #: seconds from the plan's last frame to the set-down pose
-SET_DOWN_S = 1.0
+SET_DOWN_S = 0.8
 
 
 def _tcp_actions(poses: np.ndarray, gripper: float) -> np.ndarray:
@@ -274,11 +277,14 @@ class FullTaskExecution:
         self.stage = "task"
 
     def next_action(self, batch, **plan_kwargs) -> Tensor:
-        """The next step's action (B, 8)."""
+        """The next step's action (B, 8). The plan waits, the grasp closed, for the first fresh
+        observation after the closing (every FULL_TASK_OBSERVATION_PERIOD steps)."""
+        call = self.calls
         self.calls += 1
         if self.queues is None:
             self._start(batch)
-        if self.stage == "grasp" and all(len(q) == 0 for q in self.queues):
+        if (self.stage == "grasp" and all(len(q) == 0 for q in self.queues)
+                and call % FULL_TASK_OBSERVATION_PERIOD == 0):
             self._plan_task(batch, **plan_kwargs)
         out = []
         for b, q in enumerate(self.queues):

@@ -79,7 +79,8 @@ def test_grid_eval_runs_the_trained_diffusion_policy_closed_loop(diffusion_check
     assert kwargs["pixels_cameras"] == ("front",) and kwargs["image_size"] == (32, 32)
     assert kwargs["action_frame"] == "world" and kwargs["obs_every"] == 1
     out = tmp_path / "eval"
-    res = subprocess.run([PARTICLE, "grid-eval", f"--policy.path={diffusion_checkpoint}", "--configurations", "A1->C1",
+    res = subprocess.run([PARTICLE, "grid-eval", f"--policy.path={diffusion_checkpoint}", "--protocol", "lifted",
+                          "--configurations", "A1->C1",
                           "--trials", "1", "--grains", "20", "--episode-length", "12", "--appearance", "background",
                           "--output", str(out)], env=dict(cli_env(), MUJOCO_GL="egl"), capture_output=True, text=True,
                          timeout=600)

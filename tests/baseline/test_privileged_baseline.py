@@ -101,7 +101,8 @@ def test_grid_eval_runs_the_privileged_policy_closed_loop(privileged_checkpoint,
     assert set(config.input_features) == {"observation.environment_state", "observation.state"}
     assert env_kwargs_for_policy(config) == {"action_frame": "world", "obs_every": 1, "privileged_state": True}
     out = tmp_path / "eval"
-    res = subprocess.run([PARTICLE, "grid-eval", f"--policy.path={privileged_checkpoint}", "--configurations", "A1->C1",
+    res = subprocess.run([PARTICLE, "grid-eval", f"--policy.path={privileged_checkpoint}", "--protocol", "lifted",
+                          "--configurations", "A1->C1",
                           "--trials", "1", "--grains", "20", "--episode-length", "12", "--output", str(out)],
                          env=_env(), capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]

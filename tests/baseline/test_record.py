@@ -151,3 +151,22 @@ def test_state_demos_are_the_same_pours_as_the_image_demos(recorded, tmp_path):
     env.close()
     np.testing.assert_allclose(b["observation.environment_state"][0][:7], T_to_pose(info["T_world_bottle"]), atol=1e-6)
     np.testing.assert_allclose(b["observation.environment_state"][0][7:], T_to_pose(info["T_world_cup"]), atol=1e-6)
+
+
+def test_full_task_demos_record_tcp_and_gripper_actions(tmp_path):
+    """The full task: the oracle grasps the bottle from the table; the actions are (8,) TCP pose + gripper."""
+    from lerobot_particle.baseline.record import FULL_ACTION_NAMES, FULL_STATE_NAMES, robot_demo_features
+
+    feats = robot_demo_features(S, "state", "full")
+    assert feats["action"]["shape"] == (8,) and feats["action"]["names"] == FULL_ACTION_NAMES
+    assert feats["observation.state"]["shape"] == (len(FULL_STATE_NAMES),) == (15,)
+    ds, stats = record_robot_demos(tmp_path / "full", RecordConfig(num_demos=1, seed=7, image_size=S, n_grains=20,
+                                                                   observation="state", protocol="full",
+                                                                   configurations=["A1->C1"]), repo_id=REPO)
+    frames = ds.hf_dataset.with_format("numpy")
+    grip = np.stack(frames["action"])[:, 7]
+    assert grip[0] == 0.0 and grip.max() == 1.0 and grip[-1] == 0.0  # open, closed on the bottle, released
+    meta = json.loads((tmp_path / "full" / META_FILE).read_text())
+    assert meta["env"] == "gym_pour/PourFrankaFull-v0" and meta["protocol"] == "full"
+    with pytest.raises(RobotDemoError, match="unknown protocol"):
+        RecordConfig(protocol="welded").check()

@@ -4,7 +4,7 @@ loop's rate, the servo's record, the perturbation's firing, the same report from
 from lerobot_particle.evaluation.grid import GridEvalConfig, comparable, grid_eval
 from lerobot_particle.evaluation.trial import env_kwargs_for_policy, read_policy_config
 
-GRID = {"configurations": ["A1->C1"], "trials": 1, "n_grains": 6, "episode_length": 12,
+GRID = {"protocol": "lifted", "configurations": ["A1->C1"], "trials": 1, "n_grains": 6, "episode_length": 12,
         "perturbations": {"cup_shift": {"offset_m": [0.05, 0.0], "at": 3}}}
 
 

@@ -32,7 +32,7 @@ from lerobot_particle.evaluation.grid import GridEvalConfig, check_grid_config
 ])
 def test_grid_eval_rejects_bad_input(eval_checkpoint, tmp_path, capsys, args, message):
     out = tmp_path / "out"
-    assert main(["grid-eval", f"--policy.path={eval_checkpoint}", *args, "--output", str(out)]) == 2
+    assert main(["grid-eval", f"--policy.path={eval_checkpoint}", "--protocol", "lifted", *args, "--output", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
     assert err.startswith("lerobot-particle grid-eval: error: ") and message in err

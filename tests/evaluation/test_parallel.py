@@ -10,8 +10,8 @@ from lerobot_particle.cli import main
 from lerobot_particle.evaluation.grid import GridEvalConfig, comparable, grid_eval
 from lerobot_particle.evaluation.seeds import trial_seed
 
-GRID = {"configurations": ["B2->A1", "A1->C1"], "trials": 2, "n_grains": 6, "episode_length": 30}
-CLI_GRID = ["--configurations", "B2->A1", "A1->C1", "--trials", "2", "--grains", "6", "--episode-length", "30"]
+GRID = {"protocol": "lifted", "configurations": ["B2->A1", "A1->C1"], "trials": 2, "n_grains": 6, "episode_length": 30}
+CLI_GRID = ["--protocol", "lifted", "--configurations", "B2->A1", "A1->C1", "--trials", "2", "--grains", "6", "--episode-length", "30"]
 
 
 @pytest.fixture(scope="module")

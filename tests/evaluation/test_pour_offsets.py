@@ -15,7 +15,7 @@ from lerobot_particle.evaluation.results_page import build_results_page
 
 
 def test_grid_eval_records_executed_and_planned_offsets(eval_checkpoint, tmp_path):
-    cfg = GridEvalConfig(policy_path=str(eval_checkpoint), configurations=["A2->C2"], trials=1, n_grains=6,
+    cfg = GridEvalConfig(policy_path=str(eval_checkpoint), protocol="lifted", configurations=["A2->C2"], trials=1, n_grains=6,
                          episode_length=15)
     trial = grid_eval(cfg, tmp_path, progress=False)["trials"][0]
     executed, planned = trial["pour_geometry"], trial["plan_pour_geometry"]

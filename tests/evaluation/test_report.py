@@ -55,7 +55,7 @@ def test_results_page_is_generated_from_reports(tmp_path):
 
     write_report(trials(), tmp_path / "runs" / "franka_grid", {"seed": 3, "commit": "abc123", "machine": "x", "utc": "now"})
     page = build_results_page(tmp_path / "runs")
-    assert "| Franka grid, 2 configurations x 4 | 71.4 % [35.9–91.8] (5/7) | 28.6 % | 1 | 62.5 % [30.6–86.3] (5/8) |" in page
+    assert "| Franka grid, lifted, 2 configurations x 4 | 71.4 % [35.9–91.8] (5/7) | 28.6 % | 1 | 62.5 % [30.6–86.3] (5/8) |" in page
     assert "66.2 %" in page and "`abc123`" in page and "| 3 |" in page
 
 
@@ -136,11 +136,11 @@ def test_results_page_reads_archived_reports_without_intervals(tmp_path):
         (runs / name / "report.json").write_text(json.dumps(report))
     page = build_results_page(runs)
     full = json.loads((runs / "franka_grid" / "report.json").read_text())["summary"]
-    row = next(line for line in page.splitlines() if line.startswith("| Franka grid, 24 configurations x 4 |"))
+    row = next(line for line in page.splitlines() if line.startswith("| Franka grid, lifted, 24 configurations x 4 |"))
     assert f"| {format_rate(full['success'], full['valid_trials'])} ({full['success']}/{full['valid_trials']}) |" in row
     assert f"| {format_rate(full['success'], full['trials'])} ({full['success']}/{full['trials']}) |" in row
     assert "[" in row and "nan" not in page
-    assert "| ablation: single inference | Franka grid |" in page  # the same trial seeds
+    assert "| ablation: single inference | Franka grid, lifted |" in page  # the same trial seeds
 
 
 def test_comparable_reports_with_empty_cells_compare_equal(tmp_path):

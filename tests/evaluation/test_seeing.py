@@ -59,7 +59,7 @@ def test_the_page_sets_each_split_beside_an_earlier_page(tmp_path):
     write_report(_trials(["perfect"] * 4), tmp_path / "other" / "franka_grid", {**meta, "commit": "other"})
     page = build_results_page(tmp_path / "now", compare=tmp_path / "then")
     assert "## Against the earlier page" in page
-    assert "| Franka grid | 100.0 % [67.6–100.0] (8/8) | 25.0 % [7.1–59.1] (2/8) | higher | `old` |" in page
+    assert "| Franka grid, lifted | 100.0 % [67.6–100.0] (8/8) | 25.0 % [7.1–59.1] (2/8) | higher | `old` |" in page
     assert "Against the earlier page" not in build_results_page(tmp_path / "now", compare=tmp_path / "other")
 
 

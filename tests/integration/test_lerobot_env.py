@@ -30,6 +30,25 @@ def test_pour_env_config_makes_vector_envs_that_lerobot_can_step():
     vec.close()
 
 
+def test_the_default_task_is_the_full_one_with_tcp_and_gripper_actions():
+    from lerobot.envs.configs import EnvConfig
+    from lerobot.envs.factory import make_env
+    from lerobot.envs.utils import preprocess_observation
+
+    cfg = EnvConfig.get_choice_class("pour")(n_grains=8, obs_every=0, episode_length=3)
+    assert cfg.gym_id == "gym_pour/PourFrankaFull-v0" and cfg.features["action"].shape == (8,)
+    assert cfg.gym_kwargs["action_frame"] == "world" and "start_lift_m" not in cfg.gym_kwargs
+    vec = make_env(cfg, n_envs=1)["pour"][0]
+    obs, info = vec.reset(seed=0)
+    batch = preprocess_observation(obs)
+    assert batch["observation.state"].shape == (1, 15)  # tool pose, 7 joints, the gripper's opening
+    hold = np.array([vec.call("hold_action")[0]], dtype=np.float32)
+    for _ in range(3):
+        obs, reward, terminated, truncated, info = vec.step(hold)
+    assert truncated[0] or terminated[0]
+    vec.close()
+
+
 def test_privileged_state_reaches_lerobot_as_observation_environment_state():
     from lerobot.configs.types import FeatureType
     from lerobot.envs.configs import EnvConfig

@@ -25,7 +25,7 @@ def checkpoint_with_results(trained_checkpoint, tiny_dataset, tmp_path_factory):
     ckpt = tmp_path_factory.mktemp("card") / "pretrained_model"
     shutil.copytree(trained_checkpoint, ckpt)
     run_validation(ckpt, tiny_dataset, num_candidates=3, n_plots=0)  # default output: <ckpt>/validation
-    grid_eval(GridEvalConfig(policy_path=str(ckpt), configurations=["B2->A1"], trials=1, n_grains=6, episode_length=30,
+    grid_eval(GridEvalConfig(policy_path=str(ckpt), protocol="lifted", configurations=["B2->A1"], trials=1, n_grains=6, episode_length=30,
                              policy_overrides={"num_candidates": 3}), ckpt / "eval_franka", progress=False)
     return ckpt
 
