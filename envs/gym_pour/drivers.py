@@ -378,6 +378,10 @@ class GraspingArmDriver(ArmDriver):
         self.gripper_command = float(gripper)
         T_target = make_T(quat_to_mat(quat), pos)
         self._pending = self.feasibility.predict(self.data, T_target)
+        if not self._pending and self.feasibility.ik_q is not None:
+            # the null space holds the posture that reaches the target nearest the arm's (the target's IK,
+            # warm-started from the joints): far from home, home's posture would fold the arm into its limits
+            self.q_posture = self.feasibility.ik_q.copy()
         self._interp.set_target(T_target[:3, 3], T_target[:3, :3], 1.0 / self.control_hz, self.n_substeps)
         self.limited_now = self.joint_limited_now = False
         self._counted = False

@@ -110,10 +110,10 @@ def _oracle_keys(env, var: OracleVariation, T_world_bottle_start, place: bool):
     durations.append(0.8)
     keys.append((base_pre + up * 0.03, Rz))
     durations.append(0.8)
-    if place:  # back over where it stood, then down onto the table, upright
-        keys.append((b0 + up * (lift + 0.03), Rz))
+    if place:  # back over where it stood, turned back as it stood (the hand as it grasped), then down
+        keys.append((b0 + up * (lift + 0.03), np.eye(3)))
         durations.append(1.6)
-        keys.append((b0 + up * PLACE_HEIGHT_M, Rz))
+        keys.append((b0 + up * PLACE_HEIGHT_M, np.eye(3)))
         durations.append(1.0)
     keys.append(keys[-1])
     durations.append(0.6)  # let the grains settle
@@ -151,7 +151,7 @@ APPROACH_S = (1.5, 1.0, 1.0)
 CLOSE_S = 0.8
 RELEASE_S = 0.6
 RETREAT_S = (1.0, 0.8)
-RETREAT_UP_M = 0.10
+RETREAT_UP_M = 0.15
 
 
 def tcp_action(T_world_tcp, gripper: float) -> np.ndarray:
@@ -173,12 +173,12 @@ def approach_path(T_world_tcp_now, T_world_tcp_grasp, bottle_height_m: float, dt
 
 
 def retreat_path(T_world_tcp_release, dt_s: float) -> list[np.ndarray]:
-    """TCP poses from the release straight back out along the approach, then up."""
-    back = T_world_tcp_release.copy()
-    back[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_release[:3, 2]
-    up = back.copy()
+    """TCP poses from the release straight up (the open fingers clear the bottle's top), then back out."""
+    up = T_world_tcp_release.copy()
     up[2, 3] += RETREAT_UP_M
-    keys = [(T[:3, 3], T[:3, :3]) for T in (T_world_tcp_release, back, up)]
+    back = up.copy()
+    back[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_release[:3, 2]
+    keys = [(T[:3, 3], T[:3, :3]) for T in (T_world_tcp_release, up, back)]
     ps, Rs = min_jerk_pose_path(keys, list(RETREAT_S), dt_s)
     return [make_T(R, p) for p, R in zip(ps[1:], Rs[1:])]
 

@@ -33,7 +33,7 @@ APPROACH_S = (1.2, 0.8, 0.8)
 CLOSE_S = 0.6
 RELEASE_S = 0.5
 RETREAT_S = (0.8, 0.6)
-RETREAT_UP_M = 0.10
+RETREAT_UP_M = 0.15
 #: the bottle is set down with its base this high above the table top, then released
 PLACE_HEIGHT_M = 0.003
 #: candidate approach yaws, offsets from the preferred one (rad), in the order they are tried
@@ -124,12 +124,13 @@ def approach_path(T_world_tcp_now, T_world_tcp_grasp, bottle_top_z_m: float, dt_
 
 
 def retreat_path(T_world_tcp_release, dt_s: float) -> np.ndarray:
-    """TCP poses (K, 4, 4) from the release straight back out along the approach, then up."""
-    back = T_world_tcp_release.copy()
-    back[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_release[:3, 2]
-    up = back.copy()
+    """TCP poses (K, 4, 4) from the release straight up (the open fingers clear the bottle's top), then
+    back along the approach."""
+    up = T_world_tcp_release.copy()
     up[2, 3] += RETREAT_UP_M
-    return min_jerk_path([T_world_tcp_release, back, up], RETREAT_S, dt_s)
+    back = up.copy()
+    back[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_release[:3, 2]
+    return min_jerk_path([T_world_tcp_release, up, back], RETREAT_S, dt_s)
 
 
 def cup_clear(T_world_tcp_grasp, cup_points_m, bottle_radius_m: float = 0.0,
