@@ -307,6 +307,9 @@ class ArmDriver(AgentDriver):
                 "speed_limited_steps": int(self.limited_steps)}
 
 
+#: the full task's null-space posture: steps of the target's IK solution toward home along the self-motion
+POSTURE_NULL_STEPS = 3
+POSTURE_NULL_GAIN = 0.3
 #: gripper command (0 open .. 1 closed) at and above which the hand counts as closing on the bottle
 GRIPPER_CLOSED_COMMAND = 0.5
 
@@ -378,13 +381,32 @@ class GraspingArmDriver(ArmDriver):
         self.gripper_command = float(gripper)
         T_target = make_T(quat_to_mat(quat), pos)
         self._pending = self.feasibility.predict(self.data, T_target)
-        if not self._pending and self.feasibility.ik_q is not None:
-            # the null space holds the posture that reaches the target nearest the arm's (the target's IK,
-            # warm-started from the joints): far from home, home's posture would fold the arm into its limits
-            self.q_posture = self.feasibility.ik_q.copy()
+        self.q_posture = self.posture_for(T_target)
         self._interp.set_target(T_target[:3, 3], T_target[:3, :3], 1.0 / self.control_hz, self.n_substeps)
         self.limited_now = self.joint_limited_now = False
         self._counted = False
+
+    def posture_for(self, T_world_tcp) -> np.ndarray:
+        """The null space's posture for a TCP target: the target's IK solution nearest the arm (the
+        feasibility check's, warm-started from the joints), moved toward the home posture along the
+        arm's self-motion (the Jacobian's null space: the TCP stays on the target). Home's posture
+        itself folds the arm into its limits far from home; the nearest solution alone drifts along
+        the self-motion into odd postures over a long task."""
+        q = self.feasibility.ik_q
+        if self._pending or q is None:
+            return self.q_posture
+        m, d, n = self.model, self.scratch, self.n
+        q = np.array(q, dtype=float)
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        for _ in range(POSTURE_NULL_STEPS):
+            d.qpos[:n] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_jacSite(m, d, jp, jr, self.tcp_site)
+            J = np.vstack([jp[:, :n], jr[:, :n]])
+            N = np.eye(n) - np.linalg.pinv(J, rcond=1e-3) @ J
+            q = np.clip(q + POSTURE_NULL_GAIN * N @ (np.array(self.spec.home_rad) - q), self.limits[:, 0], self.limits[:, 1])
+        return q
 
     def physics_step(self, time_s, t_in_period_s, hold):
         g = self.spec.gripper

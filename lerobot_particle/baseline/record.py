@@ -254,7 +254,8 @@ def record_robot_demos(output, cfg: RecordConfig | None = None, repo_id: str | N
         seen = {"cameras": [], "observation": "state"} if cfg.observation == "state" else {"cameras": list(CAMERAS)}
         meta = {"env": FULL_ENV_ID if cfg.protocol == "full" else ENV_ID, **seen, "image_size": cfg.image_size,
                 "appearance": cfg.appearance, "protocol": cfg.protocol,
-                "start_lift_m": 0.0 if cfg.protocol == "full" else cfg.start_lift_m, "seed": cfg.seed, "configurations": configs, "vary": cfg.vary,
+                "start_lift_m": 0.0 if cfg.protocol == "full" else cfg.start_lift_m, "seed": cfg.seed,
+                "configurations": configs, "vary": cfg.vary,
                 "kept_outcomes": list(KEPT_OUTCOMES), "attempts": attempts, "rejected": rejected,
                 "seconds": seconds, "episodes": kept}
         (partial / META_FILE).write_text(json.dumps(meta, indent=2))

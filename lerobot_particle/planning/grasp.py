@@ -18,7 +18,7 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ..geometry import GeometryError
+from ..geometry import GeometryError, vertical_axis_xy
 
 #: the TCP's height on the bottle, a fraction of its height (the thesis' bottle: 8.5 of 20 cm)
 GRASP_HEIGHT_FRACTION = 0.425
@@ -54,22 +54,12 @@ class StandingBottle:
         return self.base_m + np.array([0.0, 0.0, GRASP_HEIGHT_FRACTION * self.height_m])
 
 
-def fit_circle_xy(points_xy: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares circle (Kasa fit) through 2-D points: (centre (2,), radius)."""
-    p = np.asarray(points_xy, dtype=np.float64)
-    A = np.column_stack([2 * p, np.ones(len(p))])
-    b = (p ** 2).sum(axis=1)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    centre = sol[:2]
-    return centre, float(math.sqrt(max(sol[2] + centre @ centre, 0.0)))
-
-
 def standing_bottle(bottle_points_m, table_z_m: float = 0.0) -> StandingBottle:
     """The standing bottle of a cloud (n, 3) in the world frame (z up, table top at ``table_z_m``).
 
-    The circle is fitted to the points of the lower half (the body: the shoulder and neck are
-    narrower); a fit with a radius off the body's (implausible: under 1 cm or over 10 cm) falls
-    back to the centroid pushed back by nothing: the centroid itself."""
+    The circle (:func:`~lerobot_particle.geometry.vertical_axis_xy`) is fitted to the points of
+    the lower 60 % (the body: the shoulder and neck are narrower); a fit with an implausible
+    radius (under 1 cm or over 10 cm) falls back to the cloud's centroid."""
     p = np.asarray(bottle_points_m, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) < 6 or not np.all(np.isfinite(p)):
         raise GeometryError(f"bottle cloud: expected (n >= 6, 3) finite points (metres), got shape {p.shape}")
@@ -78,7 +68,10 @@ def standing_bottle(bottle_points_m, table_z_m: float = 0.0) -> StandingBottle:
     if height <= 0.02:
         raise GeometryError(f"bottle cloud: its top is {height:.3f} m above the table; a standing bottle is taller")
     low = p[p[:, 2] < table_z_m + 0.6 * height]
-    centre, radius = fit_circle_xy(low[:, :2]) if len(low) >= 6 else (p[:, :2].mean(axis=0), 0.0)
+    try:
+        centre, radius = vertical_axis_xy(low if len(low) >= 6 else p)
+    except GeometryError:  # collinear points: no circle
+        centre, radius = p[:, :2].mean(axis=0), 0.0
     if not 0.01 <= radius <= 0.10:
         centre, radius = p[:, :2].mean(axis=0), float(np.median(np.linalg.norm(p[:, :2] - p[:, :2].mean(0), axis=1)))
     return StandingBottle(base_m=np.array([centre[0], centre[1], table_z_m]), height_m=height, radius_m=radius)

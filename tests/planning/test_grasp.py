@@ -19,13 +19,6 @@ def _half_cylinder(centre_xy, radius, height, n=200, seed=0, noise=0.0005, facin
     return p + rng.normal(0.0, noise, p.shape)
 
 
-def test_circle_fit_known_answer():
-    t = np.linspace(0, math.pi, 30)
-    centre, r = g.fit_circle_xy(np.stack([0.3 + 0.04 * np.cos(t), -0.1 + 0.04 * np.sin(t)], axis=1))
-    np.testing.assert_allclose(centre, [0.3, -0.1], atol=1e-9)
-    assert r == pytest.approx(0.04, abs=1e-9)
-
-
 def test_standing_bottle_finds_the_axis_behind_the_visible_surface():
     pts = _half_cylinder((0.32, 0.2), 0.036, 0.2)
     b = g.standing_bottle(pts)
