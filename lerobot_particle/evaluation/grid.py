@@ -161,7 +161,7 @@ def check_perturbations(perturbations: dict, depth_noise_std: float = 0.002) -> 
 
 def check_grid_config(cfg: GridEvalConfig) -> list[str]:
     """Every option checked before the policy is loaded; returns the canonical configurations."""
-    env_id(cfg.robot)
+    env_id(cfg.robot, cfg.protocol)
     check_run_options(trials=cfg.trials, workers=cfg.workers, ray_address=cfg.ray_address)
     _positive_int("episode length", cfg.episode_length, allow_none=True)
     _positive_int("torch threads", cfg.torch_threads)

@@ -218,7 +218,9 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
         **({"pour_geometry": info["pour_geometry"]} if "pour_geometry" in info else {}),
         **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),
-        # the full task: the hold (gym_pour's GraspMonitor), the bottle put back, the whole task's success
+        # the full task: the grasp the policy chose, the hold (gym_pour's GraspMonitor), the bottle put back,
+        # the whole task's success
+        **({"grasp": grasps[0].as_dict()} if (grasps := getattr(policy, "grasps", None)) else {}),
         **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}

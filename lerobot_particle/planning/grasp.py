@@ -171,13 +171,19 @@ class GraspChoice:
     yaw_rad: float
     fingers_down: bool
     tried: tuple
+    feasible: bool = True  # False: no candidate passed; the preferred one, for the arm to try and fail at
+
+    def as_dict(self) -> dict:
+        return {"yaw_deg": round(math.degrees(self.yaw_rad), 2), "fingers_down": self.fingers_down,
+                "feasible": self.feasible, "tried": [[round(y, 1), why] for y, why in self.tried]}
 
 
 def choose_grasp(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: float, T_world_tcp_now,
-                 reachable=None) -> GraspChoice:
+                 reachable=None, strict: bool = True) -> GraspChoice:
     """The first candidate approach (YAW_OFFSETS_RAD about the preferred one, :func:`preferred_yaw`)
     whose way in keeps clear of the cup and whose approach path ``reachable(path)`` accepts
-    (the arm's IK; None: every path). Raises GeometryError when none does."""
+    (the arm's IK; None: every path). When none does: a GeometryError (``strict``), or the
+    preferred candidate marked ``feasible=False`` (the arm tries it; the env reports why it fails)."""
     cup = np.asarray(cup_points_m, dtype=np.float64)
     yaw0, down = preferred_yaw(grasp_style, bottle, cup.mean(axis=0))
     top = bottle.base_m[2] + bottle.height_m
@@ -193,6 +199,11 @@ def choose_grasp(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: f
             tried.append((math.degrees(yaw), "ik"))
             continue
         return GraspChoice(T_world_tcp=T, approach=path, yaw_rad=yaw, fingers_down=down, tried=tuple(tried))
+    if not strict:
+        T = grasp_pose(bottle, yaw0, down)
+        return GraspChoice(T_world_tcp=T, approach=approach_path(np.asarray(T_world_tcp_now, dtype=np.float64), T, top,
+                                                                 dt_s),
+                           yaw_rad=yaw0, fingers_down=down, tried=tuple(tried), feasible=False)
     raise GeometryError(f"no grasp of the bottle at {np.round(bottle.base_m, 3).tolist()} m: every approach was "
                         f"dropped ({tried}: 'cup' = the cup is in the way, 'ik' = the arm cannot follow the path)")
 

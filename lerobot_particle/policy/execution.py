@@ -241,7 +241,7 @@ class FullTaskExecution:
             arm = ArmState.from_observation_state(state[b, :7])
             bottle = g.standing_bottle(moving[b], cfg.table_z_m)
             choice = g.choose_grasp(bottle, target[b], style, self.dt_s, arm.T_base_tool,
-                                    self._reachable(state[b, 7:], arm.T_base_tool))
+                                    self._reachable(state[b, 7:], arm.T_base_tool), strict=False)
             self.grasps.append(choice)
             acts = [_tcp_actions(choice.approach, 0.0), _tcp_actions(choice.T_world_tcp[None], 1.0).repeat(close_steps, 0)]
             self.queues.append(list(np.concatenate(acts)))

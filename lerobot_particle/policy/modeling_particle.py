@@ -168,6 +168,11 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         """The closed loop's :class:`~lerobot_particle.planning.closed_loop.PlanServo` per scene (None: open loop)."""
         return self._execution.servos
 
+    @property
+    def grasps(self):
+        """The full task's :class:`~lerobot_particle.planning.grasp.GraspChoice` per scene (None: the lifted protocol)."""
+        return getattr(self._execution, "grasps", None)
+
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a (eq. 4.8) of an action label or a task sentence naming one."""
         return self.statistics.feature_stats(self.config.action_labels[self.config.label_index(label)])

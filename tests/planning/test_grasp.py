@@ -79,6 +79,10 @@ def test_cup_clear_and_choose_grasp_skip_a_blocked_approach():
     assert abs(choice.yaw_rad) >= math.radians(40)  # the approaches near the cup's side were dropped
     with pytest.raises(GeometryError, match="no grasp"):
         g.choose_grasp(b, cup_behind, "behind", 0.1, _pose([0.5, 0.0, 0.4]), reachable=lambda path: False)
+    fallback = g.choose_grasp(b, cup_behind, "behind", 0.1, _pose([0.5, 0.0, 0.4]), reachable=lambda path: False,
+                              strict=False)
+    assert not fallback.feasible and fallback.yaw_rad == 0.0 and len(fallback.tried) == len(g.YAW_OFFSETS_RAD)
+    assert fallback.as_dict()["feasible"] is False
 
 
 def _pose(p):
