@@ -23,7 +23,7 @@ from ..geometry import GeometryError, vertical_axis_xy
 #: the TCP's height on the bottle, a fraction of its height (the thesis' bottle: 8.5 of 20 cm)
 GRASP_HEIGHT_FRACTION = 0.425
 #: the pre-grasp: this far back along the approach, reached from this high over the bottle's top
-PRE_GRASP_BACK_M = 0.12
+PRE_GRASP_BACK_M = 0.08
 PRE_GRASP_CLEAR_TOP_M = 0.05
 #: the hand's half-width (m; the fingers open to 4-4.5 cm either side): the cup must stay this far from
 #: the line the hand comes in along, from the bottle's surface back to the pre-grasp

@@ -26,6 +26,21 @@ def test_lerobot_eval_runs_the_particle_policy_on_the_pour_env(trained_checkpoin
 
 
 @pytest.mark.slow
+def test_lerobot_eval_runs_the_full_task_by_default(trained_checkpoint, tmp_path):
+    """``--env.type=pour`` with no task is the full task: the policy reads the env's (8,) action and
+    grasps the bottle (TCP pose + gripper actions) through the real CLI."""
+    exe = str(Path(sys.executable).with_name("lerobot-eval"))
+    out = tmp_path / "eval"
+    cmd = [exe, f"--policy.path={trained_checkpoint}", "--policy.feasibility_arm=franka", "--env.type=pour",
+           "--env.configuration=A1->C1", "--env.n_grains=8", "--env.episode_length=40", "--eval.n_episodes=1",
+           "--eval.batch_size=1", "--policy.device=cpu", f"--output_dir={out}"]
+    env = {**cli_env(), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 1
+
+
+@pytest.mark.slow
 def test_lerobot_eval_runs_the_closed_loop_on_a_perturbed_env(trained_checkpoint, tmp_path):
     """The closed-loop policy (``--policy.replan_hz``) and a perturbation of every episode
     (``--env.cup_shift``, JSON) go through the real CLI unchanged."""
