@@ -1,4 +1,12 @@
-"""PourEnv: the gymnasium environment behind PourFranka-v0, PourKinova-v0 and PourHuman-v0.
+"""PourEnv: the gymnasium environment behind the Pour*-v0 tasks (the lifted protocol and the human),
+and the full task Pour*Full-v0 (``protocol="full"``; docs/gym_pour.md, "The full task").
+
+The full task: the arm starts at home, the bottle stands free on the table and is held by the
+gripper's contacts alone. Action float32 (8,) = the TCP's target pose (x, y, z in m, quaternion w, x,
+y, z; world frame, or with ``action_frame="relative"`` its displacement since the first frame) and
+the gripper command in [0, 1] (0 open, 1 closed); ``agent_pos`` ends with the gripper's opening (m);
+the info adds the hold (grading.GraspMonitor), ``placed_upright`` and ``task_success``. The rest
+of this docstring describes the lifted protocol.
 
 Action (all three envs): float32 (7,) = target pose of the held bottle in the world frame,
 absolute: x, y, z of the bottle frame origin (centre of its base, metres) followed by its
@@ -85,6 +93,8 @@ class PourEnv(gym.Env):
         the episode's first frame, in the world frame (target = D · T_world_bottle(0)): what
         an object-centric planner such as the particle policy produces without knowing the
         env's bottle frame.
+      protocol: "lifted" (the bottle starts in the hand; the Pour*-v0 robot tasks) or "full" (grasp it
+        from the table, pour, put it back; Pour*Full-v0): see the module docstring.
       privileged_state: True adds "environment_state" to the observation: float32 (14,) = the
         bottle's true pose (x, y, z of its base centre in metres, world frame, + quaternion
         qw, qx, qy, qz) then the cup's (spaces.ENVIRONMENT_STATE_NAMES), the simulator's own

@@ -198,6 +198,7 @@ class FullTaskExecution:
         self.T_closed: list[np.ndarray] = []  # the hand's pose when the plan was made, per scene
         self.calls = 0
         self.servos = None  # the closed loop's (not used by the full task)
+        self._last: dict[int, np.ndarray] = {}  # per scene: the last action sent (held once its queue is empty)
 
     @property
     def dt_s(self) -> float:
@@ -289,7 +290,6 @@ class FullTaskExecution:
         out = []
         for b, q in enumerate(self.queues):
             if q:
-                self._last = getattr(self, "_last", {})
                 self._last[b] = q.pop(0)
             out.append(self._last[b])
         return torch.as_tensor(np.stack(out))
