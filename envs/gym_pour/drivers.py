@@ -320,6 +320,8 @@ class GraspingArmDriver(ArmDriver):
     gripper command (0 open .. 1 closed), the fingers are a force-limited position servo
     (robots.GripperSpec) and the bottle is held by contact and friction alone."""
 
+    free_bottle = True  # the bottle is no part of the arm (perturbations: its slip is physical)
+
     def scene_parts(self, bottle):
         defaults, arm, actuators = robots.gripper_mjcf_parts(self.spec)
         return {"bottle_body": scene.bottle_body_xml(bottle, "0.3 0 0.0005", free=True), "robot_xml": arm,
@@ -360,6 +362,7 @@ class GraspingArmDriver(ArmDriver):
         a = self.bottle_qadr
         d.qpos[a:a + 3] = T_world_bottle0[:3, 3]
         d.qpos[a + 3:a + 7] = mat_to_quat(T_world_bottle0[:3, :3])
+        m.geom_friction[list(self.pad_geoms), 0] = g.pad_friction  # a grasp_slip of the last episode made them slippery
         self.gripper_command = 0.0
         self.gripper_ctrl = g.stroke_m
         d.ctrl[self.gripper_actuator] = g.stroke_m

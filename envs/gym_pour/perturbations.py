@@ -11,6 +11,10 @@ and they are physical and graded as usual.
   for good and the grains inside the bottle move with it. The arm keeps mapping actions through
   the grasp it started with (the real arm does not sense a slip), so the bottle ends where the
   slipped grasp puts it.
+  In the full task (a free bottle held by friction) the slip is physical instead:
+  ``{"pad_friction": mu, "at": ...}`` drops the pads' sliding friction to ``mu`` (a wet or oily
+  bottle) and the physics decides whether, how far and when the bottle slips; ``offset_m`` and
+  ``rotation_deg`` are the lifted protocol's (its bottle is fixed to the hand).
 - ``first_frame_noise``: the first observation's depth noise std is ``depth_noise_std`` times
   this factor; later observations have the normal noise.
 
@@ -51,6 +55,8 @@ MAX_CUP_SHIFT_DURATION_S = 2.0
 MAX_SLIP_OFFSET_M = 0.05
 MAX_SLIP_ROTATION_DEG = 45.0
 MAX_FIRST_FRAME_NOISE = 100.0
+#: the full task's slip: the pads' sliding friction may be set up to this (rubber on plastic is about 1)
+MAX_PAD_FRICTION = 2.0
 #: depth noise std at 1 m (m): 25 x the default 2 mm; beyond it a cloud is noise
 MAX_DEPTH_NOISE_STD_M = 0.05
 # the cup's slide joints: an armature this large (kg) leaves grains no say in the cup's motion
@@ -82,6 +88,7 @@ class GraspSlip:
     offset_m: tuple  # bottle frame
     rotation_deg: tuple  # rotation vector, bottle frame, about the grasp point
     trigger: Trigger
+    pad_friction: float | None = None  # the full task: the pads' sliding friction from the trigger on
 
 
 # ---------------------------------------------------------------------------- checking
@@ -157,7 +164,16 @@ def parse_grasp_slip(v) -> GraspSlip | None:
     if v is None or isinstance(v, GraspSlip):
         return v
     name, ex = "grasp_slip", GRASP_SLIP_EXAMPLE
-    _keys(name, v, ("at",), ("offset_m", "rotation_deg", "tilt_deg"), ex)
+    _keys(name, v, ("at",), ("offset_m", "rotation_deg", "tilt_deg", "pad_friction"), ex)
+    if "pad_friction" in v:  # the full task's physical slip
+        mu = v["pad_friction"]
+        if "offset_m" in v or "rotation_deg" in v:
+            _bad(name, v, "pad_friction (the full task's physical slip) and offset_m / rotation_deg (the lifted "
+                 "protocol's scripted one) do not go together", "pass one kind, e.g. {'pad_friction': 0.02, 'at': 'tilt_onset'}")
+        if not _real(mu) or not 0.0 < float(mu) <= MAX_PAD_FRICTION:
+            _bad(f"{name}['pad_friction']", mu, f"a sliding friction coefficient in (0, {MAX_PAD_FRICTION:g}]",
+                 "pass e.g. 0.02 (a slippery bottle)")
+        return GraspSlip((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _trigger(name, v, ex), pad_friction=float(mu))
     off = _vector(f"{name}['offset_m']", v.get("offset_m", (0.0, 0.0, 0.0)), (3,),
                   f"pass (dx, dy, dz) in metres in the bottle frame, e.g. {ex}")
     rot = _vector(f"{name}['rotation_deg']", v.get("rotation_deg", (0.0, 0.0, 0.0)), (3,),
@@ -209,6 +225,14 @@ class EpisodePerturbations:
         if self.grasp_slip is not None and not robot_env:
             raise PourEnvError("grasp_slip is for the robot envs (the bottle in a robot hand); the human "
                                "demonstrator's grip does not slip; pass grasp_slip=None")
+        full = getattr(driver, "free_bottle", False)  # the full task's driver: a free bottle, held by friction
+        if self.grasp_slip is not None and full and self.grasp_slip.pad_friction is None:
+            raise PourEnvError("grasp_slip: in the full task the bottle is free in the gripper and its slip is physical; "
+                               "pass {'pad_friction': 0.02, 'at': 'tilt_onset'} (the pads' friction from then on); "
+                               "offset_m / rotation_deg move the lifted protocol's fixed bottle")
+        if self.grasp_slip is not None and not full and self.grasp_slip.pad_friction is not None:
+            raise PourEnvError("grasp_slip['pad_friction'] is the full task's physical slip (gym_pour/Pour*Full-v0); the "
+                               "lifted protocol's bottle is fixed to the hand: pass offset_m / rotation_deg")
         self.report = {k: None for k in NAMES if specs[k] is not None}
         self._shift_start_s = None
 
@@ -271,8 +295,13 @@ class EpisodePerturbations:
 
     def _slip(self, step: int, time_s: float):
         """The bottle slips in the hand: the hand-bottle transform changes, the grains inside
-        move with the bottle."""
+        move with the bottle (the lifted protocol); the pads turn slippery (the full task)."""
         gs, sim, drv = self.grasp_slip, self.sim, self.driver
+        if gs.pad_friction is not None:
+            sim.model.geom_friction[list(drv.pad_geoms), 0] = gs.pad_friction
+            self.report["grasp_slip"] = {"step": step, "time_s": time_s, "trigger": gs.trigger.describe(),
+                                         "tilt_deg": self._bottle_tilt_deg(), "pad_friction": gs.pad_friction}
+            return
         m, d = sim.model, sim.data
         mujoco.mj_kinematics(m, d)  # body poses of the current state (they lag qpos by a step otherwise)
         c = drv.T_bottle_tcp[:3, 3]  # the grasp point, bottle frame

@@ -274,6 +274,7 @@ def gripper_mjcf_parts(spec: RobotSpec) -> tuple[str, str, str]:
         half_thickness = float(pad.get("size").split()[1])
         pad.set("pos", f"{x} {sign * half_thickness:.6g} {z}")  # its inner face on the joint's origin
         pad.set("condim", str(PAD_CONDIM))
+        pad.set("priority", "1")  # its friction, not the larger of the pair's: a slippery pad is slippery
         pad.set("friction", f"{g.pad_friction:g} {PAD_TORSIONAL_FRICTION_M:g} 0.0001")
         body = ET.SubElement(hand, "body", name=name)
         ET.SubElement(body, "joint", name=name, type="slide", axis=f"0 {sign} 0", range=f"0 {g.stroke_m:g}",

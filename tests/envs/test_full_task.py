@@ -120,3 +120,24 @@ def test_the_oracle_does_the_whole_task(arm, configuration):
     info = run_oracle(env, seed=0, options={"configuration": configuration})
     assert info["is_success"] and info["placed_upright"] and info["task_success"], info["outcome"]
     env.close()
+
+
+def test_a_slippery_grasp_lets_the_bottle_slip_physically():
+    """grasp_slip in the full task: the pads' friction drops at the trigger and the physics makes the slip."""
+    env = gym.make("gym_pour/PourFrankaFull-v0", n_grains=8, obs_every=0,
+                   grasp_slip={"pad_friction": 0.002, "at": 40})
+    T0, Tg, info = _grasp(env)
+    for k in range(1, 16):
+        T = Tg.copy()
+        T[2, 3] += 0.15 * k / 15
+        info = env.step(tcp_action(T, 1.0))[4]
+    assert info["perturbations"]["grasp_slip"]["pad_friction"] == 0.002
+    assert info["hold"]["slip_m"] > 0.02 or info["hold"]["dropped"]  # it slid down out of the pinch
+    _, info = env.reset(seed=0)  # the next episode's pads are rubber again
+    assert env.unwrapped.model.geom_friction[env.unwrapped._driver.pad_geoms[0], 0] == pytest.approx(1.0)
+    with pytest.raises(PourEnvError, match="physical"):
+        env.reset(seed=0, options={"grasp_slip": {"offset_m": [0, 0, -0.01], "at": 3}})
+    env.close()
+    lifted = gym.make("gym_pour/PourFranka-v0", n_grains=4, grasp_slip={"pad_friction": 0.1, "at": 3})
+    with pytest.raises(PourEnvError, match="lifted protocol"):
+        lifted.reset(seed=0)
