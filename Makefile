@@ -45,7 +45,7 @@ demo: $(STAMP)
 # The current default's page: the reports of $(RUNS) (the main job and the experiments run into it)
 # copied to docs/results/current, docs/results.md and the README's table made from them, each split
 # beside the previous default's page (COMPARE; empty: no comparison).
-COMPARE ?= docs/results/archive/pixel_tracker
+COMPARE ?= docs/results/archive/speed
 results: $(STAMP)
 	$(VENV)/bin/lerobot-particle results --runs $(RUNS) --archive docs/results/current --output docs/results.md \
 	  --readme README.md $(if $(COMPARE),--compare $(COMPARE))

@@ -159,7 +159,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='perturbation: the cup slides, e.g. \'{"offset_m": [0.05, 0], "at": "tilt_onset"}\' (docs/gym_pour.md)')
     p.add_argument("--grasp-slip", default=None, metavar="JSON",
                    help='perturbation: the bottle slips in the hand, e.g. '
-                        '\'{"offset_m": [0, 0, -0.015], "rotation_deg": [0, 10, 0], "at": 30}\'')
+                        '\'{"offset_m": [0, 0, -0.015], "rotation_deg": [0, 10, 0], "at": 30}\' (lifted: scripted), '
+                        '\'{"pad_friction": 0.02, "at": "tilt_onset"}\' (full task: the pads turn slippery)')
     p.add_argument("--first-frame-noise", type=float, default=None, metavar="FACTOR",
                    help="perturbation: the first observation's depth noise times FACTOR (e.g. 5)")
     p.add_argument("--position-jitter", type=float, default=None, metavar="METRES",

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from .errors import EvaluationError
 from .registry import MAIN_JOB
+from .results_full_task import FULL_TASK_BENCHMARKS
 from .results_page import build_results_page, grid_size, percent, read_report
 from .results_seeing import TRACKING_BENCHMARK
 from .results_speed import SPEED_BENCHMARKS
@@ -131,7 +132,7 @@ def archive_reports(runs_dir, archive) -> Path:
                 shutil.copy2(runs / "validation" / name, partial / "validation" / name)
         if (runs / "pipeline.json").is_file():
             shutil.copy2(runs / "pipeline.json", partial / "main_job.json")
-        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS):
+        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS, *FULL_TASK_BENCHMARKS):
             if (runs / name).is_file():
                 shutil.copy2(runs / name, partial / name)
         if archive.exists():

@@ -1,13 +1,72 @@
 """The results page's section on the full task (registry splits of protocol "full"): the pour, the
-bottle put back, the whole task and how the hold failed, beside the lifted protocol on the same seeds."""
+bottle put back, the whole task and how the hold failed, beside the lifted protocol on the same seeds;
+the full task's oracle (``full_task_oracle*.json``, benchmarks/bench_full_oracle.py) and its random
+actions and physics speed (``full_task_sim_faults.json``, benchmarks/bench_sim_faults.py --protocol full)
+when the runs folder has them."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+from .protocol import KINOVA_ROW2
 from .registry import RESULT_ROWS
 from .stats import format_rate
 
+#: the benchmark files the section reads (``publish.archive_reports`` copies them)
+FULL_TASK_BENCHMARKS = ("full_task_oracle_franka.json", "full_task_oracle_kinova_ur5e.json", "full_task_sim_faults.json")
 
-def full_task_section(reports: dict[str, dict]) -> str:
+
+def _oracle_rows(runs_dir: Path) -> list[str]:
+    rows = []
+    for name in FULL_TASK_BENCHMARKS[:2]:
+        path = runs_dir / name
+        if not path.is_file():
+            continue
+        data = json.loads(path.read_text())
+        for arm, v in data["arms"].items():
+            eps = v["episodes"]
+            grid = [e for e in eps if arm != "kinova" or e["configuration"] in KINOVA_ROW2]
+            ok = sum(e["task_success"] for e in grid)
+            slip = max((e["hold"]["slip_deg"] for e in grid), default=0.0)
+            failed = sorted({f"{e['configuration']} ({e['outcome']}{': ' + e['infeasible'] if e['infeasible'] else ''})"
+                             for e in grid if not e["task_success"]})
+            what = "row 2" if arm == "kinova" else "grid"
+            rows.append(f"| {arm}, {what} | seeds {', '.join(map(str, data['seeds']))} | {format_rate(ok, len(grid))} "
+                        f"({ok}/{len(grid)}) | {slip:.1f}° | {'; '.join(failed) or '–'} | `{data['commit']}`, "
+                        f"{data['machine'].get('cpu', '')} |")
+    if not rows:
+        return []
+    return ["\n**The full task's oracle** (`full_task_oracle_*.json`; the task: the pour a success and the bottle put "
+            "back upright, never dropped; the Kinova's grid is row 2, as in the main job: it cannot grasp a bottle in "
+            "row 1 from behind):\n", "| arm | seeds | task | largest slip | failed | commit, machine |",
+            "| --- | --- | --- | --- | --- | --- |", *rows]
+
+
+def _sim_fault_rows(runs_dir: Path) -> list[str]:
+    path = runs_dir / FULL_TASK_BENCHMARKS[2]
+    if not path.is_file():
+        return []
+    data = json.loads(path.read_text())
+    a = data["args"]
+    rows = ["\n**Random arm and gripper actions** (`full_task_sim_faults.json`: "
+            f"{a['episodes']} episodes an arm of {a['steps']} uniform samples of the (8,) action space, "
+            f"{a['grains']} grains; `{data['commit']}`, {data['machine'].get('cpu', '')}) **and the physics speed** "
+            "(one oracle episode, A2->C2, 60 grains, no rendering; median of the runs, simulated / wall time):\n",
+            "| arm | simulation faults | grains through a wall | x real time |", "| --- | --- | --- | --- |"]
+    for arm, v in data["arms"].items():
+        s = v["summary"]
+        speed = data.get("speed", {}).get(arm, {})
+        rows.append(f"| {arm} | {s.get('sim_faults')} of {s.get('episodes')} | {s.get('episodes_with_wall_escape', '–')} | "
+                    f"{speed.get('x_real_time_wall', '–')} ({speed.get('what', '')}) |")
+    before = data.get("before", {}).get("speed", {})
+    for arm, speed in before.items():
+        rows.append(f"| {arm}, before (`{data['before'].get('commit')}`, lifted) | – | – | "
+                    f"{speed.get('x_real_time_wall', '–')} ({speed.get('what', '')}) |")
+    return rows
+
+
+def full_task_section(reports: dict[str, dict], runs_dir=None) -> str:
     """The full task's rows (splits of protocol "full"): the pour, the bottle put back, the whole task,
     how the hold failed; beside each, its lifted counterpart (``compare_with``) on the same seeds."""
     rows = []
@@ -32,7 +91,8 @@ def full_task_section(reports: dict[str, dict]) -> str:
                     f"({s.get('placed_upright_of_successes', 0)}/{s['success']}) | "
                     f"{format_rate(task, s['trials'])} ({task}/{s['trials']}) | {counts.get('dropped', 0)} | "
                     f"{counts.get('knocked_over', 0)} | {counts.get('slipped', 0)} | {s['infeasible']} | {slip} | {lifted} |")
-    if not rows:
+    extra = [] if runs_dir is None else _oracle_rows(Path(runs_dir)) + _sim_fault_rows(Path(runs_dir))
+    if not rows and not extra:
         return ""
     return ("\n## The full task: grasp from the table, pour, put back\n\n"
             "The arm starts at home, the bottle stands free on the table; the policy chooses a grasp from the "
@@ -45,4 +105,4 @@ def full_task_section(reports: dict[str, dict]) -> str:
             "starting in the hand.\n\n"
             "| split | pour, all trials | put back upright | task, all trials | dropped | knocked over | slipped "
             "| infeasible | slip | lifted, same seeds |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
-            + "\n".join(rows) + "\n")
+            + "\n".join(rows) + "\n" + ("\n".join(extra) + "\n" if extra else ""))

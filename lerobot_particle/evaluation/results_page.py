@@ -433,7 +433,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
                                           if (p := Path(compare) / name / "report.json").is_file()}
     return (head + "\n".join(rows) + "\n" + comparison_section(reports, earlier, Path(compare) if compare else None)
             + tracking_section(runs_dir) + speed_section(runs_dir)
-            + full_task_section(reports) + _validation_section(Path(validation) if validation else None)
+            + full_task_section(reports, runs_dir) + _validation_section(Path(validation) if validation else None)
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
             + _closed_loop_section(runs_dir) + _pour_offset_section(runs_dir)
             + _missing_section(runs_dir, reports)
