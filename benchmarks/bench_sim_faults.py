@@ -19,6 +19,10 @@ Speed (physics only, as bench_env.py speed): one oracle pour, configuration A2->
 obs_every=0, `--speed-repeats` times per arm; the real-time factor = simulated time / wall
 time (and / process CPU time, less sensitive to other jobs on a shared machine); median.
 
+`--protocol full`: the full task (Pour*Full-v0): uniform samples of its (8,) action, the TCP's pose and
+the gripper; the speed is one full-task oracle episode (reset included). `--append` adds the arms to
+an existing `--out` of the same commit and protocol (two processes on two cores).
+
 `--before OLD.json` embeds an earlier run of this script (e.g. on the code before the motion
 limits, from `git archive <commit> envs`) as "before". `--commit` overrides the recorded commit.
 """
@@ -214,6 +218,8 @@ def main():
     p.add_argument("--out", default=None)
     p.add_argument("--before", default=None, help="an earlier run's JSON to embed as 'before'")
     p.add_argument("--commit", default=None)
+    p.add_argument("--append", action="store_true",
+                   help="add this run's arms (and speeds) to --out's, written by the same commit and protocol")
     a = p.parse_args()
     if a.episodes < 1 or a.steps < 1 or a.speed_repeats < 0:
         p.error("--episodes and --steps must be >= 1, --speed-repeats >= 0")
@@ -244,6 +250,18 @@ def main():
             before = json.load(f)
         res["before"] = {k: before[k] for k in ("commit", "gym_pour", "machine", "args", "speed", "wall_s") if k in before}
         res["before"]["arms"] = {arm: {"summary": v["summary"]} for arm, v in before.get("arms", {}).items()}
+    if a.out and a.append and os.path.isfile(a.out):
+        with open(a.out) as f:
+            earlier = json.load(f)
+        if (earlier.get("commit"), earlier["args"].get("protocol", "lifted"), earlier["args"]["steps"]) != (
+                res["commit"], a.protocol, a.steps):
+            p.error(f"--append: {a.out} is another commit, protocol or episode length; write a new file")
+        earlier["arms"].update(res["arms"])
+        earlier["speed"].update(res["speed"])
+        earlier["wall_s"] = round(earlier.get("wall_s", 0) + res["wall_s"], 1)
+        if "before" in res:
+            earlier["before"] = res["before"]
+        res = earlier
     if a.out:
         os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
         with open(a.out, "w") as f:

@@ -105,9 +105,10 @@ REPORT_EXTRAS = ("table.txt", "heatmap.png")
 def archive_reports(runs_dir, archive) -> Path:
     """Replace the folder ``archive`` by copies of the reports under ``runs_dir`` (``<split>/``,
     ``visual_<split>/<policy>/``, ``loop_<split>/<mode>/``), its ``validation/`` and its
-    ``pipeline.json`` (as ``main_job.json``), its ``tracking_error.json`` and the speed benchmarks'
-    files (``results_speed.SPEED_BENCHMARKS``): what the page of one checkpoint is made from, and
-    nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
+    ``pipeline.json`` (as ``main_job.json``), its ``tracking_error.json``, the speed benchmarks'
+    files (``results_speed.SPEED_BENCHMARKS``) and the full task's
+    (``results_full_task.FULL_TASK_BENCHMARKS``): what the page of one checkpoint is made from,
+    and nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
     import shutil
 
     runs, archive = Path(runs_dir), Path(archive)
@@ -132,9 +133,11 @@ def archive_reports(runs_dir, archive) -> Path:
                 shutil.copy2(runs / "validation" / name, partial / "validation" / name)
         if (runs / "pipeline.json").is_file():
             shutil.copy2(runs / "pipeline.json", partial / "main_job.json")
-        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS, *FULL_TASK_BENCHMARKS):
+        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS):
             if (runs / name).is_file():
                 shutil.copy2(runs / name, partial / name)
+        for path in (p for pattern in FULL_TASK_BENCHMARKS for p in sorted(runs.glob(pattern))):
+            shutil.copy2(path, partial / path.name)
         if archive.exists():
             shutil.rmtree(archive)
         partial.rename(archive)

@@ -13,16 +13,19 @@ from .protocol import KINOVA_ROW2
 from .registry import RESULT_ROWS
 from .stats import format_rate
 
-#: the benchmark files the section reads (``publish.archive_reports`` copies them)
-FULL_TASK_BENCHMARKS = ("full_task_oracle_franka.json", "full_task_oracle_kinova_ur5e.json", "full_task_sim_faults.json")
+#: the benchmark files the section reads (``publish.archive_reports`` copies them), as glob patterns: the
+#: oracle's, the random actions' (with the speed they measured) and speed-only runs (``--episodes 1``)
+FULL_TASK_BENCHMARKS = ("full_task_oracle_*.json", "full_task_sim_faults_*.json", "physics_speed_*.json")
+
+
+def benchmark_files(runs_dir: Path, pattern: str) -> list[Path]:
+    """The files of one of FULL_TASK_BENCHMARKS' patterns in the runs folder, by name."""
+    return sorted(Path(runs_dir).glob(pattern))
 
 
 def _oracle_rows(runs_dir: Path) -> list[str]:
     rows = []
-    for name in FULL_TASK_BENCHMARKS[:2]:
-        path = runs_dir / name
-        if not path.is_file():
-            continue
+    for path in benchmark_files(runs_dir, FULL_TASK_BENCHMARKS[0]):
         data = json.loads(path.read_text())
         for arm, v in data["arms"].items():
             eps = v["episodes"]
@@ -44,26 +47,32 @@ def _oracle_rows(runs_dir: Path) -> list[str]:
 
 
 def _sim_fault_rows(runs_dir: Path) -> list[str]:
-    path = runs_dir / FULL_TASK_BENCHMARKS[2]
-    if not path.is_file():
-        return []
-    data = json.loads(path.read_text())
-    a = data["args"]
-    rows = ["\n**Random arm and gripper actions** (`full_task_sim_faults.json`: "
-            f"{a['episodes']} episodes an arm of {a['steps']} uniform samples of the (8,) action space, "
-            f"{a['grains']} grains; `{data['commit']}`, {data['machine'].get('cpu', '')}) **and the physics speed** "
-            "(one oracle episode, A2->C2, 60 grains, no rendering; median of the runs, simulated / wall time):\n",
-            "| arm | simulation faults | grains through a wall | x real time |", "| --- | --- | --- | --- |"]
-    for arm, v in data["arms"].items():
-        s = v["summary"]
-        speed = data.get("speed", {}).get(arm, {})
-        rows.append(f"| {arm} | {s.get('sim_faults')} of {s.get('episodes')} | {s.get('episodes_with_wall_escape', '–')} | "
-                    f"{speed.get('x_real_time_wall', '–')} ({speed.get('what', '')}) |")
-    before = data.get("before", {}).get("speed", {})
-    for arm, speed in before.items():
-        rows.append(f"| {arm}, before (`{data['before'].get('commit')}`, lifted) | – | – | "
-                    f"{speed.get('x_real_time_wall', '–')} ({speed.get('what', '')}) |")
-    return rows
+    faults = benchmark_files(runs_dir, FULL_TASK_BENCHMARKS[1])
+    files = faults + benchmark_files(runs_dir, FULL_TASK_BENCHMARKS[2])
+    rows, speeds = [], []
+    for path in files:
+        data = json.loads(path.read_text())
+        a, protocol = data["args"], data["args"].get("protocol", "lifted")
+        where = f"`{path.name}`, `{data['commit']}`, {data['machine'].get('cpu', '')}"
+        for arm, v in data["arms"].items() if path in faults else ():
+            s = v["summary"]
+            rows.append(f"| {arm} | {s['sim_faults']} of {s['episodes']} ({a['steps']} actions each) | "
+                        f"{s['episodes_with_wall_escape']} | {where} |")
+        for arm, speed in data.get("speed", {}).items():
+            speeds.append(f"| {arm} | {protocol} | {speed['x_real_time_wall']} ({', '.join(map(str, speed['runs_wall']))}) | "
+                          f"{speed['sim_s']} | {where} |")
+    out = []
+    if rows:
+        out += ["\n**Random arm and gripper actions** (the full task, uniform samples of the (8,) action space every "
+                "0.1 s, 60 grains, seeds 0.., configuration = seed % 24; `benchmarks/bench_sim_faults.py --protocol full`):\n",
+                "| arm | episodes with a simulation fault | with a grain through a wall (checked every 2 ms) | file, commit, machine |",
+                "| --- | --- | --- | --- |", *rows]
+    if speeds:
+        out += ["\n**Physics speed** (one oracle episode A2->C2, 60 grains, no rendering, the controller included; "
+                "simulated / wall time, the median of the runs; the full task's episode includes its reset):\n",
+                "| arm | protocol | x real time (runs) | simulated s | file, commit, machine |",
+                "| --- | --- | --- | --- | --- |", *speeds]
+    return out
 
 
 def full_task_section(reports: dict[str, dict], runs_dir=None) -> str:

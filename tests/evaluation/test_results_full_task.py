@@ -37,4 +37,10 @@ def test_the_section_sets_the_full_task_beside_the_lifted_protocol(tmp_path):
     assert "(3/4, `franka_grid`)" in row  # the lifted protocol on the same four seeds, not its fifth trial
     oracle = next(line for line in page.splitlines() if line.startswith("| franka, grid |"))
     assert "(1/2)" in oracle and "B1->A2 (infeasible: joint_limit:joint6)" in oracle and "`abc1234`" in oracle
+    (tmp_path / "full_task_sim_faults_franka.json").write_text(json.dumps({
+        "commit": "abc1234", "machine": {"cpu": "AMD EPYC"}, "args": {"steps": 30, "protocol": "full"},
+        "arms": {"franka": {"summary": {"sim_faults": 1, "episodes": 200, "episodes_with_wall_escape": 1}}},
+        "speed": {"franka": {"x_real_time_wall": 1.9, "runs_wall": [1.9, 1.8, 2.0], "sim_s": 18.5}}}))
+    page = full_task_section(reports, tmp_path)
+    assert "| franka | 1 of 200 (30 actions each) | 1 |" in page and "| franka | full | 1.9 (1.9, 1.8, 2.0) | 18.5 |" in page
     assert full_task_section({"franka_grid": reports["franka_grid"]}) == ""  # no full-task split, no files: nothing
