@@ -307,9 +307,6 @@ class ArmDriver(AgentDriver):
                 "speed_limited_steps": int(self.limited_steps)}
 
 
-#: the full task's null-space posture: steps of the target's IK solution toward home along the self-motion
-POSTURE_NULL_STEPS = 3
-POSTURE_NULL_GAIN = 0.3
 #: gripper command (0 open .. 1 closed) at and above which the hand counts as closing on the bottle
 GRIPPER_CLOSED_COMMAND = 0.5
 
@@ -391,25 +388,13 @@ class GraspingArmDriver(ArmDriver):
 
     def posture_for(self, T_world_tcp) -> np.ndarray:
         """The null space's posture for a TCP target: the target's IK solution nearest the arm (the
-        feasibility check's, warm-started from the joints), moved toward the home posture along the
-        arm's self-motion (the Jacobian's null space: the TCP stays on the target). Home's posture
-        itself folds the arm into its limits far from home; the nearest solution alone drifts along
-        the self-motion into odd postures over a long task."""
+        feasibility check's, warm-started from the joints), the joint path a planner's IK along the
+        commanded poses predicts; the last posture when that IK fails. Measured against the
+        alternatives on the particle policy's failed full-task trials (docs/gym_pour.md): home's
+        posture fights such a path far from home, and pulling the solution toward home along the
+        self-motion leaves it."""
         q = self.feasibility.ik_q
-        if self._pending or q is None:
-            return self.q_posture
-        m, d, n = self.model, self.scratch, self.n
-        q = np.array(q, dtype=float)
-        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-        for _ in range(POSTURE_NULL_STEPS):
-            d.qpos[:n] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_jacSite(m, d, jp, jr, self.tcp_site)
-            J = np.vstack([jp[:, :n], jr[:, :n]])
-            N = np.eye(n) - np.linalg.pinv(J, rcond=1e-3) @ J
-            q = np.clip(q + POSTURE_NULL_GAIN * N @ (np.array(self.spec.home_rad) - q), self.limits[:, 0], self.limits[:, 1])
-        return q
+        return self.q_posture if self._pending or q is None else np.array(q, dtype=float)
 
     def physics_step(self, time_s, t_in_period_s, hold):
         g = self.spec.gripper
