@@ -76,7 +76,8 @@ def test_a_chain_continues_from_the_previous_stage(scene):
         calls.append((label, moving_world.mean(axis=0)))
         return scene["candidates"], moving_world - scene["centre"], scene["cup"], scene["centre"]
 
-    planner = Planner(PlannerConfig(pour_point_correction=()))  # the second pour starts tilted: no opening to read
+    # the second pour starts tilted: no opening to read; every stage one frame a step (stage_steps={})
+    planner = Planner(PlannerConfig(pour_point_correction=(), stage_steps={}))
     moving_world = scene["moving"] + scene["centre"]
     one = planner.plan_chain(["pour"], moving_world, scene["cup"] + scene["centre"], sample, lambda _: scene["stats"])
     two = planner.plan_chain(["pick", "pour"], moving_world, scene["cup"] + scene["centre"], sample,
@@ -275,10 +276,27 @@ def test_the_pour_point_correction_moves_the_executed_pour_to_the_demonstrations
     before = g.pour_point_offset(g.apply_poses(scene["moving"] + scene["centre"], plain.poses_world),
                                  scene["cup"] + scene["centre"])[0]
     assert np.linalg.norm(before - goal) > 0.005
-    # labels not named are not corrected
-    other = Planner(cfg).plan_candidates("pick", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
-                                         lambda _: stats)
+    # labels not named are not corrected (a pick, here over one frame a step as the pour)
+    other = Planner(dataclasses.replace(cfg, stage_steps={})).plan_candidates(
+        "pick", scene["candidates"], scene["moving"], scene["cup"], scene["centre"], lambda _: stats)
     np.testing.assert_allclose(other.poses_world, plain.poses_world)
+
+
+def test_stage_steps_resample_a_label_before_the_retiming(scene):
+    """stage_steps: the pick's frames are executed over that many steps (then retimed, never faster
+    than the step limits), the pour keeps one frame a step; the path's ends are the same."""
+    cfg = PlannerConfig(pour_point_correction=())
+    assert cfg.stage_steps == {"pick": 30, "place": 30}
+    args = (scene["candidates"], scene["moving"], scene["cup"], scene["centre"], lambda _: scene["stats"])
+    fast = Planner(cfg).plan_candidates("pick", *args)
+    slow = Planner(PlannerConfig(pour_point_correction=(), stage_steps={})).plan_candidates("pick", *args)
+    assert 30 <= len(fast.poses_world) < len(slow.poses_world)
+    np.testing.assert_allclose(fast.poses_world[[0, -1]], slow.poses_world[[0, -1]], atol=1e-9)
+    step = np.linalg.norm(np.diff(fast.poses_world[:, :3, 3], axis=0), axis=1)
+    assert step.max() <= cfg.max_translation_step_m + 1e-9
+    pour = Planner(cfg).plan_candidates("pour", *args)
+    assert len(pour.poses_world) == len(Planner(PlannerConfig(pour_point_correction=(), stage_steps={})).plan_candidates(
+        "pour", *args).poses_world)
 
 
 def test_the_pour_point_correction_needs_the_statistic(scene):
