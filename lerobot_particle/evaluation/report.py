@@ -35,7 +35,8 @@ def summarize(trials: list[dict]) -> dict:
     success = counts["perfect"] + counts["near"]
     full = [t for t in trials if "placed_upright" in t]  # the full task's trials
     placed = sum(1 for t in full if t["placed_upright"] and t["outcome"] in ("perfect", "near"))
-    task = sum(1 for t in full if t.get("task_success"))
+    # the whole task: a successful pour (an infeasible trial is none, whatever its grains) and the bottle put back
+    task = sum(1 for t in full if t.get("task_success") and t["outcome"] in ("perfect", "near"))
     extra = {} if not full else {
         "placed_upright_of_successes": placed, "placed_upright_rate": placed / success if success else float("nan"),
         "placed_upright_ci95": list(wilson_interval(placed, success)),

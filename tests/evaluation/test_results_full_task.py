@@ -24,6 +24,8 @@ def test_the_section_sets_the_full_task_beside_the_lifted_protocol(tmp_path):
     s = summarize(full)
     assert s["counts"]["dropped"] == 1 and s["valid_trials"] == 3 and s["placed_upright_of_successes"] == 1
     assert s["task_success"] == 1
+    infeasible_but_poured = dict(_trial("C1->A1", 9, "infeasible", True), task_success=True)
+    assert summarize(full + [infeasible_but_poured])["task_success"] == 1  # a trial the arm could not finish: no task
     (tmp_path / "full_task_oracle_franka.json").write_text(json.dumps({
         "commit": "abc1234", "machine": {"cpu": "AMD EPYC"}, "seeds": [0, 1], "arms": {"franka": {"episodes": [
             {"configuration": "A1->C1", "task_success": True, "outcome": "perfect", "infeasible": "", "hold": {"slip_deg": 3.0}},
