@@ -184,6 +184,8 @@ class ArmDriver(AgentDriver):
     """An arm (robots.RobotSpec, n joints) holding the bottle as a child body of its hand; each
     action's TCP target is splined over the control period and tracked by OSC at 500 Hz."""
 
+    probe_bottle = True  # the self-collision check probes the held bottle against the arm's links
+
     def __init__(self, spec: robots.RobotSpec, control_hz: float, n_substeps: int):
         self.spec, self.control_hz, self.n_substeps = spec, control_hz, n_substeps
         self.n = spec.n_joints
@@ -203,8 +205,9 @@ class ArmDriver(AgentDriver):
         self.limiter = MotionLimiter(lim.v_m_s, lim.a_m_s2, lim.w_rad_s, lim.alpha_rad_s2, scene.TIMESTEP_S)
         self.tcp_site = m.site("tcp").id
         self.limits = robots.limits_array(self.spec)
-        self.feasibility = FeasibilityMonitor(m, sim.scratch, self.spec, self.tcp_site, self.limits, sim.bottle_body,
-                                              sim.geom_label, self.control_hz)
+        self.feasibility = FeasibilityMonitor(m, sim.scratch, self.spec, self.tcp_site, self.limits,
+                                              sim.bottle_body if self.probe_bottle else -1, sim.geom_label,
+                                              self.control_hz)
 
     def T_world_tcp(self) -> np.ndarray:
         d = self.data
@@ -325,18 +328,12 @@ class GraspingArmDriver(ArmDriver):
                 "extra": actuators + '<contact><exclude body1="world" body2="link1"/></contact>',
                 "robot_defaults": defaults, "cone": scene.GRASP_CONE, "impratio": scene.GRASP_IMPRATIO}
 
+    # no bottle probes in the self-collision check: the free bottle is not where the IK puts the hand
+    probe_bottle = False
+
     def bind(self, sim):
-        m = self.model = sim.model
-        self.data, self.scratch, self.bottle_body = sim.data, sim.scratch, sim.bottle_body
-        self.osc = OperationalSpaceController(m, "tcp", self.n, self.spec.torque_limits_nm,
-                                              joint_speed_limits=self.spec.joint_speed_limits_rad_s)
-        lim = self.spec.motion_limits
-        self.limiter = MotionLimiter(lim.v_m_s, lim.a_m_s2, lim.w_rad_s, lim.alpha_rad_s2, scene.TIMESTEP_S)
-        self.tcp_site = m.site("tcp").id
-        self.limits = robots.limits_array(self.spec)
-        # no bottle probes: the free bottle is not where the arm's IK solutions put the hand
-        self.feasibility = FeasibilityMonitor(m, sim.scratch, self.spec, self.tcp_site, self.limits, -1,
-                                              sim.geom_label, self.control_hz)
+        super().bind(sim)
+        m = self.model
         self.gripper_actuator = m.actuator("gripper").id
         self.finger_qadr = np.array([m.jnt_qposadr[m.joint(f).id] for f in ("finger_left", "finger_right")])
         self.pad_geoms = (m.geom("finger_left").id, m.geom("finger_right").id)
