@@ -143,7 +143,7 @@ def plan_oracle(env, dt_s: float | None = None, variation: OracleVariation | Non
 
 # ---------------------------------------------------------------------------- the full task
 #: the approach: to a pre-grasp this far back along the approach direction, reached from above
-#: (this high over the bottle's top), then straight in; after the release, straight back out
+#: (this high over the bottle's top), then straight in; after the release, up (RETREAT_UP_M), then back out
 PRE_GRASP_BACK_M = 0.08
 PRE_GRASP_CLEAR_TOP_M = 0.05
 #: seconds: home -> above the pre-grasp, -> pre-grasp, -> grasp; closing; opening

@@ -28,7 +28,7 @@ PRE_GRASP_CLEAR_TOP_M = 0.05
 #: the hand's half-width (m; the fingers open to 4-4.5 cm either side): the cup must stay this far from
 #: the line the hand comes in along, from the bottle's surface back to the pre-grasp
 HAND_CLEARANCE_M = 0.05
-#: seconds: to above the pre-grasp, down to it, in to the grasp; closing; opening; out and up
+#: seconds: to above the pre-grasp, down to it, in to the grasp; closing; opening; up, then back out
 APPROACH_S = (1.2, 0.8, 0.8)
 CLOSE_S = 0.6
 RELEASE_S = 0.5
