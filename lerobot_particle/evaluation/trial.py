@@ -221,6 +221,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         # the full task: the grasp the policy chose, the hold (gym_pour's GraspMonitor), the bottle put back,
         # the whole task's success
         **({"grasp": grasps[0].as_dict()} if (grasps := getattr(policy, "grasps", None)) else {}),
+        **({"place_source": places[0]} if (places := getattr(policy, "place_sources", None)) else {}),
         **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}

@@ -236,10 +236,23 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
 
 #: spacing (m) of the points checked along the hand, from the last joint to the tool point
 HAND_POINT_SPACING_M = 0.03
+#: a gripper's fingers as the clearance check sees them: points this far outside the held
+#: object's radius along the tool's y axis (the closing direction; a pad's thickness, m), at
+#: these offsets along the tool's z axis (the approach) from the tool point (the pads' length, m)
+FINGER_OUTSIDE_HELD_M = 0.01
+FINGER_ALONG_APPROACH_M = (-0.02, 0.0, 0.02)
+
+
+def finger_points_tool(held_radius_m: float) -> np.ndarray:
+    """The fingers' checked points (F, 3) in the tool frame (metres): either side of the held
+    object (tool y = ±(``held_radius_m`` + FINGER_OUTSIDE_HELD_M)), along the pads (tool z)."""
+    y = held_radius_m + FINGER_OUTSIDE_HELD_M
+    return np.array([[0.0, side * y, z] for side in (1.0, -1.0) for z in FINGER_ALONG_APPROACH_M])
 
 
 def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points, *, clearance_m: float,
-                              held_radius_m: float, per_step: bool = False, checked: np.ndarray | None = None) -> np.ndarray:
+                              held_radius_m: float, per_step: bool = False, checked: np.ndarray | None = None,
+                              tool_rotations=None, finger_clearance_m: float | None = None) -> np.ndarray:
     """The first step (B,) at which the arm comes within ``clearance_m`` of the target object
     (-1: never), for joint angles ``q`` (B, K, n) and tool points ``tool_points`` (B, K, 3), base
     frame, metres; ``per_step``: instead, whether it does at each step (B, K). ``checked`` (B, K)
@@ -255,6 +268,11 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     tool point (the held object's own body, which may come near the cup). A grasp from behind
     that carries the bottle toward a cup on the hand's side drives the hand into the cup; the
     kinematic check alone does not see it.
+
+    With ``tool_rotations`` (B, K, 3, 3) and ``finger_clearance_m``, a gripper's fingers are
+    checked too (:func:`finger_points_tool`), against that smaller clearance: they hold the
+    bottle, whose mouth goes over the cup, so the finger under a bottle tilted toward the cup
+    passes close to the rim (the full task's physical fingers hit it where the tilt is low).
     """
     from ..geometry import vertical_axis_xy
 
@@ -286,6 +304,14 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
         frac = np.clip(s[None, :, None] / np.maximum(length, 1e-9), 0.0, 1.0)  # (C, S, 1)
         hand = tool + frac * (last - tool)
         points = np.concatenate([joints, hand], axis=1)
-        inside[checked] = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
-                           & (points[..., 2] < top + clearance_m)).any(axis=1)
+        hit = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
+               & (points[..., 2] < top + clearance_m)).any(axis=1)
+        if tool_rotations is not None and finger_clearance_m is not None:
+            R = np.asarray(tool_rotations, dtype=np.float64)
+            if R.shape != (B, K, 3, 3):
+                raise GeometryError(f"tool_rotations: expected (B, K, 3, 3) = {(B, K, 3, 3)}, got shape {R.shape}")
+            fingers = tool + np.einsum("cij,fj->cfi", R[checked], finger_points_tool(held_radius_m))
+            hit |= ((np.linalg.norm(fingers[..., :2] - axis_xy, axis=-1) < radius + finger_clearance_m)
+                    & (fingers[..., 2] < top + finger_clearance_m)).any(axis=1)
+        inside[checked] = hit
     return inside if per_step else first_true(inside)

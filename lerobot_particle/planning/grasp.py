@@ -119,11 +119,24 @@ def approach_path(T_world_tcp_now, T_world_tcp_grasp, bottle_top_z_m: float, dt_
 def retreat_path(T_world_tcp_release, dt_s: float) -> np.ndarray:
     """TCP poses (K, 4, 4) from the release straight up (the open fingers clear the bottle's top), then
     back along the approach."""
-    up = T_world_tcp_release.copy()
-    up[2, 3] += RETREAT_UP_M
-    back = up.copy()
-    back[:3, 3] -= PRE_GRASP_BACK_M * T_world_tcp_release[:3, 2]
-    return min_jerk_path([T_world_tcp_release, up, back], RETREAT_S, dt_s)
+    return retreat_paths(T_world_tcp_release, dt_s)[0]
+
+
+def retreat_paths(T_world_tcp_release, dt_s: float) -> list[np.ndarray]:
+    """The retreats to try, in order (TCP poses (K, 4, 4) each): up RETREAT_UP_M, then back out
+    along the approach; up only (the open fingers are above the bottle's top there)."""
+    T = np.asarray(T_world_tcp_release, dtype=np.float64)
+    paths = []
+    for up_m, back in ((RETREAT_UP_M, True), (RETREAT_UP_M, False)):
+        up = T.copy()
+        up[2, 3] += up_m
+        keys, times = [T, up], [RETREAT_S[0]]
+        if back:
+            out = up.copy()
+            out[:3, 3] -= PRE_GRASP_BACK_M * T[:3, 2]
+            keys, times = keys + [out], times + [RETREAT_S[1]]
+        paths.append(min_jerk_path(keys, times, dt_s))
+    return paths
 
 
 def cup_clear(T_world_tcp_grasp, cup_points_m, bottle_radius_m: float = 0.0,

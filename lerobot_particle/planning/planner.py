@@ -76,7 +76,8 @@ class PlannerConfig:
     stay this far outside the target object (its observed cloud as an upright cylinder); a path
     that drives the hand into the cup fails, so the search turns the grasp about the bottle
     instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`); docs/policy.md,
-    "Hand clear of the cup".
+    "Hand clear of the cup". ``feasibility_finger_clearance_m`` (None: off; the full task: 0.01 m):
+    the gripper's fingers beside the held bottle must stay this far outside the cup too.
 
     ``pour_point_correction`` (beyond the thesis): the labels whose execution is shifted so that
     the opening pours where the demonstrations' does on average at their deepest tilt, held
@@ -105,6 +106,7 @@ class PlannerConfig:
     feasibility_spin_axis: str = "cloud"
     feasibility_floor_clearance_m: float | None = 0.08
     feasibility_target_clearance_m: float | None = 0.05
+    feasibility_finger_clearance_m: float | None = None
     feasibility_max_candidates: int = 10
     pour_point_correction: tuple[str, ...] = ("pour",)
     # control steps a label's T frames are executed over before the velocity-limited retiming (which
@@ -399,14 +401,17 @@ class Planner:
                           floor_clearance_m=cfg.feasibility_floor_clearance_m)
         clash_all = None
         if cfg.feasibility_target_clearance_m is not None:
-            tool_points = (ik_all.tool_poses if spin_axis is not None else batch @ T_tool0)[..., :3, 3]
+            tool_poses = ik_all.tool_poses if spin_axis is not None else batch @ T_tool0
+            tool_points = tool_poses[..., :3, 3]
             # a clash counts only before a path's first kinematic failure: the steps from there on
             # are not checked (the padding's steps are, where no failure comes before them)
             failure = first_true(ik_all.failed_steps(min_margin))
             checked = np.arange(K)[None, :] < np.where(failure < 0, K, failure)[:, None]
             clash_all = target_clearance_failures(self.arm, ik_all.q, tool_points, target_world,
                                                   clearance_m=cfg.feasibility_target_clearance_m,
-                                                  held_radius_m=held_radius_m, per_step=True, checked=checked)
+                                                  held_radius_m=held_radius_m, per_step=True, checked=checked,
+                                                  tool_rotations=tool_poses[..., :3, :3],
+                                                  finger_clearance_m=cfg.feasibility_finger_clearance_m)
         attempts = []
         for i, ((plan, poses, reference), D, length) in enumerate(zip(paths, Ds, lengths)):
             rows = slice(i * S, (i + 1) * S)

@@ -161,6 +161,21 @@ FULL_TASK_CHAIN = ("pick", "pour", "place")
 FULL_TASK_OBSERVATION_PERIOD = 5
 #: seconds from the plan's last frame to the set-down pose
 SET_DOWN_S = 0.8
+#: the bottle cloud's "lowest points" (percentile of z) that the set-down's height is read from
+LOW_POINTS_PERCENTILE = 2.0
+#: the set-down follows the observed bottle by at most this much (m) up or down from the plan
+MAX_SET_DOWN_CORRECTION_M = 0.03
+
+
+def retrace_place(D: np.ndarray, stage_lengths) -> np.ndarray:
+    """The place that the arm can follow when none of the model's can (the planner found no
+    feasible place candidate): the displacements D (K, 4, 4) of pick and pour, then back along
+    them to the first frame, which puts the bottle back where it stood. ``stage_lengths``: the
+    frames of each stage's plan (pick, pour, place); D has them chained (each stage after the
+    first without its first frame)."""
+    n_pick, n_pour = stage_lengths[0], stage_lengths[1] - 1
+    ahead = D[:n_pick + n_pour]
+    return np.concatenate([ahead, ahead[::-1][1:]])
 
 
 def _tcp_actions(poses: np.ndarray, gripper: float) -> np.ndarray:
@@ -193,9 +208,14 @@ class FullTaskExecution:
         self._plan_chunk = plan_chunk
         self._last_plans = last_plans
         self.queues: list[list[np.ndarray]] | None = None  # per scene: the actions still to send
-        self.stage = "grasp"  # "grasp" (approach and close), then "task" (the plan, set-down, release, retreat)
+        # "grasp" (approach and close), "task" (the plan's pick, pour, place), "release" (set down, open, back out)
+        self.stage = "grasp"
         self.grasps: list = []  # planning.grasp.GraspChoice per scene
         self.T_closed: list[np.ndarray] = []  # the hand's pose when the plan was made, per scene
+        self.D_end: list[np.ndarray] = []  # the bottle's displacement at the plan's last frame, per scene
+        self.place_sources: list[str] = []  # per scene: "model" (the place as planned) or "retrace"
+        self.bottles: list = []  # planning.grasp.StandingBottle per scene, from the first observation
+        self.low_z: list[float] = []  # the bottle cloud's lowest points (LOW_POINTS_PERCENTILE, m) standing
         self.calls = 0
         self.servos = None  # the closed loop's (not used by the full task)
         self._last: dict[int, np.ndarray] = {}  # per scene: the last action sent (held once its queue is empty)
@@ -236,11 +256,13 @@ class FullTaskExecution:
         target = as_numpy(as_cloud_batch(batch[cfg.target_key], cfg.target_key))
         state = self._state(batch)
         style = cfg.grasp_style or g.GRASP_STYLES.get(cfg.feasibility_arm or "", "side")
-        self.queues, self.grasps = [], []
+        self.queues, self.grasps, self.bottles, self.low_z = [], [], [], []
         close_steps = max(1, round(g.CLOSE_S / self.dt_s))
         for b in range(len(moving)):
             arm = ArmState.from_observation_state(state[b, :7])
             bottle = g.standing_bottle(moving[b], cfg.table_z_m)
+            self.bottles.append(bottle)
+            self.low_z.append(float(np.percentile(moving[b][:, 2], LOW_POINTS_PERCENTILE)))
             choice = g.choose_grasp(bottle, target[b], style, self.dt_s, arm.T_base_tool,
                                     self._reachable(state[b, 7:], arm.T_base_tool), strict=False)
             self.grasps.append(choice)
@@ -248,8 +270,6 @@ class FullTaskExecution:
             self.queues.append(list(np.concatenate(acts)))
 
     def _plan_task(self, batch, **plan_kwargs):
-        from ..planning import grasp as g
-
         cfg = self.config
         state = self._state(batch)
         n = load_arm(cfg.feasibility_arm, cfg.feasibility_tool_frame).n_joints if cfg.feasibility_arm else None
@@ -257,36 +277,79 @@ class FullTaskExecution:
         if n is not None:  # the planner's arm state: tool pose and joints, without the gripper opening
             plan_batch[OBS_STATE] = torch.as_tensor(state[:, :7 + n], dtype=torch.float32)
         actions = self._plan_chunk(plan_batch, chain=FULL_TASK_CHAIN, **plan_kwargs)  # (B, K, 7) displacements
-        moving = as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key))
-        self.T_closed = []
+        plans = self._last_plans() or []
+        self.T_closed, self.D_end, self.place_sources = [], [], []
         for b, D7 in enumerate(as_numpy(actions)):
             H = ArmState.from_observation_state(state[b, :7]).T_base_tool
             self.T_closed.append(H)
             D = np.stack([pose_from_position_quaternion(a[:3], a[3:7]) for a in D7])
-            hand = D @ H  # TCP_t = D_t · TCP_closed
-            bottle = g.standing_bottle(moving[b], cfg.table_z_m)  # where it stands now, in the hand
-            B0 = np.eye(4)
-            B0[:3, 3] = bottle.base_m
-            down = g.set_down_pose(D[-1] @ B0, cfg.table_z_m)
-            H_down = down @ np.linalg.inv(B0) @ H
-            set_down = g.min_jerk_path([hand[-1], H_down], [SET_DOWN_S], self.dt_s)
-            release = np.repeat(H_down[None], max(1, round(g.RELEASE_S / self.dt_s)), axis=0)
-            retreat = g.retreat_path(H_down, self.dt_s)
-            acts = [_tcp_actions(hand[1:], 1.0), _tcp_actions(set_down, 1.0), _tcp_actions(release, 0.0),
-                    _tcp_actions(retreat, 0.0)]
-            self.queues[b] = list(np.concatenate(acts))
+            stages = plans[b].stages if b < len(plans) else ()
+            source = "model"
+            if len(stages) == len(FULL_TASK_CHAIN) and stages[-1].feasibility is not None \
+                    and not stages[-1].feasibility.feasible:
+                D, source = retrace_place(D, [len(s.poses_world) for s in stages]), "retrace"
+            self.D_end.append(D[-1])
+            self.place_sources.append(source)
+            self.queues[b] = list(_tcp_actions((D @ H)[1:], 1.0))  # TCP_t = D_t · TCP_closed
         self.stage = "task"
+
+    def _set_down(self, batch):
+        """From the observation after the plan's last frame: per scene the bottle set down
+        upright on the table, released, the hand backed out (:meth:`set_down_path`)."""
+
+        cfg = self.config
+        moving = as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key))
+        state = self._state(batch)
+        for b in range(len(moving)):
+            self.queues[b] = list(self.set_down_path(b, moving[b], state[b]))
+        self.stage = "release"
+
+    def set_down_path(self, b: int, bottle_points_m: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Actions (K, 8) of scene ``b`` from where its hand is now: down to the set-down pose
+        (the plan's last bottle pose made upright, its base PLACE_HEIGHT_M above the table,
+        :func:`~lerobot_particle.planning.grasp.set_down_pose`), the gripper opening, then the
+        first retreat the arm's IK follows (:func:`~lerobot_particle.planning.grasp.retreat_paths`).
+
+        The bottle's height comes from its cloud, not the plan: the cloud's lowest points against
+        where they were when it stood on the table, so that a bottle that slid in the fingers is
+        still set down, not pushed into the table."""
+        from ..planning import grasp as g
+
+        cfg = self.config
+        H = self.T_closed[b]
+        D = self.D_end[b]
+        bottle = self.bottles[b]
+        B0 = np.eye(4)
+        B0[:3, 3] = bottle.base_m
+        down = g.set_down_pose(D @ B0, cfg.table_z_m)
+        H_down = down @ np.linalg.inv(B0) @ H
+        planned_low_z = self.low_z[b] + (D @ B0)[2, 3] - B0[2, 3]  # where the plan has the lowest points now
+        observed_low_z = float(np.percentile(np.asarray(bottle_points_m)[:, 2], LOW_POINTS_PERCENTILE))
+        H_down[2, 3] += float(np.clip(planned_low_z - observed_low_z, -MAX_SET_DOWN_CORRECTION_M,
+                                      MAX_SET_DOWN_CORRECTION_M))
+        arm = ArmState.from_observation_state(state[:7])
+        set_down = g.min_jerk_path([arm.T_base_tool, H_down], [SET_DOWN_S], self.dt_s)
+        release = np.repeat(H_down[None], max(1, round(g.RELEASE_S / self.dt_s)), axis=0)
+        reachable = self._reachable(state[7:], arm.T_base_tool)
+        retreats = g.retreat_paths(H_down, self.dt_s)
+        retreat = next((r for r in retreats if reachable is None or reachable(np.concatenate([set_down, r]))),
+                       retreats[-1])
+        return np.concatenate([_tcp_actions(set_down, 1.0), _tcp_actions(release, 0.0), _tcp_actions(retreat, 0.0)])
 
     def next_action(self, batch, **plan_kwargs) -> Tensor:
         """The next step's action (B, 8). The plan waits, the grasp closed, for the first fresh
-        observation after the closing (every FULL_TASK_OBSERVATION_PERIOD steps)."""
+        observation after the closing, and the set-down for the first after the plan's last
+        frame (every FULL_TASK_OBSERVATION_PERIOD steps)."""
         call = self.calls
         self.calls += 1
         if self.queues is None:
             self._start(batch)
-        if (self.stage == "grasp" and all(len(q) == 0 for q in self.queues)
-                and call % FULL_TASK_OBSERVATION_PERIOD == 0):
-            self._plan_task(batch, **plan_kwargs)
+        fresh = call % FULL_TASK_OBSERVATION_PERIOD == 0
+        if fresh and all(len(q) == 0 for q in self.queues):
+            if self.stage == "grasp":
+                self._plan_task(batch, **plan_kwargs)
+            elif self.stage == "task":
+                self._set_down(batch)
         out = []
         for b, q in enumerate(self.queues):
             if q:
@@ -297,4 +360,4 @@ class FullTaskExecution:
     @property
     def finished(self) -> bool:
         """Whether every scene's task was commanded to its end (the hand backed out)."""
-        return self.stage == "task" and self.queues is not None and all(len(q) == 0 for q in self.queues)
+        return self.stage == "release" and self.queues is not None and all(len(q) == 0 for q in self.queues)

@@ -32,10 +32,10 @@ from torch import Tensor, nn
 
 from .. import geometry as g
 from ..geometry import FeatureStats
-from ..planning import Planner, PlannerConfig, PlanResult
+from ..planning import Planner, PlanResult
 from . import augmentation as aug
 from . import rigid_motion, time_knots
-from .configuration_particle import TASK, ParticleDiffusionConfig
+from .configuration_particle import TASK, ParticleDiffusionConfig, planner_config
 from .errors import ParticlePolicyError
 from .execution import FullTaskExecution, PlanExecution, arm_states, as_cloud_batch
 from .statistics import ParticleStatistics, as_numpy
@@ -173,6 +173,12 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         """The full task's :class:`~lerobot_particle.planning.grasp.GraspChoice` per scene (None: the lifted protocol)."""
         return getattr(self._execution, "grasps", None)
 
+    @property
+    def place_sources(self):
+        """The full task's place per scene: "model" (as planned) or "retrace" (no place candidate was
+        feasible: back along the pour and the pick); None: the lifted protocol, or not planned yet."""
+        return getattr(self._execution, "place_sources", None) or None
+
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a (eq. 4.8) of an action label or a task sentence naming one."""
         return self.statistics.feature_stats(self.config.action_labels[self.config.label_index(label)])
@@ -284,7 +290,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
         tasks = [tasks] * len(moving) if isinstance(tasks, str) else list(tasks)
         arms = arm_states(cfg, robot_state, len(moving))
-        planner = Planner(PlannerConfig.from_config(cfg))
+        planner = Planner(planner_config(cfg))
 
         def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str):
             m, t, centres = self.prepare_observation(moving_w[None], target_w[None])

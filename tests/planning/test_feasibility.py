@@ -236,3 +236,54 @@ def test_a_bad_target_clearance_is_refused():
     for bad in (-0.01, 0.5):
         with pytest.raises(ParticlePolicyError, match="feasibility_target_clearance_m"):
             ParticleDiffusionConfig(device="cpu", feasibility_target_clearance_m=bad)
+
+
+def test_finger_points_sit_either_side_of_the_held_object_along_the_pads():
+    from lerobot_particle.planning.feasibility import FINGER_ALONG_APPROACH_M, FINGER_OUTSIDE_HELD_M, finger_points_tool
+
+    F = finger_points_tool(0.035)
+    assert F.shape == (2 * len(FINGER_ALONG_APPROACH_M), 3)
+    np.testing.assert_allclose(np.abs(F[:, 1]), 0.035 + FINGER_OUTSIDE_HELD_M)
+    np.testing.assert_allclose(F[:, 0], 0.0)
+    assert sorted(set(np.round(F[:, 2], 6))) == sorted(FINGER_ALONG_APPROACH_M)
+
+
+def test_a_finger_beside_the_cup_fails_where_the_hand_alone_is_clear():
+    """The Franka's tool lowered from home beside a cup: the hand's centre line (the held object's
+    radius skipped) stays clear, while the finger on the cup's side, turned toward it by the
+    tool's rotation, enters it; with no rotations given the fingers are not checked."""
+    from lerobot_particle.planning.feasibility import FINGER_OUTSIDE_HELD_M, target_clearance_failures
+
+    arm, q0, T0, path = lowered_home_path("franka")
+    ik = track_ik(arm, path, q0, np.eye(4))
+    tool = path[..., :3, 3]
+    y_tool = T0[0, :3, 1]  # the closing direction, horizontal at home
+    held = 0.03
+    # a cup whose wall comes 2 cm past where the +y finger hangs, its top 10 cm under the lowest tool point
+    reach = held + FINGER_OUTSIDE_HELD_M
+    centre = T0[0, :2, 3] + y_tool[:2] / np.linalg.norm(y_tool[:2]) * (reach + 0.04 - 0.02)
+    cup = _cup_cloud(centre, radius=0.04, height=float(tool[0, -1, 2]) + 0.01)
+    kwargs = dict(clearance_m=0.0, held_radius_m=held)
+    assert target_clearance_failures(arm, ik.q, tool, cup, **kwargs)[0] == -1
+    R = path[..., :3, :3]
+    hit = target_clearance_failures(arm, ik.q, tool, cup, tool_rotations=R, finger_clearance_m=0.0, **kwargs)[0]
+    assert hit >= 0
+    # the fingers turned 90 degrees about the approach axis point away from the cup: clear again
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    assert target_clearance_failures(arm, ik.q, tool, cup, tool_rotations=R @ turn, finger_clearance_m=0.0,
+                                     **kwargs)[0] == -1
+    with pytest.raises(GeometryError, match="tool_rotations"):
+        target_clearance_failures(arm, ik.q, tool, cup, tool_rotations=R[:, :-1], finger_clearance_m=0.0, **kwargs)
+
+
+def test_the_full_task_checks_the_fingers_and_the_lifted_protocol_does_not():
+    from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
+    from lerobot_particle.policy.configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, planner_config
+
+    assert planner_config(ParticleDiffusionConfig(device="cpu")).feasibility_finger_clearance_m is None
+    full = ParticleDiffusionConfig(device="cpu", protocol="full")
+    assert planner_config(full).feasibility_finger_clearance_m == FULL_TASK_FINGER_CLEARANCE_M
+    full.feasibility_finger_clearance_m = 0.02
+    assert planner_config(full).feasibility_finger_clearance_m == 0.02
+    with pytest.raises(ParticlePolicyError, match="feasibility_finger_clearance_m"):
+        ParticleDiffusionConfig(device="cpu", feasibility_finger_clearance_m=-0.01)

@@ -113,3 +113,18 @@ def test_set_down_pose_is_upright_on_the_table_with_the_yaw_kept():
     np.testing.assert_allclose(down[:3, 2], [0, 0, 1])
     np.testing.assert_allclose(down[:3, 3], [0.3, 0.1, g.PLACE_HEIGHT_M])
     assert math.atan2(down[1, 0], down[0, 0]) == pytest.approx(0.7, abs=0.05)
+
+
+def test_retreats_go_up_then_back_out_or_up_only():
+    T = g.grasp_pose(g.StandingBottle(np.array([0.4, -0.1, 0.0]), 0.2, 0.036), 0.0, True)
+    first, up_only = g.retreat_paths(T, 0.1)
+    np.testing.assert_allclose(g.retreat_path(T, 0.1), first)
+    top = T.copy()
+    top[2, 3] += g.RETREAT_UP_M
+    np.testing.assert_allclose(up_only[-1], top, atol=1e-12)
+    back = top.copy()
+    back[:3, 3] -= g.PRE_GRASP_BACK_M * T[:3, 2]
+    np.testing.assert_allclose(first[-1], back, atol=1e-12)
+    assert len(first) == round(sum(g.RETREAT_S) / 0.1) and len(up_only) == round(g.RETREAT_S[0] / 0.1)
+    # the orientation is kept throughout: the open fingers rise straight off the bottle
+    np.testing.assert_allclose(up_only[:, :3, :3], np.repeat(T[None, :3, :3], len(up_only), axis=0), atol=1e-9)

@@ -1,0 +1,65 @@
+"""The full task's execution (policy/execution.py): the place retraced when the model's cannot be
+followed, and the set-down read from the observed bottle."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from lerobot_particle.planning import grasp as g
+from lerobot_particle.policy import ParticleDiffusionConfig
+from lerobot_particle.policy.execution import LOW_POINTS_PERCENTILE, MAX_SET_DOWN_CORRECTION_M, FullTaskExecution, retrace_place
+
+
+def _poses(n, seed):
+    rng = np.random.default_rng(seed)
+    P = np.repeat(np.eye(4)[None], n, axis=0)
+    P[:, :3, :3] = Rotation.from_rotvec(rng.normal(scale=0.3, size=(n, 3))).as_matrix()
+    P[:, :3, 3] = rng.normal(scale=0.1, size=(n, 3))
+    P[0] = np.eye(4)
+    return P
+
+
+def test_retrace_goes_back_along_pick_and_pour_to_the_first_frame():
+    lengths = (5, 8, 6)  # each stage's frames; chained, every stage after the first loses its first
+    D = _poses(sum(lengths) - 2, 0)
+    R = retrace_place(D, lengths)
+    ahead = lengths[0] + lengths[1] - 1
+    np.testing.assert_array_equal(R[:ahead], D[:ahead])
+    assert len(R) == 2 * ahead - 1
+    np.testing.assert_array_equal(R[ahead:], D[:ahead - 1][::-1])
+    np.testing.assert_array_equal(R[-1], np.eye(4))  # the bottle where it stood
+
+
+def _execution(low_z_now_m):
+    """A full-task execution at the set-down: the plan left the bottle 2 cm over its spot, upright."""
+    cfg = ParticleDiffusionConfig(device="cpu", protocol="full")
+    ex = FullTaskExecution(cfg, plan_chunk=None, last_plans=lambda: None)
+    bottle = g.StandingBottle(np.array([0.4, -0.1, 0.0]), 0.2, 0.036)
+    H = g.grasp_pose(bottle, 0.0, True)
+    D = np.eye(4)
+    D[2, 3] = 0.02
+    ex.T_closed, ex.D_end, ex.bottles, ex.low_z = [H], [D], [bottle], [0.004]
+    rng = np.random.default_rng(1)
+    cloud = np.c_[rng.uniform(0.36, 0.44, 200), rng.uniform(-0.14, -0.06, 200), rng.uniform(0.0, 0.2, 200)]
+    cloud[:, 2] += low_z_now_m - np.percentile(cloud[:, 2], LOW_POINTS_PERCENTILE)
+    tcp = D @ H
+    state = np.r_[tcp[:3, 3], Rotation.from_matrix(tcp[:3, :3]).as_quat()[[3, 0, 1, 2]], np.zeros(7), 0.07]
+    return ex, H, ex.set_down_path(0, cloud, state)
+
+
+def test_the_set_down_lowers_the_hand_to_put_the_bottle_on_the_table():
+    _, H, acts = _execution(low_z_now_m=0.024)  # where the plan has it: 2 cm up
+    n_down = round(0.8 / 0.1)
+    np.testing.assert_allclose(acts[n_down - 1, :3], H[:3, 3] + [0, 0, g.PLACE_HEIGHT_M], atol=1e-6)
+    assert (acts[:n_down, 7] == 1.0).all() and (acts[n_down:, 7] == 0.0).all()  # closed, then open
+    assert acts[-1, 2] > acts[n_down - 1, 2] + g.RETREAT_UP_M - 1e-6  # and up off the bottle
+
+
+@pytest.mark.parametrize("slid_m", [0.01, -0.01, 0.1])
+def test_a_bottle_that_slid_in_the_fingers_is_set_down_where_it_is_seen(slid_m):
+    """Seen lower than planned (it slid down in the grasp), the hand stops higher, and the other
+    way round; by at most MAX_SET_DOWN_CORRECTION_M."""
+    _, H, acts = _execution(low_z_now_m=0.024 - slid_m)
+    n_down = round(0.8 / 0.1)
+    shift = min(slid_m, MAX_SET_DOWN_CORRECTION_M)
+    assert acts[n_down - 1, 2] == pytest.approx(H[2, 3] + g.PLACE_HEIGHT_M + shift, abs=1e-6)
