@@ -32,7 +32,7 @@ HAND_CLEARANCE_M = 0.05
 APPROACH_S = (1.2, 0.8, 0.8)
 CLOSE_S = 0.6
 RELEASE_S = 0.5
-RETREAT_S = (0.8, 0.6)
+RETREAT_S = (1.0, 0.8)
 RETREAT_UP_M = 0.15
 #: the bottle is set down with its base this high above the table top, then released
 PLACE_HEIGHT_M = 0.003

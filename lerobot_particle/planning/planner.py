@@ -199,6 +199,16 @@ class _Attempt:
 SampleCandidates = Callable[[np.ndarray, np.ndarray, str], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 
 
+#: a chained stage starts upright where the moving object's axis is within this of where it began (deg)
+UPRIGHT_START_MAX_TILT_DEG = 10.0
+
+
+def starts_upright(D_acc) -> bool:
+    """Whether a chained stage starts with the object as upright as the chain's first frame: the
+    displacement so far D_acc (4, 4) tilts its vertical axis by at most UPRIGHT_START_MAX_TILT_DEG."""
+    return bool(np.asarray(D_acc)[2, 2] >= math.cos(math.radians(UPRIGHT_START_MAX_TILT_DEG)))
+
+
 class Planner:
     """Turns candidate tracks into an executable plan (see the module docstring)."""
 
@@ -221,7 +231,12 @@ class Planner:
         D_acc, parts, stages = np.eye(4), [], []
         for k, label in enumerate(labels):
             candidates, moving_cup, target_cup, centre = sample(cloud, target, label)
-            res = self.plan_candidates(label, candidates, moving_cup, target_cup, centre, stats_for, arm_state)
+            planner = self
+            if not starts_upright(D_acc) and len(self.config.feasibility_spins_deg) > 1:
+                # the spins turn about the vertical, the axis of an upright bottle only: a stage that
+                # starts tilted (the place after a pour) would end tilted
+                planner = Planner(dataclasses.replace(self.config, feasibility_spins_deg=(0.0,)))
+            res = planner.plan_candidates(label, candidates, moving_cup, target_cup, centre, stats_for, arm_state)
             P = res.poses_world
             D = P @ np.linalg.inv(P[0]) @ D_acc
             parts.append(D if k == 0 else D[1:])

@@ -167,6 +167,19 @@ LOW_POINTS_PERCENTILE = 2.0
 MAX_SET_DOWN_CORRECTION_M = 0.03
 
 
+def above_table(D: np.ndarray, bottle, table_z_m: float) -> np.ndarray:
+    """The displacements D (K, 4, 4) of a bottle that stood as ``bottle``
+    (planning.grasp.StandingBottle), each raised where it would take the lowest point of the
+    base's rim below the table top (the model's place may end a centimetre into the table: the
+    held bottle would be pushed into it; the set-down then puts it on the table)."""
+    a = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
+    rim = bottle.base_m + bottle.radius_m * np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)  # (16, 3)
+    lowest = (np.einsum("kij,rj->kri", D[:, :3, :3], rim) + D[:, None, :3, 3])[..., 2].min(axis=1)  # (K,)
+    out = D.copy()
+    out[:, 2, 3] += np.maximum(0.0, table_z_m - lowest)
+    return out
+
+
 def retrace_place(D: np.ndarray, stage_lengths) -> np.ndarray:
     """The place that the arm can follow when none of the model's can (the planner found no
     feasible place candidate): the displacements D (K, 4, 4) of pick and pour, then back along
@@ -288,6 +301,7 @@ class FullTaskExecution:
             if len(stages) == len(FULL_TASK_CHAIN) and stages[-1].feasibility is not None \
                     and not stages[-1].feasibility.feasible:
                 D, source = retrace_place(D, [len(s.poses_world) for s in stages]), "retrace"
+            D = above_table(D, self.bottles[b], cfg.table_z_m)
             self.D_end.append(D[-1])
             self.place_sources.append(source)
             self.queues[b] = list(_tcp_actions((D @ H)[1:], 1.0))  # TCP_t = D_t · TCP_closed

@@ -128,3 +128,16 @@ def test_retreats_go_up_then_back_out_or_up_only():
     assert len(first) == round(sum(g.RETREAT_S) / 0.1) and len(up_only) == round(g.RETREAT_S[0] / 0.1)
     # the orientation is kept throughout: the open fingers rise straight off the bottle
     np.testing.assert_allclose(up_only[:, :3, :3], np.repeat(T[None, :3, :3], len(up_only), axis=0), atol=1e-9)
+
+
+def test_a_chained_stage_starts_upright_only_within_the_tilt_limit():
+    from scipy.spatial.transform import Rotation
+
+    from lerobot_particle.planning.planner import UPRIGHT_START_MAX_TILT_DEG, starts_upright
+
+    D = np.eye(4)
+    assert starts_upright(D)
+    D[:3, :3] = Rotation.from_euler("zx", [1.0, UPRIGHT_START_MAX_TILT_DEG - 1], degrees=True).as_matrix()
+    assert starts_upright(D)
+    D[:3, :3] = Rotation.from_euler("x", 130.0, degrees=True).as_matrix()  # the place after a pour
+    assert not starts_upright(D)

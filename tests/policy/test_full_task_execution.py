@@ -63,3 +63,20 @@ def test_a_bottle_that_slid_in_the_fingers_is_set_down_where_it_is_seen(slid_m):
     n_down = round(0.8 / 0.1)
     shift = min(slid_m, MAX_SET_DOWN_CORRECTION_M)
     assert acts[n_down - 1, 2] == pytest.approx(H[2, 3] + g.PLACE_HEIGHT_M + shift, abs=1e-6)
+
+
+def test_a_plan_into_the_table_is_raised_onto_it_and_one_above_is_kept():
+    from lerobot_particle.policy.execution import above_table
+
+    bottle = g.StandingBottle(np.array([0.4, -0.1, 0.0]), 0.2, 0.036)
+    D = np.repeat(np.eye(4)[None], 3, axis=0)
+    D[1, 2, 3] = 0.05  # carried 5 cm up
+    D[2, :3, :3] = Rotation.from_euler("x", 0.3).as_matrix()  # tilted about the x axis through the origin
+    D[2, :3, 3] = [0.0, 0.0, -0.02]  # and 2 cm into the table
+    out = above_table(D, bottle, 0.0)
+    np.testing.assert_array_equal(out[:2], D[:2])
+    np.testing.assert_array_equal(out[2, :3, :3], D[2, :3, :3])
+    a = np.linspace(0.0, 2.0 * np.pi, 400)
+    rim = bottle.base_m + 0.036 * np.c_[np.cos(a), np.sin(a), np.zeros_like(a)]
+    lowest = (rim @ out[2, :3, :3].T + out[2, :3, 3])[:, 2].min()
+    assert lowest == pytest.approx(0.0, abs=2e-4) and out[2, 2, 3] > D[2, 2, 3]
