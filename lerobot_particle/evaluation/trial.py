@@ -220,8 +220,8 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),
         # the full task: the grasp the policy chose, the hold (gym_pour's GraspMonitor), the bottle put back,
         # the whole task's success
-        **({"grasp": grasps[0].as_dict()} if (grasps := getattr(policy, "grasps", None)) else {}),
-        **({"place_source": places[0]} if (places := getattr(policy, "place_sources", None)) else {}),
+        **({"grasp": full.grasps[0].as_dict()} if (full := getattr(policy, "full_task", None)) and full.grasps else {}),
+        **({"place_source": full.place_sources[0]} if full and full.place_sources else {}),
         **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}

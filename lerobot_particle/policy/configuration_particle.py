@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
@@ -28,15 +27,6 @@ TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
 #: the full task's fingers keep this far (m) outside the cup (feasibility_finger_clearance_m None)
 FULL_TASK_FINGER_CLEARANCE_M = 0.01
-
-
-def planner_config(config) -> PlannerConfig:
-    """The planner's settings of a policy config; the full task checks the gripper's fingers
-    against the cup (FULL_TASK_FINGER_CLEARANCE_M unless ``feasibility_finger_clearance_m`` says)."""
-    planner = PlannerConfig.from_config(config)
-    if config.protocol == "full" and planner.feasibility_finger_clearance_m is None:
-        planner = dataclasses.replace(planner, feasibility_finger_clearance_m=FULL_TASK_FINGER_CLEARANCE_M)
-    return planner
 
 
 @OptimizerConfig.register_subclass("adam_fused")
@@ -236,8 +226,7 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     grasp_style: str | None = None
     # the table top's height in the world frame (m): where the bottle stands and is set down
     table_z_m: float = 0.0
-    # (feasibility_finger_clearance_m, from PlannerConfig: None reads FULL_TASK_FINGER_CLEARANCE_M
-    # in the full task, where the fingers are physical, and off in the lifted protocol)
+    # (feasibility_finger_clearance_m from PlannerConfig: None reads FULL_TASK_FINGER_CLEARANCE_M in the full task)
     # Closed loop (beyond the thesis; planning/closed_loop.py): replan_hz > 0 re-reads the
     # observation at this rate while the plan runs and servos it on the cup's and the bottle's
     # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
@@ -327,9 +316,8 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
             raise ParticlePolicyError(f"feasibility_target_clearance_m: expected None (off) or metres in [0, 0.3] (e.g. "
                                       f"0.05: half the hand's width), got {self.feasibility_target_clearance_m!r}")
         if self.feasibility_finger_clearance_m is not None and not 0.0 <= self.feasibility_finger_clearance_m <= 0.1:
-            raise ParticlePolicyError(f"feasibility_finger_clearance_m: expected None (the full task: "
-                                      f"{FULL_TASK_FINGER_CLEARANCE_M} m; lifted: off) or metres in [0, 0.1], got "
-                                      f"{self.feasibility_finger_clearance_m!r}")
+            raise ParticlePolicyError(f"feasibility_finger_clearance_m: expected None (the full task: {FULL_TASK_FINGER_CLEARANCE_M}"
+                                      f" m; lifted: off) or metres in [0, 0.1], got {self.feasibility_finger_clearance_m!r}")
         if self.feasibility_floor_clearance_m is not None and not 0.0 <= self.feasibility_floor_clearance_m <= 0.5:
             raise ParticlePolicyError(f"feasibility_floor_clearance_m: expected None (off) or metres in [0, 0.5] (e.g. "
                                       f"0.08: link radius + housing), got {self.feasibility_floor_clearance_m!r}")

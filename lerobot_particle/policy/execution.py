@@ -8,6 +8,7 @@ steps and corrects the rest of the plan (:class:`~lerobot_particle.planning.clos
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -16,11 +17,20 @@ from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
 from ..geometry.transforms import pose_from_position_quaternion
-from ..planning import ArmState, PlanResult, load_arm
+from ..planning import ArmState, PlannerConfig, PlanResult, load_arm
 from ..planning.closed_loop import PlanServo, ServoConfig
-from .configuration_particle import ParticleDiffusionConfig
+from .configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .statistics import as_numpy
+
+
+def planner_config(config) -> PlannerConfig:
+    """The planner's settings of a policy config; the full task checks the gripper's fingers
+    against the cup (FULL_TASK_FINGER_CLEARANCE_M unless ``feasibility_finger_clearance_m`` says)."""
+    planner = PlannerConfig.from_config(config)
+    if config.protocol == "full" and planner.feasibility_finger_clearance_m is None:
+        planner = dataclasses.replace(planner, feasibility_finger_clearance_m=FULL_TASK_FINGER_CLEARANCE_M)
+    return planner
 
 
 def as_cloud_batch(x, key: str) -> Tensor:

@@ -35,9 +35,9 @@ from ..geometry import FeatureStats
 from ..planning import Planner, PlanResult
 from . import augmentation as aug
 from . import rigid_motion, time_knots
-from .configuration_particle import TASK, ParticleDiffusionConfig, planner_config
+from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
-from .execution import FullTaskExecution, PlanExecution, arm_states, as_cloud_batch
+from .execution import FullTaskExecution, PlanExecution, arm_states, as_cloud_batch, planner_config
 from .statistics import ParticleStatistics, as_numpy
 from .unet1d import ConditionalUnet1D
 
@@ -169,15 +169,9 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return self._execution.servos
 
     @property
-    def grasps(self):
-        """The full task's :class:`~lerobot_particle.planning.grasp.GraspChoice` per scene (None: the lifted protocol)."""
-        return getattr(self._execution, "grasps", None)
-
-    @property
-    def place_sources(self):
-        """The full task's place per scene: "model" (as planned) or "retrace" (no place candidate was
-        feasible: back along the pour and the pick); None: the lifted protocol, or not planned yet."""
-        return getattr(self._execution, "place_sources", None) or None
+    def full_task(self) -> FullTaskExecution | None:
+        """The full task's execution (its ``grasps`` and ``place_sources`` per scene); None: lifted."""
+        return self._execution if isinstance(self._execution, FullTaskExecution) else None
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a (eq. 4.8) of an action label or a task sentence naming one."""

@@ -278,7 +278,8 @@ def test_a_finger_beside_the_cup_fails_where_the_hand_alone_is_clear():
 
 def test_the_full_task_checks_the_fingers_and_the_lifted_protocol_does_not():
     from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
-    from lerobot_particle.policy.configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, planner_config
+    from lerobot_particle.policy.configuration_particle import FULL_TASK_FINGER_CLEARANCE_M
+    from lerobot_particle.policy.execution import planner_config
 
     assert planner_config(ParticleDiffusionConfig(device="cpu")).feasibility_finger_clearance_m is None
     full = ParticleDiffusionConfig(device="cpu", protocol="full")
