@@ -166,6 +166,10 @@ class PlanExecution:
 
 #: the full task's plan: the thesis' three action labels, executed in turn
 FULL_TASK_CHAIN = ("pick", "pour", "place")
+#: the chains planned in turn, each from the observation after the one before: the pick from the
+#: grasp, the pour and the place from the bottle seen lifted in the hand (as the lifted protocol
+#: sees it; a pour conditioned on the pick's predicted cloud first headed down toward the table)
+FULL_TASK_PLANS = (("pick",), ("pour", "place"))
 #: the full task reads a fresh observation every this many control steps (the env's ``obs_every``):
 #: the first, and the first after the gripper closed, which the plan is made from
 FULL_TASK_OBSERVATION_PERIOD = 5
@@ -175,12 +179,16 @@ SET_DOWN_S = 0.8
 LOW_POINTS_PERCENTILE = 2.0
 #: the set-down follows the observed bottle by at most this much (m) up or down from the plan
 MAX_SET_DOWN_CORRECTION_M = 0.03
+#: the place keeps the bottle's base this far (m) over the table; the set-down, which reads where
+#: the bottle is in the fingers from its cloud, lowers it the rest of the way (a bottle that slid
+#: a few millimetres down in the grasp was pushed into the table at the place's end)
+PLACE_CLEARANCE_M = 0.02
 
 
 def above_table(D: np.ndarray, bottle, table_z_m: float) -> np.ndarray:
     """The displacements D (K, 4, 4) of a bottle that stood as ``bottle``
     (planning.grasp.StandingBottle), each raised where it would take the lowest point of the
-    base's rim below the table top (the model's place may end a centimetre into the table: the
+    base's rim below ``table_z_m`` (the model's place may end a centimetre into the table: the
     held bottle would be pushed into it; the set-down then puts it on the table)."""
     a = np.linspace(0.0, 2.0 * np.pi, 16, endpoint=False)
     rim = bottle.base_m + bottle.radius_m * np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)  # (16, 3)
@@ -190,15 +198,17 @@ def above_table(D: np.ndarray, bottle, table_z_m: float) -> np.ndarray:
     return out
 
 
-def retrace_place(D: np.ndarray, stage_lengths) -> np.ndarray:
+def retrace_place(D: np.ndarray, stage_lengths, executed: np.ndarray | None = None) -> np.ndarray:
     """The place that the arm can follow when none of the model's can (the planner found no
-    feasible place candidate): the displacements D (K, 4, 4) of pick and pour, then back along
-    them to the first frame, which puts the bottle back where it stood. ``stage_lengths``: the
-    frames of each stage's plan (pick, pour, place); D has them chained (each stage after the
-    first without its first frame)."""
-    n_pick, n_pour = stage_lengths[0], stage_lengths[1] - 1
-    ahead = D[:n_pick + n_pour]
-    return np.concatenate([ahead, ahead[::-1][1:]])
+    feasible place candidate): D (K, 4, 4), the bottle's displacements of a chain that ends with
+    the place, up to the place, then back along them and along ``executed`` (K0, 4, 4), what was
+    executed before this chain, to the first frame, which puts the bottle back where it stood.
+    ``stage_lengths``: the frames of each stage's plan; D has them chained (each stage after
+    the first without its first frame)."""
+    n_before = sum(stage_lengths[:-1]) - (len(stage_lengths) - 2)
+    ahead = D[:n_before]
+    back = ahead if executed is None else np.concatenate([executed, ahead])
+    return np.concatenate([ahead, back[::-1][1:]])
 
 
 def _tcp_actions(poses: np.ndarray, gripper: float) -> np.ndarray:
@@ -231,12 +241,14 @@ class FullTaskExecution:
         self._plan_chunk = plan_chunk
         self._last_plans = last_plans
         self.queues: list[list[np.ndarray]] | None = None  # per scene: the actions still to send
-        # "grasp" (approach and close), "task" (the plan's pick, pour, place), "release" (set down, open, back out)
+        # "grasp" (approach and close), then the last label of each of FULL_TASK_PLANS as it runs,
+        # then "release" (set down, open, back out)
         self.stage = "grasp"
         self.grasps: list = []  # planning.grasp.GraspChoice per scene
         self.T_closed: list[np.ndarray] = []  # the hand's pose when the plan was made, per scene
-        self.D_end: list[np.ndarray] = []  # the bottle's displacement at the plan's last frame, per scene
-        self.place_sources: list[str] = []  # per scene: "model" (the place as planned) or "retrace"
+        self.D_end: list[np.ndarray] = []  # the bottle's displacement from where it stood at the plan's end, per scene
+        self.executed: list[np.ndarray] = []  # per scene: the displacements (K, 4, 4) queued so far, from where it stood
+        self.place_sources: list = []  # per scene: "model" (the place as planned), "retrace", None (not yet)
         self.bottles: list = []  # planning.grasp.StandingBottle per scene, from the first observation
         self.low_z: list[float] = []  # the bottle cloud's lowest points (LOW_POINTS_PERCENTILE, m) standing
         self.calls = 0
@@ -292,30 +304,40 @@ class FullTaskExecution:
             acts = [_tcp_actions(choice.approach, 0.0), _tcp_actions(choice.T_world_tcp[None], 1.0).repeat(close_steps, 0)]
             self.queues.append(list(np.concatenate(acts)))
 
-    def _plan_task(self, batch, **plan_kwargs):
+    def _plan_task(self, batch, labels, **plan_kwargs):
+        """Plan ``labels`` (one of FULL_TASK_PLANS) from this observation and queue the hand's path:
+        TCP_t = D_t · TCP_now, D_t the plan's displacements of the bottle (the first plan's
+        TCP_now is the pose the closing produced)."""
         cfg = self.config
         state = self._state(batch)
         n = load_arm(cfg.feasibility_arm, cfg.feasibility_tool_frame).n_joints if cfg.feasibility_arm else None
         plan_batch = dict(batch)
         if n is not None:  # the planner's arm state: tool pose and joints, without the gripper opening
             plan_batch[OBS_STATE] = torch.as_tensor(state[:, :7 + n], dtype=torch.float32)
-        actions = self._plan_chunk(plan_batch, chain=FULL_TASK_CHAIN, **plan_kwargs)  # (B, K, 7) displacements
+        actions = self._plan_chunk(plan_batch, chain=labels, **plan_kwargs)  # (B, K, 7) displacements
         plans = self._last_plans() or []
-        self.T_closed, self.D_end, self.place_sources = [], [], []
+        first = not self.T_closed
         for b, D7 in enumerate(as_numpy(actions)):
             H = ArmState.from_observation_state(state[b, :7]).T_base_tool
-            self.T_closed.append(H)
-            D = np.stack([pose_from_position_quaternion(a[:3], a[3:7]) for a in D7])
+            if first:
+                self.T_closed.append(H)
+                self.executed.append(np.eye(4)[None])
+                self.place_sources.append(None)
+            # the bottle's displacements from where it stood (it is rigid in the hand since the closing)
+            D = np.stack([pose_from_position_quaternion(a[:3], a[3:7]) for a in D7]) @ H @ np.linalg.inv(self.T_closed[b])
             stages = plans[b].stages if b < len(plans) else ()
-            source = "model"
-            if len(stages) == len(FULL_TASK_CHAIN) and stages[-1].feasibility is not None \
-                    and not stages[-1].feasibility.feasible:
-                D, source = retrace_place(D, [len(s.poses_world) for s in stages]), "retrace"
-            D = above_table(D, self.bottles[b], cfg.table_z_m)
-            self.D_end.append(D[-1])
-            self.place_sources.append(source)
-            self.queues[b] = list(_tcp_actions((D @ H)[1:], 1.0))  # TCP_t = D_t · TCP_closed
-        self.stage = "task"
+            if labels[-1] == "place":
+                self.place_sources[b] = "model"
+                if len(stages) == len(labels) and stages[-1].feasibility is not None \
+                        and not stages[-1].feasibility.feasible:
+                    D = retrace_place(D, [len(s.poses_world) for s in stages], self.executed[b])
+                    self.place_sources[b] = "retrace"
+            clearance = PLACE_CLEARANCE_M if labels[-1] == "place" else 0.0
+            D = above_table(D, self.bottles[b], cfg.table_z_m + clearance)
+            self.executed[b] = np.concatenate([self.executed[b], D[1:]])
+            self.D_end[b:b + 1] = [D[-1]]
+            self.queues[b] = list(_tcp_actions((D @ self.T_closed[b])[1:], 1.0))
+        self.stage = labels[-1]
 
     def _set_down(self, batch):
         """From the observation after the plan's last frame: per scene the bottle set down
@@ -370,10 +392,12 @@ class FullTaskExecution:
             self._start(batch)
         fresh = call % FULL_TASK_OBSERVATION_PERIOD == 0
         if fresh and all(len(q) == 0 for q in self.queues):
-            if self.stage == "grasp":
-                self._plan_task(batch, **plan_kwargs)
-            elif self.stage == "task":
+            done = [plan[-1] for plan in FULL_TASK_PLANS]
+            if self.stage == FULL_TASK_PLANS[-1][-1]:
                 self._set_down(batch)
+            elif self.stage == "grasp" or self.stage in done:
+                nxt = 0 if self.stage == "grasp" else done.index(self.stage) + 1
+                self._plan_task(batch, FULL_TASK_PLANS[nxt], **plan_kwargs)
         out = []
         for b, q in enumerate(self.queues):
             if q:

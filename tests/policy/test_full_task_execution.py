@@ -80,3 +80,16 @@ def test_a_plan_into_the_table_is_raised_onto_it_and_one_above_is_kept():
     rim = bottle.base_m + 0.036 * np.c_[np.cos(a), np.sin(a), np.zeros_like(a)]
     lowest = (rim @ out[2, :3, :3].T + out[2, :3, 3])[:, 2].min()
     assert lowest == pytest.approx(0.0, abs=2e-4) and out[2, 2, 3] > D[2, 2, 3]
+
+
+def test_retrace_after_an_earlier_plan_goes_back_along_it_too():
+    """The pour and the place planned after the executed pick: the retrace runs back along both."""
+    executed = _poses(6, 2)  # the pick, from where the bottle stood (identity)
+    lengths = (7, 5)  # pour, place
+    D = _poses(sum(lengths) - 1, 3)
+    D[0] = executed[-1]
+    R = retrace_place(D, lengths, executed)
+    np.testing.assert_array_equal(R[:7], D[:7])
+    np.testing.assert_array_equal(R[7:13], D[:6][::-1])
+    np.testing.assert_array_equal(R[13:], executed[::-1])
+    np.testing.assert_array_equal(R[-1], np.eye(4))
