@@ -222,6 +222,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         # the whole task's success
         **({"grasp": full.grasps[0].as_dict()} if (full := getattr(policy, "full_task", None)) and full.grasps else {}),
         **({"place_source": full.place_sources[0]} if full and full.place_sources else {}),
+        **({"pour_view": full.pour_views[0]} if full and full.pour_views else {}),
         **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}

@@ -249,6 +249,8 @@ class FullTaskExecution:
         self.D_end: list[np.ndarray] = []  # the bottle's displacement from where it stood at the plan's end, per scene
         self.executed: list[np.ndarray] = []  # per scene: the displacements (K, 4, 4) queued so far, from where it stood
         self.place_sources: list = []  # per scene: "model" (the place as planned), "retrace", None (not yet)
+        self.pour_views: list[str] = []  # per scene: the pour planned from the bottle "seen" in the hand, or "carried"
+        self.first_moving = None  # the bottle's clouds (B, n, 3) at the first observation, standing
         self.bottles: list = []  # planning.grasp.StandingBottle per scene, from the first observation
         self.low_z: list[float] = []  # the bottle cloud's lowest points (LOW_POINTS_PERCENTILE, m) standing
         self.calls = 0
@@ -292,6 +294,7 @@ class FullTaskExecution:
         state = self._state(batch)
         style = cfg.grasp_style or g.GRASP_STYLES.get(cfg.feasibility_arm or "", "side")
         self.queues, self.grasps, self.bottles, self.low_z = [], [], [], []
+        self.first_moving = moving
         close_steps = max(1, round(g.CLOSE_S / self.dt_s))
         for b in range(len(moving)):
             arm = ArmState.from_observation_state(state[b, :7])
@@ -314,10 +317,12 @@ class FullTaskExecution:
         plan_batch = dict(batch)
         if n is not None:  # the planner's arm state: tool pose and joints, without the gripper opening
             plan_batch[OBS_STATE] = torch.as_tensor(state[:, :7 + n], dtype=torch.float32)
-        actions = self._plan_chunk(plan_batch, chain=labels, **plan_kwargs)  # (B, K, 7) displacements
-        plans = self._last_plans() or []
+        actions = list(as_numpy(self._plan_chunk(plan_batch, chain=labels, **plan_kwargs)))  # per scene (K, 7) displacements
+        plans = list(self._last_plans() or [])
         first = not self.T_closed
-        for b, D7 in enumerate(as_numpy(actions)):
+        if not first:
+            actions, plans = self._or_carried_view(plan_batch, state, labels, actions, plans, **plan_kwargs)
+        for b, D7 in enumerate(actions):
             H = ArmState.from_observation_state(state[b, :7]).T_base_tool
             if first:
                 self.T_closed.append(H)
@@ -338,6 +343,32 @@ class FullTaskExecution:
             self.D_end[b:b + 1] = [D[-1]]
             self.queues[b] = list(_tcp_actions((D @ self.T_closed[b])[1:], 1.0))
         self.stage = labels[-1]
+
+    def _or_carried_view(self, plan_batch, state, labels, actions, plans, **plan_kwargs):
+        """Where the arm cannot follow the plan made from the bottle as it is seen in the hand (its
+        first stage infeasible), the plan made from the standing bottle's first cloud carried by
+        the hand since the closing, if the arm can follow that one (``pour_views``: "seen" or
+        "carried"). The views differ: the hand hides part of the lifted bottle."""
+        def infeasible(plan) -> bool:
+            f = plan.stages[0].feasibility if plan.stages else plan.feasibility
+            return f is not None and not f.feasible
+
+        self.pour_views = ["seen"] * len(actions)
+        if len(plans) != len(actions) or not any(infeasible(p) for p in plans):
+            return actions, plans
+        cfg = self.config
+        carried = []
+        for b, cloud in enumerate(self.first_moving):
+            X = ArmState.from_observation_state(state[b, :7]).T_base_tool @ np.linalg.inv(self.T_closed[b])
+            carried.append(cloud @ X[:3, :3].T + X[:3, 3])
+        moving = plan_batch[cfg.moving_key]
+        like = moving if isinstance(moving, Tensor) else torch.as_tensor(np.asarray(moving))
+        again = as_numpy(self._plan_chunk({**plan_batch, cfg.moving_key: torch.as_tensor(np.stack(carried), dtype=like.dtype)},
+                                          chain=labels, **plan_kwargs))
+        for b, plan in enumerate(self._last_plans() or []):
+            if infeasible(plans[b]) and not infeasible(plan):
+                actions[b], plans[b], self.pour_views[b] = again[b], plan, "carried"
+        return actions, plans
 
     def _set_down(self, batch):
         """From the observation after the plan's last frame: per scene the bottle set down
