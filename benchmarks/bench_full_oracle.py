@@ -56,6 +56,7 @@ def main():
                              "task_success": info["task_success"] and not info.get("infeasible"),
                              "hold": info["hold"], "infeasible": info.get("infeasible", ""),
                              "collision": info.get("collision", ""), "grains": info["grains"],
+                             "yaw_offset_deg": round(info.get("oracle_yaw_offset_deg", 0.0), 1),
                              "sim_s": round(info["time_s"], 2), "wall_s": round(time.perf_counter() - t, 2)})
                 r = rows[-1]
                 print(arm, seed, cfg, r["outcome"], r["placed_upright"], r["task_success"], r["hold"], r["infeasible"],

@@ -295,6 +295,21 @@ class ArmDriver(AgentDriver):
         if self._pending:
             f.confirm(self._pending, self.data, self.T_world_tcp(), self._interp.p_new, self._interp.R_new, step)
 
+    def follows(self, poses, margin_rad: float) -> bool:
+        """Whether the arm's IK follows TCP poses (4, 4) from its joints now, each solution warm-started
+        from the last (the nearest solution, as the controller's null space takes it), every joint
+        ``margin_rad`` from its limits (kinematics only, on the scratch data; nothing moves)."""
+        from .feasibility import PREDICT_IK_ITERS, PREDICT_IK_TOL_POS_M, PREDICT_IK_TOL_ROT_RAD, joints_near_limit
+
+        q = self.data.qpos[:self.n].copy()
+        for T in poses:
+            q, ok, _, _ = robots.solve_ik(self.model, self.scratch, self.tcp_site, self.n, T[:3, 3], T[:3, :3], q,
+                                          self.limits, iters=PREDICT_IK_ITERS, tol_pos_m=PREDICT_IK_TOL_POS_M,
+                                          tol_rot_rad=PREDICT_IK_TOL_ROT_RAD)
+            if not ok or joints_near_limit(q, self.limits, margin_rad).any():
+                return False
+        return True
+
     def agent_pose(self):
         d = self.data
         q = d.qpos[:self.n].copy()

@@ -152,6 +152,15 @@ CLOSE_S = 0.8
 RELEASE_S = 0.6
 RETREAT_S = (1.0, 0.8)
 RETREAT_UP_M = 0.15
+#: yaws (rad) of the carried bottle the oracle tries, in order, added to the lifted protocol's (the
+#: hand on the bottle's side away from the cup, or behind it): then the hand on either side of the
+#: tilt axis; the first whose whole path (the carry, the set-down, the retreat) the arm's IK follows
+#: from the grasp is carried out (the Franka reached its wrist limits from B1 with the first)
+FULL_TASK_YAW_OFFSETS_RAD = (0.0, math.pi / 2, -math.pi / 2)
+#: that IK check keeps every joint this far from its limits (rad)
+PATH_LIMIT_MARGIN_RAD = math.radians(2.0)
+#: after the retreat the hand holds still until the grains have settled, at most this long (s)
+SETTLE_MAX_S = 2.0
 
 
 def tcp_action(T_world_tcp, gripper: float) -> np.ndarray:
@@ -196,6 +205,19 @@ class FullTaskOracle:
         self.extra_steps = extra_steps
         self.queue: list[np.ndarray] | None = None
         self.carrying = False
+        self.yaw_offset_rad = 0.0  # the carried yaw's offset the IK check chose (FULL_TASK_YAW_OFFSETS_RAD)
+
+    def _task_path(self, B, X, yaw_offset_rad: float, dt: float):
+        """The TCP poses (K, 4, 4) and the actions (8,) from the closed grasp on: the bottle carried
+        along the oracle pour (its yaw ``yaw_offset_rad`` past the variation's) and back onto the
+        table, the release, the retreat."""
+        var = dataclasses.replace(self.variation, yaw_rad=self.variation.yaw_rad + yaw_offset_rad)
+        keys, durations = _oracle_keys(self.u, var, B, place=True)
+        ps, Rs = min_jerk_pose_path(keys, durations, dt)
+        carry = [make_T(R, p) @ X for p, R in zip(ps[1:], Rs[1:])]
+        retreat = retreat_path(carry[-1], dt)
+        actions = [tcp_action(T, 1.0) for T in carry] + [tcp_action(carry[-1], 0.0)] * int(round(RELEASE_S / dt))
+        return np.array(carry + retreat), actions + [tcp_action(T, 0.0) for T in retreat]
 
     def act(self, info: dict) -> np.ndarray | None:
         u, dt = self.u, 1.0 / self.u.control_hz
@@ -208,26 +230,34 @@ class FullTaskOracle:
             self.carrying = True
             B, H = info["T_world_bottle"], info["T_world_tcp"]
             X = inv_T(B) @ H  # the TCP in the bottle frame, as the grasp left it
-            keys, durations = _oracle_keys(u, self.variation, B, place=True)
-            ps, Rs = min_jerk_pose_path(keys, durations, dt)
-            self.queue = [tcp_action(make_T(R, p) @ X, 1.0) for p, R in zip(ps[1:], Rs[1:])]
-            T_release = make_T(Rs[-1], ps[-1]) @ X
-            self.queue += [tcp_action(T_release, 0.0)] * int(round(RELEASE_S / dt))
-            self.queue += [tcp_action(T, 0.0) for T in retreat_path(T_release, dt)]
-            self.queue += [self.queue[-1]] * self.extra_steps
+            paths = [self._task_path(B, X, off, dt) for off in FULL_TASK_YAW_OFFSETS_RAD]
+            driver = u._driver
+            k = next((i for i, (T, _) in enumerate(paths) if driver.follows(T[::2], PATH_LIMIT_MARGIN_RAD)), 0)
+            self.yaw_offset_rad = FULL_TASK_YAW_OFFSETS_RAD[k]
+            self.queue = paths[k][1] + [paths[k][1][-1]] * self.extra_steps
         return self.queue.pop(0) if self.queue else None
 
 
 def run_oracle_full(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5,
                     variation: OracleVariation | None = None):
-    """Reset and run the :class:`FullTaskOracle`; returns the final info dict."""
+    """Reset and run the :class:`FullTaskOracle`, then hold still until the grains have settled (at most
+    SETTLE_MAX_S); returns the final info dict, with ``oracle_yaw_offset_deg`` (the carried yaw's
+    offset its IK check chose)."""
     obs, info = env.reset(seed=seed, options=options)
     oracle = FullTaskOracle(env, variation, extra_steps)
+    last = None
     while (act := oracle.act(info)) is not None:
+        last = act
         obs, r, terminated, truncated, info = env.step(act)
         if terminated or truncated or info.get("infeasible"):
+            return {**info, "oracle_yaw_offset_deg": math.degrees(oracle.yaw_offset_rad)}
+    for _ in range(int(round(SETTLE_MAX_S * env.unwrapped.control_hz))):  # the hand still, the grains settling
+        if last is None or info.get("settled"):
             break
-    return info
+        obs, r, terminated, truncated, info = env.step(last)
+        if terminated or truncated or info.get("infeasible"):
+            break
+    return {**info, "oracle_yaw_offset_deg": math.degrees(oracle.yaw_offset_rad)}
 
 
 def run_oracle(env, seed: int | None = None, options: dict | None = None, extra_steps: int = 5):

@@ -65,6 +65,23 @@ def test_the_gripper_closes_on_the_bottle_and_lifts_it_by_friction(franka_full):
     assert info["hold"]["dropped"]
 
 
+def test_the_drivers_ik_check_follows_a_reachable_path_and_not_an_unreachable_one(franka_full):
+    """``follows`` (the oracle's check of its carried path): IK from the joints now, nothing moves."""
+    from gym_pour.oracle import PATH_LIMIT_MARGIN_RAD
+
+    u = franka_full.unwrapped
+    obs, info = franka_full.reset(seed=0)
+    T = info["T_world_tcp"]
+    lower = T.copy()
+    lower[2, 3] -= 0.05
+    q = u._driver.data.qpos[:u.robot.n_joints].copy()
+    assert u._driver.follows([T, lower], PATH_LIMIT_MARGIN_RAD)
+    far = T.copy()
+    far[0, 3] += 2.0  # two metres out: beyond the arm's reach
+    assert not u._driver.follows([T, far], PATH_LIMIT_MARGIN_RAD)
+    np.testing.assert_array_equal(u._driver.data.qpos[:u.robot.n_joints], q)  # the arm did not move
+
+
 def test_full_task_actions_are_checked(franka_full):
     franka_full.reset(seed=0)
     with pytest.raises(PourEnvError, match=r"shape \(8,\).*lifted protocol"):
