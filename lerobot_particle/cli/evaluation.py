@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from ..evaluation.protocol import ARMS, EPISODE_STEPS, FULL_EPISODE_STEPS, PROTOCOLS, START_LIFT_M
 
@@ -42,6 +43,8 @@ def _grid_eval(args) -> int:
         overrides["num_candidates"] = args.candidates
     if args.random_point_order:
         overrides["random_point_order"] = True
+    if args.nearest_demonstration:  # the non-learned reference: the same planner, the demonstrations as candidates
+        overrides.update(generator="nearest_demonstration", reference_dataset=str(Path(args.nearest_demonstration).resolve()))
     overrides.update(parse_policy_overrides(args.policy_override))
     from ..lerobot_env import perturbation_kwargs
 
@@ -148,6 +151,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-rotation-correction", action="store_true", help="ablation of thesis Table 5.4")
     p.add_argument("--single-inference", action="store_true", help="one sample, no selection (Table 5.4)")
     p.add_argument("--random-point-order", action="store_true", help="ablation of thesis 5.3.1")
+    p.add_argument("--nearest-demonstration", default=None, metavar="PREPARED",
+                   help="the non-learned reference: the nearest training demonstrations of the prepared dataset PREPARED "
+                        "(the checkpoint's own, e.g. runs/main/prepared) replace the model's candidates; the planner is the same")
     p.add_argument("--start-lift", type=float, default=START_LIFT_M,
                    help="metres the grasped bottle starts above the table (thesis 5.2: the pour starts in the hand; "
                         "0: on the table)")

@@ -16,7 +16,7 @@ from pathlib import Path
 from .commands import MAIN_JOB_CHECKPOINT, executable, logs_folder, main_job_checkpoint, run_flags, run_logged
 from .errors import EvaluationError
 from .grid import check_run_options
-from .registry import CLOSED_LOOP, EXPERIMENTS, LOOP_REPLAN_HZ, VISUAL
+from .registry import CLOSED_LOOP, EXPERIMENTS, LOOP_REPLAN_HZ, PREPARED_PLACEHOLDER, VISUAL
 
 
 def _check_names(only: list[str] | None, table: dict, what: str) -> None:
@@ -25,10 +25,14 @@ def _check_names(only: list[str] | None, table: dict, what: str) -> None:
         raise EvaluationError(f"unknown {what}(s) {sorted(unknown)}; valid: {sorted(table)}")
 
 
-def _grid_eval(checkpoint, split, *, seed: int, trials: int, output: Path, workers, ray_address) -> list[str]:
-    """The ``lerobot-particle grid-eval`` command line of ``split`` for ``checkpoint`` into ``output``."""
-    return [executable("lerobot-particle"), "grid-eval", f"--policy.path={checkpoint}",
-            *split.grid_eval_args(seed=seed, trials=trials), "--output", str(output), *run_flags(workers, ray_address)]
+def _grid_eval(checkpoint, split, *, seed: int, trials: int, output: Path, workers, ray_address,
+               runs_dir: Path) -> list[str]:
+    """The ``lerobot-particle grid-eval`` command line of ``split`` for ``checkpoint`` into ``output``
+    (``registry.PREPARED_PLACEHOLDER``: the main job's prepared dataset, ``<runs_dir>/prepared``)."""
+    prepared = str(runs_dir / "prepared")
+    args = [prepared if a == PREPARED_PLACEHOLDER else a for a in split.grid_eval_args(seed=seed, trials=trials)]
+    return [executable("lerobot-particle"), "grid-eval", f"--policy.path={checkpoint}", *args, "--output", str(output),
+            *run_flags(workers, ray_address)]
 
 
 def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
@@ -44,7 +48,7 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
         if only and name not in only:
             continue
         cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials or trials, output=runs_dir / name,
-                         workers=workers, ray_address=ray_address)
+                         workers=workers, ray_address=ray_address, runs_dir=runs_dir)
         times[name] = run_logged(cmd, logs / f"{name}.log")
     return times
 
@@ -75,7 +79,8 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
             continue
         for mode in modes:
             cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials or trials,
-                             output=runs_dir / f"loop_{name}" / mode, workers=workers, ray_address=ray_address)
+                             output=runs_dir / f"loop_{name}" / mode, workers=workers, ray_address=ray_address,
+                             runs_dir=runs_dir)
             if mode != "open":
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
             if mode == "closed_segmentation":
@@ -114,7 +119,8 @@ def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 
         trials = max(1, round(split.trials * trial_scale))
         for name in policies:
             cmd = _grid_eval(checkpoints[name], split, seed=seed, trials=trials,
-                             output=runs_dir / f"visual_{split_name}" / name, workers=workers, ray_address=ray_address)
+                             output=runs_dir / f"visual_{split_name}" / name, workers=workers, ray_address=ray_address,
+                             runs_dir=runs_dir)
             if name == "baseline":
                 cmd += [arg for item in baseline_overrides or [] for arg in ("--policy-override", item)]
             times[f"{split_name}/{name}"] = run_logged(cmd, logs / f"visual_{split_name}_{name}.log")

@@ -248,6 +248,10 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
     check_protocol(config, cfg.protocol, overrides)
     steps = episode_steps(cfg.protocol, cfg.episode_length)
     config = apply_policy_overrides(config, overrides)  # a bad override fails here, before any worker starts
+    if is_particle and config.generator == "nearest_demonstration":  # so does a reference dataset that cannot serve
+        from ..policy.reference import demonstration_bank
+
+        demonstration_bank(config)
     env_kwargs = env_kwargs_for_policy(config)
     perception = resolve_perception(cfg.perception, config)
     if perception == "tracker":

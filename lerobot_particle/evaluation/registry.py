@@ -19,6 +19,10 @@ _TABLE_5_7 = (0.625, "Table 5.7: 62.5 %")
 #: The off-grid split: each object uniformly within this many metres (per axis) of its grid point.
 OFF_GRID_JITTER_M = 0.10
 _SUBSET = tuple(BASELINE_CONFIGURATIONS)
+#: A split flag the experiment runner replaces by the main job's prepared dataset (``<runs>/prepared``).
+PREPARED_PLACEHOLDER = "{prepared}"
+#: The non-learned reference (policy/reference.py): the main job's training demonstrations replace the model.
+REFERENCE_FLAGS = ("--nearest-demonstration", PREPARED_PLACEHOLDER)
 
 
 @dataclass(frozen=True)
@@ -111,6 +115,12 @@ EXPERIMENTS = _table(
           flags=("--bottle", "tall"), thesis=0.25, thesis_reference="Table 5.6: 2/8", compare_with=_ABLATION_REFERENCE),
     Split("off_grid", "off the grid: objects within 10 cm of their grid points (demonstrations: 3 mm)",
           flags=("--position-jitter", str(OFF_GRID_JITTER_M)), compare_with=_ABLATION_REFERENCE),
+    Split("reference_full", "reference: the nearest demonstrations replayed, no model (full task)", protocol="full",
+          flags=REFERENCE_FLAGS, thesis_reference="– (what the model adds)", compare_with=("franka_full",)),
+    Split("reference_grid", "reference: the nearest demonstrations replayed, no model (lifted)", flags=REFERENCE_FLAGS,
+          thesis_reference="– (what the model adds)", compare_with=("franka_grid",)),
+    Split("reference_off_grid", "reference, off the grid (10 cm)", flags=(*REFERENCE_FLAGS, "--position-jitter",
+          str(OFF_GRID_JITTER_M)), thesis_reference="– (what the model adds)", compare_with=("off_grid",)),
 )
 
 #: A row the results page derives from the Franka grid's report (thesis 5.6 compares the arms on row 2).

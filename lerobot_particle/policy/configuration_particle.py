@@ -8,13 +8,15 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import FeatureType
-from lerobot.optim import AdamConfig, DiffuserSchedulerConfig, OptimizerConfig
+from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from ..data.prepared import ACTIONS
 from ..geometry import CUP_CENTRES
 from ..planning.plan import CORRECTION_TARGETS
 from ..planning.planner import POSE_REFERENCES, SPIN_AXES, PlannerConfig
 from .errors import ParticlePolicyError
+from .optim import FusedAdamConfig
+from .reference import check_generator_fields
 from .rigid_motion import RIGID_REFERENCES
 
 #: The batch key of the action label (LeRobot carries the task string under it; it has no constant for it).
@@ -27,14 +29,6 @@ TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
 #: the full task's fingers keep this far (m) outside the cup (feasibility_finger_clearance_m None)
 FULL_TASK_FINGER_CLEARANCE_M = 0.01
-
-
-@OptimizerConfig.register_subclass("adam_fused")
-@dataclass
-class FusedAdamConfig(AdamConfig):
-    """LeRobot's ``adam`` with torch's fused kernel (``torch.optim.Adam(fused=True)``, CPU and CUDA)."""
-
-    fused: bool = True
 
 
 @PreTrainedConfig.register_subclass("particle")
@@ -208,6 +202,10 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     # Exponential moving average of the weights, used for sampling (0: off).
     ema_decay: float = 0.0
 
+    # What generates the M candidates: "diffusion" (the trained model) or "nearest_demonstration" (the
+    # non-learned reference, policy/reference.py: the nearest demonstrations of reference_dataset, replayed).
+    generator: str = "diffusion"
+    reference_dataset: str | None = None
     # Planning and execution: M, then the fields inherited from planning.PlannerConfig.
     num_candidates: int = 20
     # A task label -> the labels planned and executed in turn, e.g. {"pour": ["pick", "pour"]}:
@@ -275,6 +273,7 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     def check_values(self) -> None:
         """Normalise the tuple fields and refuse inconsistent values (:class:`ParticlePolicyError`)."""
         self.action_labels = tuple(self.action_labels)
+        check_generator_fields(self)
         if self.protocol not in ("full", "lifted"):
             raise ParticlePolicyError(f"protocol={self.protocol!r}: expected 'full' (grasp, pour, put back: 8-value TCP + "
                                       f"gripper actions) or 'lifted' (the bottle starts in the hand: 7-value actions)")

@@ -38,6 +38,7 @@ from . import rigid_motion, time_knots
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .execution import FullTaskExecution, PlanExecution, arm_states, as_cloud_batch, planner_config
+from .reference import demonstration_bank
 from .statistics import ParticleStatistics, as_numpy
 from .unet1d import ConditionalUnet1D
 
@@ -233,6 +234,9 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             raise ParticlePolicyError(f"generate_tracks: clouds must have N={cfg.n_particles} points, got "
                                       f"{moving.shape[1]} and {target.shape[1]}")
         B = moving.shape[0]
+        if cfg.generator == "nearest_demonstration":  # the non-learned reference (policy/reference.py)
+            names = [cfg.action_labels[cfg.label_index(t)] for t in ([tasks] * B if isinstance(tasks, str) else tasks)]
+            return demonstration_bank(cfg).candidates(moving, target, names, M, cfg.rigid_reference_point)
         labels = one_hot_labels(cfg, tasks, B, device)
         normalize = self.statistics.normalize
         # (B * M, ...): the candidates of one scene side by side

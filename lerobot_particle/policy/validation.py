@@ -19,101 +19,33 @@ Distances in metres, angles in degrees, as the thesis reports them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from .. import geometry as g
-from ..data import load_particle_meta
 from ..planning import plan_from_candidates
 from .card import metrics_table
 from .checkpoint import load_particle_policy
 from .errors import ParticlePolicyError
+from .prepared_episodes import PreparedEpisodes, load_prepared_episodes
+from .reference import nearest_order, replay
 
 VARIANTS = ("single", "selected", "selected_corrected", "nearest_demonstration")
-
-
-@dataclass
-class PreparedEpisodes:
-    """A prepared dataset in memory: tracks (E, T, N, 3), target clouds (E, N, 3), labels."""
-
-    tracks: np.ndarray
-    targets: np.ndarray
-    tasks: list[str]
-    meta: object  # ParticleMeta
-
-    def split(self, name: str) -> list[int]:
-        idx = self.meta.splits.get(name)
-        if idx is None:
-            raise ParticlePolicyError(f"dataset has no {name!r} split (have {sorted(self.meta.splits)})")
-        n = len(self.tracks)
-        bad = [i for i in idx if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n]
-        if bad:
-            raise ParticlePolicyError(f"meta/particle.json: the {name!r} split names sample(s) {bad[:5]} that are not in "
-                                      f"the dataset (it holds samples 0..{n - 1}); re-run `lerobot-particle prepare`")
-        return list(idx)
-
-
-def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Tracks (E, T, N, 3), target clouds (E, N, 3) and labels of one LeRobotDataset, by episode."""
-    from ..data import ParticleDataError, particle_key, track_from_action
-    from ..data.dataset_files import open_lerobot_dataset
-
-    ds = open_lerobot_dataset(repo_id, root)
-    hf = ds.hf_dataset.with_format("numpy")
-    key_m, key_t = particle_key(meta.moving), particle_key(meta.target)
-    for key in (key_m, key_t):
-        if key not in hf.column_names:
-            raise ParticlePolicyError(f"{root}: no {key!r} feature; not a prepared particle dataset")
-    if len(hf) != ds.meta.total_episodes:
-        raise ParticlePolicyError(f"{root}: {len(hf)} frames in {ds.meta.total_episodes} episodes; a prepared dataset "
-                                  "has one frame per sample (re-run `lerobot-particle prepare`)")
-    order = np.argsort(np.asarray(hf["episode_index"]))
-    try:  # format 3 stores each track flat, format 2 as (T, N, 3)
-        tracks = track_from_action(np.stack(list(hf["action"])), meta.T, meta.N).astype(np.float64)[order]
-    except ParticleDataError as exc:
-        raise ParticlePolicyError(f"{root}: {exc}") from None
-    target = np.stack(list(hf[key_t])).astype(np.float64)[order]
-    task_index = np.asarray(hf["task_index"])[order]
-    names = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
-    return tracks, target, [names[int(i)] for i in task_index]
-
-
-def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpisodes:
-    """Every sample of a prepared dataset at ``root`` as numpy arrays, indexed as its splits
-    are: the training samples at the root, then those of ``<root>/validation``."""
-    from ..data.prepared import split_roots
-
-    meta = load_particle_meta(root)
-    parts = [_read_samples(r, repo_id, meta) for r in split_roots(root)]
-    tracks = np.concatenate([p[0] for p in parts])
-    target = np.concatenate([p[1] for p in parts])
-    n = sum(len(v) for v in meta.splits.values())
-    if meta.format_version >= 2 and len(tracks) != n:
-        raise ParticlePolicyError(f"{root}: {len(tracks)} samples on disk but meta/particle.json splits list {n}; "
-                                  "re-run `lerobot-particle prepare`")
-    return PreparedEpisodes(tracks, target, [t for p in parts for t in p[2]], meta)
 
 
 def nearest_demonstration(episodes: PreparedEpisodes, index: int, reference_indices) -> tuple[int, np.ndarray]:
     """The reference sample of ``index``'s action whose first clouds (moving and target, cup frame)
     are nearest (mean point distance, grid order), and its rigid motion (centroid displacement and
     Kabsch rotation from its frame 0) applied to ``index``'s first cloud: (its index, track (T, N, 3))."""
-    from .rigid_motion import motion_from_track, track_from_motion
-
     label = episodes.tasks[index]
     pool = [j for j in reference_indices if episodes.tasks[j] == label and j != index]
     if not pool:
         raise ParticlePolicyError(f"no reference demonstration of {label!r} to compare sample {index} with")
-    first = episodes.tracks[pool, 0]
-    dist = (np.linalg.norm(first - episodes.tracks[index, 0], axis=-1).mean(axis=-1)
-            + np.linalg.norm(episodes.targets[pool] - episodes.targets[index], axis=-1).mean(axis=-1))
-    j = pool[int(np.argmin(dist))]
-    unit = torch.ones(3, dtype=torch.float64)
-    motion = motion_from_track(torch.as_tensor(episodes.tracks[j])[None], unit)
-    track = track_from_motion(motion, unit, torch.as_tensor(episodes.tracks[index, :1]))[0].numpy()
+    j = pool[int(nearest_order(episodes.tracks[pool, 0], episodes.targets[pool], episodes.tracks[index, 0],
+                               episodes.targets[index])[0])]
+    track = replay(torch.as_tensor(episodes.tracks[j])[None], torch.as_tensor(episodes.tracks[index, 0]))[0].numpy()
     return j, track
 
 

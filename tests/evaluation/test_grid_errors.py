@@ -29,6 +29,8 @@ from lerobot_particle.evaluation.grid import GridEvalConfig, check_grid_config
     (["--position-jitter", "0.5"], "position_jitter_m=0.5 (float) is invalid: it must be a number in [0.0, 0.1]"),
     (["--policy-override", "replan_hz=-2"], "replan_hz: expected 0 (open loop) up to control_hz"),
     (["--policy-override", "replan_hz=50"], "replan_hz: expected 0 (open loop) up to control_hz"),
+    (["--nearest-demonstration", "no/such/folder"], "no meta/particle.json there; pass the prepared dataset"),
+    (["--policy-override", "generator=nearest_demonstration"], "pass reference_dataset=PATH"),
 ])
 def test_grid_eval_rejects_bad_input(eval_checkpoint, tmp_path, capsys, args, message):
     out = tmp_path / "out"
