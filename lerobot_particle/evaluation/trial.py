@@ -202,6 +202,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         "is_success": bool(info.get("is_success", False)) and outcome in ("perfect", "near"),
         "grains": info.get("grains"),
         "infeasible_reason": info.get("infeasible") or "",
+        "sim_fault": info.get("sim_fault") or "",  # the env's fault detector's finding (gym_pour.grading.FaultMonitor)
         "steps": steps,
         "settled_end_step": settled_end_step,
         **({"when_settled": when_settled} if when_settled is not None else {}),

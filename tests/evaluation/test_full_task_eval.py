@@ -25,6 +25,7 @@ def test_grid_eval_runs_the_full_task(eval_checkpoint, tmp_path):
     assert grasp["feasible"] and grasp["yaw_deg"] == pytest.approx(-90.0, abs=61)  # from the side away from the cup
     assert trial["hold"]["grasped"]  # the gripper closed on the bottle the policy found in its cloud
     assert {"placed_upright", "task_success", "bottle_tilt_deg"} <= set(trial)
+    assert (trial["sim_fault"] != "") == (trial["outcome"] == "sim_fault")  # the fault found is named in the record
     assert "task_success" in report["summary"]
 
 
