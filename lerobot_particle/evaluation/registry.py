@@ -121,6 +121,12 @@ EXPERIMENTS = _table(
           thesis_reference="– (what the model adds)", compare_with=("franka_grid",)),
     Split("reference_off_grid", "reference, off the grid (10 cm)", flags=(*REFERENCE_FLAGS, "--position-jitter",
           str(OFF_GRID_JITTER_M)), thesis_reference="– (what the model adds)", compare_with=("off_grid",)),
+    Split("reference_kinova_row2_full", "reference: the nearest demonstrations replayed, Kinova row 2 (full task)",
+          robot="kinova", configurations=KINOVA_ROW2, protocol="full", flags=REFERENCE_FLAGS,
+          thesis_reference="– (what the model adds)", compare_with=("kinova_row2_full",)),
+    Split("reference_ur5e_full", "reference: the nearest demonstrations replayed, UR5e (full task)", robot="ur5e",
+          protocol="full", flags=REFERENCE_FLAGS, thesis_reference="– (what the model adds)",
+          compare_with=("ur5e_full",)),
 )
 
 #: A row the results page derives from the Franka grid's report (thesis 5.6 compares the arms on row 2).

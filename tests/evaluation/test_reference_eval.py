@@ -21,7 +21,7 @@ def test_grid_eval_runs_the_nearest_demonstration_reference(eval_checkpoint, tmp
 
 
 def test_the_reference_splits_name_the_main_jobs_prepared_dataset(tmp_path):
-    for name in ("reference_full", "reference_grid", "reference_off_grid"):
+    for name in ("reference_full", "reference_grid", "reference_off_grid", "reference_kinova_row2_full", "reference_ur5e_full"):
         split = registry.EXPERIMENTS[name]
         cmd = _grid_eval("ckpt", split, seed=0, trials=4, output=tmp_path / name, workers=None, ray_address=None,
                          runs_dir=tmp_path)
