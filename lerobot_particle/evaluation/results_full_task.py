@@ -77,7 +77,8 @@ def _sim_fault_rows(runs_dir: Path) -> list[str]:
 
 def full_task_section(reports: dict[str, dict], runs_dir=None) -> str:
     """The full task's rows (splits of protocol "full"): the pour, the bottle put back, the whole task,
-    how the hold failed; beside each, its lifted counterpart (``compare_with``) on the same seeds."""
+    how the hold failed; beside each, the split it changes one thing of (``compare_with``: the lifted
+    protocol's row, or the model's for the non-learned reference) on the same seeds."""
     rows = []
     for name, split in RESULT_ROWS.items():
         if split.protocol != "full" or name not in reports:
@@ -110,8 +111,8 @@ def full_task_section(reports: dict[str, dict], runs_dir=None) -> str:
             "docs/gym_pour.md). Pour: the grains as in every row (all trials). Put back upright: of the "
             "successful pours, the bottle standing within 10° of vertical on the table, released. Task: both, "
             "never dropped or knocked over. Dropped, knocked over, slipped: failed pours the hold explains. "
-            "Slip: the bottle's turn in the hand, median / largest. Lifted: the same trial seeds with the bottle "
-            "starting in the hand.\n\n"
+            "Slip: the bottle's turn in the hand, median / largest. Beside it, on the same trial seeds: the lifted "
+            "protocol (the bottle starting in the hand), or for a reference row the model's full task.\n\n"
             "| split | pour, all trials | put back upright | task, all trials | dropped | knocked over | slipped "
-            "| infeasible | slip | lifted, same seeds |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
+            "| infeasible | slip | beside it, same seeds |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n"
             + "\n".join(rows) + "\n" + ("\n".join(extra) + "\n" if extra else ""))
