@@ -67,6 +67,13 @@ def _table(*splits: Split) -> dict[str, Split]:
 
 
 _ABLATION_REFERENCE = ("ablation_full", "franka_grid")
+#: Table 5.4's variants (and random order, 5.3.1; no pour-point correction) as (name, label, grid-eval flags)
+_ABLATIONS = (
+    ("no_rotation", "ablation: no rotation correction", ("--no-rotation-correction",)),
+    ("single", "ablation: single inference", ("--single-inference",)),
+    ("random_order", "ablation: random point order", ("--random-point-order",)),
+    ("no_pour_point", "ablation: no pour-point correction", ("--policy-override", "pour_point_correction=[]")),
+)
 
 #: The main job's grids (``make demo``): one checkpoint on every arm; first the full task (the arm grasps
 #: the bottle from the table, pours, puts it back), then the lifted protocol (the bottle starts in the
@@ -121,6 +128,11 @@ EXPERIMENTS = _table(
           thesis_reference="– (what the model adds)", compare_with=("franka_grid",)),
     Split("reference_off_grid", "reference, off the grid (10 cm)", flags=(*REFERENCE_FLAGS, "--position-jitter",
           str(OFF_GRID_JITTER_M)), thesis_reference="– (what the model adds)", compare_with=("off_grid",)),
+    # Table 5.4's variants and the pour point where the default still leaves room: off the grid, and the full task
+    *(Split(f"off_grid_{name}", f"off the grid (10 cm), {label}", flags=(*flags, "--position-jitter",
+            str(OFF_GRID_JITTER_M)), compare_with=("off_grid",)) for name, label, flags in _ABLATIONS),
+    *(Split(f"full_{name}", f"full task, {label}", protocol="full", flags=flags, compare_with=("franka_full",))
+      for name, label, flags in _ABLATIONS),
     Split("reference_kinova_row2_full", "reference: the nearest demonstrations replayed, Kinova row 2 (full task)",
           robot="kinova", configurations=KINOVA_ROW2, protocol="full", flags=REFERENCE_FLAGS,
           thesis_reference="– (what the model adds)", compare_with=("kinova_row2_full",)),
