@@ -161,10 +161,15 @@ def oracle_speed(arm: str, repeats: int, protocol: str = "lifted") -> dict:
 
 
 def machine() -> dict:
+    """The CPU by name and by family / model (one name covers generations whose floating point differs)."""
     model = ""
     try:
         with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), "")
+            info = dict(ln.split(":", 1) for ln in f.read().split("\n\n")[0].splitlines() if ":" in ln)
+        info = {k.strip(): v.strip() for k, v in info.items()}
+        model = info.get("model name", "")
+        if "cpu family" in info and "model" in info:
+            model += f" (family {info['cpu family']}, model {info['model']})"
     except OSError:
         pass
     return {"node": platform.node(), "cpu": model, "cpu_count": os.cpu_count(), "platform": platform.platform(),
