@@ -133,6 +133,10 @@ EXPERIMENTS = _table(
             str(OFF_GRID_JITTER_M)), compare_with=("off_grid",)) for name, label, flags in _ABLATIONS),
     *(Split(f"full_{name}", f"full task, {label}", protocol="full", flags=flags, compare_with=("franka_full",))
       for name, label, flags in _ABLATIONS),
+    # the full task's slip is physical: the pads' sliding friction drops at the tilt onset (a wet bottle)
+    *(Split(f"full_wet_pads_{tag}", f"full task, pads at friction {mu} from the tilt onset (a physical slip)",
+            protocol="full", flags=("--grasp-slip", f'{{"pad_friction": {mu}, "at": "tilt_onset"}}'),
+            compare_with=("franka_full",)) for tag, mu in (("0p2", 0.2), ("0p02", 0.02))),
     Split("reference_kinova_row2_full", "reference: the nearest demonstrations replayed, Kinova row 2 (full task)",
           robot="kinova", configurations=KINOVA_ROW2, protocol="full", flags=REFERENCE_FLAGS,
           thesis_reference="– (what the model adds)", compare_with=("kinova_row2_full",)),
@@ -151,7 +155,8 @@ CLOSED_LOOP = _table(
     Split("main", "main grid, 24 configurations x 4"),
     Split("cup_shift", "cup shifted 5 cm at tilt onset, 12 x 4", configurations=_SUBSET,
           flags=("--cup-shift", '{"offset_m": [0.05, 0.0], "at": "tilt_onset"}'), target=0.80),
-    Split("grasp_slip", "bottle slips 1.5 cm / 10 deg mid-transport (step 5), 12 x 4", configurations=_SUBSET,
+    Split("grasp_slip", "bottle slips 1.5 cm / 10 deg mid-transport (step 5; scripted, lifted), 12 x 4",
+          configurations=_SUBSET,
           flags=("--grasp-slip", '{"offset_m": [0.0, 0.0, -0.015], "rotation_deg": [0.0, 10.0, 0.0], "at": 5}'),
           target=0.80),
     Split("first_frame_noise", "first frame 5x noisier, 12 x 4", configurations=_SUBSET,
