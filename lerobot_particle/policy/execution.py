@@ -164,9 +164,8 @@ class PlanExecution:
                 for plan, cup, bottle, tool, start in zip(self._last_plans(), target, moving, tools, starts)]
 
 
-#: the full task's plan: the thesis' three action labels, executed in turn
-FULL_TASK_CHAIN = ("pick", "pour", "place")
-#: the chains planned in turn, each from the observation after the one before: the pick from the
+#: the full task's plans: the thesis' three action labels, executed in turn as two chains, planned
+#: in turn, each from the observation after the one before: the pick from the
 #: grasp, the pour and the place from the bottle seen lifted in the hand (as the lifted protocol
 #: sees it; a pour conditioned on the pick's predicted cloud first headed down toward the table)
 FULL_TASK_PLANS = (("pick",), ("pour", "place"))
@@ -226,8 +225,8 @@ def _tcp_actions(poses: np.ndarray, gripper: float) -> np.ndarray:
 class FullTaskExecution:
     """The full task (``protocol="full"``, gym_pour's Pour*Full-v0): per scene, from the first
     observation a grasp chosen from the bottle's cloud (:func:`~lerobot_particle.planning.grasp.choose_grasp`),
-    the approach, the gripper closing; then, from the observation after closing, the plan of
-    pick, pour and place (:data:`FULL_TASK_CHAIN`), executed by the hand as the plan's
+    the approach, the gripper closing; then the plans of :data:`FULL_TASK_PLANS` (the pick from the
+    observation after closing, the pour and the place from the one after the pick), executed by the hand as the plan's
     displacements D_t of the bottle applied to the hand's pose measured after closing
     (TCP_t = D_t · TCP_closed: the grasp that the closing produced, not the one that was aimed
     at), the bottle set down upright on the table, released, and the hand backed out.
@@ -328,6 +327,7 @@ class FullTaskExecution:
                 self.T_closed.append(H)
                 self.executed.append(np.eye(4)[None])
                 self.place_sources.append(None)
+                self.D_end.append(None)
             # the bottle's displacements from where it stood (it is rigid in the hand since the closing)
             D = np.stack([pose_from_position_quaternion(a[:3], a[3:7]) for a in D7]) @ H @ np.linalg.inv(self.T_closed[b])
             stages = plans[b].stages if b < len(plans) else ()
@@ -340,7 +340,7 @@ class FullTaskExecution:
             clearance = PLACE_CLEARANCE_M if labels[-1] == "place" else 0.0
             D = above_table(D, self.bottles[b], cfg.table_z_m + clearance)
             self.executed[b] = np.concatenate([self.executed[b], D[1:]])
-            self.D_end[b:b + 1] = [D[-1]]
+            self.D_end[b] = D[-1]
             self.queues[b] = list(_tcp_actions((D @ self.T_closed[b])[1:], 1.0))
         self.stage = labels[-1]
 
@@ -373,7 +373,6 @@ class FullTaskExecution:
     def _set_down(self, batch):
         """From the observation after the plan's last frame: per scene the bottle set down
         upright on the table, released, the hand backed out (:meth:`set_down_path`)."""
-
         cfg = self.config
         moving = as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key))
         state = self._state(batch)
