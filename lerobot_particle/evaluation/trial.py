@@ -212,6 +212,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         "planner_feasible": None if feasibility is None else feasibility.feasible,
         "candidates_tried": None if feasibility is None else feasibility.tried,
         "spin_deg": None if feasibility is None else feasibility.spin_deg,
+        "lift_m": None if feasibility is None else feasibility.lift_m,  # the path raised over the cup (feasibility_lifts_m)
         # closed loop: control steps the plan waited for its corrections (per scene; one here)
         **({"servo_waited_steps": servos[0].waited} if servos else {}),
         "episode_s": time.perf_counter() - t0,
@@ -224,6 +225,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         **({"grasp": full.grasps[0].as_dict()} if (full := getattr(policy, "full_task", None)) and full.grasps else {}),
         **({"place_source": full.place_sources[0]} if full and full.place_sources else {}),
         **({"pour_view": full.pour_views[0]} if full and full.pour_views else {}),
+        **({"plan_draws": full.plan_draws[0]} if full and getattr(full, "plan_draws", None) else {}),
         **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}

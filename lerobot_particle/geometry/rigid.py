@@ -237,6 +237,32 @@ def spin_about_axis(displacements, axis_xy_m, angle_rad: float, fraction: float)
     return D @ Y
 
 
+def _min_jerk(x) -> np.ndarray:
+    """The minimum-jerk ramp 10x³ - 15x⁴ + 6x⁵ of x clipped to [0, 1]."""
+    x = np.clip(x, 0.0, 1.0)
+    return x ** 3 * (10 - 15 * x + 6 * x ** 2)
+
+
+def lift_over(displacements, height_m: float, until_tilt_rad: float) -> np.ndarray:
+    """Displacements (K, 4, 4) raised by up to ``height_m`` (world z) before the object tilts:
+    ``D'_t = Z(b_t h) D_t``, with b rising (minimum jerk) over the first 30 % of the steps before
+    the first one turned more than ``until_tilt_rad`` from the start (all K when none is), holding
+    at 1, and back to 0 by that step. The carried object passes higher over what stands between
+    it and the target (the detour a person makes around a cup's rim); the pour itself, from the
+    tilt on, is the same."""
+    D = np.asarray(displacements, dtype=np.float64)
+    if D.ndim != 3 or D.shape[1:] != (4, 4) or len(D) < 2 or not np.all(np.isfinite(D)):
+        raise GeometryError(f"displacements: expected a finite (K >= 2, 4, 4) sequence, got shape {D.shape}")
+    cos = np.clip(0.5 * (np.trace(D[:, :3, :3], axis1=1, axis2=2) - 1.0), -1.0, 1.0)
+    turned = np.nonzero(np.arccos(cos) > until_tilt_rad)[0]
+    onset = int(turned[0]) if len(turned) else len(D) - 1
+    t = np.arange(len(D)) / max(onset, 1)
+    bump = np.where(t < 0.5, _min_jerk(t / 0.3), _min_jerk((1.0 - t) / 0.3))
+    out = D.copy()
+    out[:, 2, 3] += height_m * bump
+    return out
+
+
 def resample_poses(poses, count: int) -> np.ndarray:
     """The pose sequence (T, 4, 4) resampled to ``count`` >= 2 poses evenly in time (rotations
     slerped, translations interpolated linearly); the first and last poses are kept."""

@@ -78,6 +78,10 @@ class PlannerConfig:
     instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`); docs/policy.md,
     "Hand clear of the cup". ``feasibility_finger_clearance_m`` (None: off; the full task: 0.01 m):
     the gripper's fingers beside the held bottle must stay this far outside the cup too.
+    ``feasibility_lifts_m`` (beyond the thesis): after every spin fails, the same paths raised by
+    each of these heights (m) before the tilt (:func:`~lerobot_particle.geometry.lift_over`: the
+    bottle carried over the cup's rim instead of past it); None or (0.0,): no lift (the policy's
+    full task: FULL_TASK_LIFTS_M).
 
     ``pour_point_correction`` (beyond the thesis): the labels whose execution is shifted so that
     the opening pours where the demonstrations' does on average at their deepest tilt, held
@@ -108,6 +112,7 @@ class PlannerConfig:
     feasibility_target_clearance_m: float | None = 0.05
     feasibility_finger_clearance_m: float | None = None
     feasibility_max_candidates: int = 10
+    feasibility_lifts_m: tuple[float, ...] | None = None
     pour_point_correction: tuple[str, ...] = ("pour",)
     # control steps a label's T frames are executed over before the velocity-limited retiming (which
     # still slows the fast parts): the full task's pick and place at 3 s each; a label not named keeps
@@ -148,6 +153,7 @@ class Feasibility:
     first_failure: int
     q_end: np.ndarray
     min_margin_rad: float
+    lift_m: float = 0.0  # the height the path was raised by before the tilt (feasibility_lifts_m)
 
 
 @dataclass(frozen=True)
@@ -199,6 +205,9 @@ class _Attempt:
 SampleCandidates = Callable[[np.ndarray, np.ndarray, str], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 
 
+#: a lifted path (feasibility_lifts_m) is back at its own height by the step that tilts the bottle
+#: this far (deg): before any grain pours
+LIFT_UNTIL_TILT_DEG = 30.0
 #: a chained stage starts upright where the moving object's axis is within this of where it began (deg)
 UPRIGHT_START_MAX_TILT_DEG = 10.0
 
@@ -285,9 +294,10 @@ class Planner:
             attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
                                                    arm_state, goal, steps)
             plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
-            ik, k = attempt.ik, attempt.spin_index
+            ik, k, spins = attempt.ik, attempt.spin_index, self._spins_deg()
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
-                                      pose_reference=attempt.pose_reference, spin_deg=float(self._spins_deg()[k]),
+                                      pose_reference=attempt.pose_reference, spin_deg=float(spins[k % len(spins)]),
+                                      lift_m=float(self._lifts_m()[k // len(spins)]),
                                       first_failure=int(ik.first_failure[k]), q_end=ik.q[k, -1].copy(),
                                       min_margin_rad=float(ik.margin_rad[k].min()))
         poses_world = D_world @ translated(poses[0], cup_centre)
@@ -332,6 +342,9 @@ class Planner:
 
     def _spins_deg(self) -> list[float]:
         return [0.0] + [a for a in self.config.feasibility_spins_deg if a != 0]
+
+    def _lifts_m(self) -> list[float]:
+        return [0.0] + [h for h in self.config.feasibility_lifts_m or () if h != 0]
 
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
                          arm_state: ArmState, pour_point_goal_m=None, steps: int | None = None) -> tuple[_Attempt, int]:
@@ -390,17 +403,20 @@ class Planner:
     def _follow_batch(self, paths, *, cup_centre, axis_xy, arm_state: ArmState, target_world,
                       held_radius_m: float) -> list[_Attempt]:
         """IK of the arm's tool along each path's D_world (K_i, 4, 4) and each spin of it about the
-        bottle axis, all in one :func:`track_ik` batch (paths shorter than the longest are padded
-        with their last pose; the padding is cut off again); per path the first feasible spin,
-        else the one followed longest. ``paths``: (plan, poses, pose reference) triples. With
-        ``feasibility_target_clearance_m``, a path also fails where the arm comes that close to
-        the target object's cloud ``target_world`` (N, 3) (:func:`target_clearance_failures`)."""
+        bottle axis (then each spin lifted by each of ``feasibility_lifts_m``), all in one
+        :func:`track_ik` batch (paths shorter than the longest are padded with their last pose; the
+        padding is cut off again); per path the first feasible row, else the one followed longest.
+        ``paths``: (plan, poses, pose reference) triples. With ``feasibility_target_clearance_m``, a
+        path also fails where the arm comes that close to the target object's cloud ``target_world``
+        (N, 3) (:func:`target_clearance_failures`)."""
         cfg = self.config
         Ds = []
-        for _, poses, _ in paths:
+        for _, poses, _ in paths:  # rows: every spin unlifted, then every spin with each lift
             D_world = world_displacements(poses, cup_centre)
-            Ds.append(np.stack([D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
-                                            for a in cfg.feasibility_spins_deg if a != 0]))
+            spun = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
+                                for a in cfg.feasibility_spins_deg if a != 0]
+            Ds.append(np.stack(spun + [g.lift_over(D, h, math.radians(LIFT_UNTIL_TILT_DEG))
+                                       for h in self._lifts_m()[1:] for D in spun]))
         lengths = [D.shape[1] for D in Ds]
         K, S = max(lengths), Ds[0].shape[0]
         batch = np.concatenate([np.concatenate([D, np.repeat(D[:, -1:], K - D.shape[1], axis=1)], axis=1) for D in Ds])

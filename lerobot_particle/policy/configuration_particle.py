@@ -26,7 +26,6 @@ NOISE_SCHEDULERS = ("DDIM", "DDPM", "DPMSolver")
 ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
 TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
-
 #: the full task's fingers keep this far (m) outside the cup (feasibility_finger_clearance_m None)
 FULL_TASK_FINGER_CLEARANCE_M = 0.01
 
@@ -146,10 +145,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     # Each sample is a one-frame episode whose ``action`` is the whole (T, N, 3) track.
     drop_n_last_frames: int = 0
 
-    # What the model generates: "rigid" (the object's rigid motion, 9 x T, applied to the observed
-    # cloud; see policy/rigid_motion.py) or "points" (the thesis' 3 x N x T). Rigid, because a
-    # generated free-point cloud deforms and Kabsch reads that as rotation (docs/policy.md,
-    # "What is generated").
+    # What the model generates: "rigid" (the object's rigid motion, 9 x T, applied to the observed cloud;
+    # policy/rigid_motion.py) or "points" (the thesis' 3 x N x T). Rigid, because a generated free-point
+    # cloud deforms and Kabsch reads that as rotation (docs/policy.md, "What is generated").
     trajectory_representation: str = "rigid"
     # rigid only: the point the motion turns about (rigid_motion.RIGID_REFERENCES); None reads
     # "centroid", which every checkpoint trained before the option used.
@@ -158,9 +156,8 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     # demonstrations move the bottle at most 0.40 m horizontally and 0.14 m vertically (0.44 /
     # 0.15 after the 1.1x augmentation scale); training refuses a track that moves beyond it.
     rigid_translation_scale_m: tuple[float, float, float] = (0.5, 0.5, 0.2)
-    # The sample's time axis: 0 = one value per trajectory frame (the thesis); K > 0 = K knots
-    # of a Catmull-Rom spline through which the T frames pass (policy/time_knots.py), so that
-    # the generated motion is smooth by construction.
+    # The sample's time axis: 0 = one value per trajectory frame (the thesis); K > 0 = K knots of a
+    # Catmull-Rom spline through which the T frames pass (policy/time_knots.py): smooth by construction.
     sample_knots: int = 0
 
     # Backbone.
@@ -224,7 +221,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     grasp_style: str | None = None
     # the table top's height in the world frame (m): where the bottle stands and is set down
     table_z_m: float = 0.0
-    # (feasibility_finger_clearance_m from PlannerConfig: None reads FULL_TASK_FINGER_CLEARANCE_M in the full task)
+    # the full task: where no candidate of a re-plan is feasible from either view of the bottle, draw M new
+    # candidates and search again, at most this many times (0: execute the one followed longest)
+    full_task_redraws: int = 2
     # Closed loop (beyond the thesis; planning/closed_loop.py): replan_hz > 0 re-reads the
     # observation at this rate while the plan runs and servos it on the cup's and the bottle's
     # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
@@ -234,8 +233,7 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     # frame, so that one bad first frame does not decide the episode (off: it planned no better than
     # the reset frame on a noisy first frame; docs/policy.md, "Closed loop")
     plan_at_first_tick: bool = False
-    # closed loop: also correct a slip of the bottle in the hand (off: its estimate is noisy, see
-    # planning.closed_loop.ServoConfig)
+    # closed loop: also correct a slip of the bottle in the hand (off: noisy; planning.closed_loop.ServoConfig)
     servo_correct_slip: bool = False
 
     # Augmentation (training only) and normalisation.
@@ -307,10 +305,13 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
             except GeometryError as err:
                 raise ParticlePolicyError(f"feasibility_arm: expected one of {sorted(KNOWN_ARMS)}, the path of a URDF / "
                                           f"MJCF robot description, or None; {err}") from err
-        if not self.feasibility_spins_deg or self.feasibility_spins_deg[0] != 0 or not 0 < self.feasibility_spin_fraction <= 1:
+        lifts = self.feasibility_lifts_m or ()
+        if (not self.feasibility_spins_deg or self.feasibility_spins_deg[0] != 0 or not 0 < self.feasibility_spin_fraction <= 1
+                or not all(isinstance(h, int | float) and not isinstance(h, bool) and 0 <= h <= 0.2 for h in lifts)):
             raise ParticlePolicyError(f"feasibility_spins_deg must start with 0 (the plan as generated), got "
                                       f"{self.feasibility_spins_deg}; feasibility_spin_fraction in (0, 1], got "
-                                      f"{self.feasibility_spin_fraction}")
+                                      f"{self.feasibility_spin_fraction}; feasibility_lifts_m None or metres in [0, 0.2] "
+                                      f"(e.g. [0, 0.04, 0.08]), got {list(lifts)}")
         if self.feasibility_target_clearance_m is not None and not 0.0 <= self.feasibility_target_clearance_m <= 0.3:
             raise ParticlePolicyError(f"feasibility_target_clearance_m: expected None (off) or metres in [0, 0.3] (e.g. "
                                       f"0.05: half the hand's width), got {self.feasibility_target_clearance_m!r}")
@@ -371,8 +372,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
         if not (math.isfinite(self.replan_hz) and 0.0 <= self.replan_hz <= self.control_hz):
             raise ParticlePolicyError(f"replan_hz: expected 0 (open loop) up to control_hz={self.control_hz} (observe every step), "
                                       f"got {self.replan_hz}")
-        if self.num_candidates < 1 or self.num_inference_steps < 1:
-            raise ParticlePolicyError("num_candidates and num_inference_steps must be >= 1")
+        if self.num_candidates < 1 or self.num_inference_steps < 1 or self.full_task_redraws < 0:
+            raise ParticlePolicyError(f"num_candidates and num_inference_steps must be >= 1 and full_task_redraws >= 0, got "
+                                      f"{self.num_candidates}, {self.num_inference_steps}, {self.full_task_redraws}")
         if self.sample_knots and not 4 <= self.sample_knots <= self.horizon:
             raise ParticlePolicyError(f"sample_knots: expected 0 (one value per frame) or 4..horizon={self.horizon} "
                                       f"knots, got {self.sample_knots}")

@@ -23,13 +23,20 @@ from .configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, ParticleDiffus
 from .errors import ParticlePolicyError
 from .statistics import as_numpy
 
+#: the full task's feasibility search raises a path that fails by up to this much before the tilt
+#: (feasibility_lifts_m None): the bottle lifted from the table starts beside the cup, below its rim
+FULL_TASK_LIFTS_M = (0.0, 0.04, 0.08)
+
 
 def planner_config(config) -> PlannerConfig:
     """The planner's settings of a policy config; the full task checks the gripper's fingers
-    against the cup (FULL_TASK_FINGER_CLEARANCE_M unless ``feasibility_finger_clearance_m`` says)."""
+    against the cup (FULL_TASK_FINGER_CLEARANCE_M unless ``feasibility_finger_clearance_m`` says)
+    and lifts a path over the cup where it must (FULL_TASK_LIFTS_M unless ``feasibility_lifts_m`` says)."""
     planner = PlannerConfig.from_config(config)
     if config.protocol == "full" and planner.feasibility_finger_clearance_m is None:
         planner = dataclasses.replace(planner, feasibility_finger_clearance_m=FULL_TASK_FINGER_CLEARANCE_M)
+    if config.protocol == "full" and planner.feasibility_lifts_m is None:
+        planner = dataclasses.replace(planner, feasibility_lifts_m=FULL_TASK_LIFTS_M)
     return planner
 
 
@@ -249,6 +256,7 @@ class FullTaskExecution:
         self.executed: list[np.ndarray] = []  # per scene: the displacements (K, 4, 4) queued so far, from where it stood
         self.place_sources: list = []  # per scene: "model" (the place as planned), "retrace", None (not yet)
         self.pour_views: list[str] = []  # per scene: the pour planned from the bottle "seen" in the hand, or "carried"
+        self.plan_draws: list[int] = []  # per scene: which draw of M candidates the pour's plan came from
         self.first_moving = None  # the bottle's clouds (B, n, 3) at the first observation, standing
         self.bottles: list = []  # planning.grasp.StandingBottle per scene, from the first observation
         self.low_z: list[float] = []  # the bottle cloud's lowest points (LOW_POINTS_PERCENTILE, m) standing
@@ -320,7 +328,7 @@ class FullTaskExecution:
         plans = list(self._last_plans() or [])
         first = not self.T_closed
         if not first:
-            actions, plans = self._or_carried_view(plan_batch, state, labels, actions, plans, **plan_kwargs)
+            actions, plans = self._or_other_plans(plan_batch, state, labels, actions, plans, **plan_kwargs)
         for b, D7 in enumerate(actions):
             H = ArmState.from_observation_state(state[b, :7]).T_base_tool
             if first:
@@ -344,16 +352,20 @@ class FullTaskExecution:
             self.queues[b] = list(_tcp_actions((D @ self.T_closed[b])[1:], 1.0))
         self.stage = labels[-1]
 
-    def _or_carried_view(self, plan_batch, state, labels, actions, plans, **plan_kwargs):
+    def _or_other_plans(self, plan_batch, state, labels, actions, plans, **plan_kwargs):
         """Where the arm cannot follow the plan made from the bottle as it is seen in the hand (its
-        first stage infeasible), the plan made from the standing bottle's first cloud carried by
+        first stage infeasible): the plan made from the standing bottle's first cloud carried by
         the hand since the closing, if the arm can follow that one (``pour_views``: "seen" or
-        "carried"). The views differ: the hand hides part of the lifted bottle."""
+        "carried"; the views differ: the hand hides part of the lifted bottle). Where neither
+        view has a feasible candidate, M new candidates are drawn for each view in turn, at most
+        ``full_task_redraws`` times (``plan_draws``: the draw the plan came from, 1 the first).
+        The non-learned reference draws the same candidates every time: it is not drawn again."""
         def infeasible(plan) -> bool:
             f = plan.stages[0].feasibility if plan.stages else plan.feasibility
             return f is not None and not f.feasible
 
         self.pour_views = ["seen"] * len(actions)
+        self.plan_draws = [1] * len(actions)
         if len(plans) != len(actions) or not any(infeasible(p) for p in plans):
             return actions, plans
         cfg = self.config
@@ -363,11 +375,17 @@ class FullTaskExecution:
             carried.append(cloud @ X[:3, :3].T + X[:3, 3])
         moving = plan_batch[cfg.moving_key]
         like = moving if isinstance(moving, Tensor) else torch.as_tensor(np.asarray(moving))
-        again = as_numpy(self._plan_chunk({**plan_batch, cfg.moving_key: torch.as_tensor(np.stack(carried), dtype=like.dtype)},
-                                          chain=labels, **plan_kwargs))
-        for b, plan in enumerate(self._last_plans() or []):
-            if infeasible(plans[b]) and not infeasible(plan):
-                actions[b], plans[b], self.pour_views[b] = again[b], plan, "carried"
+        views = {"seen": plan_batch,
+                 "carried": {**plan_batch, cfg.moving_key: torch.as_tensor(np.stack(carried), dtype=like.dtype)}}
+        draws = 1 + (cfg.full_task_redraws if cfg.generator == "diffusion" else 0)
+        tries = [("carried", 1)] + [(view, draw) for draw in range(2, draws + 1) for view in views]
+        for view, draw in tries:
+            if not any(infeasible(p) for p in plans):
+                break
+            again = as_numpy(self._plan_chunk(views[view], chain=labels, **plan_kwargs))
+            for b, plan in enumerate(self._last_plans() or []):
+                if infeasible(plans[b]) and not infeasible(plan):
+                    actions[b], plans[b], self.pour_views[b], self.plan_draws[b] = again[b], plan, view, draw
         return actions, plans
 
     def _set_down(self, batch):

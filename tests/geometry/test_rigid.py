@@ -8,6 +8,7 @@ from lerobot_particle.geometry import (
     GeometryError,
     apply_poses,
     kabsch_umeyama,
+    lift_over,
     pca_pose,
     poses_from_track,
     remove_spin,
@@ -241,3 +242,38 @@ def test_remove_spin_about_another_axis_and_bad_input():
         remove_spin(np.eye(4))
     with pytest.raises(GeometryError, match="non-zero 3-vector"):
         remove_spin(poses, (0.0, 0.0, 0.0))
+
+
+def _tilting(K=41, onset=20, per_step_deg=6.0):
+    """Displacements that translate along x, then tilt about y from step ``onset`` on."""
+    D = np.repeat(np.eye(4)[None], K, axis=0)
+    D[:, 0, 3] = np.linspace(0.0, 0.2, K)
+    angles = np.radians(np.clip(np.arange(K) - onset + 1, 0, None) * per_step_deg)
+    D[:, :3, :3] = Rotation.from_rotvec(np.outer(angles, [0.0, 1.0, 0.0])).as_matrix()
+    return D
+
+
+def test_lift_over_raises_the_path_before_the_tilt_and_leaves_the_tilt_alone():
+    D = _tilting()
+    # the first step turned more than 20 deg: 6, 12, 18, 24 deg at steps 20..23
+    L = lift_over(D, 0.05, np.radians(20.0))
+    onset = 23
+    np.testing.assert_array_equal(L[:, :3, :3], D[:, :3, :3])  # rotations untouched
+    np.testing.assert_array_equal(L[:, :2, 3], D[:, :2, 3])  # and the horizontal path
+    lift = L[:, 2, 3] - D[:, 2, 3]
+    assert lift[0] == 0.0 and np.all(lift[onset:] == 0.0)  # starts and ends at the path's own height
+    np.testing.assert_allclose(lift[round(0.3 * onset):round(0.7 * onset) + 1], 0.05)  # the plateau
+    assert np.all(lift >= 0.0) and np.all(lift <= 0.05 + 1e-12)
+    np.testing.assert_array_equal(lift_over(D, 0.0, np.radians(20.0)), D)
+
+
+def test_lift_over_a_path_that_never_tilts_is_back_down_at_its_end():
+    D = _tilting(K=30, onset=100)
+    L = lift_over(D, 0.08, np.radians(30.0))
+    assert L[0, 2, 3] == 0.0 and L[-1, 2, 3] == 0.0 and L[15, 2, 3] == pytest.approx(0.08)
+
+
+@pytest.mark.parametrize("bad", [np.eye(4)[None], np.full((3, 4, 4), np.nan), np.zeros((3, 3, 3))])
+def test_lift_over_names_a_bad_path(bad):
+    with pytest.raises(GeometryError, match="displacements"):
+        lift_over(bad, 0.05, 0.5)

@@ -86,3 +86,19 @@ def test_unknown_arm_is_refused():
 
     with pytest.raises(ParticlePolicyError, match="feasibility_arm"):
         ParticleDiffusionConfig(feasibility_arm="ur5")
+
+
+def test_a_lifted_path_is_the_same_path_raised_and_reported(tiny_meta, observed):
+    """With lifts, the plan reports the height it executes, and every lift only raises the path."""
+    _, base, f0 = _plan(tiny_meta, observed, feasibility_lifts_m=None)
+    _, res, f = _plan(tiny_meta, observed, feasibility_lifts_m=(0.0, 0.04, 0.08))
+    assert f0.lift_m == 0.0 and f.lift_m in (0.0, 0.04, 0.08)
+    if f0.feasible:  # the unlifted rows come first: a feasible plan needs no lift
+        assert f.lift_m == 0.0 and f.spin_deg == f0.spin_deg
+        np.testing.assert_array_equal(res.actions, base.actions)
+
+
+@pytest.mark.parametrize("lifts", [(0.0, -0.04), (0.0, 0.5), (True,)])
+def test_lifts_outside_a_table_top_detour_are_refused(tiny_meta, lifts):
+    with pytest.raises(ParticlePolicyError, match="feasibility_lifts_m"):
+        make_tiny_policy(tiny_meta, feasibility_arm="franka", feasibility_lifts_m=lifts)

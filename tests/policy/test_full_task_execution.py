@@ -93,3 +93,49 @@ def test_retrace_after_an_earlier_plan_goes_back_along_it_too():
     np.testing.assert_array_equal(R[7:13], D[:6][::-1])
     np.testing.assert_array_equal(R[13:], executed[::-1])
     np.testing.assert_array_equal(R[-1], np.eye(4))
+
+
+def _replanning(feasible_per_call, generator="diffusion", redraws=2):
+    """A full-task execution re-planning one scene whose k-th plan call is feasible as
+    ``feasible_per_call[k]`` says (call 0: the bottle as seen in the hand)."""
+    from types import SimpleNamespace
+
+    import torch
+
+    cfg = ParticleDiffusionConfig(device="cpu", protocol="full", generator=generator, full_task_redraws=redraws,
+                                  **({"reference_dataset": "unused"} if generator != "diffusion" else {}))
+    calls, last = [], []
+
+    def plan_chunk(batch, chain, **_):
+        k = len(calls)
+        calls.append(batch[cfg.moving_key].clone())
+        last[:] = [SimpleNamespace(stages=(SimpleNamespace(feasibility=SimpleNamespace(feasible=feasible_per_call[k])),))]
+        return torch.full((1, 3, 7), float(k))
+
+    ex = FullTaskExecution(cfg, plan_chunk=plan_chunk, last_plans=lambda: list(last))
+    ex.first_moving = [np.zeros((5, 3))]
+    ex.T_closed = [np.eye(4)]
+    state = np.r_[0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0][None]  # the hand moved 10 cm along x since closing
+    seen = {cfg.moving_key: torch.ones((1, 5, 3))}
+    actions = [plan_chunk(seen, chain=["pour", "place"])[0].numpy()]
+    actions, plans = ex._or_other_plans(seen, state, ["pour", "place"], actions, list(last))
+    return ex, actions, plans, calls
+
+
+def test_an_infeasible_pour_tries_the_carried_view_then_draws_again():
+    ex, actions, plans, calls = _replanning([False, False, True, True])
+    assert len(calls) == 3 and ex.pour_views == ["seen"] and ex.plan_draws == [2]  # the second draw, as seen
+    assert actions[0][0, 0] == 2.0 and plans[0].stages[0].feasibility.feasible
+    np.testing.assert_allclose(calls[1].numpy(), np.tile([0.1, 0.0, 0.0], (1, 5, 1)), atol=1e-7)  # the first cloud, carried
+    ex, _, _, calls = _replanning([False, True])
+    assert len(calls) == 2 and ex.pour_views == ["carried"] and ex.plan_draws == [1]
+
+
+def test_a_pour_that_stays_infeasible_is_drawn_again_at_most_full_task_redraws_times():
+    ex, actions, plans, calls = _replanning([False] * 10, redraws=2)
+    assert len(calls) == 1 + 1 + 2 * 2 and ex.plan_draws == [1] and actions[0][0, 0] == 0.0  # the first plan kept
+    assert not plans[0].stages[0].feasibility.feasible
+    _, _, _, calls = _replanning([False] * 10, redraws=0)
+    assert len(calls) == 2  # the carried view only
+    _, _, _, calls = _replanning([False] * 10, generator="nearest_demonstration")
+    assert len(calls) == 2  # the reference's candidates are the same every time: no new draw
