@@ -72,7 +72,10 @@ def _job_lines(runs_dir: Path) -> str:
     out = ""
     if "total_s" in times:
         steps = ", ".join(f"{k[:-2].replace('_', ' ')} {v / 60:.1f}" for k, v in times.items() if k != "total_s")
-        out += f"\nThe main job took {times['total_s'] / 60:.1f} min ({steps} min).\n"
+        resumed = (record.get("config") or {}).get("resume")
+        what = ("The main job, resumed (the steps not timed here reused an earlier run's outputs), took" if resumed
+                else "The main job took")
+        out += f"\n{what} {times['total_s'] / 60:.1f} min ({steps} min).\n"
     tracking = record.get("tracking")
     if tracking and tracking.get("bottle", {}).get("median_mm") is not None:
         b, c = tracking["bottle"], tracking["cup"]

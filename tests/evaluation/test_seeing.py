@@ -80,6 +80,11 @@ def test_the_page_reports_the_tracking_error_and_the_readme_the_job(tmp_path):
     table = headline_table(runs)
     assert "The main job took 41.7 min (collect 4.0, train 25.0 min)." in table
     assert "bottle median 2.1 mm, 95th percentile 9.9 mm" in table
+    record = json.loads((runs / "pipeline.json").read_text())
+    record.update(config={"demos": 50, "resume": True}, wall_times_s={"franka_full_s": 120.0, "total_s": 120.0})
+    (runs / "pipeline.json").write_text(json.dumps(record))
+    assert ("The main job, resumed (the steps not timed here reused an earlier run's outputs), took 2.0 min "
+            "(franka full 2.0 min).") in headline_table(runs)
 
 
 def test_the_page_sets_the_speed_benchmarks_before_beside_after(tmp_path):
