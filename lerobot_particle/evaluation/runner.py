@@ -130,8 +130,27 @@ def _run_serial(spec: RunSpec, tasks: list[TrialTask], on_result) -> list[dict]:
 _WORKER: TrialRunner | None = None
 
 
-def _init_worker(spec: RunSpec) -> None:
+#: how often a worker process looks whether grid-eval's process is still there (s)
+PARENT_WATCH_EVERY_S = 1.0
+
+
+def exit_with_parent(parent_pid: int, every_s: float = PARENT_WATCH_EVERY_S) -> None:
+    """End this process once ``parent_pid`` is no longer its parent: a grid-eval killed with
+    ``kill`` (not Ctrl-C, which reaches the whole process group) would otherwise leave its
+    workers running trials nobody reads."""
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(every_s)
+        os._exit(1)
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
+
+
+def _init_worker(spec: RunSpec, parent_pid: int) -> None:
     global _WORKER
+    exit_with_parent(parent_pid)
     _WORKER = TrialRunner(spec)
 
 
@@ -147,7 +166,7 @@ def _run_processes(spec: RunSpec, tasks: list[TrialTask], n: int, on_result) -> 
     records: dict[int, dict] = {}
     # spawn, not fork: torch, MuJoCo and EGL do not survive a fork of an initialised process
     with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_init_worker, initargs=(spec,)) as pool:
+                             initializer=_init_worker, initargs=(spec, os.getpid())) as pool:
         pending = {pool.submit(_worker_run, task) for task in tasks}
         try:
             while pending:
