@@ -237,12 +237,6 @@ def spin_about_axis(displacements, axis_xy_m, angle_rad: float, fraction: float)
     return D @ Y
 
 
-def _min_jerk(x) -> np.ndarray:
-    """The minimum-jerk ramp 10x³ - 15x⁴ + 6x⁵ of x clipped to [0, 1]."""
-    x = np.clip(x, 0.0, 1.0)
-    return x ** 3 * (10 - 15 * x + 6 * x ** 2)
-
-
 def lift_over(displacements, height_m: float, until_tilt_rad: float) -> np.ndarray:
     """Displacements (K, 4, 4) raised by up to ``height_m`` (world z) before the object tilts:
     ``D'_t = Z(b_t h) D_t``, with b rising (minimum jerk) over the first 30 % of the steps before
@@ -257,7 +251,7 @@ def lift_over(displacements, height_m: float, until_tilt_rad: float) -> np.ndarr
     turned = np.nonzero(np.arccos(cos) > until_tilt_rad)[0]
     onset = int(turned[0]) if len(turned) else len(D) - 1
     t = np.arange(len(D)) / max(onset, 1)
-    bump = np.where(t < 0.5, _min_jerk(t / 0.3), _min_jerk((1.0 - t) / 0.3))
+    bump = np.where(t < 0.5, min_jerk(np.clip(t / 0.3, 0.0, 1.0)), min_jerk(np.clip((1.0 - t) / 0.3, 0.0, 1.0)))
     out = D.copy()
     out[:, 2, 3] += height_m * bump
     return out
