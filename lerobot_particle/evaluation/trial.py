@@ -101,7 +101,7 @@ def env_kwargs_for_policy(config) -> dict:
 
     if getattr(config, "type", None) == "particle":
         if getattr(config, "protocol", "lifted") == "full":  # TCP + gripper actions, a fresh frame after the grasp
-            from ..policy.execution import FULL_TASK_OBSERVATION_PERIOD
+            from ..policy.full_task import FULL_TASK_OBSERVATION_PERIOD
 
             return {"action_frame": "world", "obs_every": FULL_TASK_OBSERVATION_PERIOD}
         replan_hz = getattr(config, "replan_hz", 0.0)
@@ -226,6 +226,7 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         **({"place_source": full.place_sources[0]} if full and full.place_sources else {}),
         **({"pour_view": full.pour_views[0]} if full and full.pour_views else {}),
         **({"plan_draws": full.plan_draws[0]} if full and getattr(full, "plan_draws", None) else {}),
+        **({"pick_source": full.pick_sources[0]} if full and getattr(full, "pick_sources", None) else {}),
         **({k: info[k] for k in ("hold", "placed_upright", "task_success", "bottle_tilt_deg") if k in info}),
         # when each perturbation fired (None: it never did, e.g. the bottle never tilted)
         **({"perturbations": {name: None if p is None else {k: p[k] for k in ("step", "trigger") if k in p}

@@ -215,6 +215,22 @@ def vertical_axis_xy(points) -> tuple[np.ndarray, float]:
     return np.array([cx, cy]), float(np.sqrt(r2))
 
 
+def cylinder_rings(centre_xy_m, radius_m: float, z_low_m: float, z_high_m: float, rings: int = 4,
+                   per_ring: int = 12) -> np.ndarray:
+    """Points (rings * per_ring, 3) on an upright cylinder (metres): ``rings`` horizontal circles
+    of ``radius_m`` about the vertical axis through ``centre_xy_m``, evenly from ``z_low_m`` to
+    ``z_high_m``, ``per_ring`` points each (a held bottle's body as the clearance check sees it)."""
+    c = np.asarray(centre_xy_m, dtype=np.float64).reshape(-1)
+    if c.shape != (2,) or not np.all(np.isfinite(c)) or not (np.isfinite(radius_m) and radius_m > 0.0) \
+            or not (np.isfinite(z_low_m) and np.isfinite(z_high_m) and z_low_m <= z_high_m) or rings < 2 or per_ring < 3:
+        raise GeometryError(f"cylinder_rings: expected a finite centre (2,), radius_m > 0, z_low_m <= z_high_m, rings "
+                            f">= 2, per_ring >= 3; got {c.tolist()}, {radius_m!r}, {z_low_m!r}, {z_high_m!r}, {rings!r}, "
+                            f"{per_ring!r}")
+    a = np.linspace(0.0, 2.0 * np.pi, per_ring, endpoint=False)
+    xy = c + radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+    return np.concatenate([np.column_stack([xy, np.full(per_ring, z)]) for z in np.linspace(z_low_m, z_high_m, rings)])
+
+
 def spin_about_axis(displacements, axis_xy_m, angle_rad: float, fraction: float) -> np.ndarray:
     """Displacements (K, 4, 4) that also spin the object about its own vertical axis (through
     ``axis_xy_m`` at the first frame) by ``angle_rad``, ramped in over ``fraction`` of the

@@ -236,23 +236,32 @@ def track_ik(arm: ArmKinematics, T_base_tool, q_start, T_frame_tool, *, iters: i
 
 #: spacing (m) of the points checked along the hand, from the last joint to the tool point
 HAND_POINT_SPACING_M = 0.03
-#: a gripper's fingers as the clearance check sees them: points this far outside the held
-#: object's radius along the tool's y axis (the closing direction; a pad's thickness, m), at
-#: these offsets along the tool's z axis (the approach) from the tool point (the pads' length, m)
-FINGER_OUTSIDE_HELD_M = 0.01
-FINGER_ALONG_APPROACH_M = (-0.02, 0.0, 0.02)
+#: a gripper's fingers as the clearance check sees them: the corners and edge middles of each pad's
+#: outer face, this far outside the held object's radius along the tool's y axis (the closing
+#: direction: a pad's thickness, m), at these offsets along the tool's x axis (its width) and z
+#: axis (the approach; its length) from the tool point. gym_pour's pads (the Franka Hand's, the
+#: 2F-85's) are 1.6 cm thick, 2.2 cm wide and 6-6.7 cm long; points on the pads' centre lines,
+#: 1 cm out, missed a corner that caught the cup's rim.
+FINGER_OUTSIDE_HELD_M = 0.016
+#: the held object's body (``held_points_tool``) may come this close (m) to the cup's cylinder below its
+#: rim: it fails a path where it would go into the wall, not where it passes near it
+HELD_BODY_CLEARANCE_M = 0.0
+FINGER_ACROSS_M = (-0.011, 0.011)
+FINGER_ALONG_APPROACH_M = (-0.03, 0.0, 0.03)
 
 
 def finger_points_tool(held_radius_m: float) -> np.ndarray:
     """The fingers' checked points (F, 3) in the tool frame (metres): either side of the held
-    object (tool y = ±(``held_radius_m`` + FINGER_OUTSIDE_HELD_M)), along the pads (tool z)."""
+    object (tool y = ±(``held_radius_m`` + FINGER_OUTSIDE_HELD_M)), across the pads (tool x,
+    FINGER_ACROSS_M) and along them (tool z, FINGER_ALONG_APPROACH_M)."""
     y = held_radius_m + FINGER_OUTSIDE_HELD_M
-    return np.array([[0.0, side * y, z] for side in (1.0, -1.0) for z in FINGER_ALONG_APPROACH_M])
+    return np.array([[x, side * y, z] for side in (1.0, -1.0) for x in FINGER_ACROSS_M for z in FINGER_ALONG_APPROACH_M])
 
 
 def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points, *, clearance_m: float,
                               held_radius_m: float, per_step: bool = False, checked: np.ndarray | None = None,
-                              tool_rotations=None, finger_clearance_m: float | None = None) -> np.ndarray:
+                              tool_rotations=None, finger_clearance_m: float | None = None,
+                              held_points_tool=None) -> np.ndarray:
     """The first step (B,) at which the arm comes within ``clearance_m`` of the target object
     (-1: never), for joint angles ``q`` (B, K, n) and tool points ``tool_points`` (B, K, 3), base
     frame, metres; ``per_step``: instead, whether it does at each step (B, K). ``checked`` (B, K)
@@ -273,6 +282,9 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     checked too (:func:`finger_points_tool`), against that smaller clearance: they hold the
     bottle, whose mouth goes over the cup, so the finger under a bottle tilted toward the cup
     passes close to the rim (the full task's physical fingers hit it where the tilt is low).
+    ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand),
+    are checked with them, against HELD_BODY_CLEARANCE_M: a bottle carried toward the cup below
+    its rim knocks its base against the wall, and the arm, pushed off its path, no longer follows it.
     """
     from ..geometry import vertical_axis_xy
 
@@ -310,8 +322,12 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
             R = np.asarray(tool_rotations, dtype=np.float64)
             if R.shape != (B, K, 3, 3):
                 raise GeometryError(f"tool_rotations: expected (B, K, 3, 3) = {(B, K, 3, 3)}, got shape {R.shape}")
-            fingers = tool + np.einsum("cij,fj->cfi", R[checked], finger_points_tool(held_radius_m))
-            hit |= ((np.linalg.norm(fingers[..., :2] - axis_xy, axis=-1) < radius + finger_clearance_m)
-                    & (fingers[..., 2] < top + finger_clearance_m)).any(axis=1)
+            parts = [(finger_points_tool(held_radius_m), finger_clearance_m)]
+            if held_points_tool is not None:
+                parts.append((np.asarray(held_points_tool, dtype=np.float64).reshape(-1, 3), HELD_BODY_CLEARANCE_M))
+            for local, margin in parts:
+                points = tool + np.einsum("cij,fj->cfi", R[checked], local)
+                hit |= ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + margin)
+                        & (points[..., 2] < top + margin)).any(axis=1)
         inside[checked] = hit
     return inside if per_step else first_true(inside)

@@ -7,7 +7,8 @@ axis), its height the top of the cloud above the table. The hand's TCP goes onto
 ``GRASP_HEIGHT_FRACTION`` of the height, approaching horizontally with its fingers closing
 across the bottle. Candidate approaches (yaws about the axis) are tried in the arm's order of
 preference; the first whose path in the arm's IK follows, whose fingers and palm stay clear of
-the cup, wins (:func:`choose_grasp`).
+the cup, wins (:func:`choose_grasp`); the full task previews the pour from the first few
+(:func:`grasp_candidates`) and takes the first whose pour the arm can follow (policy/full_task.py).
 """
 
 from __future__ import annotations
@@ -18,10 +19,12 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ..geometry import GeometryError, vertical_axis_xy
+from ..geometry import GeometryError, cylinder_rings, vertical_axis_xy
 
 #: the TCP's height on the bottle, a fraction of its height (the thesis' bottle: 8.5 of 20 cm)
 GRASP_HEIGHT_FRACTION = 0.425
+#: the bottle's body, below the shoulder: this fraction of its height from the base (the circle is fitted there)
+BODY_FRACTION = 0.6
 #: the pre-grasp: this far back along the approach, reached from this high over the bottle's top
 PRE_GRASP_BACK_M = 0.08
 PRE_GRASP_CLEAR_TOP_M = 0.05
@@ -53,6 +56,12 @@ class StandingBottle:
     def grasp_point_m(self) -> np.ndarray:
         return self.base_m + np.array([0.0, 0.0, GRASP_HEIGHT_FRACTION * self.height_m])
 
+    @property
+    def body_points_m(self) -> np.ndarray:
+        """Points (H, 3) on its body, from the base up BODY_FRACTION of its height (the shoulder and
+        neck above are narrower; the opening goes over the cup), where it stands."""
+        return cylinder_rings(self.base_m[:2], self.radius_m, self.base_m[2], self.base_m[2] + BODY_FRACTION * self.height_m)
+
 
 def standing_bottle(bottle_points_m, table_z_m: float = 0.0) -> StandingBottle:
     """The standing bottle of a cloud (n, 3) in the world frame (z up, table top at ``table_z_m``).
@@ -67,7 +76,7 @@ def standing_bottle(bottle_points_m, table_z_m: float = 0.0) -> StandingBottle:
     height = top - table_z_m
     if height <= 0.02:
         raise GeometryError(f"bottle cloud: its top is {height:.3f} m above the table; a standing bottle is taller")
-    low = p[p[:, 2] < table_z_m + 0.6 * height]
+    low = p[p[:, 2] < table_z_m + BODY_FRACTION * height]
     try:
         centre, radius = vertical_axis_xy(low if len(low) >= 6 else p)
     except GeometryError:  # collinear points: no circle
@@ -177,7 +186,8 @@ GRASP_FLOOR_CLEARANCE_M = 0.02
 @dataclasses.dataclass(frozen=True)
 class GraspChoice:
     """The chosen grasp: the TCP's ``T_world_tcp`` (4, 4), its ``approach`` path (K, 4, 4), the
-    approach ``yaw_rad``, and the yaws ``tried`` before it with why each was dropped."""
+    approach ``yaw_rad``, and the yaws ``tried`` before it with why each was dropped; ``previews``:
+    (yaw deg, whether a pour planned for it was feasible) of the candidates previewed, in order."""
 
     T_world_tcp: np.ndarray
     approach: np.ndarray
@@ -185,23 +195,27 @@ class GraspChoice:
     fingers_down: bool
     tried: tuple
     feasible: bool = True  # False: no candidate passed; the preferred one, for the arm to try and fail at
+    previews: tuple = ()
 
     def as_dict(self) -> dict:
         return {"yaw_deg": round(math.degrees(self.yaw_rad), 2), "fingers_down": self.fingers_down,
-                "feasible": self.feasible, "tried": [[round(y, 1), why] for y, why in self.tried]}
+                "feasible": self.feasible, "tried": [[round(y, 1), why] for y, why in self.tried],
+                "previews": [[round(y, 1), ok] for y, ok in self.previews]}
 
 
-def choose_grasp(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: float, T_world_tcp_now,
-                 reachable=None, strict: bool = True) -> GraspChoice:
-    """The first candidate approach (YAW_OFFSETS_RAD about the preferred one, :func:`preferred_yaw`)
-    whose way in keeps clear of the cup and whose approach path ``reachable(path)`` accepts
-    (the arm's IK; None: every path). When none does: a GeometryError (``strict``), or the
-    preferred candidate marked ``feasible=False`` (the arm tries it; the env reports why it fails)."""
+def grasp_candidates(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: float, T_world_tcp_now,
+                     reachable=None, limit: int | None = None) -> tuple[list[GraspChoice], tuple]:
+    """The candidate approaches (YAW_OFFSETS_RAD about the preferred one, :func:`preferred_yaw`)
+    whose way in keeps clear of the cup and whose approach path ``reachable(path)`` accepts (the
+    arm's IK; None: every path), in the order of preference, at most ``limit`` of them (each
+    records the yaws dropped before it), and every yaw dropped: (deg, "cup" or "ik")."""
     cup = np.asarray(cup_points_m, dtype=np.float64)
     yaw0, down = preferred_yaw(grasp_style, bottle, cup.mean(axis=0))
     top = bottle.base_m[2] + bottle.height_m
-    tried = []
+    tried, found = [], []
     for off in YAW_OFFSETS_RAD:
+        if limit is not None and len(found) >= limit:
+            break
         yaw = yaw0 + off
         T = grasp_pose(bottle, yaw, down)
         if not cup_clear(T, cup, bottle.radius_m):
@@ -211,14 +225,27 @@ def choose_grasp(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: f
         if reachable is not None and not reachable(path):
             tried.append((math.degrees(yaw), "ik"))
             continue
-        return GraspChoice(T_world_tcp=T, approach=path, yaw_rad=yaw, fingers_down=down, tried=tuple(tried))
+        found.append(GraspChoice(T_world_tcp=T, approach=path, yaw_rad=yaw, fingers_down=down, tried=tuple(tried)))
+    return found, tuple(tried)
+
+
+def choose_grasp(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: float, T_world_tcp_now,
+                 reachable=None, strict: bool = True) -> GraspChoice:
+    """The first of :func:`grasp_candidates`. When none passes: a GeometryError (``strict``), or
+    the preferred candidate marked ``feasible=False`` (the arm tries it; the env reports why it fails)."""
+    found, tried = grasp_candidates(bottle, cup_points_m, grasp_style, dt_s, T_world_tcp_now, reachable, limit=1)
+    if found:
+        return found[0]
     if not strict:
+        cup = np.asarray(cup_points_m, dtype=np.float64)
+        yaw0, down = preferred_yaw(grasp_style, bottle, cup.mean(axis=0))
         T = grasp_pose(bottle, yaw0, down)
+        top = bottle.base_m[2] + bottle.height_m
         return GraspChoice(T_world_tcp=T, approach=approach_path(np.asarray(T_world_tcp_now, dtype=np.float64), T, top,
                                                                  dt_s),
-                           yaw_rad=yaw0, fingers_down=down, tried=tuple(tried), feasible=False)
+                           yaw_rad=yaw0, fingers_down=down, tried=tried, feasible=False)
     raise GeometryError(f"no grasp of the bottle at {np.round(bottle.base_m, 3).tolist()} m: every approach was "
-                        f"dropped ({tried}: 'cup' = the cup is in the way, 'ik' = the arm cannot follow the path)")
+                        f"dropped ({list(tried)}: 'cup' = the cup is in the way, 'ik' = the arm cannot follow the path)")
 
 
 def set_down_pose(T_world_bottle_end, table_z_m: float) -> np.ndarray:

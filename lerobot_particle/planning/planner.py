@@ -76,8 +76,9 @@ class PlannerConfig:
     stay this far outside the target object (its observed cloud as an upright cylinder); a path
     that drives the hand into the cup fails, so the search turns the grasp about the bottle
     instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`); docs/policy.md,
-    "Hand clear of the cup". ``feasibility_finger_clearance_m`` (None: off; the full task: 0.01 m):
-    the gripper's fingers beside the held bottle must stay this far outside the cup too.
+    "Hand clear of the cup". ``feasibility_finger_clearance_m`` (None: off; the full task: 0.005 m):
+    the gripper's fingers beside the held bottle, and the bottle's body below its shoulder, must stay
+    this far outside the cup too.
     ``feasibility_lifts_m`` (beyond the thesis): after every spin fails, the same paths raised by
     each of these heights (m) before the tilt (:func:`~lerobot_particle.geometry.lift_over`: the
     bottle carried over the cup's rim instead of past it); None or (0.0,): no lift (the policy's
@@ -127,10 +128,13 @@ class PlannerConfig:
 
 @dataclass(frozen=True)
 class ArmState:
-    """The arm as observed: joint angles ``q_rad`` (n,) and the tool pose ``T_base_tool`` (4, 4)."""
+    """The arm as observed: joint angles ``q_rad`` (n,) and the tool pose ``T_base_tool`` (4, 4);
+    ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand;
+    the full task's bottle), checked against the cup with the fingers (``feasibility_finger_clearance_m``)."""
 
     q_rad: np.ndarray
     T_base_tool: np.ndarray
+    held_points_tool: np.ndarray | None = None
 
     @classmethod
     def from_observation_state(cls, state) -> ArmState:
@@ -253,7 +257,7 @@ class Planner:
             cloud = cloud @ step[:3, :3].T + step[:3, 3]
             D_acc = D[-1]
             if arm_state is not None:  # the next stage starts where this one's IK ended
-                arm_state = ArmState(res.feasibility.q_end, step @ arm_state.T_base_tool)
+                arm_state = ArmState(res.feasibility.q_end, step @ arm_state.T_base_tool, arm_state.held_points_tool)
             stages.append(res)
         D_all = np.concatenate(parts)
         actions = np.concatenate([D_all[:, :3, 3], matrix_to_quaternion_wxyz(D_all[:, :3, :3])], axis=1)
@@ -408,7 +412,8 @@ class Planner:
         padding is cut off again); per path the first feasible row, else the one followed longest.
         ``paths``: (plan, poses, pose reference) triples. With ``feasibility_target_clearance_m``, a
         path also fails where the arm comes that close to the target object's cloud ``target_world``
-        (N, 3) (:func:`target_clearance_failures`)."""
+        (N, 3) (:func:`target_clearance_failures`; with the fingers, the held object's body
+        ``arm_state.held_points_tool``)."""
         cfg = self.config
         Ds = []
         for _, poses, _ in paths:  # rows: every spin unlifted, then every spin with each lift
@@ -442,7 +447,8 @@ class Planner:
                                                   clearance_m=cfg.feasibility_target_clearance_m,
                                                   held_radius_m=held_radius_m, per_step=True, checked=checked,
                                                   tool_rotations=tool_poses[..., :3, :3],
-                                                  finger_clearance_m=cfg.feasibility_finger_clearance_m)
+                                                  finger_clearance_m=cfg.feasibility_finger_clearance_m,
+                                                  held_points_tool=arm_state.held_points_tool)
         attempts = []
         for i, ((plan, poses, reference), D, length) in enumerate(zip(paths, Ds, lengths)):
             rows = slice(i * S, (i + 1) * S)

@@ -26,8 +26,8 @@ NOISE_SCHEDULERS = ("DDIM", "DDPM", "DPMSolver")
 ACTION_REPRESENTATIONS = ("relative_pose_wxyz",)
 TRAJECTORY_REPRESENTATIONS = ("points", "rigid")
 
-#: the full task's fingers keep this far (m) outside the cup (feasibility_finger_clearance_m None)
-FULL_TASK_FINGER_CLEARANCE_M = 0.01
+#: the full task's fingers (their pads' outer faces) keep this far (m) outside the cup (feasibility_finger_clearance_m None)
+FULL_TASK_FINGER_CLEARANCE_M = 0.005
 
 
 @PreTrainedConfig.register_subclass("particle")

@@ -37,7 +37,8 @@ from . import augmentation as aug
 from . import rigid_motion, time_knots
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
-from .execution import FullTaskExecution, PlanExecution, arm_states, as_cloud_batch, planner_config
+from .execution import PlanExecution, arm_states, as_cloud_batch, planner_config
+from .full_task import FullTaskExecution
 from .reference import demonstration_bank
 from .statistics import ParticleStatistics, as_numpy
 from .unet1d import ConditionalUnet1D
@@ -272,8 +273,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         return prepare_observation(self.config, moving_world, target_world, rng)
 
     @torch.no_grad()
-    def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None,
-             generator: torch.Generator | None = None, robot_state=None, chain=None) -> list[PlanResult]:
+    def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None, generator: torch.Generator | None = None,
+             robot_state=None, chain=None, held_points_world=None) -> list[PlanResult]:
         """Plan for B scenes from world-frame clouds (B, n, 3) and task labels (one
         :class:`~lerobot_particle.planning.PlanResult` each).
 
@@ -281,13 +282,14 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         pour from the pick's predicted end). ``robot_state`` (B, 7 + n) (``observation.state``:
         tool xyz, quaternion wxyz, the n joint angles) enables the feasibility filter when
         ``config.feasibility_arm`` is set. ``chain``: the labels to plan in turn for every
-        scene, whatever its task (the full task's pick, pour, place).
+        scene, whatever its task (the full task's pick, pour, place). ``held_points_world``: per
+        scene the held bottle's body (H, 3), world frame, or None; kept clear of the cup (:func:`arm_states`).
         """
         cfg = self.config
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
         target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
         tasks = [tasks] * len(moving) if isinstance(tasks, str) else list(tasks)
-        arms = arm_states(cfg, robot_state, len(moving))
+        arms = arm_states(cfg, robot_state, len(moving), held_points_world)
         planner = Planner(planner_config(cfg))
 
         def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str):
@@ -314,7 +316,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if tasks is None:
             raise ParticlePolicyError(f"batch has no {TASK!r}; give the action label ({cfg.action_labels})")
         plans = self.plan(moving, target, tasks, generator=kwargs.get("generator"), robot_state=batch.get(OBS_STATE),
-                          chain=kwargs.get("chain"))
+                          chain=kwargs.get("chain"), held_points_world=kwargs.get("held_points_world"))
         self.last_plans = plans
         # retimed plans differ in length: hold each one's final pose up to the longest
         longest = max(len(p.actions) for p in plans)

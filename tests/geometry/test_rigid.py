@@ -277,3 +277,17 @@ def test_lift_over_a_path_that_never_tilts_is_back_down_at_its_end():
 def test_lift_over_names_a_bad_path(bad):
     with pytest.raises(GeometryError, match="displacements"):
         lift_over(bad, 0.05, 0.5)
+
+
+def test_cylinder_rings_lie_on_the_cylinder_in_even_rings():
+    from lerobot_particle.geometry import cylinder_rings
+
+    P = cylinder_rings([0.4, -0.1], 0.035, 0.02, 0.14, rings=4, per_ring=12)
+    assert P.shape == (48, 3)
+    np.testing.assert_allclose(np.linalg.norm(P[:, :2] - [0.4, -0.1], axis=1), 0.035)
+    np.testing.assert_allclose(np.unique(np.round(P[:, 2], 9)), [0.02, 0.06, 0.10, 0.14])
+    np.testing.assert_allclose(P[:, :2].mean(axis=0), [0.4, -0.1], atol=1e-12)  # each ring all the way round
+    for bad in (dict(radius_m=0.0), dict(z_low_m=0.2), dict(rings=1), dict(centre_xy_m=[np.nan, 0.0])):
+        args = dict(centre_xy_m=[0.0, 0.0], radius_m=0.03, z_low_m=0.0, z_high_m=0.1) | bad
+        with pytest.raises(GeometryError, match="cylinder_rings"):
+            cylinder_rings(**args)

@@ -238,14 +238,20 @@ def test_a_bad_target_clearance_is_refused():
             ParticleDiffusionConfig(device="cpu", feasibility_target_clearance_m=bad)
 
 
-def test_finger_points_sit_either_side_of_the_held_object_along_the_pads():
-    from lerobot_particle.planning.feasibility import FINGER_ALONG_APPROACH_M, FINGER_OUTSIDE_HELD_M, finger_points_tool
+def test_finger_points_sit_on_the_pads_outer_faces_either_side_of_the_held_object():
+    from lerobot_particle.planning.feasibility import FINGER_ACROSS_M, FINGER_ALONG_APPROACH_M, FINGER_OUTSIDE_HELD_M, finger_points_tool
 
     F = finger_points_tool(0.035)
-    assert F.shape == (2 * len(FINGER_ALONG_APPROACH_M), 3)
+    assert F.shape == (2 * len(FINGER_ACROSS_M) * len(FINGER_ALONG_APPROACH_M), 3)
     np.testing.assert_allclose(np.abs(F[:, 1]), 0.035 + FINGER_OUTSIDE_HELD_M)
-    np.testing.assert_allclose(F[:, 0], 0.0)
+    assert (F[:, 1] > 0).sum() == len(F) // 2  # one pad each side
+    assert sorted(set(np.round(F[:, 0], 6))) == sorted(FINGER_ACROSS_M)
     assert sorted(set(np.round(F[:, 2], 6))) == sorted(FINGER_ALONG_APPROACH_M)
+    # every corner of both outer faces is checked
+    for side in (1, -1):
+        for x in (min(FINGER_ACROSS_M), max(FINGER_ACROSS_M)):
+            for z in (min(FINGER_ALONG_APPROACH_M), max(FINGER_ALONG_APPROACH_M)):
+                assert np.any(np.all(np.isclose(F, [x, side * (0.035 + FINGER_OUTSIDE_HELD_M), z]), axis=1))
 
 
 def test_a_finger_beside_the_cup_fails_where_the_hand_alone_is_clear():
@@ -274,6 +280,29 @@ def test_a_finger_beside_the_cup_fails_where_the_hand_alone_is_clear():
                                      **kwargs)[0] == -1
     with pytest.raises(GeometryError, match="tool_rotations"):
         target_clearance_failures(arm, ik.q, tool, cup, tool_rotations=R[:, :-1], finger_clearance_m=0.0, **kwargs)
+
+
+def test_the_held_bottle_entering_the_cup_fails_where_the_fingers_are_clear():
+    """The Franka's tool lowered from home beside a cup whose wall stays 2 cm outside the +y
+    finger's pad: clear; the held object's body, a point 1 cm past that wall in the tool frame,
+    enters the cup there and fails the path, at the step the tool comes below the cup's top."""
+    from lerobot_particle.planning.feasibility import FINGER_OUTSIDE_HELD_M, target_clearance_failures
+
+    arm, q0, T0, path = lowered_home_path("franka")
+    ik = track_ik(arm, path, q0, np.eye(4))
+    tool = path[..., :3, 3]
+    y_tool = T0[0, :3, 1] / np.linalg.norm(T0[0, :2, 1])
+    held = 0.03
+    reach = held + FINGER_OUTSIDE_HELD_M
+    centre = T0[0, :2, 3] + y_tool[:2] * (reach + 0.02 + 0.04)  # its wall 2 cm past the pad's face
+    cup = _cup_cloud(centre, radius=0.04, height=float(tool[0, -1, 2]) + 0.01)
+    kwargs = dict(clearance_m=0.0, held_radius_m=held, tool_rotations=path[..., :3, :3], finger_clearance_m=0.0)
+    assert target_clearance_failures(arm, ik.q, tool, cup, **kwargs)[0] == -1
+    into_wall = np.array([[0.0, reach + 0.03, 0.0]])
+    hit = target_clearance_failures(arm, ik.q, tool, cup, held_points_tool=into_wall, **kwargs)[0]
+    assert hit >= 0
+    # the tool is lowered: the point enters the cup where the tool comes below its top, not before
+    assert tool[0, hit, 2] < cup[:, 2].max() <= tool[0, hit - 1, 2]
 
 
 def test_the_full_task_checks_the_fingers_and_the_lifted_protocol_does_not():

@@ -85,6 +85,33 @@ def test_cup_clear_and_choose_grasp_skip_a_blocked_approach():
     assert fallback.as_dict()["feasible"] is False
 
 
+def test_grasp_candidates_come_in_the_order_of_preference_and_stop_at_the_limit():
+    b = g.StandingBottle(np.array([0.32, 0.0, 0.0]), 0.2, 0.036)
+    cup_behind = _half_cylinder((0.22, 0.0), 0.05, 0.09)
+    found, dropped = g.grasp_candidates(b, cup_behind, "behind", 0.1, _pose([0.5, 0.0, 0.4]))
+    first = g.choose_grasp(b, cup_behind, "behind", 0.1, _pose([0.5, 0.0, 0.4]))
+    assert found[0].yaw_rad == first.yaw_rad and found[0].tried == first.tried
+    offsets = [y for y in g.YAW_OFFSETS_RAD if not any(math.isclose(math.degrees(y), d) for d, _ in dropped)]
+    np.testing.assert_allclose([c.yaw_rad for c in found], offsets)  # every other yaw, in YAW_OFFSETS_RAD's order
+    assert len(found) + len(dropped) == len(g.YAW_OFFSETS_RAD) and all(why == "cup" for _, why in dropped)
+    def index(yaw_rad):
+        return int(np.argmin(np.abs(np.array(g.YAW_OFFSETS_RAD) - yaw_rad)))
+
+    for c in found:
+        assert g.cup_clear(c.T_world_tcp, cup_behind, b.radius_m)
+        assert len(c.tried) == sum(1 for d, _ in dropped if index(math.radians(d)) < index(c.yaw_rad))
+    two, _ = g.grasp_candidates(b, cup_behind, "behind", 0.1, _pose([0.5, 0.0, 0.4]), limit=2)
+    assert [c.yaw_rad for c in two] == [c.yaw_rad for c in found[:2]]
+    assert found[1].as_dict()["previews"] == []
+
+
+def test_the_standing_bottles_body_is_its_fitted_cylinder_below_the_shoulder():
+    b = g.StandingBottle(np.array([0.32, 0.1, 0.0]), 0.2, 0.036)
+    P = b.body_points_m
+    np.testing.assert_allclose(np.linalg.norm(P[:, :2] - b.base_m[:2], axis=1), b.radius_m)
+    assert P[:, 2].min() == pytest.approx(0.0) and P[:, 2].max() == pytest.approx(g.BODY_FRACTION * 0.2)
+
+
 def _pose(p):
     T = np.eye(4)
     T[:3, 3] = p

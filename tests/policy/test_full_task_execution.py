@@ -1,5 +1,5 @@
-"""The full task's execution (policy/execution.py): the place retraced when the model's cannot be
-followed, and the set-down read from the observed bottle."""
+"""The full task's execution (policy/execution.py): the grasp chosen by previewing its pick and pour,
+the place retraced when the model's cannot be followed, and the set-down read from the observed bottle."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from lerobot_particle.planning import grasp as g
 from lerobot_particle.policy import ParticleDiffusionConfig
-from lerobot_particle.policy.execution import LOW_POINTS_PERCENTILE, MAX_SET_DOWN_CORRECTION_M, FullTaskExecution, retrace_place
+from lerobot_particle.policy.full_task import LOW_POINTS_PERCENTILE, MAX_SET_DOWN_CORRECTION_M, FullTaskExecution, retrace_place
 
 
 def _poses(n, seed):
@@ -66,7 +66,7 @@ def test_a_bottle_that_slid_in_the_fingers_is_set_down_where_it_is_seen(slid_m):
 
 
 def test_a_plan_into_the_table_is_raised_onto_it_and_one_above_is_kept():
-    from lerobot_particle.policy.execution import above_table
+    from lerobot_particle.policy.full_task import above_table
 
     bottle = g.StandingBottle(np.array([0.4, -0.1, 0.0]), 0.2, 0.036)
     D = np.repeat(np.eye(4)[None], 3, axis=0)
@@ -95,7 +95,7 @@ def test_retrace_after_an_earlier_plan_goes_back_along_it_too():
     np.testing.assert_array_equal(R[-1], np.eye(4))
 
 
-def _replanning(feasible_per_call, generator="diffusion", redraws=2):
+def _replanning(feasible_per_call, generator="diffusion", redraws=2, previewed=None):
     """A full-task execution re-planning one scene whose k-th plan call is feasible as
     ``feasible_per_call[k]`` says (call 0: the bottle as seen in the hand)."""
     from types import SimpleNamespace
@@ -115,6 +115,8 @@ def _replanning(feasible_per_call, generator="diffusion", redraws=2):
     ex = FullTaskExecution(cfg, plan_chunk=plan_chunk, last_plans=lambda: list(last))
     ex.first_moving = [np.zeros((5, 3))]
     ex.T_closed = [np.eye(4)]
+    if previewed is not None:  # the pour previewed with the grasp, whose pick was executed
+        ex.previewed, ex.pick_sources = [previewed], ["preview"]
     state = np.r_[0.1, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0][None]  # the hand moved 10 cm along x since closing
     seen = {cfg.moving_key: torch.ones((1, 5, 3))}
     actions = [plan_chunk(seen, chain=["pour", "place"])[0].numpy()]
@@ -139,3 +141,81 @@ def test_a_pour_that_stays_infeasible_is_drawn_again_at_most_full_task_redraws_t
     assert len(calls) == 2  # the carried view only
     _, _, _, calls = _replanning([False] * 10, generator="nearest_demonstration")
     assert len(calls) == 2  # the reference's candidates are the same every time: no new draw
+
+
+def test_the_pour_previewed_with_the_grasp_is_the_last_resort():
+    from types import SimpleNamespace
+
+    feasible = SimpleNamespace(stages=(SimpleNamespace(feasibility=SimpleNamespace(feasible=True)),))
+    pour = (np.full((3, 7), -1.0), feasible, True)
+    ex, actions, plans, calls = _replanning([False] * 10, redraws=2, previewed={"pour": pour})
+    assert len(calls) == 6 and ex.pour_views == ["preview"] and actions[0][0, 0] == -1.0 and plans[0] is feasible
+    ex, actions, _, _ = _replanning([False, False, True], previewed={"pour": pour})  # a fresh draw comes first
+    assert ex.pour_views == ["seen"] and actions[0][0, 0] == 2.0
+    ex, _, _, _ = _replanning([False] * 10, previewed={"pour": (pour[0], pour[1], False)})  # nor an infeasible one
+    assert ex.pour_views == ["seen"]
+
+
+def _previewing(feasible_per_call):
+    """The Franka at home before a bottle standing 15 cm left of its axis, a cup 15 cm right;
+    the preview of its grasp candidates with the k-th plan call feasible as ``feasible_per_call[k]``
+    says (per candidate: the pick, then the pour). Every plan lifts the bottle 5 cm."""
+    from types import SimpleNamespace
+
+    import torch
+
+    from gym_pour import robots
+    from lerobot_particle.planning import get_arm, tool_pose_and_jacobian
+    from lerobot_particle.policy.full_task import FULL_TASK_GRASP_PREVIEWS
+
+    cfg = ParticleDiffusionConfig(device="cpu", protocol="full", feasibility_arm="franka")
+    q0 = np.array(robots.ROBOTS["franka"].home_rad)
+    T0 = tool_pose_and_jacobian(get_arm("franka"), q0[None], np.eye(4))[0][0]
+    state = np.r_[T0[:3, 3], Rotation.from_matrix(T0[:3, :3]).as_quat()[[3, 0, 1, 2]], q0, 0.08][None]
+    bottle = g.StandingBottle(np.array([0.45, 0.15, 0.0]), 0.2, 0.036)
+    a = np.linspace(0.0, 6.0, 40)
+    cup = np.c_[0.45 + 0.05 * np.cos(a), -0.15 + 0.05 * np.sin(a), np.linspace(0.0, 0.09, 40)]
+    calls, last = [], []
+
+    def plan_chunk(batch, chain, held_points_world, **_):
+        k = len(calls)
+        calls.append((tuple(chain), batch[cfg.moving_key].clone(), batch["observation.state"].clone(), held_points_world))
+        last[:] = [SimpleNamespace(stages=(SimpleNamespace(feasibility=SimpleNamespace(
+            feasible=feasible_per_call[k], q_end=q0 + 0.01 * (k + 1))),))]
+        lift = np.zeros((1, 3, 7), dtype=np.float32)
+        lift[..., 3] = 1.0
+        lift[0, -1, 2] = 0.05
+        return torch.as_tensor(lift)
+
+    ex = FullTaskExecution(cfg, plan_chunk=plan_chunk, last_plans=lambda: list(last))
+    ex.bottles = [bottle]
+    found, _ = g.grasp_candidates(bottle, cup, "side", ex.dt_s, T0, ex._reachable(q0, T0), limit=FULL_TASK_GRASP_PREVIEWS)
+    assert len(found) >= 3
+    standing = torch.as_tensor(bottle.body_points_m[None], dtype=torch.float32)
+    chosen = ex._preview_pours({cfg.moving_key: standing, cfg.target_key: torch.as_tensor(cup[None])}, state, [found])
+    return chosen[0], found, calls, bottle, q0
+
+
+def test_the_grasp_is_the_first_candidate_whose_pick_and_pour_the_arm_can_follow():
+    chosen, found, calls, bottle, q0 = _previewing([True, False, True, True])
+    assert chosen.yaw_rad == found[1].yaw_rad
+    np.testing.assert_allclose([y for y, _ in chosen.previews], np.degrees([c.yaw_rad for c in found[:2]]))
+    assert [ok for _, ok in chosen.previews] == [False, True] and len(calls) == 4
+    assert [c[0] for c in calls] == [("pick",), ("pour", "place")] * 2
+    (_, m_pick, s_pick, h_pick), (_, m_pour, s_pour, h_pour) = calls[2], calls[3]
+    # the pick starts with the hand at the candidate's grasp; the pour where the pick left hand, joints and bottle
+    np.testing.assert_allclose(s_pick[0, :3].numpy(), found[1].T_world_tcp[:3, 3], atol=1e-6)
+    np.testing.assert_allclose(s_pour[0, :3].numpy(), found[1].T_world_tcp[:3, 3] + [0, 0, 0.05], atol=1e-6)
+    np.testing.assert_allclose(s_pour[0, 7:14].numpy(), q0 + 0.03, atol=1e-6)  # the q_end of the pick (call 2)
+    np.testing.assert_allclose(m_pour.numpy(), m_pick.numpy() + [0, 0, 0.05], atol=1e-6)
+    np.testing.assert_allclose(h_pick[0], bottle.body_points_m)
+    np.testing.assert_allclose(h_pour[0], bottle.body_points_m + [0, 0, 0.05])
+
+
+def test_with_no_candidate_feasible_the_preferred_grasp_is_kept():
+    from lerobot_particle.policy.full_task import FULL_TASK_GRASP_PREVIEWS
+
+    chosen, found, calls, _, _ = _previewing([True, False] * 8)
+    assert chosen.yaw_rad == found[0].yaw_rad
+    assert [ok for _, ok in chosen.previews] == [False] * min(FULL_TASK_GRASP_PREVIEWS, len(found))
+    assert len(calls) == 2 * len(chosen.previews)
