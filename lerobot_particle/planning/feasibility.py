@@ -243,11 +243,11 @@ HAND_POINT_SPACING_M = 0.03
 #: 2F-85's) are 1.6 cm thick, 2.2 cm wide and 6-6.7 cm long; points on the pads' centre lines,
 #: 1 cm out, missed a corner that caught the cup's rim.
 FINGER_OUTSIDE_HELD_M = 0.016
+FINGER_ACROSS_M = (-0.011, 0.011)
+FINGER_ALONG_APPROACH_M = (-0.03, 0.0, 0.03)
 #: the held object's body (``held_points_tool``) may come this close (m) to the cup's cylinder below its
 #: rim: it fails a path where it would go into the wall, not where it passes near it
 HELD_BODY_CLEARANCE_M = 0.0
-FINGER_ACROSS_M = (-0.011, 0.011)
-FINGER_ALONG_APPROACH_M = (-0.03, 0.0, 0.03)
 
 
 def finger_points_tool(held_radius_m: float) -> np.ndarray:

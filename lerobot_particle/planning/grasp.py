@@ -7,8 +7,8 @@ axis), its height the top of the cloud above the table. The hand's TCP goes onto
 ``GRASP_HEIGHT_FRACTION`` of the height, approaching horizontally with its fingers closing
 across the bottle. Candidate approaches (yaws about the axis) are tried in the arm's order of
 preference; the first whose path in the arm's IK follows, whose fingers and palm stay clear of
-the cup, wins (:func:`choose_grasp`); the full task previews the pour from the first few
-(:func:`grasp_candidates`) and takes the first whose pour the arm can follow (policy/full_task.py).
+the cup, wins (:func:`choose_grasp`); the full task previews the pick and the pour from the first
+few (:func:`grasp_candidates`) and takes the first whose plans the arm can follow (policy/full_task.py).
 """
 
 from __future__ import annotations
@@ -187,7 +187,7 @@ GRASP_FLOOR_CLEARANCE_M = 0.02
 class GraspChoice:
     """The chosen grasp: the TCP's ``T_world_tcp`` (4, 4), its ``approach`` path (K, 4, 4), the
     approach ``yaw_rad``, and the yaws ``tried`` before it with why each was dropped; ``previews``:
-    (yaw deg, whether a pour planned for it was feasible) of the candidates previewed, in order."""
+    (yaw deg, whether its previewed pick and pour were feasible) of the candidates previewed, in order."""
 
     T_world_tcp: np.ndarray
     approach: np.ndarray

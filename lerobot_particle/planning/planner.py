@@ -77,8 +77,8 @@ class PlannerConfig:
     that drives the hand into the cup fails, so the search turns the grasp about the bottle
     instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`); docs/policy.md,
     "Hand clear of the cup". ``feasibility_finger_clearance_m`` (None: off; the full task: 0.005 m):
-    the gripper's fingers beside the held bottle, and the bottle's body below its shoulder, must stay
-    this far outside the cup too.
+    the gripper's fingers beside the held bottle must stay this far outside the cup too, and the held
+    bottle's body (``ArmState.held_points_tool``) out of it (``HELD_BODY_CLEARANCE_M``).
     ``feasibility_lifts_m`` (beyond the thesis): after every spin fails, the same paths raised by
     each of these heights (m) before the tilt (:func:`~lerobot_particle.geometry.lift_over`: the
     bottle carried over the cup's rim instead of past it); None or (0.0,): no lift (the policy's
@@ -130,7 +130,7 @@ class PlannerConfig:
 class ArmState:
     """The arm as observed: joint angles ``q_rad`` (n,) and the tool pose ``T_base_tool`` (4, 4);
     ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand;
-    the full task's bottle), checked against the cup with the fingers (``feasibility_finger_clearance_m``)."""
+    the full task's bottle), kept out of the cup where the fingers are checked (``feasibility_finger_clearance_m``)."""
 
     q_rad: np.ndarray
     T_base_tool: np.ndarray
