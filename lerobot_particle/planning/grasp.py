@@ -237,15 +237,20 @@ def choose_grasp(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: f
     if found:
         return found[0]
     if not strict:
-        cup = np.asarray(cup_points_m, dtype=np.float64)
-        yaw0, down = preferred_yaw(grasp_style, bottle, cup.mean(axis=0))
-        T = grasp_pose(bottle, yaw0, down)
-        top = bottle.base_m[2] + bottle.height_m
-        return GraspChoice(T_world_tcp=T, approach=approach_path(np.asarray(T_world_tcp_now, dtype=np.float64), T, top,
-                                                                 dt_s),
-                           yaw_rad=yaw0, fingers_down=down, tried=tried, feasible=False)
+        return preferred_grasp_anyway(bottle, cup_points_m, grasp_style, dt_s, T_world_tcp_now, tried)
     raise GeometryError(f"no grasp of the bottle at {np.round(bottle.base_m, 3).tolist()} m: every approach was "
                         f"dropped ({list(tried)}: 'cup' = the cup is in the way, 'ik' = the arm cannot follow the path)")
+
+
+def preferred_grasp_anyway(bottle: StandingBottle, cup_points_m, grasp_style: str, dt_s: float, T_world_tcp_now,
+                           tried: tuple) -> GraspChoice:
+    """The preferred approach marked ``feasible=False``, where every candidate was dropped
+    (``tried``: why each was): the arm tries it, and the env reports why it fails."""
+    cup = np.asarray(cup_points_m, dtype=np.float64)
+    yaw0, down = preferred_yaw(grasp_style, bottle, cup.mean(axis=0))
+    T = grasp_pose(bottle, yaw0, down)
+    path = approach_path(np.asarray(T_world_tcp_now, dtype=np.float64), T, bottle.base_m[2] + bottle.height_m, dt_s)
+    return GraspChoice(T_world_tcp=T, approach=path, yaw_rad=yaw0, fingers_down=down, tried=tuple(tried), feasible=False)
 
 
 def set_down_pose(T_world_bottle_end, table_z_m: float) -> np.ndarray:

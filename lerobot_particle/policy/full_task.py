@@ -86,6 +86,17 @@ def _tcp_actions(poses: np.ndarray, gripper: float) -> np.ndarray:
     return out
 
 
+def _first_stage_feasibility(plan):
+    """The arm check of a plan's first stage (the chain's; the plan's own without stages), or None."""
+    return plan.stages[0].feasibility if plan.stages else plan.feasibility
+
+
+def _infeasible(plan) -> bool:
+    """Whether the arm cannot follow the plan's first stage (False without an arm check)."""
+    f = _first_stage_feasibility(plan)
+    return f is not None and not f.feasible
+
+
 class FullTaskExecution:
     """The full task (``protocol="full"``, gym_pour's Pour*Full-v0): per scene, from the first
     observation a grasp chosen from the bottle's cloud (:func:`~lerobot_particle.planning.grasp.choose_grasp`),
@@ -171,10 +182,10 @@ class FullTaskExecution:
             self.bottles.append(bottle)
             self.low_z.append(float(np.percentile(moving[b][:, 2], LOW_POINTS_PERCENTILE)))
             reachable = self._reachable(state[b, 7:], arm.T_base_tool)
-            found, _ = g.grasp_candidates(bottle, target[b], style, self.dt_s, arm.T_base_tool, reachable,
-                                          limit=FULL_TASK_GRASP_PREVIEWS if cfg.feasibility_arm else 1)
-            candidates.append(found or [g.choose_grasp(bottle, target[b], style, self.dt_s, arm.T_base_tool, reachable,
-                                                       strict=False)])
+            found, dropped = g.grasp_candidates(bottle, target[b], style, self.dt_s, arm.T_base_tool, reachable,
+                                                limit=FULL_TASK_GRASP_PREVIEWS if cfg.feasibility_arm else 1)
+            candidates.append(found or [g.preferred_grasp_anyway(bottle, target[b], style, self.dt_s, arm.T_base_tool,
+                                                                 dropped)])
         self.grasps = self._preview_pours(batch, state, candidates, **plan_kwargs)
         for choice in self.grasps:
             acts = [_tcp_actions(choice.approach, 0.0), _tcp_actions(choice.T_world_tcp[None], 1.0).repeat(close_steps, 0)]
@@ -216,8 +227,8 @@ class FullTaskExecution:
                 plans = self._last_plans() or []
                 moving, held, arm_state = moving.copy(), list(held), arm_state.copy()
                 for b, plan in enumerate(plans):
-                    f = plan.stages[0].feasibility if plan.stages else plan.feasibility
-                    stage_ok = f is None or bool(f.feasible)
+                    f = _first_stage_feasibility(plan)
+                    stage_ok = not _infeasible(plan)
                     ok[b] &= stage_ok
                     results[b][name] = (D7[b], plan, stage_ok)
                     D = pose_from_position_quaternion(D7[b, -1, :3], D7[b, -1, 3:7])
@@ -308,13 +319,9 @@ class FullTaskExecution:
         none is feasible then, the pour previewed with the grasp, if the arm could follow it from
         where the executed (previewed) pick leaves it (``pour_views``: "preview").
         The non-learned reference draws the same candidates every time: it is not drawn again."""
-        def infeasible(plan) -> bool:
-            f = plan.stages[0].feasibility if plan.stages else plan.feasibility
-            return f is not None and not f.feasible
-
         self.pour_views = ["seen"] * len(actions)
         self.plan_draws = [1] * len(actions)
-        if len(plans) != len(actions) or not any(infeasible(p) for p in plans):
+        if len(plans) != len(actions) or not any(_infeasible(p) for p in plans):
             return actions, plans
         cfg = self.config
         carried = []
@@ -328,15 +335,15 @@ class FullTaskExecution:
         draws = 1 + (cfg.full_task_redraws if cfg.generator == "diffusion" else 0)
         tries = [("carried", 1)] + [(view, draw) for draw in range(2, draws + 1) for view in views]
         for view, draw in tries:
-            if not any(infeasible(p) for p in plans):
+            if not any(_infeasible(p) for p in plans):
                 break
             again = as_numpy(self._plan_chunk(views[view], chain=labels, **plan_kwargs))
             for b, plan in enumerate(self._last_plans() or []):
-                if infeasible(plans[b]) and not infeasible(plan):
+                if _infeasible(plans[b]) and not _infeasible(plan):
                     actions[b], plans[b], self.pour_views[b], self.plan_draws[b] = again[b], plan, view, draw
         for b, previewed in enumerate(self.previewed):  # the last resort: the pour previewed with the grasp
             pour = previewed.get("pour")
-            if infeasible(plans[b]) and pour is not None and pour[2] and self.pick_sources[b] == "preview":
+            if _infeasible(plans[b]) and pour is not None and pour[2] and self.pick_sources[b] == "preview":
                 actions[b], plans[b], self.pour_views[b] = pour[0], pour[1], "preview"
         return actions, plans
 
