@@ -16,7 +16,7 @@ import math
 import mujoco
 import numpy as np
 
-from . import robots, scene
+from . import grading, robots, scene
 from .control import MotionLimiter, OperationalSpaceController, SegmentInterpolator
 from .errors import PourEnvError
 from .feasibility import FeasibilityMonitor, limit_margin_rad
@@ -27,6 +27,11 @@ from .transforms import inv_T, make_T, mat_to_quat, quat_to_mat
 # start posture must not depend on the episode's seed); the best solution keeps joint-limit
 # margin (counted up to a cap: more margin than that buys nothing) and a high elbow (away
 # from the table).
+# the human asked for an amount looks at the cup every 50 ms and tilts back once the grains out, plus the
+# flow it sees times HUMAN_ANTICIPATION_S, reach the amount (chosen by measurement: docs/gym_pour.md,
+# "The amount asked")
+HUMAN_WATCH_EVERY_S = 0.05
+HUMAN_ANTICIPATION_S = 0.3
 START_IK_RANDOM_SEEDS = 40
 START_IK_SEED_RNG = 12345
 START_IK_ITERS = 200
@@ -82,6 +87,9 @@ class AgentDriver:
 
     hand_label = scene.LABELS["robot"]  # segmentation label of the geoms of the body "hand"
     spec: robots.RobotSpec | None = None  # the arm's; None for the human demonstrator
+    # the amount asked (the env's pour_amount option): the human tilts back once this many grains have
+    # left the bottle; None: it pours all it can. The arms ignore it (their policy is asked instead)
+    pour_out_grains: float | None = None
 
     def scene_parts(self, bottle: scene.BottleSpec) -> dict:
         """Keyword arguments of scene.scene_xml for the agent and the bottle it holds."""
@@ -139,6 +147,7 @@ class HumanDriver(AgentDriver):
 
     def bind(self, sim):
         m = self.model = sim.model
+        self.sim = sim
         self.data = sim.data
         self.mocap = m.body_mocapid[m.body("hand").id]
         self.bottle_qadr = m.jnt_qposadr[m.joint("bottle").id]
@@ -149,8 +158,9 @@ class HumanDriver(AgentDriver):
                                "with the bottle on the table (its pick phase lifts it)")
 
     def reset(self, sim, T_world_bottle0, configuration, rng):
+        self._last_glance = None  # (time s, grains out of the bottle) when the human last looked
         self.demo = plan_human_demo(T_world_bottle0[:3, 3], sim.T_world_cup[:3, 3], sim.bottle_spec, sim.cup_spec,
-                                    rng, dt_s=scene.TIMESTEP_S)
+                                    rng, dt_s=scene.TIMESTEP_S, part=self.pour_out_grains is not None)
         d, a = self.data, self.bottle_qadr
         d.qpos[a:a + 3] = T_world_bottle0[:3, 3]
         d.qpos[a + 3:a + 7] = [1, 0, 0, 0]
@@ -162,11 +172,29 @@ class HumanDriver(AgentDriver):
 
     def physics_step(self, time_s, t_in_period_s, hold):
         d = self.data
+        if not hold and self.pour_out_grains is not None and self.demo.can_stop_pouring(time_s):
+            self._watch_the_cup(time_s)
         if not hold:
             p, q = self.demo.pose_at(time_s)
             d.mocap_pos[self.mocap] = p
             d.mocap_quat[self.mocap] = q
         mujoco.mj_step(self.model, d)
+
+    def _watch_the_cup(self, time_s: float):
+        """Every HUMAN_WATCH_EVERY_S while pouring: tilt back once the grains out of the bottle (in the
+        cup, in flight or spilled), plus those the flow seen over the last glance brings within
+        HUMAN_ANTICIPATION_S, reach the amount asked (a person ends the pour before the cup is full:
+        the grains in the neck keep coming while the bottle turns back)."""
+        step = int(round(time_s / scene.TIMESTEP_S))
+        if step % max(int(round(HUMAN_WATCH_EVERY_S / scene.TIMESTEP_S)), 1):
+            return
+        sim = self.sim
+        out = sim.n_grains - int(grading.in_bottle_mask(sim.grain_positions(), sim.T_world_bottle(), sim.bottle_spec).sum())
+        last_t, last_out = self._last_glance or (time_s, out)
+        self._last_glance = (time_s, out)
+        rate = (out - last_out) / (time_s - last_t) if time_s > last_t else 0.0  # grains per second
+        if out + max(rate, 0.0) * HUMAN_ANTICIPATION_S >= self.pour_out_grains:
+            self.demo = self.demo.stop_pouring(time_s)
 
     def finished(self, time_s):
         return time_s >= self.demo.duration_s

@@ -64,6 +64,12 @@ class PourEnv(gym.Env):
       cup*: "original" | "white" | "green" | "yellow";  bottle*: "original" | "tall".
       configuration*: name like "A1->C1" or index 0..23 (scene.configuration_names()).
       n_grains*: number of r = 5 mm grains (default 60).
+      fill*: the fill level instead of n_grains: the share of the bottle's grain capacity, 0.2..1
+        (scene.grain_capacity: 189 grains in the original bottle, 153 in the tall one; default None:
+        n_grains). info["fill"] is the episode's level.
+      pour_amount*: the share of the bottle's content to pour, 0.1..1 (default 1: all of it). The
+        human demonstrator tilts back once that much has left the bottle; info["amount"] grades
+        the cup's content against it (grading.amount_grade) beside the outcome of every pour.
       n_particles: points per perceived object cloud (default 64).
       control_hz: action rate (default 10 Hz; physics at 500 Hz).
       image_size: (H, W) of the camera (default (120, 160)); render_size: (H, W) of render().
@@ -114,7 +120,8 @@ class PourEnv(gym.Env):
                  render_size=(240, 320), depth_noise_std=0.002, depth_dropout=0.0, obs_every=1,
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
-                 grasp_slip=None, first_frame_noise=None, privileged_state=False, protocol="lifted"):
+                 grasp_slip=None, first_frame_noise=None, privileged_state=False, protocol="lifted", fill=None,
+                 pour_amount=1.0):
         if not isinstance(protocol, str) or protocol not in PROTOCOLS:
             raise PourEnvError(f"unknown protocol {protocol!r}; valid: 'full' (grasp the bottle from the table, pour, "
                                f"put it back: the gym_pour/Pour*Full-v0 tasks) or 'lifted' (the bottle starts in the hand: "
@@ -131,7 +138,11 @@ class PourEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise PourEnvError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array', None")
         # every argument is checked before anything is built (tasks.py)
-        self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains,
+        if fill is not None and n_grains != scene.DEFAULT_N_GRAINS:
+            raise PourEnvError(f"both fill={fill!r} and n_grains={n_grains!r} given; give one: fill is the share of "
+                               "the bottle's grain capacity, n_grains the count")
+        self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains, fill=fill,
+                             pour_amount=pour_amount,
                              depth_noise_std=depth_noise_std, depth_dropout=depth_dropout,
                              position_jitter_m=position_jitter_m, start_lift_m=start_lift_m, appearance=appearance,
                              cup_shift=cup_shift, grasp_slip=grasp_slip, first_frame_noise=first_frame_noise)
@@ -203,6 +214,8 @@ class PourEnv(gym.Env):
         self._terminated = ""  # why the episode terminated ("" while it runs)
         self._obs_age = 0
         self._t_in_seg = 0.0
+        # the human's cue: the grains out of the bottle when it tilts back (None: all it can pour)
+        driver.pour_out_grains = None if opts["pour_amount"] >= 1.0 else opts["pour_amount"] * opts["n_grains"]
         info = driver.reset(sim, self.T_world_bottle_start, self.configuration, rng)
         mujoco.mj_forward(sim.model, sim.data)
         pts = scene.grain_start_positions_bottle(self.bottle_spec, self.n_grains, rng)
@@ -326,6 +339,10 @@ class PourEnv(gym.Env):
             settled = g["moving"] == 0
             info.update(grains=g, outcome=out, settled=bool(settled),
                         is_success=bool(grading.is_success(out) and settled))
+        info["fill"] = tasks.fill_of(self.n_grains, self.options["bottle"])
+        info["amount"] = grading.amount_grade(info["grains"], self.options["pour_amount"])
+        if self.sim_fault:  # the same keys, not graded
+            info["amount"].update(in_cup=-1, error_grains=float("nan"), error_share=float("nan"), outcome="sim_fault")
         info.update(self._driver.info(self.time_s))
         if self.full_task:
             self._grade_hold(info)

@@ -64,6 +64,31 @@ def outcome(grains: dict, spill_fraction_near: float = SPILL_FRACTION_NEAR,
     return "perfect" if grains["spilled"] == 0 else "near"
 
 
+# the amount asked (issue 33; ManiSkill2's Pour-v0 grades a fill line the same way): met when the cup
+# holds the request to within 10 % of the bottle's content and < 10 % of it spilled
+AMOUNT_OUTCOMES = ("met", "under", "over", "spilled")
+AMOUNT_TOLERANCE_SHARE = 0.10
+
+
+def amount_grade(grains: dict, requested_share: float, tolerance_share: float = AMOUNT_TOLERANCE_SHARE,
+                 spill_fraction: float = SPILL_FRACTION_NEAR) -> dict:
+    """The amount poured against the amount asked, from a count_grains() dict: the request as a share
+    of the bottle's content and in grains, the grains in the cup, the error (grains and share of the
+    content; > 0: too much) and the outcome, one of AMOUNT_OUTCOMES."""
+    total = max(grains["total"], 1)
+    requested = requested_share * grains["total"]
+    error = grains["in_cup"] - requested
+    if grains["spilled"] >= spill_fraction * total:
+        out = "spilled"
+    elif abs(error) <= tolerance_share * total:
+        out = "met"
+    else:
+        out = "over" if error > 0 else "under"
+    return {"requested_share": float(requested_share), "requested_grains": float(requested),
+            "in_cup": int(grains["in_cup"]), "error_grains": float(error), "error_share": float(error / total),
+            "outcome": out}
+
+
 def is_success(outcome_name: str) -> bool:
     return outcome_name in ("perfect", "near")
 

@@ -11,6 +11,10 @@ upright, place spot, physiological tremor and a drifting wrist yaw.
 It differs on purpose from the robot oracle (oracle.py): curved Bezier arcs instead of
 straight segments, tilt overlapping transport, rotation about the hand (grip point) rather
 than the opening, ease-in-out tilt with wobble instead of a constant-rate tilt, and a place.
+
+Asked for part of the bottle's content, the human watches the cup and tilts back once enough
+has left the bottle (:meth:`HumanDemo.stop_pouring`, called by the env's driver): the rest of the
+demonstration is planned again from the pose reached, with the parameters drawn at the start.
 """
 
 from __future__ import annotations
@@ -24,6 +28,12 @@ from .scene import BottleSpec, CupSpec
 from .transforms import tilt_after_yaw
 
 PHASES = ("pick", "pour", "place")
+# a pour stopped short (the amount asked is out): the bottle tilts back about its opening to 20 deg, below
+# which the grains stay in, within 0.4 s (a person's quick turn of the wrist)
+STOP_TILT_RAD = np.radians(20.0)
+STOP_TILT_BACK_S = 0.8
+# asked for part of the content, a person tilts into the pour slowly: 3 times the drawn 0.8-1.5 s
+PART_TILT_SLOWDOWN = 3.0
 
 
 def bezier2(p0, p1, p2, s):
@@ -49,6 +59,18 @@ class HumanDemo:
     quats_wxyz: np.ndarray
     phase_times_s: dict  # phase -> (start_s, end_s)
     params: dict
+    # what stop_pouring needs: the untremored grip path (T, 3) m, tilt and yaw (T,) rad, the tremor
+    # (T, 3) m, the tilt axis, the grip height (m), the tail's planner and when the pour may stop (s)
+    grip_m: np.ndarray | None = None
+    tilt_rad: np.ndarray | None = None
+    yaw_rad: np.ndarray | None = None
+    tremor_m: np.ndarray | None = None
+    tilt_axis: np.ndarray | None = None
+    grip_height_m: float = 0.0
+    tail: object = None  # (grip (3,), tilt, yaw) -> [(duration_s, fn)]: untilt, place, lower, release
+    pour_window_s: tuple = (0.0, 0.0)  # (start, end) s of the *pour* phase as planned: transport, tilt in, hold
+    lift_index: int = 0  # the first sample with tremor (the bottle leaves the table)
+    stopped_at_s: float | None = None
 
     @property
     def duration_s(self) -> float:
@@ -57,6 +79,36 @@ class HumanDemo:
     def pose_at(self, t_s: float):
         i = int(np.clip(round(t_s / self.dt_s), 0, len(self.positions_m) - 1))
         return self.positions_m[i], self.quats_wxyz[i]
+
+    def can_stop_pouring(self, t_s: float) -> bool:
+        """Whether the pour may still be cut short at ``t_s`` (s): within the planned *pour* phase
+        (the transport, which already tilts, the tilt into the pour and the hold), not stopped yet."""
+        a, b = self.pour_window_s
+        return self.stopped_at_s is None and self.tail is not None and a <= t_s < b
+
+    def stop_pouring(self, t_s: float) -> HumanDemo:
+        """The demonstration tilting back from ``t_s`` (s) on: the pose reached at ``t_s`` is kept,
+        and the untilt, the place, the lowering and the release follow from it (the same parameters,
+        the same tremor). The *pour* phase ends at ``t_s``."""
+        if not self.can_stop_pouring(t_s):
+            raise ValueError(f"the pour cannot stop at t = {t_s:.3f} s (window {self.pour_window_s}, "
+                             f"stopped at {self.stopped_at_s})")
+        i = int(round(t_s / self.dt_s))
+        g, tl, yw, seg_end = _sample_segments(self.tail(self.grip_m[i], self.tilt_rad[i], self.yaw_rad[i], stop=True),
+                                              self.dt_s)
+        grip = np.concatenate([self.grip_m[:i], g])
+        tilt = np.concatenate([self.tilt_rad[:i], tl])
+        yaw = np.concatenate([self.yaw_rad[:i], yw])
+        n = len(grip)
+        tremor = np.resize(self.tremor_m, (n, 3))  # the same tremor, repeated if the demonstration grew
+        fade = np.ones(n)
+        fade[:self.lift_index] = 0.0  # no tremor before the lift and once set down
+        fade[i + int(seg_end[-3] / self.dt_s):] = 0.0
+        base, quats = _bottle_poses(grip + fade[:, None] * tremor, tilt, yaw, self.tilt_axis, self.grip_height_m)
+        phases = {"pick": self.phase_times_s["pick"], "pour": (self.phase_times_s["pour"][0], i * self.dt_s),
+                  "place": (i * self.dt_s, (n - 1) * self.dt_s)}
+        return dataclasses.replace(self, positions_m=base, quats_wxyz=quats, phase_times_s=phases, grip_m=grip,
+                                   tilt_rad=tilt, yaw_rad=yaw, tremor_m=tremor, stopped_at_s=i * self.dt_s)
 
     def phase_at(self, t_s: float) -> str:
         for name in PHASES:
@@ -67,8 +119,10 @@ class HumanDemo:
 
 
 def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec, rng: np.random.Generator,
-                    dt_s: float = 0.002) -> HumanDemo:
-    """Plan one pick -> pour -> place demonstration (bottle base poses, world frame, m)."""
+                    dt_s: float = 0.002, part: bool = False) -> HumanDemo:
+    """Plan one pick -> pour -> place demonstration (bottle base poses, world frame, m). ``part``:
+    asked for part of the content, the human tilts into the pour PART_TILT_SLOWDOWN times slower
+    (the same draws), so that the flow builds up gently and it can stop it in time."""
     b0 = np.asarray(bottle_start_m, dtype=float)
     cup_c = np.asarray(cup_pos_m, dtype=float)
     hg = bottle.grasp_height_m
@@ -90,6 +144,8 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
         release_s=rng.uniform(0.3, 0.5), tremor_m=rng.uniform(0.0004, 0.0012),
         yaw_drift_rad=np.radians(rng.uniform(-15, 15)),
     )
+    if part:
+        p["tilt_s"] *= PART_TILT_SLOWDOWN
     place_offset = rng.normal(size=2) * 0.015
     place_xy = b0[:2] + np.clip(place_offset, -0.03, 0.03)
     p["place_xy_m"] = place_xy
@@ -144,31 +200,63 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
     # Thesis Table 4.1: *pour* ends tilted (rotation ~135 deg) and *place* starts tilted
     # (~133 deg): the untilt belongs to *place*.
     pour_end_index = len(segs)
-    grip_back = grip_full - d * 0.04 + up * rng.uniform(0.0, 0.03)
-
-    def untilt(s):
-        m = min_jerk(s)
-        pos = grip_full + m[:, None] * (grip_back - grip_full)
-        tilt = p["pour_rad"] + (p["end_tilt_rad"] - p["pour_rad"]) * m
-        return pos, tilt, yaw_end * (1 - 0.3 * m)
-    segs.append((p["untilt_s"], untilt))
+    back_up_m = rng.uniform(0.0, 0.03)
     grip_place_hover = np.array([place_xy[0], place_xy[1], grip0[2] + 0.015])
-    ctrl2 = (grip_back + grip_place_hover) / 2 + up * p["place_arc_m"]
-
-    def place(s):
-        m = min_jerk(s)
-        tilt = p["end_tilt_rad"] * (1 - m)
-        return bezier2(grip_back, ctrl2, grip_place_hover, m), tilt, yaw_end * 0.7 * (1 - m)
-    segs.append((p["place_s"], place))
     grip_down = np.array([place_xy[0], place_xy[1], grip0[2] + 0.0005])
 
-    def lower(s):
-        m = min_jerk(s)
-        return grip_place_hover + m[:, None] * (grip_down - grip_place_hover), 0 * s, 0 * s
-    segs.append((p["lower_s"], lower))
-    segs.append((p["release_s"], lambda s: (np.repeat(grip_down[None], len(s), 0), 0 * s, 0 * s)))
+    def tail(grip_from, tilt_from, yaw_from, stop: bool = False):
+        """The segments after the pour, from the grip point (m), tilt and yaw (rad) reached. A pour
+        stopped short (``stop``) first tilts back about the opening, which stays over the cup, to
+        STOP_TILT_RAD within STOP_TILT_BACK_S: the grains still flowing land in the cup."""
+        segs_stop = []
+        if stop and tilt_from > STOP_TILT_RAD:
+            opening = grip_from + tilt_after_yaw(axis, tilt_from, yaw_from).apply(top)
 
-    # sample densely
+            def tilt_back(s, tilt0=tilt_from):
+                tilt = tilt0 + (STOP_TILT_RAD - tilt0) * min_jerk(s)
+                return np.array([grip_for_opening(opening, t, yaw_from) for t in tilt]), tilt, yaw_from + 0 * s
+            segs_stop.append((STOP_TILT_BACK_S, tilt_back))
+            grip_from, tilt_from = grip_for_opening(opening, STOP_TILT_RAD, yaw_from), STOP_TILT_RAD
+        grip_back = grip_from - d * 0.04 + up * back_up_m
+
+        def untilt(s):
+            m = min_jerk(s)
+            pos = grip_from + m[:, None] * (grip_back - grip_from)
+            tilt = tilt_from + (p["end_tilt_rad"] - tilt_from) * m
+            return pos, tilt, yaw_from * (1 - 0.3 * m)
+        ctrl2 = (grip_back + grip_place_hover) / 2 + up * p["place_arc_m"]
+
+        def place(s):
+            m = min_jerk(s)
+            tilt = p["end_tilt_rad"] * (1 - m)
+            return bezier2(grip_back, ctrl2, grip_place_hover, m), tilt, yaw_end * 0.7 * (1 - m)
+
+        def lower(s):
+            m = min_jerk(s)
+            return grip_place_hover + m[:, None] * (grip_down - grip_place_hover), 0 * s, 0 * s
+        return segs_stop + [(p["untilt_s"], untilt), (p["place_s"], place), (p["lower_s"], lower),
+                (p["release_s"], lambda s: (np.repeat(grip_down[None], len(s), 0), 0 * s, 0 * s))]
+    segs += tail(grip_full, p["pour_rad"], yaw_end)
+
+    grip, tilt, yaw, seg_end_t = _sample_segments(segs, dt_s)
+    n = len(grip)
+    # tremor, fading out where the bottle touches the table
+    fade = np.ones(n)
+    i_lift = int(seg_end_t[0] / dt_s)
+    i_down = int(seg_end_t[-3] / dt_s)
+    fade[:i_lift] = 0.0
+    fade[i_down:] = 0.0
+    tremor = np.stack([smooth_noise(n, rng, dt_s, 3.0, p["tremor_m"]) for _ in range(3)], axis=1)
+    base, quats = _bottle_poses(grip + fade[:, None] * tremor, tilt, yaw, axis, hg)
+    phase_times = {"pick": (0.0, seg_end_t[1]), "pour": (seg_end_t[1], seg_end_t[pour_end_index - 1]),
+                   "place": (seg_end_t[pour_end_index - 1], (n - 1) * dt_s)}
+    return HumanDemo(dt_s, base, quats, phase_times, p, grip_m=grip, tilt_rad=tilt, yaw_rad=yaw, tremor_m=tremor,
+                     tilt_axis=axis, grip_height_m=hg, tail=tail, pour_window_s=phase_times["pour"], lift_index=i_lift)
+
+
+def _sample_segments(segs, dt_s: float):
+    """Sample (duration_s, fn) segments densely at ``dt_s``: grip (K, 3) m, tilt, yaw (K,) rad and
+    each segment's end time (s); the last segment's end pose is the last sample."""
     pos_l, tilt_l, yaw_l, seg_end_t = [], [], [], []
     t_acc = 0.0
     for dur, fn in segs:
@@ -180,22 +268,14 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
         seg_end_t.append(t_acc)
     g, tl, yw = segs[-1][1](np.array([1.0]))
     pos_l.append(g), tilt_l.append(tl), yaw_l.append(yw)
-    grip = np.concatenate(pos_l)
-    tilt = np.concatenate(tilt_l)
-    yaw = np.concatenate(yaw_l)
-    n = len(grip)
-    # tremor, fading out where the bottle touches the table
-    fade = np.ones(n)
-    i_lift = int(seg_end_t[0] / dt_s)
-    i_down = int(seg_end_t[-3] / dt_s)
-    fade[:i_lift] = 0.0
-    fade[i_down:] = 0.0
-    for k in range(3):
-        grip[:, k] += fade * smooth_noise(n, rng, dt_s, 3.0, p["tremor_m"])
+    return np.concatenate(pos_l), np.concatenate(tilt_l), np.concatenate(yaw_l), seg_end_t
+
+
+def _bottle_poses(grip, tilt, yaw, axis, grip_height_m: float):
+    """Bottle base positions (K, 3) m and quaternions wxyz (K, 4) from the grip point's path."""
     R = tilt_after_yaw(axis, tilt, yaw)
-    base = grip - R.apply(np.array([0.0, 0.0, hg]))
+    base = grip - R.apply(np.array([0.0, 0.0, grip_height_m]))
     quats = R.as_quat(scalar_first=True)
     quats[quats[:, 0] < 0] *= -1
-    phase_times = {"pick": (0.0, seg_end_t[1]), "pour": (seg_end_t[1], seg_end_t[pour_end_index - 1]),
-                   "place": (seg_end_t[pour_end_index - 1], (n - 1) * dt_s)}
-    return HumanDemo(dt_s, base, quats, phase_times, p)
+    return base, quats
+

@@ -185,6 +185,23 @@ MAX_POSITION_JITTER_M = 0.10
 MIN_OBJECT_SEPARATION_M = 0.115
 
 
+# the fill level: the share of the bottle's grain capacity (scene.grain_capacity) it starts with. A
+# fifth is the emptiest the demonstrations cover (issue 33: 20 % to 100 %)
+MIN_FILL, MAX_FILL = 0.2, 1.0
+# the amount asked: the share of the bottle's content to pour; 1 is all of it (the thesis' pour)
+MIN_POUR_AMOUNT, MAX_POUR_AMOUNT = 0.1, 1.0
+
+
+def grains_for_fill(fill: float, bottle: str) -> int:
+    """The number of grains of a bottle filled to ``fill`` of its capacity (at least 1)."""
+    return max(1, int(round(fill * scene.grain_capacity(scene.bottle_spec(bottle)))))
+
+
+def fill_of(n_grains: int, bottle: str) -> float:
+    """The fill level (share of the capacity) of a bottle holding ``n_grains``."""
+    return n_grains / scene.grain_capacity(scene.bottle_spec(bottle))
+
+
 def check_n_grains(v, bottle: str) -> int:
     cap = scene.grain_capacity(scene.bottle_spec(bottle))
     caps = ", ".join(f"{b!r} {scene.grain_capacity(spec)}" for b, spec in scene.BOTTLE_VARIANTS.items())
@@ -204,6 +221,13 @@ def check_options(o: dict):
         check_name("appearance", o["appearance"], scene.APPEARANCES, "appearance")
     if "n_grains" in o:
         check_n_grains(o["n_grains"], o.get("bottle", "original"))
+    if o.get("fill") is not None:
+        check_real("fill", o["fill"], MIN_FILL, MAX_FILL, "pass e.g. fill=0.5 (half the bottle's grain capacity), "
+                   "or fill=None to give n_grains instead", " (the share of the bottle's grain capacity)")
+    if "pour_amount" in o:
+        check_real("pour_amount", o["pour_amount"], MIN_POUR_AMOUNT, MAX_POUR_AMOUNT,
+                   "pass e.g. pour_amount=0.5 (half of what the bottle holds) or 1 (all of it, the default)",
+                   " (the share of the bottle's content to pour)")
     if "depth_noise_std" in o:
         check_real("depth_noise_std", o["depth_noise_std"], 0.0, MAX_DEPTH_NOISE_STD_M,
                    "pass e.g. depth_noise_std=0.002 (the default) or 0 for none", " m (std at 1 m depth)")
@@ -221,7 +245,7 @@ def check_options(o: dict):
 
 
 # the numeric options, stored as float once checked (the values are unchanged)
-REAL_OPTIONS = ("depth_noise_std", "depth_dropout", "position_jitter_m", "start_lift_m")
+REAL_OPTIONS = ("depth_noise_std", "depth_dropout", "position_jitter_m", "start_lift_m", "pour_amount")
 
 
 def merge_options(defaults: dict, options: dict | None) -> dict:
@@ -235,10 +259,18 @@ def merge_options(defaults: dict, options: dict | None) -> dict:
         unknown = set(options) - set(opts)
         if unknown:
             raise PourEnvError(f"unknown reset option(s) {sorted(unknown, key=str)}; valid: {sorted(opts)}")
+        if options.get("fill") is not None and "n_grains" in options:
+            raise PourEnvError(f"reset options give both fill={options['fill']!r} and n_grains={options['n_grains']!r}; "
+                               "give one: fill is the share of the bottle's capacity, n_grains the count")
+        if "n_grains" in options:  # a count given for this episode replaces the env's fill level
+            opts["fill"] = None
         opts.update(options)
     check_options(opts)
     if any(k in opts for k in perturbations.NAMES):
         opts.update(perturbations.check(opts))
+    if opts.get("fill") is not None:
+        opts["fill"] = float(opts["fill"])
+        opts["n_grains"] = grains_for_fill(opts["fill"], opts.get("bottle", "original"))
     opts["n_grains"] = int(opts["n_grains"])
     for k in REAL_OPTIONS:
         if k in opts:
