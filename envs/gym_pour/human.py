@@ -31,7 +31,7 @@ PHASES = ("pick", "pour", "place")
 # a pour stopped short (the amount asked is out): the bottle tilts back about its opening to 20 deg, below
 # which the grains stay in, within 0.4 s (a person's quick turn of the wrist)
 STOP_TILT_RAD = np.radians(20.0)
-STOP_TILT_BACK_S = 0.8
+STOP_TILT_BACK_S = 1.2
 # asked for part of the content, a person tilts into the pour slowly: 3 times the drawn 0.8-1.5 s
 PART_TILT_SLOWDOWN = 3.0
 
