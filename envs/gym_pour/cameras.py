@@ -61,11 +61,17 @@ class Camera:
 
 
 # Fixed extra RGB cameras an env can add (PourEnv(extra_cameras=("side",))); they never feed
-# the particle observation. "side": on the robot's right (-y), looking across the grid.
+# the particle observation. "side": on the robot's right (-y), looking across the grid. "above": 1 m
+# over the grid, looking down (rows along world x, columns along y; about 3.9 mm a pixel on the
+# table): the camera whose depth frames show what has reached the cup (PourEnv(cup_depth=True)).
 EXTRA_CAMERAS: dict[str, Camera] = {
     "side": Camera(width=96, height=96, fovy_rad=math.radians(50.0), position_m=(0.55, -1.05, 0.55),
                    look_at_m=(0.40, 0.0, 0.08), name="side"),
+    "above": Camera(width=160, height=120, fovy_rad=math.radians(26.0), position_m=(0.43, 0.0, 1.0),
+                    look_at_m=(0.42, 0.0, 0.0), name="above"),
 }
+#: the camera whose depth frames PourEnv(cup_depth=True) observes
+CUP_DEPTH_CAMERA = "above"
 
 
 class CameraRig:

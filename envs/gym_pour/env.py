@@ -40,9 +40,10 @@ import mujoco
 import numpy as np
 
 from . import grading, perturbations, scene, tasks
-from .cameras import EXTRA_CAMERAS, Camera, CameraRig
+from .cameras import CUP_DEPTH_CAMERA, EXTRA_CAMERAS, Camera, CameraRig
 from .drivers import GRIPPER_CLOSED_COMMAND, make_driver
 from .errors import PourEnvError
+from .perception import noisy_depth
 from .pour_geometry import DeepestTilt, deepest_tilt_offset, pour_direction
 from .sim import Simulation
 from .spaces import action_space, decode_action, decode_tcp_action, environment_state, observation_space
@@ -121,7 +122,7 @@ class PourEnv(gym.Env):
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
                  grasp_slip=None, first_frame_noise=None, privileged_state=False, protocol="lifted", fill=None,
-                 pour_amount=1.0):
+                 pour_amount=1.0, cup_depth=False):
         if not isinstance(protocol, str) or protocol not in PROTOCOLS:
             raise PourEnvError(f"unknown protocol {protocol!r}; valid: 'full' (grasp the bottle from the table, pour, "
                                f"put it back: the gym_pour/Pour*Full-v0 tasks) or 'lifted' (the bottle starts in the hand: "
@@ -154,6 +155,7 @@ class PourEnv(gym.Env):
         self.obs_every = tasks.check_obs_every(obs_every)
         self.strict_quaternion = tasks.check_bool("strict_quaternion", strict_quaternion)
         self.privileged_state = tasks.check_bool("privileged_state", privileged_state)
+        self.cup_depth = tasks.check_bool("cup_depth", cup_depth)
         extra_cameras = tasks.check_camera_names("extra_cameras", extra_cameras)
         valid_pixels = {"front", *EXTRA_CAMERAS, *(c if isinstance(c, str) else getattr(c, "name", c)
                                                    for c in extra_cameras)}
@@ -168,6 +170,8 @@ class PourEnv(gym.Env):
         self.camera = Camera(width=int(image_size[1]), height=int(image_size[0]))
         extra = list(extra_cameras) + [c for c in self.pixels_cameras
                                         if c != self.camera.name and c not in extra_cameras]
+        if self.cup_depth and CUP_DEPTH_CAMERA not in extra:
+            extra.append(CUP_DEPTH_CAMERA)
         self._sim = Simulation(CameraRig(self.camera, extra, render_size))
         self.extra_cameras = self._sim.cameras.extra
         self.render_size = self._sim.cameras.render_size
@@ -175,7 +179,8 @@ class PourEnv(gym.Env):
         self.observation_space = observation_space(self.n_particles, image_size, self.pixels_cameras,
                                                    self.privileged_state,
                                                    n_joints=7 if self.robot is None else
-                                                   self.robot.n_joints + int(self.full_task))
+                                                   self.robot.n_joints + int(self.full_task),
+                                                   cup_depth_size=self._cup_depth_camera_size())
         self.action_space = action_space(self.action_frame, gripper=self.full_task)
         self._obs = None
 
@@ -320,7 +325,19 @@ class PourEnv(gym.Env):
         obs["agent_pos"] = np.clip(np.concatenate([p, qt, q]), -2 * np.pi, 2 * np.pi).astype(np.float32)
         if self.privileged_state:
             obs["environment_state"] = environment_state(self._sim.T_world_bottle(), self._sim.T_world_cup)
+        if self.cup_depth:
+            cam = self._sim.cameras.get(CUP_DEPTH_CAMERA)
+            depth = noisy_depth(self._sim.render_depth(cam), rng, std, self.options["depth_dropout"])
+            obs["cup_depth"] = depth.astype(np.float32)
+            obs["cup_depth_camera"] = np.concatenate([cam.K.ravel(), cam.T_world_cam.ravel()]).astype(np.float32)
         return obs
+
+    def _cup_depth_camera_size(self):
+        """(H, W) of the cup_depth frames, None without them."""
+        if not self.cup_depth:
+            return None
+        cam = self._sim.cameras.get(CUP_DEPTH_CAMERA)
+        return cam.height, cam.width
 
     def _info(self):
         sim = self._sim

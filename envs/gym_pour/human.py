@@ -28,12 +28,22 @@ from .scene import BottleSpec, CupSpec
 from .transforms import tilt_after_yaw
 
 PHASES = ("pick", "pour", "place")
-# a pour stopped short (the amount asked is out): the bottle tilts back about its opening to 20 deg, below
-# which the grains stay in, within 0.4 s (a person's quick turn of the wrist)
+# a pour stopped short (the amount asked is out): the bottle tilts back about its opening, which stays
+# over the cup, in two turns: a quick one by STOP_CUT_RAD within STOP_CUT_S, which cuts the stream, and a
+# slow one to STOP_TILT_RAD (near upright) within STOP_TILT_BACK_S, so that the grains left slide back down
+# the bottle instead of falling its length (a full bottle turned back at once pushed grains through its
+# wall: docs/gym_pour.md, "The amount asked")
+STOP_CUT_RAD = np.radians(60.0)
+STOP_CUT_S = 0.12
 STOP_TILT_RAD = np.radians(20.0)
-STOP_TILT_BACK_S = 1.2
+STOP_TILT_BACK_S = 2.5
 # asked for part of the content, a person tilts into the pour slowly: 3 times the drawn 0.8-1.5 s
 PART_TILT_SLOWDOWN = 3.0
+
+
+def _ease_out(s):
+    """0 -> 1, fastest at the start (a quick reaction): 1 - (1 - s)^2."""
+    return 1.0 - (1.0 - s) ** 2
 
 
 def bezier2(p0, p1, p2, s):
@@ -207,15 +217,16 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
     def tail(grip_from, tilt_from, yaw_from, stop: bool = False):
         """The segments after the pour, from the grip point (m), tilt and yaw (rad) reached. A pour
         stopped short (``stop``) first tilts back about the opening, which stays over the cup, to
-        STOP_TILT_RAD within STOP_TILT_BACK_S: the grains still flowing land in the cup."""
+        STOP_TILT_RAD (STOP_CUT_RAD quickly, then slowly): the grains still flowing land in the cup."""
         segs_stop = []
         if stop and tilt_from > STOP_TILT_RAD:
             opening = grip_from + tilt_after_yaw(axis, tilt_from, yaw_from).apply(top)
-
-            def tilt_back(s, tilt0=tilt_from):
-                tilt = tilt0 + (STOP_TILT_RAD - tilt0) * min_jerk(s)
-                return np.array([grip_for_opening(opening, t, yaw_from) for t in tilt]), tilt, yaw_from + 0 * s
-            segs_stop.append((STOP_TILT_BACK_S, tilt_back))
+            cut_to = max(tilt_from - STOP_CUT_RAD, STOP_TILT_RAD)
+            for dur, a, b, ease in ((STOP_CUT_S, tilt_from, cut_to, _ease_out), (STOP_TILT_BACK_S, cut_to, STOP_TILT_RAD, min_jerk)):
+                def tilt_back(s, a=a, b=b, ease=ease):
+                    tilt = a + (b - a) * ease(s)
+                    return np.array([grip_for_opening(opening, t, yaw_from) for t in tilt]), tilt, yaw_from + 0 * s
+                segs_stop.append((dur, tilt_back))
             grip_from, tilt_from = grip_for_opening(opening, STOP_TILT_RAD, yaw_from), STOP_TILT_RAD
         grip_back = grip_from - d * 0.04 + up * back_up_m
 

@@ -175,6 +175,16 @@ class Simulation:
         r.update_scene(self.data, camera=cam.name)
         return r.render().copy()
 
+    def render_depth(self, cam: Camera) -> np.ndarray:
+        """Depth float (H, W) metres along the optical axis from cam, at its own size."""
+        key = ("depth", cam.height, cam.width)
+        r = self._rgb_renderers.get(key)
+        if r is None:
+            r = self._rgb_renderers[key] = mujoco.Renderer(self.model, cam.height, cam.width)
+            r.enable_depth_rendering()
+        r.update_scene(self.data, camera=cam.name)
+        return r.render().copy()
+
     def render_frame(self) -> np.ndarray:
         """RGB uint8 at the rig's render_size from the observation camera (env.render())."""
         if self._render_renderer is None:

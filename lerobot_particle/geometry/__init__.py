@@ -13,12 +13,15 @@ Pipeline order (thesis sections):
 - beyond 4.4, where a trajectory pours: :func:`pour_point_offset`, :func:`correct_pour_point`;
 - 4.3.2 rigid poses: :func:`pca_pose`, :func:`kabsch_umeyama`, :func:`poses_from_track`,
   :func:`apply_poses`;
-- 5.1 validation: :func:`trajectory_metrics` (Table 5.1 rows).
+- 5.1 validation: :func:`trajectory_metrics` (Table 5.1 rows);
+- beyond the thesis (its 6.2), the amount poured: :func:`cup_floor`, :func:`fill_volume`,
+  :func:`grains_from_volume` (the grains a camera sees in the cup).
 
 Every function raises :class:`GeometryError` on bad input.
 """
 
 from .augmentation import apply_similarity, augment_observation, augment_trajectory, similarity_about
+from .cup_content import CupFloor, cup_floor, fill_volume, grains_from_volume
 from .errors import GeometryError
 from .features import (
     FEATURE_NAMES,
@@ -97,6 +100,7 @@ __all__ = [
     "ORDER_Y_DOWN",
     "POUR_POINT_NAMES",
     "CleanedTracks",
+    "CupFloor",
     "FeatureStats",
     "GeometryError",
     "NormalizationBounds",
@@ -115,11 +119,14 @@ __all__ = [
     "corrected_features",
     "corrupt_track",
     "cup_centre",
+    "cup_floor",
     "cylinder_rings",
     "cylinder_surface_points",
     "denormalize",
     "fill_rigid_gaps",
+    "fill_volume",
     "fit_feature_stats",
+    "grains_from_volume",
     "grid_order",
     "hausdorff_distance",
     "initial_distance",

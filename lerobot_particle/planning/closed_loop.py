@@ -36,6 +36,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .. import geometry as g
+from ..geometry.rigid import min_jerk
 from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_quaternion
 
 
@@ -144,6 +145,9 @@ class PlanServo:
         self.slip_applied = np.eye(4)
         self._slips: list[np.ndarray] = []
         self.waited = 0  # control steps the plan waited for a correction
+        self.holding = False  # the plan keeps its frame (the amount's watch: the stream is steady)
+        self.held = 0  # control steps the plan held for the stream
+        self.pour_ended_at: int | None = None  # the plan's frame at which end_pour turned the bottle back
 
     @property
     def finished(self) -> bool:
@@ -183,6 +187,37 @@ class PlanServo:
         elif len(self._slips) == cfg.slip_window:
             self.slip_target = np.eye(4)
 
+    def end_pour(self, opening0, axis0, cut_rad: float, cut_steps: int, back_to_rad: float, back_steps: int) -> None:
+        """End the pour now: the rest of the plan becomes a turn back about the bottle's opening,
+        first ``cut_rad`` within ``cut_steps`` control steps (fastest at the start: it cuts the
+        stream), then slowly to ``back_to_rad`` from upright within ``back_steps``; the plan then
+        holds there. ``opening0`` (3,) and ``axis0`` (3,) are the bottle's opening and axis (up
+        the bottle) in the plan's first frame, world frame."""
+        D = self._D[self.step]
+        opening = D[:3, :3] @ np.asarray(opening0, dtype=np.float64) + D[:3, 3]
+        axis = D[:3, :3] @ np.asarray(axis0, dtype=np.float64)
+        axis /= np.linalg.norm(axis)
+        up = np.array([0.0, 0.0, 1.0])
+        tilt = math.acos(float(np.clip(axis @ up, -1.0, 1.0)))
+        turn = np.cross(axis, up)
+        self.holding = False
+        self.pour_ended_at = self.step
+        if tilt <= back_to_rad or np.linalg.norm(turn) < 1e-9:
+            self._D = self._D[:self.step + 1]
+            return
+        turn /= np.linalg.norm(turn)
+        cut = min(cut_rad, tilt - back_to_rad)
+        s1 = np.arange(1, cut_steps + 1) / cut_steps
+        s2 = np.arange(1, back_steps + 1) / back_steps
+        angles = np.concatenate([cut * (1.0 - (1.0 - s1) ** 2), cut + (tilt - back_to_rad - cut) * min_jerk(s2)])
+        frames = []
+        for a in angles:
+            T = np.eye(4)
+            T[:3, :3] = g.axis_angle_matrix(turn, float(a))
+            T[:3, 3] = opening - T[:3, :3] @ opening
+            frames.append(T @ D)
+        self._D = np.concatenate([self._D[:self.step + 1], np.stack(frames)])
+
     def next_action(self) -> np.ndarray:
         """The next control step's action (7,) float32: the plan's next frame with the
         corrections ramped in; the plan waits while much of a correction is still to come."""
@@ -194,6 +229,8 @@ class PlanServo:
         waiting = any(m > cfg.wait_above_m or d > cfg.wait_above_deg for m, d in gaps)
         if waiting:
             self.waited += 1
+        elif self.holding:
+            self.held += 1
         else:
             self.step = min(self.step + 1, len(self._D) - 1)
         A = self.cup_applied @ self._D[self.step] @ self.slip_applied @ self._start

@@ -14,6 +14,7 @@ from ..data.prepared import ACTIONS
 from ..geometry import CUP_CENTRES
 from ..planning.plan import CORRECTION_TARGETS
 from ..planning.planner import POSE_REFERENCES, SPIN_AXES, PlannerConfig
+from .amount import AmountLoopConfig
 from .errors import ParticlePolicyError
 from .optim import FusedAdamConfig
 from .reference import check_generator_fields
@@ -32,7 +33,7 @@ FULL_TASK_FINGER_CLEARANCE_M = 0.005
 
 @PreTrainedConfig.register_subclass("particle")
 @dataclass
-class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
+class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig, AmountLoopConfig):
     """Configuration class for :class:`ParticleDiffusionPolicy`.
 
     The policy generates the moving object's particle trajectory X ∈ R^{3×N×T} (cup frame,
@@ -108,9 +109,9 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     Closed loop (beyond the thesis, its 6.3): replan_hz > 0 re-reads the clouds and the arm
         state that often while the plan runs and corrects its execution for the cup's and the
         bottle's observed motion (:mod:`~lerobot_particle.planning.closed_loop`); 0 is the
-        thesis' open loop. control_hz is the env's action rate, so that the policy knows which
-        steps bring a fresh observation. plan_at_first_tick: the object is held still until the
-        first tick, and the plan is made from that fresh frame.
+        thesis' open loop. control_hz is the env's action rate. plan_at_first_tick: the object is
+        held still until the first tick, and the plan is made from that fresh frame. Asked for
+        part of the content, the loop ends the pour at the amount (the amount_* fields, policy/amount.py).
 
     Augmentation inside the training step (4.3.1, 5.1): augment, observation_volume_range,
         observation_noise_fraction, trajectory_angle_range (radians), trajectory_scale_range;
@@ -224,14 +225,13 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
     # the full task: where no candidate of a re-plan is feasible from either view of the bottle, draw M new
     # candidates and search again, at most this many times (0: execute the one followed longest)
     full_task_redraws: int = 2
-    # Closed loop (beyond the thesis; planning/closed_loop.py): replan_hz > 0 re-reads the
-    # observation at this rate while the plan runs and servos it on the cup's and the bottle's
-    # observed motion. 0: the thesis' open loop. control_hz: the env's action rate (gym_pour: 10).
+    # Closed loop (beyond the thesis; planning/closed_loop.py): replan_hz > 0 re-reads the observation at
+    # this rate and servos the plan on the cup's and the bottle's motion. 0: the thesis' open loop.
+    # control_hz: the env's action rate (gym_pour: 10).
     replan_hz: float = 0.0
     control_hz: float = 10.0
-    # closed loop: hold the object still until the first observation tick and plan from that fresh
-    # frame, so that one bad first frame does not decide the episode (off: it planned no better than
-    # the reset frame on a noisy first frame; docs/policy.md, "Closed loop")
+    # closed loop: hold the object still until the first observation tick and plan from that fresh frame (off:
+    # it planned no better than the reset frame on a noisy first frame; docs/policy.md, "Closed loop")
     plan_at_first_tick: bool = False
     # closed loop: also correct a slip of the bottle in the hand (off: noisy; planning.closed_loop.ServoConfig)
     servo_correct_slip: bool = False
@@ -272,6 +272,7 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig):
         """Normalise the tuple fields and refuse inconsistent values (:class:`ParticlePolicyError`)."""
         self.action_labels = tuple(self.action_labels)
         check_generator_fields(self)
+        self.check_amount_loop()
         if self.protocol not in ("full", "lifted"):
             raise ParticlePolicyError(f"protocol={self.protocol!r}: expected 'full' (grasp, pour, put back: 8-value TCP + "
                                       f"gripper actions) or 'lifted' (the bottle starts in the hand: 7-value actions)")

@@ -17,7 +17,9 @@ from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
 from ..planning import ArmState, PlannerConfig, PlanResult, load_arm
+from .. import geometry as g
 from ..planning.closed_loop import PlanServo, ServoConfig
+from .amount import CAMERA_KEY, DEPTH_KEY, REQUEST_KEY, CupWatch, depth_points, pour_requests
 from .configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .statistics import as_numpy
@@ -109,7 +111,10 @@ class PlanExecution:
         self.actions: Tensor | None = None  # (B, K, 7)
         self.calls = 0  # select_action calls since the reset
         self.servos: list[PlanServo] | None = None  # closed loop: one per scene
+        self.watches: list[CupWatch | None] = []  # closed loop asked for part of the content: one per scene
         self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
+        self._first_depth: list[np.ndarray] | None = None  # the cup camera's first frame, per scene
+        self._bottle_frames: list[tuple[np.ndarray, np.ndarray]] = []  # the opening and the axis at the plan's frame
 
     @property
     def observation_period(self) -> int:
@@ -129,16 +134,19 @@ class PlanExecution:
             return self.actions[:, min(call + 1, self.actions.shape[1] - 1)]
         if call == 0:
             self._first_tools = tool_poses(batch, len(self._world_clouds(batch)[0]))
+            self._first_depth = self._depth_frames(batch)
         if self.servos is None:
             if cfg.plan_at_first_tick and call < self.observation_period:
                 return self._hold(batch)
             self.actions = self._plan_chunk(batch, **plan_kwargs)
             self.servos = self._start_servos(batch)
+            self.watches = self._start_watches(batch)
         elif call % self.observation_period == 0:
             moving, target = self._world_clouds(batch)
             tools = tool_poses(batch, len(self.servos))
             for servo, cup, bottle, tool in zip(self.servos, target, moving, tools):
                 servo.observe(cup, bottle, tool)
+            self._watch_the_cups(batch, call / cfg.control_hz)
         actions = np.stack([servo.next_action() for servo in self.servos])
         return torch.as_tensor(actions, device=self.actions.device)
 
@@ -164,6 +172,47 @@ class PlanExecution:
                                           f"{sorted(batch)})")
         return (as_numpy(as_cloud_batch(batch[cfg.moving_key], cfg.moving_key)),
                 as_numpy(as_cloud_batch(batch[cfg.target_key], cfg.target_key)))
+
+    def _depth_frames(self, batch) -> list[np.ndarray] | None:
+        """The cup camera's depth points (H*W, 3) per scene, None when the batch has no cup depth."""
+        if DEPTH_KEY not in batch:
+            return None
+        if CAMERA_KEY not in batch:
+            raise ParticlePolicyError(f"{DEPTH_KEY} needs its camera's calibration {CAMERA_KEY} (K, then T_world_cam)")
+        depth, cams = as_numpy(batch[DEPTH_KEY]), as_numpy(batch[CAMERA_KEY]).reshape(-1, 25)
+        depth = depth.reshape(len(cams), depth.shape[-2], depth.shape[-1])
+        return [depth_points(d, c) for d, c in zip(depth, cams)]
+
+    def _start_watches(self, batch) -> list[CupWatch | None]:
+        """One watch on the cup per scene asked for part of its content (policy/amount.py); none
+        without a request, or for a request of all of it (the thesis' pour)."""
+        moving, target = self._world_clouds(batch)
+        requests = pour_requests(batch, len(moving))
+        if requests is None or all(r.share >= 1.0 for r in requests):
+            return [None] * len(moving)
+        if self._first_depth is None:
+            raise ParticlePolicyError(f"asked for part of the content ({REQUEST_KEY}), the closed loop watches the cup "
+                                      f"through {DEPTH_KEY}; the observation has none (gym_pour: cup_depth=True)")
+        self._bottle_frames = [(g.opening_point(b), g.round_object_axis(b)[1]) for b in moving]
+        return [None if r.share >= 1.0 else CupWatch(r, cup, first, self.config)
+                for r, cup, first in zip(requests, target, self._first_depth)]
+
+    def _watch_the_cups(self, batch, time_s: float) -> None:
+        """Each watched scene's verdict on this frame: the plan holds its tilt, goes on, or ends the pour."""
+        if not any(self.watches):
+            return
+        cfg = self.config
+        frames = self._depth_frames(batch)
+        for b, (watch, servo) in enumerate(zip(self.watches, self.servos)):
+            if watch is None or servo.pour_ended_at is not None:
+                continue
+            verdict = watch.observe(frames[b], time_s)
+            servo.holding = verdict == "hold"
+            if verdict == "stop":
+                opening, axis = self._bottle_frames[b]
+                steps = lambda s: max(1, round(s * cfg.control_hz))  # noqa: E731
+                servo.end_pour(opening, axis, np.radians(cfg.amount_cut_deg), steps(cfg.amount_cut_s),
+                               np.radians(cfg.amount_back_deg), steps(cfg.amount_back_s))
 
     def _start_servos(self, batch) -> list[PlanServo]:
         """One servo per scene for the plan just made from this observation, which starts where

@@ -1,0 +1,109 @@
+"""How many grains have reached the cup, from the depth points of a camera that looks into it.
+
+Beyond the thesis (its 6.2 names the amount poured as what its model ignores). A person pouring
+"half a cup" watches the cup fill; so does the closed loop (``policy/amount.py``). The grains in
+the cup raise the surface the camera sees inside the rim. The estimate is the volume under that
+surface, above the empty cup's floor, times a packing fraction, over one grain's volume:
+
+    n ≈ φ · A · mean(h) / v_grain,
+
+with ``h`` the height above the floor of each depth point seen inside the rim (points hidden by
+the bottle above the rim do not count: the mean is over what is seen), ``A`` the floor's area
+and ``φ`` the share of the volume under the surface that grains fill (measured:
+``benchmarks/bench_cup_content.py``). The cup's opening (:func:`cup_opening`) comes from the cup's
+cloud, and its floor from the first frame, before anything is poured. Pure numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _checks
+from .errors import GeometryError
+from .rigid import vertical_axis_xy
+
+#: the empty cup's floor: the points of the first frame inside the rim at most this above their 5 %
+#: quantile of heights (wide beside the depth noise, so that the pixels are not chosen by their noise)
+FLOOR_BAND_M = 0.012
+#: points within this of the rim's height or above it are the rim, the bottle's neck dipped into
+#: the cup or the stream, not the grains' surface
+BELOW_RIM_M = 0.03
+
+
+@dataclass(frozen=True)
+class CupFloor:
+    """The empty cup's floor as a fixed camera saw it, world frame, metres: which pixels (a mask
+    over the camera's flattened pixels) saw it, its height ``floor_z_m``, its area ``area_m2``
+    (the disk through the floor points farthest from the axis), the rim's height ``rim_z_m`` and
+    the axis ``centre_xy_m`` (2,)."""
+
+    pixels: np.ndarray
+    floor_z_m: float
+    area_m2: float
+    rim_z_m: float
+    centre_xy_m: np.ndarray
+
+
+def cup_floor(cup_points, empty_depth_points, rim_quantile: float = 0.98, min_pixels: int = 10) -> CupFloor:
+    """The cup's floor from its cloud (N >= 3, 3) and the depth points of a frame in which it is
+    empty (H*W, 3), one per pixel (NaN where the camera read nothing): the rim's circle is fitted
+    to the cloud (:func:`vertical_axis_xy`: a camera sees only the near side), its height is the
+    cloud's ``rim_quantile`` of heights; the floor is what the depth points inside that circle
+    show up to FLOOR_BAND_M above their lowest heights, and its height is their mean."""
+    cloud = _checks.points(cup_points, "cup_points", min_points=3)
+    centre, radius = vertical_axis_xy(cloud)
+    rim_z = float(np.quantile(cloud[:, 2], rim_quantile))
+    pts = _pixel_points(empty_depth_points, "empty_depth_points")
+    ok = np.isfinite(pts).all(axis=1)
+    r = np.full(len(pts), np.inf)
+    r[ok] = np.hypot(pts[ok, 0] - centre[0], pts[ok, 1] - centre[1])
+    inside = ok & (r < radius)
+    inside[ok] &= pts[ok, 2] < rim_z - BELOW_RIM_M
+    if inside.sum() < min_pixels:
+        raise GeometryError(f"empty_depth_points: {int(inside.sum())} points inside the cup's rim (centre "
+                            f"{np.round(centre, 3).tolist()} m, radius {radius:.3f} m); the camera does not see into "
+                            f"the cup")
+    lowest = float(np.quantile(pts[inside, 2], 0.05))
+    floor = inside.copy()
+    floor[inside] = pts[inside, 2] < lowest + FLOOR_BAND_M
+    r_floor = float(np.quantile(r[floor], 0.98))
+    return CupFloor(pixels=floor, floor_z_m=float(pts[floor, 2].mean()), area_m2=math.pi * r_floor ** 2,
+                    rim_z_m=rim_z, centre_xy_m=centre)
+
+
+def fill_volume(depth_points, floor: CupFloor, min_pixels: int = 10) -> tuple[float, int]:
+    """The volume (m³) under the surface the floor's pixels see now (depth points (H*W, 3), one
+    per pixel of the same camera), above the floor: their mean height times the floor's area;
+    and how many pixels that mean is over. Pixels that read nothing or see something near the
+    rim or above it (the bottle, the stream) do not count; NaN with fewer than ``min_pixels``
+    left (the cup is hidden). Heights are not clipped at the floor: the depth noise averages out."""
+    pts = _pixel_points(depth_points, "depth_points")
+    if len(pts) != len(floor.pixels):
+        raise GeometryError(f"depth_points: {len(pts)} pixels, the floor was seen with {len(floor.pixels)}; "
+                            f"use the same camera")
+    z = pts[floor.pixels, 2]
+    z = z[np.isfinite(z) & (z < floor.rim_z_m - BELOW_RIM_M)]
+    if len(z) < min_pixels:
+        return float("nan"), len(z)
+    return float((z - floor.floor_z_m).mean() * floor.area_m2), len(z)
+
+
+def grains_from_volume(volume_m3: float, grain_radius_m: float, packing: float) -> float:
+    """Grains that fill ``volume_m3`` at the packing fraction ``packing`` (0..1.5]: grains per
+    grain volume under the surface seen, measured (it is above 1 where grains against the wall
+    lie outside the floor's pixels)."""
+    if not (math.isfinite(grain_radius_m) and grain_radius_m > 0):
+        raise GeometryError(f"grain_radius_m: expected a positive radius in metres, got {grain_radius_m!r}")
+    if not (math.isfinite(packing) and 0 < packing <= 1.5):
+        raise GeometryError(f"packing: expected a fraction in (0, 1.5], got {packing!r}")
+    return volume_m3 * packing / (4.0 / 3.0 * math.pi * grain_radius_m ** 3)
+
+
+def _pixel_points(points, name: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise GeometryError(f"{name}: expected (H*W, 3) points (metres), one per pixel, got shape {p.shape}")
+    return p

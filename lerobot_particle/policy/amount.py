@@ -1,0 +1,170 @@
+"""The amount asked: the closed loop watches the cup fill and ends the pour (beyond the thesis, its 6.2).
+
+A person asked for "half the bottle" watches the cup and turns the bottle back in time. With
+``replan_hz`` > 0 and an observation that states the request (``observation.pour_request``) and
+carries the depth frames of a camera that looks into the cup (``observation.cup_depth``, its
+calibration ``observation.cup_depth_camera``; gym_pour's ``cup_depth=True``), the policy does the
+same, per scene (:class:`CupWatch`):
+
+1. From the first frame: the cup's floor (:func:`~lerobot_particle.geometry.cup_floor`).
+2. Every observation tick: the grains in the cup (:func:`~lerobot_particle.geometry.fill_volume`
+   times the measured packing, :data:`AmountLoopConfig.amount_packing`) and how fast they come.
+3. While the stream is steady (at least ``amount_steady_flow_share`` of the content per second),
+   the plan holds its tilt; once the grains seen, plus what the stream brings within
+   ``amount_anticipation_s``, reach the request, the pour ends: the servo turns the bottle back
+   about its opening (:meth:`~lerobot_particle.planning.closed_loop.PlanServo.end_pour`).
+
+A request for all of the content (share 1, and every observation without a request) is the
+thesis' pour: nothing changes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import geometry as g
+from .errors import ParticlePolicyError
+from .statistics import as_numpy
+
+#: observation keys (gym_pour: "pour_request", "cup_depth", "cup_depth_camera")
+REQUEST_KEY = "observation.pour_request"
+DEPTH_KEY = "observation.cup_depth"
+CAMERA_KEY = "observation.cup_depth_camera"
+#: the fill levels and shares the policy may be asked for (gym_pour's demonstrations cover them)
+FILL_RANGE = (0.2, 1.0)
+SHARE_RANGE = (0.1, 1.0)
+
+
+@dataclass
+class AmountLoopConfig:
+    """The closed loop on the amount (module docstring); the policy config inherits these fields.
+
+    amount_packing: grains per grain volume under the surface the camera sees (measured on
+        gym_pour's human pours: ``benchmarks/bench_cup_content.py``).
+    amount_grain_radius_m: the grains' radius (m); gym_pour's chickpeas: 5 mm.
+    amount_anticipation_s: the pour ends when the grains seen plus the stream times this reach
+        the request (the grains in flight and in the neck still come while the bottle turns back).
+    amount_steady_flow_share: the plan holds its tilt while the stream is at least this share of
+        the content per second.
+    amount_flow_window_s: the stream is judged over this long (s).
+    amount_cut_deg / amount_cut_s: the first, quick turn back about the opening.
+    amount_back_deg / amount_back_s: then a slow one, to this tilt from upright.
+    """
+
+    amount_packing: float = 0.75
+    amount_grain_radius_m: float = 0.005
+    amount_anticipation_s: float = 0.3
+    amount_steady_flow_share: float = 0.3
+    amount_flow_window_s: float = 0.3
+    amount_cut_deg: float = 60.0
+    amount_cut_s: float = 0.3
+    amount_back_deg: float = 20.0
+    amount_back_s: float = 2.0
+
+    def check_amount_loop(self) -> None:
+        """Typed errors for amount settings that cannot work."""
+        for name in ("amount_packing", "amount_grain_radius_m", "amount_flow_window_s", "amount_cut_s", "amount_back_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
+        for name in ("amount_anticipation_s", "amount_steady_flow_share"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")
+        if not 0 < self.amount_cut_deg <= 180 or not 0 <= self.amount_back_deg < 90:
+            raise ParticlePolicyError(f"amount_cut_deg: expected (0, 180], amount_back_deg [0, 90); got "
+                                      f"{self.amount_cut_deg!r}, {self.amount_back_deg!r}")
+
+
+@dataclass(frozen=True)
+class PourRequest:
+    """What the user asks of one scene: the bottle's fill level (share of its capacity), the share
+    of its content to pour, and the content in grains (the user states it: a bottle is opaque)."""
+
+    fill: float
+    share: float
+    content_grains: float
+
+    @property
+    def grains(self) -> float:
+        return self.share * self.content_grains
+
+
+def pour_requests(batch, batch_size: int) -> list[PourRequest] | None:
+    """The requests (B,) of ``observation.pour_request`` ((B, 3): fill, share, content grains),
+    None when the batch has none. A value outside what the policy was made for is a typed error,
+    not an extrapolation."""
+    if REQUEST_KEY not in batch:
+        return None
+    x = as_numpy(batch[REQUEST_KEY]).reshape(-1, 3) if np.size(as_numpy(batch[REQUEST_KEY])) % 3 == 0 else None
+    if x is None or len(x) != batch_size:
+        raise ParticlePolicyError(f"{REQUEST_KEY}: expected ({batch_size}, 3) = fill level, share to pour, grains in the "
+                                  f"bottle; got shape {tuple(np.shape(as_numpy(batch[REQUEST_KEY])))}")
+    out = []
+    for fill, share, content in x.astype(float):
+        if not (math.isfinite(fill) and FILL_RANGE[0] - 1e-6 <= fill <= FILL_RANGE[1] + 1e-6):
+            raise ParticlePolicyError(f"{REQUEST_KEY}: fill level {fill:.3g} is outside {FILL_RANGE[0]:g}..{FILL_RANGE[1]:g} "
+                                      f"(a share of the bottle's capacity), the range the policy was made for")
+        if not (math.isfinite(share) and SHARE_RANGE[0] - 1e-6 <= share <= SHARE_RANGE[1] + 1e-6):
+            raise ParticlePolicyError(f"{REQUEST_KEY}: the share to pour {share:.3g} is outside "
+                                      f"{SHARE_RANGE[0]:g}..{SHARE_RANGE[1]:g} (1 = all of the content)")
+        if not (math.isfinite(content) and content >= 1):
+            raise ParticlePolicyError(f"{REQUEST_KEY}: the bottle's content {content!r} grains; expected at least 1")
+        out.append(PourRequest(float(fill), float(share), float(content)))
+    return out
+
+
+def depth_points(depth_m: np.ndarray, camera: np.ndarray) -> np.ndarray:
+    """World points (H*W, 3), metres, one per pixel (NaN where the depth is 0: no reading) of a
+    depth frame (H, W) and its camera ((25,): K row-major, then T_world_cam)."""
+    from ..data.camera import CameraModel, lift_uvd
+
+    d = np.asarray(depth_m, dtype=np.float64)
+    cam = np.asarray(camera, dtype=np.float64).reshape(-1)
+    if d.ndim != 2 or cam.shape != (25,):
+        raise ParticlePolicyError(f"{DEPTH_KEY} / {CAMERA_KEY}: expected a depth frame (H, W) and (25,) = K (3x3) then "
+                                  f"T_world_cam (4x4); got {d.shape} and {cam.shape}")
+    model = CameraModel(K=cam[:9].reshape(3, 3), dist=[], T_world_cam=cam[9:].reshape(4, 4), width=d.shape[1],
+                        height=d.shape[0])
+    v, u = np.mgrid[0:d.shape[0], 0:d.shape[1]]
+    return lift_uvd(np.stack([u, v, d], axis=-1).reshape(-1, 3), model)
+
+
+class CupWatch:
+    """One scene's watch on the cup (module docstring): ``observe`` a depth frame every tick and
+    read ``verdict``: "pour" (go on), "hold" (keep the tilt: the stream is steady) or "stop"."""
+
+    def __init__(self, request: PourRequest, cup_cloud0, depth_points0, config: AmountLoopConfig):
+        self.request = request
+        self.config = config
+        self.floor = g.cup_floor(cup_cloud0, depth_points0)
+        self.history: list[tuple[float, float]] = []  # (time s, grains in the cup)
+        self.verdict = "pour"
+
+    @property
+    def grains(self) -> float:
+        """The last estimate of the grains in the cup (NaN before one could be made)."""
+        return self.history[-1][1] if self.history else float("nan")
+
+    def observe(self, depth_points, time_s: float) -> str:
+        cfg = self.config
+        if self.verdict == "stop":
+            return self.verdict
+        volume, _ = g.fill_volume(depth_points, self.floor)
+        if not math.isfinite(volume):  # the cup is hidden: keep the last verdict
+            return self.verdict
+        n = g.grains_from_volume(volume, cfg.amount_grain_radius_m, cfg.amount_packing)
+        self.history.append((float(time_s), n))
+        past = [(t, x) for t, x in self.history if t >= time_s - cfg.amount_flow_window_s - 1e-9]
+        t0, n0 = past[0]
+        rate = max(n - n0, 0.0) / (time_s - t0) if time_s > t0 else 0.0  # grains per second
+        if n + rate * cfg.amount_anticipation_s >= self.request.grains:
+            self.verdict = "stop"
+        elif rate >= cfg.amount_steady_flow_share * self.request.content_grains:
+            self.verdict = "hold"
+        else:
+            self.verdict = "pour"
+        return self.verdict
