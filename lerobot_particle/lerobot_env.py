@@ -73,6 +73,12 @@ class PourEnvConfig(EnvConfig):
     cup_shift: str | None = None
     grasp_slip: str | None = None
     first_frame_noise: float | None = None
+    # the amount asked (gym_pour's fill and pour_amount; None: n_grains grains, all poured) and the depth
+    # frames of the camera above the cup that the closed loop watches it fill with (observation.cup_depth,
+    # .cup_depth_camera, and the request as observation.pour_request: fill, share, grains)
+    fill: float | None = None
+    pour_amount: float = 1.0
+    cup_depth: bool = False
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -103,6 +109,13 @@ class PourEnvConfig(EnvConfig):
             self.features["pixels"] = image
         if self.privileged_state:
             self.features["environment_state"] = PolicyFeature(type=FeatureType.ENV, shape=(ENV_STATE_DIM,))
+        if self.cup_depth:
+            from gym_pour.cameras import CUP_DEPTH_CAMERA, EXTRA_CAMERAS
+
+            cam = EXTRA_CAMERAS[CUP_DEPTH_CAMERA]
+            self.features.update(cup_depth=PolicyFeature(type=FeatureType.ENV, shape=(cam.height, cam.width)),
+                                 cup_depth_camera=PolicyFeature(type=FeatureType.ENV, shape=(25,)),
+                                 pour_request=PolicyFeature(type=FeatureType.ENV, shape=(3,)))
         self.features_map = {
             ACTION: ACTION,
             "particles.bottle": "observation.particles.bottle",
@@ -111,6 +124,7 @@ class PourEnvConfig(EnvConfig):
             "agent_pos": OBS_STATE,
             "environment_state": OBS_ENV_STATE,
             **{f"pixels/{c}": f"{OBS_IMAGES}.{c}" for c in self.cameras},
+            **{k: f"observation.{k}" for k in ("cup_depth", "cup_depth_camera", "pour_request") if self.cup_depth},
         }
 
     @property
@@ -129,6 +143,9 @@ class PourEnvConfig(EnvConfig):
             "appearance": self.appearance,
             "pixels_cameras": tuple(self.cameras),
             "privileged_state": self.privileged_state,
+            **({} if self.fill is None else {"fill": self.fill}),
+            **({} if self.pour_amount == 1.0 else {"pour_amount": self.pour_amount}),
+            **({"cup_depth": True} if self.cup_depth else {}),
             "max_episode_steps": self.episode_length,
             **({} if self.position_jitter_m is None else {"position_jitter_m": self.position_jitter_m}),
             **perturbation_kwargs(self.cup_shift, self.grasp_slip, self.first_frame_noise),

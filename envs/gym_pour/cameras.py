@@ -61,17 +61,33 @@ class Camera:
 
 
 # Fixed extra RGB cameras an env can add (PourEnv(extra_cameras=("side",))); they never feed
-# the particle observation. "side": on the robot's right (-y), looking across the grid. "above": 1 m
-# over the grid, looking down (rows along world x, columns along y; about 3.9 mm a pixel on the
-# table): the camera whose depth frames show what has reached the cup (PourEnv(cup_depth=True)).
+# the particle observation. "side": on the robot's right (-y), looking across the grid. "above": the
+# camera whose depth frames show what has reached the cup (PourEnv(cup_depth=True)), aimed into the cup
+# at each reset (above_cup), about 1.7 mm a pixel on the cup's floor.
 EXTRA_CAMERAS: dict[str, Camera] = {
     "side": Camera(width=96, height=96, fovy_rad=math.radians(50.0), position_m=(0.55, -1.05, 0.55),
                    look_at_m=(0.40, 0.0, 0.08), name="side"),
-    "above": Camera(width=160, height=120, fovy_rad=math.radians(26.0), position_m=(0.43, 0.0, 1.0),
+    "above": Camera(width=160, height=120, fovy_rad=math.radians(12.0), position_m=(0.43, 0.0, 1.0),
                     look_at_m=(0.42, 0.0, 0.0), name="above"),
 }
-#: the camera whose depth frames PourEnv(cup_depth=True) observes
+#: the camera whose depth frames PourEnv(cup_depth=True) observes, aimed at each reset (above_cup):
+#: CUP_CAMERA_HEIGHT_M over the table and CUP_CAMERA_BACK_M past the cup on the side away from the
+#: bottle, looking down into the cup (the bottle tilted over the cup, and the hand holding it, hide
+#: the cup from straight above while it pours)
 CUP_DEPTH_CAMERA = "above"
+CUP_CAMERA_HEIGHT_M = 0.9
+CUP_CAMERA_BACK_M = 0.3
+
+
+def above_cup(camera: Camera, cup_xy_m, bottle_xy_m) -> Camera:
+    """``camera`` aimed into the cup at ``cup_xy_m`` (m) from above and behind it, as seen from the
+    bottle at ``bottle_xy_m``: CUP_CAMERA_BACK_M past the cup, CUP_CAMERA_HEIGHT_M up."""
+    cup, bottle = np.asarray(cup_xy_m, dtype=float)[:2], np.asarray(bottle_xy_m, dtype=float)[:2]
+    away = cup - bottle
+    away = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-9 else np.array([1.0, 0.0])
+    x, y = cup + CUP_CAMERA_BACK_M * away
+    return dataclasses.replace(camera, position_m=(float(x), float(y), CUP_CAMERA_HEIGHT_M),
+                               look_at_m=(float(cup[0]), float(cup[1]), 0.02))
 
 
 class CameraRig:
@@ -109,6 +125,13 @@ class CameraRig:
 
     def mjcf(self) -> str:
         return "\n    ".join(c.mjcf() for c in self.all)
+
+    def replace(self, cam: Camera) -> None:
+        """Put ``cam`` in place of the extra camera of its name (a camera aimed anew)."""
+        names = [c.name for c in self.extra]
+        if cam.name not in names:
+            raise PourEnvError(f"no extra camera {cam.name!r} to replace; this rig has {names}")
+        self.extra[names.index(cam.name)] = cam
 
     def offscreen(self) -> tuple:
         """(width, height) of the offscreen buffer: the largest image any camera or render() makes."""

@@ -20,26 +20,13 @@ from . import grading, robots, scene
 from .control import MotionLimiter, OperationalSpaceController, SegmentInterpolator
 from .errors import PourEnvError
 from .feasibility import FeasibilityMonitor, limit_margin_rad
-from .human import plan_human_demo
+from .human import StreamWatch, plan_human_demo
 from .transforms import inv_T, make_T, mat_to_quat, quat_to_mat
 
 # Start posture: IK from the home posture, then from random seeds (a fixed generator: the
 # start posture must not depend on the episode's seed); the best solution keeps joint-limit
 # margin (counted up to a cap: more margin than that buys nothing) and a high elbow (away
 # from the table).
-# the human asked for an amount looks at the cup every 20 ms and judges the stream over the last 0.2 s
-# (grains per second, as a share of the content): it tilts on while the stream is thinner than
-# HUMAN_STEADY_FLOW_SHARE, holds the bottle still while it is steady, turns back along its path while it
-# is stronger than HUMAN_STRONG_FLOW_SHARE, and tilts back once the grains out, plus the stream times
-# HUMAN_ANTICIPATION_S, reach the amount (chosen by measurement: docs/gym_pour.md, "The amount asked")
-HUMAN_WATCH_EVERY_S = 0.02
-HUMAN_FLOW_WINDOW_S = 0.2
-HUMAN_STEADY_FLOW_SHARE = 0.3
-HUMAN_STRONG_FLOW_SHARE = 1.0
-HUMAN_ANTICIPATION_S = 0.15
-# at the end of its planned pour (the deepest tilt) the human holds the bottle up to this long for the
-# rest of the amount, then tilts back
-HUMAN_END_HOLD_S = 3.0
 START_IK_RANDOM_SEEDS = 40
 START_IK_SEED_RNG = 12345
 START_IK_ITERS = 200
@@ -166,10 +153,9 @@ class HumanDriver(AgentDriver):
                                "with the bottle on the table (its pick phase lifts it)")
 
     def reset(self, sim, T_world_bottle0, configuration, rng):
-        self._glances = []  # (time s, grains out of the bottle) each time the human looked, over the flow window
         self._clock_s = 0.0  # where in its demonstration the human is (s): behind the episode's time by its holds
         self._clock_rate = 1.0  # +1: on along the demonstration, 0: held still, -1: turning back along it
-        self._end_held_s = 0.0  # how long the human has held the bottle at the end of its planned pour
+        self.watch = None if self.pour_out_grains is None else StreamWatch(self.pour_out_grains, sim.n_grains, scene.TIMESTEP_S)
         self.demo = plan_human_demo(T_world_bottle0[:3, 3], sim.T_world_cup[:3, 3], sim.bottle_spec, sim.cup_spec,
                                     rng, dt_s=scene.TIMESTEP_S, part=self.pour_out_grains is not None)
         d, a = self.data, self.bottle_qadr
@@ -183,8 +169,11 @@ class HumanDriver(AgentDriver):
 
     def physics_step(self, time_s, t_in_period_s, hold):
         d = self.data
-        if not hold and self.pour_out_grains is not None and self.demo.can_stop_pouring(self._clock_s):
-            self._watch_the_cup(time_s)
+        if not hold and self.watch is not None and self.demo.can_stop_pouring(self._clock_s):
+            rate = self.watch.look(time_s, self._grains_out, self._clock_s, self.demo.pour_window_s[1])
+            if rate is None:  # the amount is out: tilt back
+                self.demo, rate = self.demo.stop_pouring(self._clock_s), 1.0
+            self._clock_rate = rate
         elif self._clock_rate != 1.0:
             self._clock_rate = 1.0
         if not hold:
@@ -195,31 +184,10 @@ class HumanDriver(AgentDriver):
         if not hold:
             self._clock_s = max(self._clock_s + self._clock_rate * scene.TIMESTEP_S, 0.0)
 
-    def _watch_the_cup(self, time_s: float):
-        """While pouring part of the content, every HUMAN_WATCH_EVERY_S: tilt back once the grains out of
-        the bottle (in the cup, in flight or spilled), plus what the stream brings within
-        HUMAN_ANTICIPATION_S, reach the amount asked (the grains in the neck keep coming while the bottle
-        turns back); otherwise tilt on, hold or turn back along the path by the stream's strength, and hold
-        at the end of the planned pour (up to HUMAN_END_HOLD_S) until the amount is out."""
-        every = max(int(round(HUMAN_WATCH_EVERY_S / scene.TIMESTEP_S)), 1)
-        if int(round(time_s / scene.TIMESTEP_S)) % every:
-            return
+    def _grains_out(self) -> int:
+        """The grains out of the bottle (in the cup, in flight or spilled): what a person sees leave it."""
         sim = self.sim
-        out = sim.n_grains - int(grading.in_bottle_mask(sim.grain_positions(), sim.T_world_bottle(), sim.bottle_spec).sum())
-        self._glances = [g for g in self._glances if g[0] >= time_s - HUMAN_FLOW_WINDOW_S - 1e-9] + [(time_s, out)]
-        t0, out0 = self._glances[0]
-        rate = max(out - out0, 0) / (time_s - t0) if time_s > t0 else 0.0  # grains per second
-        at_end = self._clock_s + 2 * every * scene.TIMESTEP_S >= self.demo.pour_window_s[1]
-        if out + rate * HUMAN_ANTICIPATION_S >= self.pour_out_grains or self._end_held_s >= HUMAN_END_HOLD_S:
-            self.demo = self.demo.stop_pouring(self._clock_s)
-            self._clock_rate = 1.0
-        elif rate >= HUMAN_STRONG_FLOW_SHARE * sim.n_grains:
-            self._clock_rate = -1.0
-        elif at_end or rate >= HUMAN_STEADY_FLOW_SHARE * sim.n_grains:
-            self._clock_rate = 0.0
-            self._end_held_s += every * scene.TIMESTEP_S if at_end else 0.0
-        else:
-            self._clock_rate = 1.0
+        return sim.n_grains - int(grading.in_bottle_mask(sim.grain_positions(), sim.T_world_bottle(), sim.bottle_spec).sum())
 
     def finished(self, time_s):
         return self._clock_s >= self.demo.duration_s

@@ -40,7 +40,7 @@ import mujoco
 import numpy as np
 
 from . import grading, perturbations, scene, tasks
-from .cameras import CUP_DEPTH_CAMERA, EXTRA_CAMERAS, Camera, CameraRig
+from .cameras import CUP_DEPTH_CAMERA, EXTRA_CAMERAS, Camera, CameraRig, above_cup
 from .drivers import GRIPPER_CLOSED_COMMAND, make_driver
 from .errors import PourEnvError
 from .perception import noisy_depth
@@ -210,6 +210,8 @@ class PourEnv(gym.Env):
         cup_xy, bottle_xy = self._placement(rng, opts["position_jitter_m"])
         perturb.place_cup(cup_xy)
         sim.place_cup(cup_xy)
+        if self.cup_depth:
+            sim.aim_camera(above_cup(sim.cameras.get(CUP_DEPTH_CAMERA), cup_xy, bottle_xy))
         lift = float(opts["start_lift_m"])
         driver.check_start_lift(lift)
         self.T_world_bottle_start = make_T(np.eye(3), [bottle_xy[0], bottle_xy[1], 0.0005 + lift])
@@ -330,6 +332,8 @@ class PourEnv(gym.Env):
             depth = noisy_depth(self._sim.render_depth(cam), rng, std, self.options["depth_dropout"])
             obs["cup_depth"] = depth.astype(np.float32)
             obs["cup_depth_camera"] = np.concatenate([cam.K.ravel(), cam.T_world_cam.ravel()]).astype(np.float32)
+            obs["pour_request"] = np.array([tasks.fill_of(self.n_grains, self.options["bottle"]),
+                                            self.options["pour_amount"], self.n_grains], dtype=np.float32)
         return obs
 
     def _cup_depth_camera_size(self):

@@ -41,6 +41,54 @@ STOP_TILT_BACK_S = 2.5
 PART_TILT_SLOWDOWN = 3.0
 
 
+# the human asked for an amount looks every 20 ms and judges the stream over the last 0.2 s (grains per
+# second, as a share of the content): it tilts on while the stream is thinner than HUMAN_STEADY_FLOW_SHARE,
+# holds the bottle still while it is steady, turns back along its path while it is stronger than
+# HUMAN_STRONG_FLOW_SHARE, and tilts back once the grains out, plus the stream times HUMAN_ANTICIPATION_S,
+# reach the amount; at the end of its planned pour it holds up to HUMAN_END_HOLD_S for the rest (chosen by
+# measurement: docs/gym_pour.md, "The amount asked")
+HUMAN_WATCH_EVERY_S = 0.02
+HUMAN_FLOW_WINDOW_S = 0.2
+HUMAN_STEADY_FLOW_SHARE = 0.3
+HUMAN_STRONG_FLOW_SHARE = 1.0
+HUMAN_ANTICIPATION_S = 0.15
+HUMAN_END_HOLD_S = 3.0
+
+
+class StreamWatch:
+    """The human asked for ``pour_out_grains`` of a bottle of ``n_grains``, watching the stream (the
+    constants above): :meth:`look` says how its demonstration's clock goes on."""
+
+    def __init__(self, pour_out_grains: float, n_grains: int, dt_s: float = 0.002):
+        self.pour_out_grains, self.n_grains, self.dt_s = float(pour_out_grains), int(n_grains), dt_s
+        self.every = max(int(round(HUMAN_WATCH_EVERY_S / dt_s)), 1)
+        self.glances: list[tuple[float, int]] = []  # (time s, grains out) each look, over the flow window
+        self.rate = 1.0
+        self.end_held_s = 0.0
+
+    def look(self, time_s: float, grains_out, clock_s: float, pour_end_s: float) -> float | None:
+        """At episode time ``time_s`` (s), every HUMAN_WATCH_EVERY_S: ``grains_out()`` left the bottle;
+        the demonstration is at ``clock_s``, its planned pour ends at ``pour_end_s``. Returns the
+        clock's rate (+1 on, 0 held still, -1 back along the path) or None: tilt back now."""
+        if int(round(time_s / self.dt_s)) % self.every:
+            return self.rate
+        out = grains_out()
+        self.glances = [g for g in self.glances if g[0] >= time_s - HUMAN_FLOW_WINDOW_S - 1e-9] + [(time_s, out)]
+        t0, out0 = self.glances[0]
+        stream = max(out - out0, 0) / (time_s - t0) if time_s > t0 else 0.0  # grains per second
+        at_end = clock_s + 2 * self.every * self.dt_s >= pour_end_s
+        if out + stream * HUMAN_ANTICIPATION_S >= self.pour_out_grains or self.end_held_s >= HUMAN_END_HOLD_S:
+            return None
+        if stream >= HUMAN_STRONG_FLOW_SHARE * self.n_grains:
+            self.rate = -1.0
+        elif at_end or stream >= HUMAN_STEADY_FLOW_SHARE * self.n_grains:
+            self.rate = 0.0
+            self.end_held_s += self.every * self.dt_s if at_end else 0.0
+        else:
+            self.rate = 1.0
+        return self.rate
+
+
 def _ease_out(s):
     """0 -> 1, fastest at the start (a quick reaction): 1 - (1 - s)^2."""
     return 1.0 - (1.0 - s) ** 2

@@ -30,10 +30,6 @@ from .transforms import quat_z, quat_zy
 # --------------------------------------------------------------------------- physics
 # 2 ms steps (500 Hz, the controller's rate), implicitfast, pyramidal cones, CG (scene_xml)
 TIMESTEP_S = 0.002
-# the constraint solver's iteration cap: 50 up to DEFAULT_N_GRAINS grains, growing with the grains
-# above (a full bottle, 189: 158). With 50, a full bottle turned back left CG unconverged at its cap in
-# most steps and pushed grains through the bottle's wall (docs/gym_pour.md, "The amount asked")
-SOLVER_ITERATIONS = 50
 CONTACT_SOLREF = "0.004 1"  # time constant 2 steps, the stiffest MuJoCo integrates stably: grains stay out of walls
 CONTACT_SOLIMP = "0.9 0.95 0.001 0.5 2"
 
@@ -384,7 +380,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
               extra_worldbody: str = "", extra: str = "", cup_pos=(0.5, 0.0, 0.0), cup_yaw: float = 0.0,
               robot_defaults: str = "", offscreen=(640, 480), appearance: str = "default",
               cup_slide_armature_kg: float | None = None, bottle: BottleSpec | None = None,
-              cone: str = "pyramidal", impratio: float = 1.0) -> str:
+              cone: str = "pyramidal", impratio: float = 1.0, iterations: int = 50) -> str:
     """The full MJCF: physics options, defaults, table, floor, cup, bottle, grains, camera.
 
     The robot (if any) comes first in the worldbody so that its joints are dofs 0..6.
@@ -396,7 +392,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
     `cone`, `impratio`: MuJoCo's friction cone and impedance ratio (the full task's grasp:
     "elliptic", 10; GRASP_CONE, GRASP_IMPRATIO).
     `cup_slide_armature_kg`: a movable cup (cup_body_xml; it does not touch the table it is
-    driven along), None: the static cup.
+    driven along), None: the static cup. `iterations`: the solver's cap (sim.solver_iterations).
     """
     look = appearance_spec(appearance)
     printed = look.objects == "printed"
@@ -412,7 +408,7 @@ def scene_xml(cup: CupSpec, bottle_body: str, n_grains: int, camera_xml: str, ro
 <mujoco model="gym_pour">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{TIMESTEP_S}" integrator="implicitfast" cone="{cone}" impratio="{impratio:g}" solver="CG"
-          tolerance="1e-6" iterations="{solver_iterations(n_grains)}"/>
+          tolerance="1e-6" iterations="{iterations}"/>
   <size memory="64M"/>
   <visual><global offwidth="{offscreen[0]}" offheight="{offscreen[1]}"/><quality shadowsize="0" offsamples="0"/>
     <headlight ambient="{look.headlight[0]}" diffuse="{look.headlight[1]}" specular="{look.headlight[2]}"/></visual>
@@ -476,12 +472,6 @@ def _grain_lattice_layers(spec: BottleSpec, radius_m: float):
         r_here = float(spec.inner_radius_at(z)) - radius_m - 0.001
         yield z, [(x, y) for x, y in layer if math.hypot(x, y) <= r_here]
         layer_idx += 1
-
-
-def solver_iterations(n_grains: int) -> int:
-    """The solver's iteration cap for a scene with ``n_grains`` grains (SOLVER_ITERATIONS per
-    DEFAULT_N_GRAINS grains, never fewer than SOLVER_ITERATIONS)."""
-    return max(SOLVER_ITERATIONS, round(SOLVER_ITERATIONS * n_grains / DEFAULT_N_GRAINS))
 
 
 def grain_capacity(spec: BottleSpec, radius_m: float = GRAIN_RADIUS_M) -> int:

@@ -14,7 +14,18 @@ from .errors import PourEnvError
 from .perception import noisy_depth, object_points
 from .perturbations import CUP_SLIDE_ARMATURE_KG
 from .spaces import POINTS_HIGH_M, POINTS_LOW_M
-from .transforms import make_T
+from .transforms import make_T, mat_to_quat
+
+# the constraint solver's iteration cap: 50 up to DEFAULT_N_GRAINS grains, growing with the grains above
+# (a full bottle, 189: 158). With 50, a full bottle turned back left CG unconverged at its cap in most
+# steps and pushed grains through the bottle's wall (docs/gym_pour.md, "The amount asked")
+SOLVER_ITERATIONS = 50
+
+
+def solver_iterations(n_grains: int) -> int:
+    """The solver's iteration cap for a scene with ``n_grains`` grains (SOLVER_ITERATIONS per
+    DEFAULT_N_GRAINS grains, never fewer than SOLVER_ITERATIONS)."""
+    return max(SOLVER_ITERATIONS, round(SOLVER_ITERATIONS * n_grains / scene.DEFAULT_N_GRAINS))
 
 
 class Simulation:
@@ -43,7 +54,7 @@ class Simulation:
             xml = scene.scene_xml(cup, n_grains=n_grains, camera_xml=self.cameras.mjcf(),
                                   offscreen=self.cameras.offscreen(), appearance=appearance,
                                   cup_slide_armature_kg=CUP_SLIDE_ARMATURE_KG if movable_cup else None,
-                                  bottle=bottle, **driver.scene_parts(bottle))
+                                  bottle=bottle, iterations=solver_iterations(n_grains), **driver.scene_parts(bottle))
             self._models[key] = mujoco.MjModel.from_xml_string(xml, scene.scene_assets(cup, bottle, appearance))
         m = self.model = self._models[key]
         self.data = mujoco.MjData(m)
@@ -174,6 +185,14 @@ class Simulation:
             r = self._rgb_renderers[(h, w)] = mujoco.Renderer(self.model, h, w)
         r.update_scene(self.data, camera=cam.name)
         return r.render().copy()
+
+    def aim_camera(self, cam: Camera) -> None:
+        """Move the scene's camera named ``cam.name`` to ``cam``'s pose (MuJoCo looks along -z, y up)."""
+        i = self.model.camera(cam.name).id
+        R = cam.T_world_cam[:3, :3] @ np.diag([1.0, -1.0, -1.0])
+        self.model.cam_pos[i] = cam.position_m
+        self.model.cam_quat[i] = mat_to_quat(R)
+        self.cameras.replace(cam)
 
     def render_depth(self, cam: Camera) -> np.ndarray:
         """Depth float (H, W) metres along the optical axis from cam, at its own size."""

@@ -34,7 +34,8 @@ def observation_space(n_particles: int, image_size, pixels_cameras=(), privilege
     (a Dict per camera with pixels_cameras) and "agent_pos" (7 + n_joints,) float32; with
     privileged_state also "environment_state" (14,) float32 (:func:`environment_state`); with
     cup_depth_size (H, W) also "cup_depth" (H, W) float32 m (0: no reading) and "cup_depth_camera"
-    (25,) float32: that camera's K (3x3, pixels) and T_world_cam (4x4, OpenCV frame), row-major."""
+    (25,) float32: that camera's K (3x3, pixels) and T_world_cam (4x4, OpenCV frame), row-major,
+    and "pour_request" (3,) float32: the fill level, the share of the content asked, the grains."""
     n, (h, w) = n_particles, image_size
     pts = Box(np.tile(POINTS_LOW_M, (n, 1)), np.tile(POINTS_HIGH_M, (n, 1)), dtype=np.float32)
     q_hi = np.array([2 * math.pi] * n_joints, dtype=np.float32)
@@ -51,6 +52,7 @@ def observation_space(n_particles: int, image_size, pixels_cameras=(), privilege
     if cup_depth_size is not None:
         spaces["cup_depth"] = Box(0.0, np.inf, tuple(cup_depth_size), dtype=np.float32)
         spaces["cup_depth_camera"] = Box(-np.inf, np.inf, (25,), dtype=np.float32)
+        spaces["pour_request"] = Box(0.0, np.inf, (3,), dtype=np.float32)
     return Dict(spaces)
 
 

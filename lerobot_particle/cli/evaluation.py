@@ -52,7 +52,7 @@ def _grid_eval(args) -> int:
     cfg = GridEvalConfig(policy_path=args.policy_path, robot=args.robot, protocol=args.protocol,
                          configurations=args.configurations,
                          trials=args.trials, seed=args.seed, cup=args.cup, bottle=args.bottle, n_grains=args.grains,
-                         episode_length=args.episode_length, start_lift_m=args.start_lift,
+                         fill=args.fill, pour_amount=args.pour_amount, episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
                          policy_overrides=overrides, torch_threads=args.torch_threads, perturbations=perturbations,
                          position_jitter_m=args.position_jitter, stop_when_settled=not args.full_episodes,
@@ -136,6 +136,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cup", default="original", help="original | white | green | yellow")
     p.add_argument("--bottle", default="original", help="original | tall")
     p.add_argument("--grains", type=int, default=60)
+    p.add_argument("--fill", type=float, default=None, metavar="SHARE",
+                   help="the bottle's fill level, a share of its grain capacity (0.2..1; instead of --grains)")
+    p.add_argument("--pour-amount", type=float, default=1.0, metavar="SHARE",
+                   help="the share of the bottle's content asked for (0.1..1; default 1: all of it). Below 1 the env "
+                        "adds the camera above the cup; a closed-loop policy (replan_hz > 0) ends its pour at the amount")
     p.add_argument("--perception", choices=["tracker", "segmentation"], default=None,
                    help="how a closed loop (--policy.replan_hz > 0) re-reads the clouds: the pixel tracker on the "
                         "rendered RGB-D frames (default when the policy replans) or each frame's segmentation buffer")

@@ -37,6 +37,12 @@ class GridEvalConfig:
     cup: str = "original"
     bottle: str = "original"
     n_grains: int = 60
+    # the amount asked (gym_pour): the bottle's fill level (share of its capacity; None: n_grains grains)
+    # and the share of its content to pour; cup_depth: the camera above the cup, whose depth frames the
+    # closed loop watches the cup fill with (None: on when part of the content is asked)
+    fill: float | None = None
+    pour_amount: float = 1.0
+    cup_depth: bool | None = None
     episode_length: int | None = None  # None: the protocol's (EPISODE_STEPS lifted, FULL_EPISODE_STEPS full)
     start_lift_m: float = START_LIFT_M  # the lifted protocol's
     feasibility_filter: bool = True  # particle policy: plan with the arm's kinematics (feasibility_arm = robot)
@@ -57,6 +63,13 @@ class GridEvalConfig:
     # evaluation/tracked_observation.py) or "segmentation" (each frame's segmentation buffer);
     # None: the tracker when the policy replans (replan_hz > 0)
     perception: str | None = None
+
+
+def amount_env_kwargs(cfg: GridEvalConfig) -> dict:
+    """gym_pour's grains, fill level, amount and cup camera of a grid-eval config."""
+    depth = cfg.pour_amount < 1.0 if cfg.cup_depth is None else cfg.cup_depth
+    return {**({"n_grains": cfg.n_grains} if cfg.fill is None else {"fill": cfg.fill}),
+            **({} if cfg.pour_amount == 1.0 else {"pour_amount": cfg.pour_amount}), **({"cup_depth": True} if depth else {})}
 
 
 def env_id(robot: str, protocol: str = "lifted") -> str:
@@ -260,7 +273,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
         env_kwargs["image_size"] = TRACKER_IMAGE_HW
     spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device,
                    env_id=env_id(cfg.robot, cfg.protocol),
-                   env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains,
+                   env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, **amount_env_kwargs(cfg),
                                "max_episode_steps": steps, **({} if full else {"start_lift_m": cfg.start_lift_m}),
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
                                **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m})},
@@ -280,6 +293,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
             bar.close()
     meta = {**provenance(cfg.seed), "robot": cfg.robot, **policy_source(cfg.policy_path, output_dir), "trials_per_cell": cfg.trials,
             "cup": cfg.cup, "bottle": cfg.bottle, "n_grains": cfg.n_grains, "policy_overrides": overrides,
+            "fill": cfg.fill, "pour_amount": cfg.pour_amount,
             "protocol": cfg.protocol, "env_id": env_id(cfg.robot, cfg.protocol),
             "start_lift_m": 0.0 if full else cfg.start_lift_m, "appearance": cfg.appearance,
             "perturbations": cfg.perturbations,

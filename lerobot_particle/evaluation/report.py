@@ -9,6 +9,7 @@ in the table text.
 from __future__ import annotations
 
 import json
+import statistics
 from collections import Counter
 from pathlib import Path
 
@@ -42,6 +43,7 @@ def summarize(trials: list[dict]) -> dict:
         "placed_upright_ci95": list(wilson_interval(placed, success)),
         "task_success": task, "task_success_rate_all_trials": task / len(full),
         "task_success_all_trials_ci95": list(wilson_interval(task, len(full)))}
+    extra.update(amount_summary(trials))
     return {
         "trials": len(trials),
         "valid_trials": valid,
@@ -58,6 +60,21 @@ def summarize(trials: list[dict]) -> dict:
         "counts": {o: counts[o] for o in OUTCOMES + (HOLD_OUTCOMES if full else ()) + NOT_EXECUTED},
         **extra,
     }
+
+
+def amount_summary(trials: list[dict]) -> dict:
+    """The amount asked (gym_pour's info["amount"], issue 33) over all trials: how many met it
+    (within AMOUNT_TOLERANCE_SHARE of the content, under 10 % spilled; a trial not executed or
+    faulted meets nothing), with its Wilson interval, and the median absolute error in grains over
+    the graded trials. Empty without amount records."""
+    graded = [t["amount"] for t in trials if t.get("amount")]
+    if not graded:
+        return {}
+    met = sum(1 for t in trials if (t.get("amount") or {}).get("outcome") == "met" and t["outcome"] not in NOT_EXECUTED)
+    errors = [abs(a["error_grains"]) for a in graded if a.get("outcome") != "sim_fault"]
+    return {"amount_met": met, "amount_met_rate_all_trials": met / len(trials),
+            "amount_met_all_trials_ci95": list(wilson_interval(met, len(trials))),
+            "amount_median_abs_error_grains": float(statistics.median(errors)) if errors else float("nan")}
 
 
 def per_configuration(trials: list[dict]) -> dict[str, dict]:

@@ -213,8 +213,12 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         "candidates_tried": None if feasibility is None else feasibility.tried,
         "spin_deg": None if feasibility is None else feasibility.spin_deg,
         "lift_m": None if feasibility is None else feasibility.lift_m,  # the path raised over the cup (feasibility_lifts_m)
-        # closed loop: control steps the plan waited for its corrections (per scene; one here)
-        **({"servo_waited_steps": servos[0].waited} if servos else {}),
+        # closed loop: control steps the plan waited for its corrections (per scene; one here), held its tilt
+        # for the stream and the frame it ended the pour at (the amount asked: policy/amount.py)
+        **({"servo_waited_steps": servos[0].waited, "servo_held_steps": servos[0].held,
+            "pour_ended_at": servos[0].pour_ended_at} if servos else {}),
+        # the amount asked, graded (gym_pour's info["amount"]) and the bottle's fill level
+        **({"amount": info["amount"], "fill": info.get("fill")} if "amount" in info else {}),
         "episode_s": time.perf_counter() - t0,
         **({"placement": placement} if placement is not None else {}),
         # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned

@@ -5,13 +5,13 @@ Beyond the thesis (its 6.2 names the amount poured as what its model ignores). A
 the cup raise the surface the camera sees inside the rim. The estimate is the volume under that
 surface, above the empty cup's floor, times a packing fraction, over one grain's volume:
 
-    n ≈ φ · A · mean(h) / v_grain,
+    n ≈ x (φ − k x),   x = V / v_grain,   V = Σ_rings A_ring · mean(h over the ring's pixels),
 
-with ``h`` the height above the floor of each depth point seen inside the rim (points hidden by
-the bottle above the rim do not count: the mean is over what is seen), ``A`` the floor's area
-and ``φ`` the share of the volume under the surface that grains fill (measured:
-``benchmarks/bench_cup_content.py``). The cup's opening (:func:`cup_opening`) comes from the cup's
-cloud, and its floor from the first frame, before anything is poured. Pure numpy.
+with ``h`` the height above the floor of each floor pixel's depth point now (the pixels that saw
+the empty floor, :func:`cup_floor`; those hidden by the bottle above the rim do not count), φ
+grains per grain volume under the surface of a thin layer and k its fall as the pile grows
+(both measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``). The rim comes from the cup's cloud, the floor from the
+first frame, before anything is poured. Pure numpy.
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from .rigid import vertical_axis_xy
 #: the empty cup's floor: the points of the first frame inside the rim at most this above their 5 %
 #: quantile of heights (wide beside the depth noise, so that the pixels are not chosen by their noise)
 FLOOR_BAND_M = 0.012
+#: the rings the floor's heights are averaged over (fill_volume)
+FILL_RING_WIDTH_M = 0.01
 #: points within this of the rim's height or above it are the rim, the bottle's neck dipped into
 #: the cup or the stream, not the grains' surface
 BELOW_RIM_M = 0.03
@@ -74,32 +76,51 @@ def cup_floor(cup_points, empty_depth_points, rim_quantile: float = 0.98, min_pi
                     rim_z_m=rim_z, centre_xy_m=centre)
 
 
-def fill_volume(depth_points, floor: CupFloor, min_pixels: int = 10) -> tuple[float, int]:
+def fill_volume(depth_points, floor: CupFloor, ring_width_m: float = FILL_RING_WIDTH_M, min_pixels: int = 10) -> tuple[float, int]:
     """The volume (m³) under the surface the floor's pixels see now (depth points (H*W, 3), one
-    per pixel of the same camera), above the floor: their mean height times the floor's area;
-    and how many pixels that mean is over. Pixels that read nothing or see something near the
-    rim or above it (the bottle, the stream) do not count; NaN with fewer than ``min_pixels``
-    left (the cup is hidden). Heights are not clipped at the floor: the depth noise averages out."""
+    per pixel of the same camera), above the floor, and how many pixels it is over.
+
+    The floor is cut into rings ``ring_width_m`` wide about the axis; each ring's volume is its
+    area times the mean height of its pixels. The camera's view past the rim hides a strip of the
+    floor along the near wall, where the first grains gather; the ring's other sides stand for it.
+    A ring with no pixel left takes its inner neighbour's height. Pixels that read nothing or see
+    something near the rim or above it (the bottle, the stream) do not count; NaN with fewer than
+    ``min_pixels`` left (the cup is hidden). Heights are not clipped at the floor: the depth noise
+    averages out."""
     pts = _pixel_points(depth_points, "depth_points")
     if len(pts) != len(floor.pixels):
         raise GeometryError(f"depth_points: {len(pts)} pixels, the floor was seen with {len(floor.pixels)}; "
                             f"use the same camera")
-    z = pts[floor.pixels, 2]
-    z = z[np.isfinite(z) & (z < floor.rim_z_m - BELOW_RIM_M)]
-    if len(z) < min_pixels:
-        return float("nan"), len(z)
-    return float((z - floor.floor_z_m).mean() * floor.area_m2), len(z)
+    p = pts[floor.pixels]
+    p = p[np.isfinite(p).all(axis=1) & (p[:, 2] < floor.rim_z_m - BELOW_RIM_M)]
+    if len(p) < min_pixels:
+        return float("nan"), len(p)
+    r_max = math.sqrt(floor.area_m2 / math.pi)
+    edges = np.linspace(0.0, r_max, max(1, int(math.ceil(r_max / ring_width_m))) + 1)
+    r = np.hypot(p[:, 0] - floor.centre_xy_m[0], p[:, 1] - floor.centre_xy_m[1])
+    ring = np.clip(np.searchsorted(edges, r, side="right") - 1, 0, len(edges) - 2)
+    h = p[:, 2] - floor.floor_z_m
+    volume, last = 0.0, float(h.mean())
+    for i in range(len(edges) - 1):
+        here = h[ring == i]
+        last = float(here.mean()) if len(here) else last
+        volume += math.pi * (edges[i + 1] ** 2 - edges[i] ** 2) * last
+    return volume, len(p)
 
 
-def grains_from_volume(volume_m3: float, grain_radius_m: float, packing: float) -> float:
-    """Grains that fill ``volume_m3`` at the packing fraction ``packing`` (0..1.5]: grains per
-    grain volume under the surface seen, measured (it is above 1 where grains against the wall
-    lie outside the floor's pixels)."""
+def grains_from_volume(volume_m3: float, grain_radius_m: float, packing: float, packing_slope: float = 0.0) -> float:
+    """Grains under a seen surface enclosing ``volume_m3``: with x = V / v_grain grain volumes,
+    n = x (φ − k x), φ = ``packing`` (grains per grain volume of a thin layer, in (0, 1.5]: above 1
+    where grains lie outside the floor's pixels) falling by k = ``packing_slope`` per grain volume
+    (a deeper pile's surface hides more gaps). Both are measured (``benchmarks/bench_cup_content.py``)."""
     if not (math.isfinite(grain_radius_m) and grain_radius_m > 0):
         raise GeometryError(f"grain_radius_m: expected a positive radius in metres, got {grain_radius_m!r}")
     if not (math.isfinite(packing) and 0 < packing <= 1.5):
         raise GeometryError(f"packing: expected a fraction in (0, 1.5], got {packing!r}")
-    return volume_m3 * packing / (4.0 / 3.0 * math.pi * grain_radius_m ** 3)
+    if not (math.isfinite(packing_slope) and packing_slope >= 0):
+        raise GeometryError(f"packing_slope: expected a number >= 0 (per grain volume), got {packing_slope!r}")
+    x = volume_m3 / (4.0 / 3.0 * math.pi * grain_radius_m ** 3)
+    return x * (packing - packing_slope * x)
 
 
 def _pixel_points(points, name: str) -> np.ndarray:

@@ -145,8 +145,13 @@ class PlanServo:
         self.slip_applied = np.eye(4)
         self._slips: list[np.ndarray] = []
         self.waited = 0  # control steps the plan waited for a correction
-        self.holding = False  # the plan keeps its frame (the amount's watch: the stream is steady)
-        self.held = 0  # control steps the plan held for the stream
+        # the amount's watch (policy/amount.py): hold the plan's frame (the stream is steady), go back along
+        # the plan (it is strong), or advance one frame every ``pace`` control steps (a slow tilt)
+        self.holding = False
+        self.backing = False
+        self.pace = 1
+        self._paced = 0
+        self.held = 0  # control steps the plan held or went back for the stream
         self.pour_ended_at: int | None = None  # the plan's frame at which end_pour turned the bottle back
 
     @property
@@ -187,12 +192,17 @@ class PlanServo:
         elif len(self._slips) == cfg.slip_window:
             self.slip_target = np.eye(4)
 
-    def end_pour(self, opening0, axis0, cut_rad: float, cut_steps: int, back_to_rad: float, back_steps: int) -> None:
-        """End the pour now: the rest of the plan becomes a turn back about the bottle's opening,
-        first ``cut_rad`` within ``cut_steps`` control steps (fastest at the start: it cuts the
-        stream), then slowly to ``back_to_rad`` from upright within ``back_steps``; the plan then
-        holds there. ``opening0`` (3,) and ``axis0`` (3,) are the bottle's opening and axis (up
-        the bottle) in the plan's first frame, world frame."""
+    def frame(self) -> np.ndarray:
+        """The plan's displacement (4, 4) at the frame being executed (before the corrections)."""
+        return self._D[self.step]
+
+    def end_pour(self, opening0, axis0, base0, cut_rad: float, cut_steps: int, back_to_rad: float, back_steps: int) -> None:
+        """End the pour now: the rest of the plan becomes a turn back, first about the bottle's
+        opening by ``cut_rad`` within ``cut_steps`` control steps (fastest at the start: it cuts
+        the stream while the opening stays over the cup), then about its base, slowly, to
+        ``back_to_rad`` from upright within ``back_steps`` (the opening rises: turned about the
+        opening, the base would go down into the table); the plan then holds there. ``opening0``,
+        ``axis0`` (up the bottle) and ``base0`` (3,) are the bottle's in the plan's first frame, world frame."""
         D = self._D[self.step]
         opening = D[:3, :3] @ np.asarray(opening0, dtype=np.float64) + D[:3, 3]
         axis = D[:3, :3] @ np.asarray(axis0, dtype=np.float64)
@@ -200,7 +210,8 @@ class PlanServo:
         up = np.array([0.0, 0.0, 1.0])
         tilt = math.acos(float(np.clip(axis @ up, -1.0, 1.0)))
         turn = np.cross(axis, up)
-        self.holding = False
+        self.holding = self.backing = False
+        self.pace = 1
         self.pour_ended_at = self.step
         if tilt <= back_to_rad or np.linalg.norm(turn) < 1e-9:
             self._D = self._D[:self.step + 1]
@@ -209,14 +220,17 @@ class PlanServo:
         cut = min(cut_rad, tilt - back_to_rad)
         s1 = np.arange(1, cut_steps + 1) / cut_steps
         s2 = np.arange(1, back_steps + 1) / back_steps
-        angles = np.concatenate([cut * (1.0 - (1.0 - s1) ** 2), cut + (tilt - back_to_rad - cut) * min_jerk(s2)])
-        frames = []
-        for a in angles:
+
+        def about(point, angle):
             T = np.eye(4)
-            T[:3, :3] = g.axis_angle_matrix(turn, float(a))
-            T[:3, 3] = opening - T[:3, :3] @ opening
-            frames.append(T @ D)
-        self._D = np.concatenate([self._D[:self.step + 1], np.stack(frames)])
+            T[:3, :3] = g.axis_angle_matrix(turn, float(angle))
+            T[:3, 3] = point - T[:3, :3] @ point
+            return T
+        cut_frames = [about(opening, a) @ D for a in cut * (1.0 - (1.0 - s1) ** 2)]
+        C = cut_frames[-1]
+        base_cut = C[:3, :3] @ np.asarray(base0, dtype=np.float64) + C[:3, 3]
+        back_frames = [about(base_cut, a) @ C for a in (tilt - back_to_rad - cut) * min_jerk(s2)]
+        self._D = np.concatenate([self._D[:self.step + 1], np.stack(cut_frames + back_frames)])
 
     def next_action(self) -> np.ndarray:
         """The next control step's action (7,) float32: the plan's next frame with the
@@ -229,9 +243,15 @@ class PlanServo:
         waiting = any(m > cfg.wait_above_m or d > cfg.wait_above_deg for m, d in gaps)
         if waiting:
             self.waited += 1
+        elif self.backing and self.pour_ended_at is None:
+            self.held += 1
+            self.step = max(self.step - 1, 0)
         elif self.holding:
             self.held += 1
         else:
-            self.step = min(self.step + 1, len(self._D) - 1)
+            self._paced += 1
+            if self._paced >= self.pace:
+                self._paced = 0
+                self.step = min(self.step + 1, len(self._D) - 1)
         A = self.cup_applied @ self._D[self.step] @ self.slip_applied @ self._start
         return np.concatenate([A[:3, 3], matrix_to_quaternion_wxyz(A[:3, :3])]).astype(np.float32)

@@ -42,25 +42,38 @@ SHARE_RANGE = (0.1, 1.0)
 class AmountLoopConfig:
     """The closed loop on the amount (module docstring); the policy config inherits these fields.
 
-    amount_packing: grains per grain volume under the surface the camera sees (measured on
-        gym_pour's human pours: ``benchmarks/bench_cup_content.py``).
+    amount_packing / amount_packing_slope: grains per grain volume under the surface the camera
+        sees, and its fall per grain volume as the pile grows (:func:`~lerobot_particle.geometry.
+        grains_from_volume`; measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``).
     amount_grain_radius_m: the grains' radius (m); gym_pour's chickpeas: 5 mm.
     amount_anticipation_s: the pour ends when the grains seen plus the stream times this reach
         the request (the grains in flight and in the neck still come while the bottle turns back).
     amount_steady_flow_share: the plan holds its tilt while the stream is at least this share of
-        the content per second.
+        the content per second (and until it thins to a third of that); above
+        ``amount_strong_flow_share`` it goes back along the plan (the tilt eases) until it is not.
+    amount_slow_above_deg / amount_slow_pace: beyond this tilt the plan advances one frame every
+        ``amount_slow_pace`` control steps: near the tilt at which the grains start to flow, a
+        person asked for part of the content tilts slowly.
     amount_flow_window_s: the stream is judged over this long (s).
-    amount_cut_deg / amount_cut_s: the first, quick turn back about the opening.
-    amount_back_deg / amount_back_s: then a slow one, to this tilt from upright.
+    amount_cut_deg / amount_cut_s: the first, quick turn back about the opening (quicker, and the
+        arm falls behind it: gym_pour flags the Franka's tracking at 60 deg in 0.3 s).
+    amount_back_deg / amount_back_s: then a slow one about the base, to this tilt from upright.
+
+    The defaults were chosen on four configurations at fill 0.5 and 1.0 (docs/policy.md, "The
+    amount asked"), not on the benchmark's twelve.
     """
 
-    amount_packing: float = 0.75
+    amount_packing: float = 0.77
+    amount_packing_slope: float = 4.7e-4
     amount_grain_radius_m: float = 0.005
-    amount_anticipation_s: float = 0.3
+    amount_anticipation_s: float = 0.25
     amount_steady_flow_share: float = 0.3
+    amount_strong_flow_share: float = 1.0
+    amount_slow_above_deg: float = 30.0
+    amount_slow_pace: int = 5
     amount_flow_window_s: float = 0.3
-    amount_cut_deg: float = 60.0
-    amount_cut_s: float = 0.3
+    amount_cut_deg: float = 40.0
+    amount_cut_s: float = 0.4
     amount_back_deg: float = 20.0
     amount_back_s: float = 2.0
 
@@ -70,10 +83,14 @@ class AmountLoopConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
-        for name in ("amount_anticipation_s", "amount_steady_flow_share"):
+        for name in ("amount_anticipation_s", "amount_steady_flow_share", "amount_strong_flow_share", "amount_packing_slope",
+                     "amount_slow_above_deg"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")
+        if not (isinstance(self.amount_slow_pace, int) and self.amount_slow_pace >= 1):
+            raise ParticlePolicyError(f"amount_slow_pace: expected a whole number of control steps >= 1, got "
+                                      f"{self.amount_slow_pace!r}")
         if not 0 < self.amount_cut_deg <= 180 or not 0 <= self.amount_back_deg < 90:
             raise ParticlePolicyError(f"amount_cut_deg: expected (0, 180], amount_back_deg [0, 90); got "
                                       f"{self.amount_cut_deg!r}, {self.amount_back_deg!r}")
@@ -135,7 +152,8 @@ def depth_points(depth_m: np.ndarray, camera: np.ndarray) -> np.ndarray:
 
 class CupWatch:
     """One scene's watch on the cup (module docstring): ``observe`` a depth frame every tick and
-    read ``verdict``: "pour" (go on), "hold" (keep the tilt: the stream is steady) or "stop"."""
+    read ``verdict``: "pour" (go on), "hold" (keep the tilt: the stream is steady), "back" (ease the
+    tilt: the stream is strong) or "stop"."""
 
     def __init__(self, request: PourRequest, cup_cloud0, depth_points0, config: AmountLoopConfig):
         self.request = request
@@ -156,15 +174,17 @@ class CupWatch:
         volume, _ = g.fill_volume(depth_points, self.floor)
         if not math.isfinite(volume):  # the cup is hidden: keep the last verdict
             return self.verdict
-        n = g.grains_from_volume(volume, cfg.amount_grain_radius_m, cfg.amount_packing)
+        n = g.grains_from_volume(volume, cfg.amount_grain_radius_m, cfg.amount_packing, cfg.amount_packing_slope)
         self.history.append((float(time_s), n))
-        past = [(t, x) for t, x in self.history if t >= time_s - cfg.amount_flow_window_s - 1e-9]
-        t0, n0 = past[0]
+        before = [(t, x) for t, x in self.history if t <= time_s - cfg.amount_flow_window_s + 1e-9]
+        t0, n0 = before[-1] if before else self.history[0]  # the stream over the last window (or since the first look)
         rate = max(n - n0, 0.0) / (time_s - t0) if time_s > t0 else 0.0  # grains per second
         if n + rate * cfg.amount_anticipation_s >= self.request.grains:
             self.verdict = "stop"
-        elif rate >= cfg.amount_steady_flow_share * self.request.content_grains:
-            self.verdict = "hold"
+        elif rate >= cfg.amount_strong_flow_share * self.request.content_grains:
+            self.verdict = "back"
+        elif rate >= cfg.amount_steady_flow_share * self.request.content_grains * (0.3 if self.verdict == "hold" else 1.0):
+            self.verdict = "hold"  # and it holds on until the stream has thinned to a third of that
         else:
             self.verdict = "pour"
         return self.verdict

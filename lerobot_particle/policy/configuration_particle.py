@@ -210,11 +210,10 @@ class ParticleDiffusionConfig(PreTrainedConfig, PlannerConfig, AmountLoopConfig)
     # the demonstrations' pour starts in the air after the pick, a robot's pour may start on
     # the table. Off by default: with the bottle starting in the hand the pour alone does better.
     plan_chains: dict = field(default_factory=dict)
-    # What the policy executes. "lifted" (the thesis' protocol, 5.2): the bottle starts in the hand
-    # and the actions (7,) move it (gym_pour's Pour*-v0). "full": grasp the bottle where it stands
-    # (planning/grasp.py), close, plan pick, pour and place from the observation after closing and
-    # execute them through the hand's measured pose, set it down, release, back out; the actions
-    # (8,) are the TCP's world pose and the gripper command (gym_pour's Pour*Full-v0).
+    # What the policy executes. "lifted" (the thesis' protocol, 5.2): the bottle starts in the hand and the
+    # actions (7,) move it (gym_pour's Pour*-v0). "full": grasp the bottle where it stands (planning/grasp.py),
+    # close, plan pick, pour and place from the observation after closing and execute them through the hand's
+    # measured pose, set it down, release, back out; the actions (8,): TCP pose, gripper (Pour*Full-v0).
     # Default "lifted"; an env whose action is the full task's (8,) switches it to "full" (validate_features).
     protocol: str = "lifted"
     # the full task's approach: "side" (from the side away from the cup) or "behind" (from the

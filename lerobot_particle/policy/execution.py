@@ -16,8 +16,8 @@ import torch
 from lerobot.utils.constants import OBS_STATE
 from torch import Tensor
 
-from ..planning import ArmState, PlannerConfig, PlanResult, load_arm
 from .. import geometry as g
+from ..planning import ArmState, PlannerConfig, PlanResult, load_arm
 from ..planning.closed_loop import PlanServo, ServoConfig
 from .amount import CAMERA_KEY, DEPTH_KEY, REQUEST_KEY, CupWatch, depth_points, pour_requests
 from .configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, ParticleDiffusionConfig
@@ -94,6 +94,14 @@ def tool_poses(batch, batch_size: int) -> list[np.ndarray | None]:
         return [None] * batch_size
     return [ArmState.from_observation_state(s[:14]).T_base_tool
             if np.all(np.isfinite(s[:7])) and np.linalg.norm(s[3:7]) > 0.5 else None for s in state]
+
+
+def bottle_frame(points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An upright bottle's opening, axis (up) and base (3,) each, from its cloud (N, 3), world frame, m:
+    the base is the cloud's lowest point along the axis, on the axis."""
+    opening, axis = g.opening_point(points), g.round_object_axis(points)[1]
+    depth = float(np.min((np.asarray(points, dtype=np.float64) - opening) @ axis))
+    return opening, axis, opening + depth * axis
 
 
 class PlanExecution:
@@ -193,7 +201,7 @@ class PlanExecution:
         if self._first_depth is None:
             raise ParticlePolicyError(f"asked for part of the content ({REQUEST_KEY}), the closed loop watches the cup "
                                       f"through {DEPTH_KEY}; the observation has none (gym_pour: cup_depth=True)")
-        self._bottle_frames = [(g.opening_point(b), g.round_object_axis(b)[1]) for b in moving]
+        self._bottle_frames = [bottle_frame(b) for b in moving]
         return [None if r.share >= 1.0 else CupWatch(r, cup, first, self.config)
                 for r, cup, first in zip(requests, target, self._first_depth)]
 
@@ -207,11 +215,12 @@ class PlanExecution:
             if watch is None or servo.pour_ended_at is not None:
                 continue
             verdict = watch.observe(frames[b], time_s)
-            servo.holding = verdict == "hold"
+            servo.holding, servo.backing = verdict == "hold", verdict == "back"
+            axis = servo.frame()[:3, :3] @ self._bottle_frames[b][1]
+            servo.pace = cfg.amount_slow_pace if axis[2] < np.cos(np.radians(cfg.amount_slow_above_deg)) else 1
             if verdict == "stop":
-                opening, axis = self._bottle_frames[b]
                 steps = lambda s: max(1, round(s * cfg.control_hz))  # noqa: E731
-                servo.end_pour(opening, axis, np.radians(cfg.amount_cut_deg), steps(cfg.amount_cut_s),
+                servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), steps(cfg.amount_cut_s),
                                np.radians(cfg.amount_back_deg), steps(cfg.amount_back_s))
 
     def _start_servos(self, batch) -> list[PlanServo]:

@@ -59,11 +59,17 @@ def test_the_env_refuses_both_a_fill_and_a_count():
 
 
 def test_a_full_pour_plans_the_demonstration_it_always_did():
-    """pour_amount 1 (the default): the same draws, the same poses, nothing stopped."""
+    """pour_amount 1 (the default): the poses the demonstrator planned before the amount existed
+    (known answers: every 1000th sample at 55bb4d1), nothing stopped."""
     args = ([0.32, 0.2, 0.0], [0.52, -0.2, 0.0], scene.bottle_spec("original"), scene.cup_spec("original"))
     a = plan_human_demo(*args, np.random.default_rng(3))
-    b = plan_human_demo(*args, np.random.default_rng(3))
-    np.testing.assert_array_equal(a.positions_m, b.positions_m)
+    assert len(a.positions_m) == 3628
+    np.testing.assert_allclose(a.positions_m[::1000], [[0.32, 0.2, 0.0], [0.429786, -0.046268, 0.031104],
+                                                       [0.461949, -0.079809, 0.293114], [0.340297, 0.148922, 0.060862]],
+                               atol=2e-6)
+    np.testing.assert_allclose(a.quats_wxyz[::1000], [[1.0, 0.0, 0.0, 0.0], [0.998954, 0.032776, 0.017495, -0.026639],
+                                                      [0.317764, 0.824389, 0.46811, -0.016787],
+                                                      [0.999905, 0.010768, 0.005474, -0.006684]], atol=2e-6)
     assert a.stopped_at_s is None and a.can_stop_pouring(a.pour_window_s[0])
     assert not a.can_stop_pouring(a.pour_window_s[1])  # the hold is over: the human tilts back anyway
 
@@ -76,10 +82,13 @@ def test_a_stopped_pour_keeps_the_path_so_far_and_tilts_back_about_the_opening()
     i = int(round(t / demo.dt_s))
     np.testing.assert_array_equal(stopped.positions_m[:i + 1], demo.positions_m[:i + 1])
     assert stopped.phase_times_s["pour"][1] == pytest.approx(t) and stopped.stopped_at_s == pytest.approx(t)
-    # the first STOP_TILT_BACK_S turn about the opening: it stays where it was, then the place follows
-    from gym_pour.human import STOP_TILT_BACK_S
+    # the quick cut and the slow turn back are about the opening: it stays where it was, then the place follows
+    from gym_pour.human import STOP_CUT_RAD, STOP_CUT_S, STOP_TILT_BACK_S, STOP_TILT_RAD
 
-    j = i + int(STOP_TILT_BACK_S / demo.dt_s) - 1
+    k = i + int(STOP_CUT_S / demo.dt_s)
+    assert stopped.tilt_rad[k] == pytest.approx(demo.tilt_rad[i] - STOP_CUT_RAD, abs=0.02)
+    j = i + int((STOP_CUT_S + STOP_TILT_BACK_S) / demo.dt_s) - 1
+    assert stopped.tilt_rad[j] == pytest.approx(STOP_TILT_RAD, abs=0.02)
     top = np.array([0.0, 0.0, scene.bottle_spec("original").height_m])
 
     def opening(d, k):
@@ -108,3 +117,37 @@ def test_the_human_asked_for_half_pours_part_of_the_bottle():
     assert env.unwrapped._driver.demo.stopped_at_s is not None
     assert a["requested_grains"] == pytest.approx(19.0) and 0 < a["in_cup"] < 38
     assert set(a) == {"requested_share", "requested_grains", "in_cup", "error_grains", "error_share", "outcome"}
+
+
+def test_the_solver_iterations_grow_with_the_grains_above_the_default_count():
+    from gym_pour.sim import SOLVER_ITERATIONS, solver_iterations
+
+    assert solver_iterations(10) == solver_iterations(scene.DEFAULT_N_GRAINS) == SOLVER_ITERATIONS == 50
+    assert solver_iterations(189) == 158
+    env = gym.make("gym_pour/PourHuman-v0", fill=1.0, image_size=(24, 32))
+    env.reset(seed=0)
+    assert env.unwrapped._sim.model.opt.iterations == 158
+    env.close()
+
+
+def test_the_cup_depth_camera_looks_down_into_the_cup():
+    """cup_depth=True: the depth frames of the camera above the cup, its calibration and the request."""
+    env = gym.make("gym_pour/PourHuman-v0", fill=0.5, pour_amount=0.25, cup_depth=True, image_size=(24, 32))
+    obs, info = env.reset(seed=0, options={"configuration": "A1->C1"})
+    assert env.observation_space.contains(obs)
+    depth, cam = obs["cup_depth"], obs["cup_depth_camera"]
+    assert depth.shape == (120, 160) and depth.dtype == np.float32 and cam.shape == (25,)
+    T = cam[9:].reshape(4, 4)
+    from gym_pour.cameras import CUP_CAMERA_BACK_M, CUP_CAMERA_HEIGHT_M
+
+    cup, bottle = np.array(info["placement"]["cup_xy_m"]), np.array(info["placement"]["bottle_xy_m"])
+    away = (cup - bottle) / np.linalg.norm(cup - bottle)
+    np.testing.assert_allclose(T[:2, 3], cup + CUP_CAMERA_BACK_M * away, atol=1e-5)  # behind the cup, away from the bottle
+    assert T[2, 3] == pytest.approx(CUP_CAMERA_HEIGHT_M)
+    to_cup = np.array([*cup, 0.02]) - T[:3, 3]
+    np.testing.assert_allclose(T[:3, 2], to_cup / np.linalg.norm(to_cup), atol=1e-5)  # the optical axis into the cup
+    # the centre pixel sees the cup's floor
+    floor = np.array([*cup, scene.cup_spec("original").wall_m])
+    assert depth[60, 80] == pytest.approx(float((floor - T[:3, 3]) @ T[:3, 2]), abs=0.01)
+    np.testing.assert_allclose(obs["pour_request"], [info["fill"], 0.25, 94], rtol=1e-6)
+    env.close()

@@ -39,3 +39,18 @@ def test_plan_at_first_tick_holds_then_plans_from_a_fresh_frame(eval_checkpoint,
     trial = report["trials"][0]
     assert trial["planner_feasible"] is not None  # the plan made at the first tick is the one recorded
     assert isinstance(trial["servo_waited_steps"], int)
+
+
+def test_grid_eval_asked_for_part_of_the_content_watches_the_cup(eval_checkpoint, tmp_path):
+    """--fill / --pour-amount: the env adds the camera above the cup; the closed loop watches it and the
+    report grades the amount of every trial."""
+    cfg = GridEvalConfig(policy_path=str(eval_checkpoint), policy_overrides={"replan_hz": 10.0}, protocol="lifted",
+                         configurations=["A1->C1"], trials=1, fill=0.25, pour_amount=0.5, episode_length=20)
+    report = grid_eval(cfg, tmp_path, progress=False)
+    assert report["meta"]["fill"] == 0.25 and report["meta"]["pour_amount"] == 0.5
+    trial = report["trials"][0]
+    assert trial["amount"]["requested_grains"] == 0.5 * 47 and trial["fill"] == 47 / 189
+    assert isinstance(trial["servo_held_steps"], int)
+    assert trial["pour_ended_at"] is None or isinstance(trial["pour_ended_at"], int)
+    summary = report["summary"]
+    assert summary["amount_met"] in (0, 1) and summary["amount_met_all_trials_ci95"][0] >= 0.0

@@ -176,3 +176,50 @@ def test_servo_action_format():
     assert a.shape == (7,) and a.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(a[3:]), 1.0, atol=1e-6)
     np.testing.assert_allclose(a[3:], matrix_to_quaternion_wxyz(np.eye(3)), atol=1e-6)
+
+
+def _tilting_plan(K=30, tilt_deg=120.0, opening=(0.5, 0.1, 0.15)):
+    """Relative actions (K, 7): the bottle turns about its opening about world x to ``tilt_deg``."""
+    o = np.asarray(opening)
+    out = np.zeros((K, 7), dtype=np.float32)
+    for k, a in enumerate(np.radians(np.linspace(0.0, tilt_deg, K))):
+        R = g.axis_angle_matrix([1.0, 0.0, 0.0], float(a))
+        out[k, :3] = o - R @ o
+        out[k, 3:] = matrix_to_quaternion_wxyz(R)
+    return out
+
+
+def test_holding_keeps_the_plans_frame_and_ending_the_pour_turns_back_about_opening_then_base():
+    rng = np.random.default_rng(0)
+    opening, base = np.array([0.5, 0.1, 0.15]), np.array([0.5, 0.1, -0.05])
+    plan = _tilting_plan(opening=opening)
+    servo = PlanServo(plan, _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), np.eye(4))
+    for _ in range(20):
+        servo.next_action()
+    servo.holding = True
+    held = [servo.next_action() for _ in range(3)]
+    np.testing.assert_allclose(held[0], held[-1], atol=1e-7)
+    assert servo.held == 3 and servo.step == 20
+    servo.holding = False
+    servo.pace = 2  # one plan frame every second step
+    paced = [servo.next_action() for _ in range(4)]
+    assert servo.step == 22 and np.allclose(paced[0], held[-1]) and np.allclose(paced[1], paced[2])
+    servo.backing = True  # a strong stream: back along the plan
+    servo.next_action()
+    assert servo.step == 21
+    D = _matrix(servo.next_action())
+    tilt_at_stop = math.degrees(g.rotation_angle(D[:3, :3]))
+    servo.end_pour(opening, [0.0, 0.0, 1.0], base, math.radians(60), 3, math.radians(20), 10)
+    assert not servo.holding and not servo.backing and servo.pour_ended_at == servo.step
+    rest = [_matrix(servo.next_action()) for _ in range(20)]
+    tilts = [math.degrees(g.rotation_angle(A[:3, :3])) for A in rest]
+    assert tilts[2] == pytest.approx(tilt_at_stop - 60, abs=1e-4)  # the quick cut, then the slow turn
+    assert tilts[12] == pytest.approx(20.0, abs=1e-4) and tilts[-1] == pytest.approx(20.0, abs=1e-4)
+    assert np.all(np.diff(tilts[:13]) < 0)
+    for A in rest[:3]:  # the cut turns about the opening: it stays over the cup
+        np.testing.assert_allclose(A[:3, :3] @ opening + A[:3, 3], D[:3, :3] @ opening + D[:3, 3], atol=1e-9)
+    base_after_cut = rest[2][:3, :3] @ base + rest[2][:3, 3]
+    for A in rest[3:]:  # then about the base: it stays where the cut left it, and the opening rises
+        np.testing.assert_allclose(A[:3, :3] @ base + A[:3, 3], base_after_cut, atol=1e-9)
+    assert (rest[-1][:3, :3] @ opening + rest[-1][:3, 3])[2] > (rest[2][:3, :3] @ opening + rest[2][:3, 3])[2]
+    assert servo.finished

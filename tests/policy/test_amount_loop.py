@@ -1,0 +1,77 @@
+"""The closed loop on the amount asked (policy/amount.py): the request, its range, and the watch's
+verdicts on depth frames with known contents."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from lerobot_particle.policy.amount import REQUEST_KEY, AmountLoopConfig, CupWatch, PourRequest, pour_requests
+from lerobot_particle.policy.errors import ParticlePolicyError
+
+FLOOR_Z, RIM_Z, R_IN, R_OUT = 0.006, 0.09, 0.05, 0.056
+
+
+def _cup_cloud(n=64):
+    a = np.linspace(-np.pi / 2, np.pi / 2, n // 4)
+    return np.array([[R_OUT * np.cos(t), R_OUT * np.sin(t), h] for t in a for h in np.linspace(0.0, RIM_Z, 4)])
+
+
+def _frame(layer_m=0.0, side=0.12, step=0.002):
+    g = np.arange(-side / 2, side / 2, step)
+    x, y = np.meshgrid(g, g)
+    r = np.hypot(x, y)
+    z = np.where(r < R_IN, FLOOR_Z + layer_m, np.where(r < R_OUT, RIM_Z, 0.0))
+    return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+
+
+def _layer_for(grains, config):
+    """The layer height (m) whose volume the watch reads as ``grains``."""
+    area = math.pi * (R_IN - 0.001) ** 2  # about the floor the watch finds
+    return grains / config.amount_packing * (4 / 3 * math.pi * config.amount_grain_radius_m ** 3) / area
+
+
+def test_requests_are_read_and_checked():
+    batch = {REQUEST_KEY: torch.tensor([[0.5, 0.25, 94.0], [1.0, 1.0, 189.0]])}
+    a, b = pour_requests(batch, 2)
+    assert a == PourRequest(0.5, 0.25, 94.0) and a.grains == pytest.approx(23.5) and b.share == 1.0
+    assert pour_requests({}, 2) is None
+    for row, match in (([0.05, 0.5, 9.0], "fill level 0.05 is outside"), ([0.5, 1.5, 94.0], "share to pour 1.5"),
+                       ([0.5, 0.5, 0.0], "content")):
+        with pytest.raises(ParticlePolicyError, match=match) as err:
+            pour_requests({REQUEST_KEY: torch.tensor([row])}, 1)
+        assert "\n" not in str(err.value)
+    with pytest.raises(ParticlePolicyError, match=r"expected \(2, 3\)"):
+        pour_requests({REQUEST_KEY: torch.zeros(1, 3)}, 2)
+
+
+def test_the_watch_pours_holds_while_the_stream_is_steady_and_stops_at_the_request():
+    config = AmountLoopConfig(amount_anticipation_s=0.0)
+    watch = CupWatch(PourRequest(0.5, 0.9, 100.0), _cup_cloud(), _frame(), config)
+    assert watch.observe(_frame(), 0.1) == "pour" and watch.grains == pytest.approx(0.0, abs=0.5)
+    # 5 grains in 0.1 s is 50 grains/s: above 0.3 x 100 per second, a steady stream
+    assert watch.observe(_frame(_layer_for(5, config)), 0.2) == "hold"
+    assert watch.grains == pytest.approx(5, rel=0.1)
+    # 3 more in 0.3 s, 10 a second: above a third of the steady stream, it holds on
+    assert watch.observe(_frame(_layer_for(8, config)), 0.5) == "hold"
+    assert watch.observe(_frame(_layer_for(8.5, config)), 0.8) == "pour"  # the stream thinned: tilt on
+    # 40 grains in 0.3 s, 133 a second: above the content per second, a strong stream: ease the tilt
+    assert watch.observe(_frame(_layer_for(48.5, config)), 1.1) == "back"
+    assert watch.observe(_frame(_layer_for(110, config)), 1.2) == "stop"  # (the deeper layer packs less: 100 read)
+    assert watch.observe(_frame(), 0.7) == "stop"  # once stopped, it stays stopped
+
+
+def test_the_watch_anticipates_the_stream():
+    config = AmountLoopConfig(amount_anticipation_s=0.3)
+    watch = CupWatch(PourRequest(0.5, 0.5, 100.0), _cup_cloud(), _frame(), config)
+    watch.observe(_frame(), 0.0)
+    # 40 grains now, coming at 100 a second: 40 + 0.3 x 100 = 70 >= 50
+    assert watch.observe(_frame(_layer_for(40, config)), 0.4) == "stop"
+
+
+def test_bad_amount_settings_are_refused():
+    with pytest.raises(ParticlePolicyError, match="amount_packing"):
+        AmountLoopConfig(amount_packing=0.0).check_amount_loop()
+    with pytest.raises(ParticlePolicyError, match="amount_cut_deg"):
+        AmountLoopConfig(amount_cut_deg=0.0).check_amount_loop()
