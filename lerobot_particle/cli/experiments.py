@@ -1,4 +1,4 @@
-"""``lerobot-particle main-job``, ``experiments``, ``closed-loop-eval`` and ``baseline-eval``: the
+"""``lerobot-particle main-job``, ``experiments``, ``closed-loop-eval``, ``amount-eval`` and ``baseline-eval``: the
 runs that make the results page (their splits: ``evaluation/registry.py``)."""
 
 from __future__ import annotations
@@ -37,6 +37,15 @@ def _closed_loop_eval(args) -> int:
 
     times = run_closed_loop_comparison(args.runs, seed=args.seed, trials=args.trials, only=args.only,
                                        modes=tuple(args.modes), replan_hz=args.replan_hz, **run_options(args))
+    print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
+    return 0
+
+
+def _amount_eval(args) -> int:
+    from ..evaluation.experiments import run_amount_comparison
+
+    times = run_amount_comparison(args.runs, seed=args.seed, only=args.only, modes=tuple(args.modes),
+                                  configurations=args.configurations, replan_hz=args.replan_hz, **run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 
@@ -85,6 +94,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--replan-hz", type=float, default=LOOP_REPLAN_HZ, help="the closed loop's rate (Hz; the env acts at 10 Hz)")
     add_run_options(p)
     p.set_defaults(func=_closed_loop_eval)
+
+    p = sub.add_parser("amount-eval", help="the fill level x the amount asked (25-100 %% each), open vs. closed loop "
+                                           "(the closed loop watches the cup fill and ends the pour at the amount)")
+    p.add_argument("--runs", default="runs/main", help="the main job's output folder (its particle checkpoint)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--only", nargs="*", default=None, help="a subset of the cells (f25_a25 ... f100_a100)")
+    p.add_argument("--modes", nargs="+", default=["open", "closed"], choices=["open", "closed"])
+    p.add_argument("--configurations", nargs="*", default=None, help="fewer configurations than the 12 of the subset")
+    p.add_argument("--replan-hz", type=float, default=10.0, help="the closed loop's rate (Hz; it watches every frame)")
+    add_run_options(p)
+    p.set_defaults(func=_amount_eval)
 
     p = sub.add_parser("main-job", aliases=["pipeline"],
                        help="the main job (make demo): collect -> prepare -> lerobot-train -> validate -> grid-eval on the "

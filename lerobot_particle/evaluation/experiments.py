@@ -4,6 +4,7 @@ with the main job's checkpoint (``<runs>/train``):
 - ``lerobot-particle experiments``: the thesis' ablations (Table 5.4), random point order (5.3.1),
   unseen cups and bottle (Table 5.6), the Kinova on all 24, seed 7, off the grid;
 - ``lerobot-particle closed-loop-eval``: open loop (the thesis) against closed loop (its 6.3);
+- ``lerobot-particle amount-eval``: the fill level x the amount asked, open and closed loop (issue 33);
 - ``lerobot-particle baseline-eval``: the visual baseline beside the particle policy (5.4-5.5).
 
 Each writes ``report.json`` files under ``<runs>``; then ``lerobot-particle results``.
@@ -11,12 +12,13 @@ Each writes ``report.json`` files under ``<runs>``; then ``lerobot-particle resu
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from .commands import MAIN_JOB_CHECKPOINT, executable, logs_folder, main_job_checkpoint, run_flags, run_logged
 from .errors import EvaluationError
 from .grid import check_run_options
-from .registry import CLOSED_LOOP, EXPERIMENTS, LOOP_REPLAN_HZ, PREPARED_PLACEHOLDER, VISUAL
+from .registry import AMOUNT, CLOSED_LOOP, EXPERIMENTS, LOOP_REPLAN_HZ, PREPARED_PLACEHOLDER, VISUAL
 
 
 def _check_names(only: list[str] | None, table: dict, what: str) -> None:
@@ -86,6 +88,39 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
             if mode == "closed_segmentation":
                 cmd += ["--perception", "segmentation"]
             times[f"{name}/{mode}"] = run_logged(cmd, logs / f"loop_{name}_{mode}.log")
+    return times
+
+
+AMOUNT_MODES = ("open", "closed")
+
+
+def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = None,
+                          modes: tuple[str, ...] = AMOUNT_MODES, configurations: list[str] | None = None,
+                          replan_hz: float = LOOP_REPLAN_HZ, workers: int | None = None,
+                          ray_address: str | None = None) -> dict:
+    """The main job's particle checkpoint asked for amounts (``registry.AMOUNT``: fill x share asked),
+    open loop (it pours what its plan pours) and closed loop (it watches the cup fill from the camera
+    above it and ends the pour at the amount, policy/amount.py), Franka, into
+    ``<runs>/amount_<split>/<mode>/report.json``. ``configurations``: fewer than the splits' own."""
+    check_run_options(workers=workers, ray_address=ray_address)
+    _check_names(only, AMOUNT, "split")
+    unknown = set(modes) - set(AMOUNT_MODES)
+    if unknown or not modes:
+        raise EvaluationError(f"modes {list(modes)}: expected some of {list(AMOUNT_MODES)}")
+    runs_dir = Path(runs)
+    checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
+    times = {}
+    for name, split in AMOUNT.items():
+        if only and name not in only:
+            continue
+        if configurations:
+            split = dataclasses.replace(split, configurations=tuple(configurations))
+        for mode in modes:
+            cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials, output=runs_dir / f"amount_{name}" / mode,
+                             workers=workers, ray_address=ray_address, runs_dir=runs_dir)
+            if mode == "closed":
+                cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
+            times[f"{name}/{mode}"] = run_logged(cmd, logs / f"amount_{name}_{mode}.log")
     return times
 
 

@@ -166,6 +166,15 @@ CLOSED_LOOP = _table(
     Split("bottle_tall", "unseen tall bottle, 12 x 4", configurations=_SUBSET, flags=("--bottle", "tall"), target=0.70),
 )
 
+#: ``lerobot-particle amount-eval`` (issue 33, beyond the thesis' 6.2): the bottle's fill level (a share of its
+#: grain capacity) x the share of its content asked, on the 12-configuration subset, one trial each, open loop
+#: and closed loop (reports in ``amount_<name>/<mode>``). The last column (all of it) is the thesis' pour.
+AMOUNT_FILLS = (0.25, 0.5, 0.75, 1.0)
+AMOUNT_REQUESTS = (0.25, 0.5, 0.75, 1.0)
+AMOUNT = _table(*(Split(f"f{round(100 * f)}_a{round(100 * a)}", f"fill {100 * f:.0f} %, {100 * a:.0f} % asked",
+                        configurations=_SUBSET, trials=1, flags=("--fill", str(f), "--pour-amount", str(a)))
+                  for f in AMOUNT_FILLS for a in AMOUNT_REQUESTS))
+
 #: ``lerobot-particle baseline-eval`` (thesis 5.4-5.5): the visual baseline and the particle policy on
 #: the same splits and seeds (reports in ``visual_<name>/<policy>``). ``thesis``: the thesis' baseline;
 #: ``thesis_particle``: its particle policy on the same split.

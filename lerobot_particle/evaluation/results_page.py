@@ -16,8 +16,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import EvaluationError
-from .registry import CLOSED_LOOP, FRANKA_ROW2, RESULT_ROWS, VISUAL, VISUAL_THESIS_PARTICLE
+from .registry import AMOUNT, CLOSED_LOOP, FRANKA_ROW2, RESULT_ROWS, VISUAL, VISUAL_THESIS_PARTICLE
 from .report import NOT_EXECUTED, summarize, table_5_3
+from .results_amount import amount_section
 from .stats import compare_rates, format_rate
 
 #: every split a row or a comparison may name, by name
@@ -435,7 +436,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
             + tracking_section(runs_dir) + speed_section(runs_dir)
             + full_task_section(reports, runs_dir) + _validation_section(Path(validation) if validation else None)
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
-            + _closed_loop_section(runs_dir) + _pour_offset_section(runs_dir)
+            + _closed_loop_section(runs_dir) + amount_section(runs_dir) + _pour_offset_section(runs_dir)
             + _missing_section(runs_dir, reports)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 
@@ -448,6 +449,7 @@ def _missing_section(runs_dir: Path, reports: dict) -> str:
                "`lerobot-particle experiments`": [n for n in RESULT_ROWS if n not in MAIN_JOB and n not in reports],
                "`lerobot-particle closed-loop-eval`": [n for n in CLOSED_LOOP
                                                        if not (runs_dir / f"loop_{n}").is_dir()],
+               "`lerobot-particle amount-eval`": [n for n in AMOUNT if not (runs_dir / f"amount_{n}").is_dir()],
                "`lerobot-particle baseline-eval` (after `make baseline`)": [n for n in VISUAL
                                                                              if not (runs_dir / f"visual_{n}").is_dir()]}
     lines = [f"- {command}: {', '.join(names)}" for command, names in missing.items() if names]

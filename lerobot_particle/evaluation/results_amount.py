@@ -1,0 +1,81 @@
+"""The results page's section on the amount asked (issue 33): ``amount-eval``'s fill x request grid,
+open and closed loop, and the cup-content estimator's error (``benchmarks/bench_cup_content.py``)."""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+from .registry import AMOUNT, AMOUNT_FILLS, AMOUNT_REQUESTS
+from .report import read_report
+from .stats import wilson_interval
+
+MODES = ("closed", "open")
+
+
+def _met(trials: list[dict]) -> tuple[int, int, list[float]]:
+    """(met, trials, absolute errors in grains) over trials with an amount grade; a trial not executed
+    or faulted meets nothing and has no error."""
+    met = sum(1 for t in trials if (t.get("amount") or {}).get("outcome") == "met"
+              and t["outcome"] not in ("infeasible", "sim_fault"))
+    errors = [abs(t["amount"]["error_grains"]) for t in trials
+              if t.get("amount") and t["amount"].get("outcome") != "sim_fault" and t["outcome"] != "sim_fault"]
+    return met, len(trials), errors
+
+
+def _cell(report: dict | None) -> str:
+    return "–" if report is None else f"{_met(report['trials'])[0]}/{len(report['trials'])}"
+
+
+def _total(trials: list[dict]) -> str:
+    met, n, errors = _met(trials)
+    lo, hi = wilson_interval(met, n)
+    median = f"{statistics.median(errors):.1f}" if errors else "–"
+    return f"{met}/{n} = {100 * met / n:.1f} % [{100 * lo:.1f}–{100 * hi:.1f}], median |error| {median} grains"
+
+
+def amount_section(runs_dir: Path) -> str:
+    """The fill x request grid: per cell the trials that met the amount, closed loop (open loop), and the
+    totals with Wilson intervals; empty without an ``amount_*`` report."""
+    reports = {(name, mode): read_report(p) for name in AMOUNT for mode in MODES
+               if (p := runs_dir / f"amount_{name}" / mode / "report.json").is_file()}
+    if not reports:
+        return ""
+    rows = []
+    for fill in AMOUNT_FILLS:
+        cells = []
+        for request in AMOUNT_REQUESTS:
+            name = f"f{round(100 * fill)}_a{round(100 * request)}"
+            closed, opened = (_cell(reports.get((name, mode))) for mode in MODES)
+            cells.append(f"{closed} ({opened})")
+        rows.append(f"| {100 * fill:.0f} % | " + " | ".join(cells) + " |")
+    totals = []
+    for mode in MODES:
+        every = [t for (_, m), r in reports.items() if m == mode for t in r["trials"]]
+        part = [t for (name, m), r in reports.items() if m == mode and not name.endswith("_a100") for t in r["trials"]]
+        if every:
+            totals.append(f"- {mode} loop, every cell: {_total(every)}; the requests below 100 %: {_total(part)}.")
+    meta = next(iter(reports.values()))["meta"]
+    commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
+    estimator = ""
+    if (p := runs_dir / "cup_content.json").is_file():
+        e = json.loads(p.read_text())
+        estimator = (f"\nThe cup-content estimator against the simulator's count, on {e['test_episodes']} human pours "
+                     f"of seed {e['test_seed']} (φ = {e['packing']:.3f}, k = {e['packing_slope']:.2e} fitted on seed "
+                     f"{e['fit_seed']}): median error {e['median_abs_error_grains_every_frame']:.2f} grains over every "
+                     f"frame ({e['frames']}; 90th percentile {e['p90_abs_error_grains_every_frame']:.1f}), "
+                     f"{e['median_abs_error_grains_settled']:.2f} once settled (largest "
+                     f"{e['max_abs_error_grains_settled']:.1f}); commit `{e.get('commit', '–')}`, "
+                     f"`benchmarks/bench_cup_content.py`.\n")
+    return ("\n## The amount asked (beyond the thesis, its 6.2)\n\n"
+            "gym_pour's bottle filled to a share of its grain capacity (189 grains full), asked for a share of its "
+            "content (`grid-eval --fill F --pour-amount A`, `lerobot-particle amount-eval`), Franka, lifted, the "
+            "12-configuration subset, one trial per cell. Met: the cup holds the request within 10 % of the content, "
+            "under 10 % spilled (gym_pour's `info[\"amount\"]`). The closed loop watches the cup fill through the "
+            "depth frames of the camera above it and ends the pour at the amount (docs/policy.md, \"The amount "
+            "asked\"); the open loop pours what its plan pours: the model is not conditioned on the amount. "
+            f"Cells: closed loop met (open loop met). Seed {meta.get('seed')}, machine: {meta.get('machine', '–')}, "
+            f"commit {commits}.\n\n"
+            "| fill | 25 % asked | 50 % asked | 75 % asked | 100 % asked |\n| --- | --- | --- | --- | --- |\n"
+            + "\n".join(rows) + "\n\n" + "\n".join(totals) + "\n" + estimator)
