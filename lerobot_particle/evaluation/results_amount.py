@@ -8,7 +8,6 @@ import statistics
 from pathlib import Path
 
 from .registry import AMOUNT, AMOUNT_FILLS, AMOUNT_REQUESTS
-from .report import read_report
 from .stats import wilson_interval
 
 MODES = ("closed", "open")
@@ -35,9 +34,9 @@ def _total(trials: list[dict]) -> str:
     return f"{met}/{n} = {100 * met / n:.1f} % [{100 * lo:.1f}–{100 * hi:.1f}], median |error| {median} grains"
 
 
-def amount_section(runs_dir: Path) -> str:
+def amount_section(runs_dir: Path, read_report) -> str:
     """The fill x request grid: per cell the trials that met the amount, closed loop (open loop), and the
-    totals with Wilson intervals; empty without an ``amount_*`` report."""
+    totals with Wilson intervals; empty without an ``amount_*`` report (read by ``read_report(path)``)."""
     reports = {(name, mode): read_report(p) for name in AMOUNT for mode in MODES
                if (p := runs_dir / f"amount_{name}" / mode / "report.json").is_file()}
     if not reports:

@@ -436,7 +436,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
             + tracking_section(runs_dir) + speed_section(runs_dir)
             + full_task_section(reports, runs_dir) + _validation_section(Path(validation) if validation else None)
             + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
-            + _closed_loop_section(runs_dir) + amount_section(runs_dir) + _pour_offset_section(runs_dir)
+            + _closed_loop_section(runs_dir) + amount_section(runs_dir, read_report) + _pour_offset_section(runs_dir)
             + _missing_section(runs_dir, reports)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
 

@@ -1,0 +1,56 @@
+"""amount-eval's commands and its results-page section (issue 33): the fill x request grid, open and
+closed loop, the totals with intervals and the estimator's line."""
+
+import json
+
+import pytest
+
+from lerobot_particle.evaluation.errors import EvaluationError
+from lerobot_particle.evaluation.registry import AMOUNT
+from lerobot_particle.evaluation.report import write_report
+
+
+def _trial(configuration, outcome, amount_outcome, error):
+    return {"configuration": configuration, "seed": 0, "outcome": outcome,
+            "amount": {"requested_share": 0.5, "requested_grains": 47.0, "in_cup": int(47 + error),
+                       "error_grains": float(error), "error_share": error / 94, "outcome": amount_outcome}}
+
+
+def test_the_registry_holds_the_16_cells_on_the_subset():
+    assert len(AMOUNT) == 16 and {s.trials for s in AMOUNT.values()} == {1}
+    cell = AMOUNT["f25_a75"]
+    assert list(cell.flags) == ["--fill", "0.25", "--pour-amount", "0.75"]
+    args = cell.grid_eval_args(seed=0, trials=1)
+    assert args[:6] == ["--robot", "franka", "--protocol", "lifted", "--trials", "1"] and len(cell.configurations) == 12
+
+
+def test_the_results_page_sets_the_closed_loop_beside_the_open_loop_per_cell(tmp_path):
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    runs, meta = tmp_path / "runs", {"seed": 0, "commit": "abc123", "machine": "x", "utc": "now"}
+    write_report([{"configuration": "A1->C1", "seed": 0, "outcome": "perfect"}], runs / "franka_grid", meta)
+    write_report([_trial("A1->C1", "fail", "met", 2.0), _trial("B1->A2", "fail", "over", 20.0)],
+                 runs / "amount_f50_a50" / "closed", meta)
+    write_report([_trial("A1->C1", "perfect", "over", 47.0), _trial("B1->A2", "infeasible", "met", 0.0)],
+                 runs / "amount_f50_a50" / "open", meta)
+    (runs / "cup_content.json").write_text(json.dumps({
+        "test_episodes": 48, "test_seed": 1, "fit_seed": 0, "packing": 0.77, "packing_slope": 4.7e-4,
+        "median_abs_error_grains_every_frame": 1.2, "frames": 5000, "p90_abs_error_grains_every_frame": 4.0,
+        "median_abs_error_grains_settled": 0.8, "max_abs_error_grains_settled": 3.0, "commit": "abc123"}))
+    page = build_results_page(runs)
+    assert "## The amount asked (beyond the thesis, its 6.2)" in page
+    row = next(line for line in page.splitlines() if line.startswith("| 50 % |"))
+    assert row == "| 50 % | – (–) | 1/2 (0/2) | – (–) | – (–) |"  # the infeasible open trial meets nothing
+    assert "- closed loop, every cell: 1/2 = 50.0 % [9.5–90.5], median |error| 11.0 grains" in page
+    assert "- open loop, every cell: 0/2 = 0.0 %" in page
+    assert "median error 1.20 grains over every frame" in page
+    assert "`lerobot-particle amount-eval`: f25_a25" in page  # the cells not measured
+
+
+def test_amount_eval_refuses_unknown_cells_and_modes(tmp_path):
+    from lerobot_particle.evaluation.experiments import run_amount_comparison
+
+    with pytest.raises(EvaluationError, match="unknown split"):
+        run_amount_comparison(str(tmp_path), only=["f10_a10"])
+    with pytest.raises(EvaluationError, match="modes"):
+        run_amount_comparison(str(tmp_path), modes=("closed_segmentation",))
