@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     packing, slope = float(packing), float(-minus_slope)
 
     def grains(volume):
-        return g.grains_from_volume(volume, args.grain_radius, packing, max(slope, 0.0))
+        return g.grains_from_volume(volume, args.grain_radius, packing, slope)
     test = [e for e in episodes[args.test_seed] if not e["sim_fault"]]
     every = [(grains(v) - n) for e in test for v, n in zip(e["volume_m3"], e["in_cup"]) if np.isfinite(v)]
     last = [(grains(e["volume_m3"][-1]) - e["in_cup"][-1]) for e in test]

@@ -9,7 +9,7 @@ surface, above the empty cup's floor, times a packing fraction, over one grain's
 
 with ``h`` the height above the floor of each floor pixel's depth point now (the pixels that saw
 the empty floor, :func:`cup_floor`; those hidden by the bottle above the rim do not count), φ
-grains per grain volume under the surface of a thin layer and k its fall as the pile grows
+grains per grain volume under the surface of a thin layer and −k its change as the pile grows
 (both measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``). The rim comes from the cup's cloud, the floor from the
 first frame, before anything is poured. Pure numpy.
 """
@@ -110,15 +110,15 @@ def fill_volume(depth_points, floor: CupFloor, ring_width_m: float = FILL_RING_W
 
 def grains_from_volume(volume_m3: float, grain_radius_m: float, packing: float, packing_slope: float = 0.0) -> float:
     """Grains under a seen surface enclosing ``volume_m3``: with x = V / v_grain grain volumes,
-    n = x (φ − k x), φ = ``packing`` (grains per grain volume of a thin layer, in (0, 1.5]: above 1
-    where grains lie outside the floor's pixels) falling by k = ``packing_slope`` per grain volume
-    (a deeper pile's surface hides more gaps). Both are measured (``benchmarks/bench_cup_content.py``)."""
+    n = x (φ − k x), φ = ``packing`` (grains per grain volume of a thin layer, in (0, 1.5]) changing
+    by −k = −``packing_slope`` per grain volume (k < 0: a deeper pile's surface stands for more of
+    its grains, a thin layer's hides more). Both are measured (``benchmarks/bench_cup_content.py``)."""
     if not (math.isfinite(grain_radius_m) and grain_radius_m > 0):
         raise GeometryError(f"grain_radius_m: expected a positive radius in metres, got {grain_radius_m!r}")
     if not (math.isfinite(packing) and 0 < packing <= 1.5):
         raise GeometryError(f"packing: expected a fraction in (0, 1.5], got {packing!r}")
-    if not (math.isfinite(packing_slope) and packing_slope >= 0):
-        raise GeometryError(f"packing_slope: expected a number >= 0 (per grain volume), got {packing_slope!r}")
+    if not math.isfinite(packing_slope):
+        raise GeometryError(f"packing_slope: expected a finite number (per grain volume), got {packing_slope!r}")
     x = volume_m3 / (4.0 / 3.0 * math.pi * grain_radius_m ** 3)
     return x * (packing - packing_slope * x)
 

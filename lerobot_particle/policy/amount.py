@@ -43,7 +43,7 @@ class AmountLoopConfig:
     """The closed loop on the amount (module docstring); the policy config inherits these fields.
 
     amount_packing / amount_packing_slope: grains per grain volume under the surface the camera
-        sees, and its fall per grain volume as the pile grows (:func:`~lerobot_particle.geometry.
+        sees, and minus its change per grain volume as the pile grows (:func:`~lerobot_particle.geometry.
         grains_from_volume`; measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``).
     amount_grain_radius_m: the grains' radius (m); gym_pour's chickpeas: 5 mm.
     amount_anticipation_s: the pour ends when the grains seen plus the stream times this reach
@@ -63,8 +63,8 @@ class AmountLoopConfig:
     amount asked"), not on the benchmark's twelve.
     """
 
-    amount_packing: float = 0.77
-    amount_packing_slope: float = 4.7e-4
+    amount_packing: float = 0.513
+    amount_packing_slope: float = -1.44e-3
     amount_grain_radius_m: float = 0.005
     amount_anticipation_s: float = 0.25
     amount_steady_flow_share: float = 0.3
@@ -79,12 +79,13 @@ class AmountLoopConfig:
 
     def check_amount_loop(self) -> None:
         """Typed errors for amount settings that cannot work."""
+        if not (isinstance(self.amount_packing_slope, int | float) and math.isfinite(self.amount_packing_slope)):
+            raise ParticlePolicyError(f"amount_packing_slope: expected a finite number, got {self.amount_packing_slope!r}")
         for name in ("amount_packing", "amount_grain_radius_m", "amount_flow_window_s", "amount_cut_s", "amount_back_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
-        for name in ("amount_anticipation_s", "amount_steady_flow_share", "amount_strong_flow_share", "amount_packing_slope",
-                     "amount_slow_above_deg"):
+        for name in ("amount_anticipation_s", "amount_steady_flow_share", "amount_strong_flow_share", "amount_slow_above_deg"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")

@@ -79,5 +79,7 @@ def test_bad_input_is_a_typed_error():
         cup_floor(_cup_cloud(), _frame() + [1.0, 0.0, 0.0])
     with pytest.raises(GeometryError, match="packing"):
         grains_from_volume(1e-5, 0.005, 0.0)
+    with pytest.raises(GeometryError, match="packing_slope"):
+        grains_from_volume(1e-5, 0.005, 0.6, float("nan"))
     with pytest.raises(GeometryError, match="grain_radius_m"):
         grains_from_volume(1e-5, -1.0, 0.6)

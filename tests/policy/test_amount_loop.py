@@ -29,7 +29,9 @@ def _frame(layer_m=0.0, side=0.12, step=0.002):
 def _layer_for(grains, config):
     """The layer height (m) whose volume the watch reads as ``grains``."""
     area = math.pi * (R_IN - 0.001) ** 2  # about the floor the watch finds
-    return grains / config.amount_packing * (4 / 3 * math.pi * config.amount_grain_radius_m ** 3) / area
+    phi, k = config.amount_packing, config.amount_packing_slope  # n = x (phi - k x), x grain volumes
+    x = grains / phi if k == 0 else (phi - math.sqrt(phi * phi - 4 * k * grains)) / (2 * k)
+    return x * (4 / 3 * math.pi * config.amount_grain_radius_m ** 3) / area
 
 
 def test_requests_are_read_and_checked():
@@ -58,7 +60,7 @@ def test_the_watch_pours_holds_while_the_stream_is_steady_and_stops_at_the_reque
     assert watch.observe(_frame(_layer_for(8.5, config)), 0.8) == "pour"  # the stream thinned: tilt on
     # 40 grains in 0.3 s, 133 a second: above the content per second, a strong stream: ease the tilt
     assert watch.observe(_frame(_layer_for(48.5, config)), 1.1) == "back"
-    assert watch.observe(_frame(_layer_for(110, config)), 1.2) == "stop"  # (the deeper layer packs less: 100 read)
+    assert watch.observe(_frame(_layer_for(95, config)), 1.2) == "stop"
     assert watch.observe(_frame(), 0.7) == "stop"  # once stopped, it stays stopped
 
 
