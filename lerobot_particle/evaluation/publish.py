@@ -7,6 +7,7 @@ from pathlib import Path
 
 from .errors import EvaluationError
 from .registry import MAIN_JOB
+from .results_amount import AMOUNT_BENCHMARK
 from .results_full_task import FULL_TASK_BENCHMARKS
 from .results_page import build_results_page, grid_size, percent, read_report
 from .results_seeing import TRACKING_BENCHMARK
@@ -107,9 +108,9 @@ REPORT_EXTRAS = ("table.txt", "heatmap.png")
 
 def archive_reports(runs_dir, archive) -> Path:
     """Replace the folder ``archive`` by copies of the reports under ``runs_dir`` (``<split>/``,
-    ``visual_<split>/<policy>/``, ``loop_<split>/<mode>/``), its ``validation/`` and its
+    ``visual_<split>/<policy>/``, ``loop_<split>/<mode>/``, ``amount_<split>/<mode>/``), its ``validation/`` and its
     ``pipeline.json`` (as ``main_job.json``), its ``tracking_error.json``, the speed benchmarks'
-    files (``results_speed.SPEED_BENCHMARKS``) and the full task's
+    files (``results_speed.SPEED_BENCHMARKS``), the cup-content estimator's (``results_amount.AMOUNT_BENCHMARK``) and the full task's
     (``results_full_task.FULL_TASK_BENCHMARKS``): what the page of one checkpoint is made from,
     and nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
     import shutil
@@ -117,7 +118,8 @@ def archive_reports(runs_dir, archive) -> Path:
     runs, archive = Path(runs_dir), Path(archive)
     if archive.resolve() == runs.resolve() or runs.resolve() in archive.resolve().parents:
         raise EvaluationError(f"--archive {archive}: inside --runs {runs}; name a folder outside the run")
-    reports = sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json"), *runs.glob("loop_*/*/report.json")])
+    reports = sorted([*runs.glob("*/report.json"), *runs.glob("visual_*/*/report.json"), *runs.glob("loop_*/*/report.json"),
+                      *runs.glob("amount_*/*/report.json")])
     if not reports:
         raise EvaluationError(f"--runs {runs}: no reports to archive; run the main job or the experiments first")
     partial = archive.with_name(archive.name + ".partial")
@@ -136,7 +138,7 @@ def archive_reports(runs_dir, archive) -> Path:
                 shutil.copy2(runs / "validation" / name, partial / "validation" / name)
         if (runs / "pipeline.json").is_file():
             shutil.copy2(runs / "pipeline.json", partial / "main_job.json")
-        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS):
+        for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS, AMOUNT_BENCHMARK):
             if (runs / name).is_file():
                 shutil.copy2(runs / name, partial / name)
         for path in (p for pattern in FULL_TASK_BENCHMARKS for p in sorted(runs.glob(pattern))):

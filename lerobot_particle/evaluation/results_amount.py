@@ -11,6 +11,8 @@ from .registry import AMOUNT, AMOUNT_FILLS, AMOUNT_REQUESTS
 from .stats import wilson_interval
 
 MODES = ("closed", "open")
+#: the cup-content estimator's benchmark in the run folder (``benchmarks/bench_cup_content.py --json``)
+AMOUNT_BENCHMARK = "cup_content.json"
 
 
 def _met(trials: list[dict]) -> tuple[int, int, list[float]]:
@@ -58,7 +60,7 @@ def amount_section(runs_dir: Path, read_report) -> str:
     meta = next(iter(reports.values()))["meta"]
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
     estimator = ""
-    if (p := runs_dir / "cup_content.json").is_file():
+    if (p := runs_dir / AMOUNT_BENCHMARK).is_file():
         e = json.loads(p.read_text())
         estimator = (f"\nThe cup-content estimator against the simulator's count, on {e['test_episodes']} human pours "
                      f"of seed {e['test_seed']} (φ = {e['packing']:.3f}, k = {e['packing_slope']:.2e} fitted on seed "
