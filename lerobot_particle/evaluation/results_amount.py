@@ -58,6 +58,8 @@ def amount_section(runs_dir: Path, read_report) -> str:
         if every:
             totals.append(f"- {mode} loop, every cell: {_total(every)}; the requests below 100 %: {_total(part)}.")
     meta = next(iter(reports.values()))["meta"]
+    configurations = "; ".join(f"{mode} loop: {', '.join(c)}" for mode in MODES if (c := sorted(
+        {t["configuration"] for (_, m), r in reports.items() if m == mode for t in r["trials"]})))
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
     estimator = ""
     if (p := runs_dir / AMOUNT_BENCHMARK).is_file():
@@ -71,8 +73,9 @@ def amount_section(runs_dir: Path, read_report) -> str:
                      f"`benchmarks/bench_cup_content.py`.\n")
     return ("\n## The amount asked (beyond the thesis, its 6.2)\n\n"
             "gym_pour's bottle filled to a share of its grain capacity (189 grains full), asked for a share of its "
-            "content (`grid-eval --fill F --pour-amount A`, `lerobot-particle amount-eval`), Franka, lifted, the "
-            "12-configuration subset, one trial per cell. Met: the cup holds the request within 10 % of the content, "
+            "content (`grid-eval --fill F --pour-amount A`, `lerobot-particle amount-eval`), Franka, lifted, one trial "
+            f"per cell and configuration of the 12-configuration subset ({configurations}). Met: the cup holds the "
+            "request within 10 % of the content, "
             "under 10 % spilled (gym_pour's `info[\"amount\"]`). The closed loop watches the cup fill through the "
             "depth frames of the camera above it and ends the pour at the amount (docs/policy.md, \"The amount "
             "asked\"); the open loop pours what its plan pours: the model is not conditioned on the amount. "
