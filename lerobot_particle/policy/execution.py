@@ -122,7 +122,7 @@ class PlanExecution:
         self.watches: list[CupWatch | None] = []  # closed loop asked for part of the content: one per scene
         self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
         self._first_depth: list[np.ndarray] | None = None  # the cup camera's first frame, per scene
-        self._bottle_frames: list[tuple[np.ndarray, np.ndarray]] = []  # the opening and the axis at the plan's frame
+        self._bottle_frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # opening, axis, base at the plan's frame
 
     @property
     def observation_period(self) -> int:
@@ -219,9 +219,9 @@ class PlanExecution:
             axis = servo.frame()[:3, :3] @ self._bottle_frames[b][1]
             servo.pace = cfg.amount_slow_pace if axis[2] < np.cos(np.radians(cfg.amount_slow_above_deg)) else 1
             if verdict == "stop":
-                steps = lambda s: max(1, round(s * cfg.control_hz))  # noqa: E731
-                servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), steps(cfg.amount_cut_s),
-                               np.radians(cfg.amount_back_deg), steps(cfg.amount_back_s))
+                cut_steps, back_steps = (max(1, round(s * cfg.control_hz)) for s in (cfg.amount_cut_s, cfg.amount_back_s))
+                servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), cut_steps,
+                               np.radians(cfg.amount_back_deg), back_steps)
 
     def _start_servos(self, batch) -> list[PlanServo]:
         """One servo per scene for the plan just made from this observation, which starts where
