@@ -1,5 +1,5 @@
 """The cup-content estimator (``geometry.cup_floor`` / ``fill_volume``) against the simulator's count
-of the grains in the cup, on gym_pour's human pours (issue 33).
+of the grains in the cup, on gym_pour's human pours.
 
 Every pour of fill levels x requests x configurations is watched by the camera above the cup
 (``cup_depth=True``), every control step, as the closed loop watches it. The packing φ and its

@@ -64,7 +64,7 @@ def outcome(grains: dict, spill_fraction_near: float = SPILL_FRACTION_NEAR,
     return "perfect" if grains["spilled"] == 0 else "near"
 
 
-# the amount asked (issue 33; ManiSkill2's Pour-v0 grades a fill line the same way): met when the cup
+# the amount asked (a person asked for "half a cup" is judged by the cup, as ManiSkill2's Pour-v0 grades a fill line): met when the cup
 # holds the request to within 10 % of the bottle's content and < 10 % of it spilled
 AMOUNT_OUTCOMES = ("met", "under", "over", "spilled")
 AMOUNT_TOLERANCE_SHARE = 0.10

@@ -186,7 +186,7 @@ MIN_OBJECT_SEPARATION_M = 0.115
 
 
 # the fill level: the share of the bottle's grain capacity (scene.grain_capacity) it starts with. A
-# fifth is the emptiest the demonstrations cover (issue 33: 20 % to 100 %)
+# fifth is the emptiest the demonstrations cover (a near-empty bottle pours its few grains as one avalanche)
 MIN_FILL, MAX_FILL = 0.2, 1.0
 # the amount asked: the share of the bottle's content to pour; 1 is all of it (the thesis' pour)
 MIN_POUR_AMOUNT, MAX_POUR_AMOUNT = 0.1, 1.0

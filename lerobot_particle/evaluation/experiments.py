@@ -4,7 +4,7 @@ with the main job's checkpoint (``<runs>/train``):
 - ``lerobot-particle experiments``: the thesis' ablations (Table 5.4), random point order (5.3.1),
   unseen cups and bottle (Table 5.6), the Kinova on all 24, seed 7, off the grid;
 - ``lerobot-particle closed-loop-eval``: open loop (the thesis) against closed loop (its 6.3);
-- ``lerobot-particle amount-eval``: the fill level x the amount asked, open and closed loop (issue 33);
+- ``lerobot-particle amount-eval``: the fill level x the amount asked, open and closed loop (beyond the thesis, its 6.2);
 - ``lerobot-particle baseline-eval``: the visual baseline beside the particle policy (5.4-5.5).
 
 Each writes ``report.json`` files under ``<runs>``; then ``lerobot-particle results``.

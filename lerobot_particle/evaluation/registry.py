@@ -166,7 +166,7 @@ CLOSED_LOOP = _table(
     Split("bottle_tall", "unseen tall bottle, 12 x 4", configurations=_SUBSET, flags=("--bottle", "tall"), target=0.70),
 )
 
-#: ``lerobot-particle amount-eval`` (issue 33, beyond the thesis' 6.2): the bottle's fill level (a share of its
+#: ``lerobot-particle amount-eval`` (beyond the thesis, its 6.2): the bottle's fill level (a share of its
 #: grain capacity) x the share of its content asked, on the 12-configuration subset, one trial each, open loop
 #: and closed loop (reports in ``amount_<name>/<mode>``). The last column (all of it) is the thesis' pour.
 AMOUNT_FILLS = (0.25, 0.5, 0.75, 1.0)

@@ -63,7 +63,7 @@ def summarize(trials: list[dict]) -> dict:
 
 
 def amount_summary(trials: list[dict]) -> dict:
-    """The amount asked (gym_pour's info["amount"], issue 33) over all trials: how many met it
+    """The amount asked (gym_pour's info["amount"]) over all trials: how many met it
     (within AMOUNT_TOLERANCE_SHARE of the content, under 10 % spilled; a trial not executed or
     faulted meets nothing), with its Wilson interval, and the median absolute error in grains over
     the graded trials. Empty without amount records."""

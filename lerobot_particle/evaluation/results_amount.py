@@ -1,4 +1,4 @@
-"""The results page's section on the amount asked (issue 33): ``amount-eval``'s fill x request grid,
+"""The results page's section on the amount asked: ``amount-eval``'s fill x request grid,
 open and closed loop, and the cup-content estimator's error (``benchmarks/bench_cup_content.py``)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The fill level and the amount asked (issue 33): the reset options, the grading of the amount,
+"""The fill level and the amount asked: the reset options, the grading of the amount,
 and the scripted human who stops pouring once the amount asked has left the bottle."""
 
 import gymnasium as gym

@@ -59,7 +59,7 @@ BAD_KWARGS = [
     ("cup_shift", {"offset_m": (0.5, 0.0), "at": 3}, "at most 0.15 m"), ("cup_shift", (0.05, 0.0), "must be a dict"),
     ("grasp_slip", {"offset_m": (0.0, 0.0, 0.1), "rotation_deg": (0, 0, 0), "at": 3}, "at most 0.05 m"),
     ("first_frame_noise", -1.0, r"\[0, 100\]"),
-    # the amount asked (issue 33)
+    # the amount asked: the fill level, the share poured, the cup camera
     ("fill", 0.05, "fill=0.05"), ("fill", 1.5, "fill=1.5"), ("fill", "half", "fill='half'"),
     ("pour_amount", 1.5, "pour_amount=1.5"), ("pour_amount", 0.0, "pour_amount=0.0"),
     ("cup_depth", 1, "True or False"), ("cup_depth", "yes", "True or False"),

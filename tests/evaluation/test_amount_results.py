@@ -1,4 +1,4 @@
-"""amount-eval's commands and its results-page section (issue 33): the fill x request grid, open and
+"""amount-eval's commands and its results-page section: the fill x request grid, open and
 closed loop, the totals with intervals and the estimator's line."""
 
 import json
