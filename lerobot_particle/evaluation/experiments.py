@@ -58,6 +58,15 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
 LOOP_MODES = ("open", "closed", "closed_segmentation")
 
 
+def _check_loop(modes: tuple[str, ...], valid: tuple[str, ...], replan_hz) -> None:
+    """Some of ``valid`` modes, and a closed loop's rate within the env's 10 Hz."""
+    unknown = set(modes) - set(valid)
+    if unknown or not modes:
+        raise EvaluationError(f"modes {list(modes)}: expected some of {list(valid)}")
+    if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
+        raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
+
+
 def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, only: list[str] | None = None,
                                modes: tuple[str, ...] = ("open", "closed"), replan_hz: float = LOOP_REPLAN_HZ,
                                workers: int | None = None, ray_address: str | None = None) -> dict:
@@ -68,11 +77,7 @@ def run_closed_loop_comparison(runs: str, *, seed: int = 0, trials: int = 4, onl
     frame's segmentation buffer, the closed loop before the tracker)."""
     check_run_options(trials=trials, workers=workers, ray_address=ray_address)
     _check_names(only, CLOSED_LOOP, "split")
-    unknown = set(modes) - set(LOOP_MODES)
-    if unknown or not modes:
-        raise EvaluationError(f"modes {list(modes)}: expected some of {list(LOOP_MODES)}")
-    if isinstance(replan_hz, bool) or not isinstance(replan_hz, int | float) or not 0 < replan_hz <= 10:
-        raise EvaluationError(f"replan_hz must be in (0, 10] Hz (the env acts at 10 Hz), got {replan_hz!r}")
+    _check_loop(modes, LOOP_MODES, replan_hz)
     runs_dir = Path(runs)
     checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
     times = {}
@@ -104,9 +109,7 @@ def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = 
     ``<runs>/amount_<split>/<mode>/report.json``. ``configurations``: fewer than the splits' own."""
     check_run_options(workers=workers, ray_address=ray_address)
     _check_names(only, AMOUNT, "split")
-    unknown = set(modes) - set(AMOUNT_MODES)
-    if unknown or not modes:
-        raise EvaluationError(f"modes {list(modes)}: expected some of {list(AMOUNT_MODES)}")
+    _check_loop(modes, AMOUNT_MODES, replan_hz)
     runs_dir = Path(runs)
     checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
     times = {}

@@ -117,12 +117,12 @@ def pour_requests(batch, batch_size: int) -> list[PourRequest] | None:
     not an extrapolation."""
     if REQUEST_KEY not in batch:
         return None
-    x = as_numpy(batch[REQUEST_KEY]).reshape(-1, 3) if np.size(as_numpy(batch[REQUEST_KEY])) % 3 == 0 else None
-    if x is None or len(x) != batch_size:
+    raw = as_numpy(batch[REQUEST_KEY])
+    if raw.size != 3 * batch_size:
         raise ParticlePolicyError(f"{REQUEST_KEY}: expected ({batch_size}, 3) = fill level, share to pour, grains in the "
-                                  f"bottle; got shape {tuple(np.shape(as_numpy(batch[REQUEST_KEY])))}")
+                                  f"bottle; got shape {tuple(raw.shape)}")
     out = []
-    for fill, share, content in x.astype(float):
+    for fill, share, content in raw.reshape(-1, 3).astype(float):
         if not (math.isfinite(fill) and FILL_RANGE[0] - 1e-6 <= fill <= FILL_RANGE[1] + 1e-6):
             raise ParticlePolicyError(f"{REQUEST_KEY}: fill level {fill:.3g} is outside {FILL_RANGE[0]:g}..{FILL_RANGE[1]:g} "
                                       f"(a share of the bottle's capacity), the range the policy was made for")
