@@ -44,6 +44,7 @@ from .cameras import CUP_DEPTH_CAMERA, EXTRA_CAMERAS, Camera, CameraRig, above_c
 from .drivers import GRIPPER_CLOSED_COMMAND, make_driver
 from .errors import PourEnvError
 from .perception import noisy_depth
+from .placement import TablePlacement, draw_table_placement
 from .pour_geometry import DeepestTilt, deepest_tilt_offset, pour_direction
 from .sim import Simulation
 from .spaces import action_space, decode_action, decode_tcp_action, environment_state, observation_space
@@ -80,6 +81,10 @@ class PourEnv(gym.Env):
         reset; stale observations are reported with info["obs_age"]).
       position_jitter_m*: uniform jitter of both objects around their grid points (default 3 mm;
         up to 0.10 m, half the grid spacing: anywhere between the grid points; info["placement"]).
+      placement*: "grid" (the default: the configuration's grid points, jittered by position_jitter_m),
+        "table" (both objects anywhere on about 60 x 40 cm of the table, 15-45 cm apart, neither in the
+        held-out far left corner) or "table_held_out" (the cup in that corner); a table placement's
+        configuration is named "table" (placement.py).
       start_lift_m*: robot envs: the bottle starts grasped this high above its grid point
         (default 0: standing on the table). Thesis 5.2 evaluates the pour with the bottle
         already in the hand; 0.09 m is where the human demonstrations' *pour* phase starts.
@@ -122,7 +127,7 @@ class PourEnv(gym.Env):
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
                  grasp_slip=None, first_frame_noise=None, privileged_state=False, protocol="lifted", fill=None,
-                 pour_amount=1.0, cup_depth=False):
+                 pour_amount=1.0, cup_depth=False, placement="grid"):
         if not isinstance(protocol, str) or protocol not in PROTOCOLS:
             raise PourEnvError(f"unknown protocol {protocol!r}; valid: 'full' (grasp the bottle from the table, pour, "
                                f"put it back: the gym_pour/Pour*Full-v0 tasks) or 'lifted' (the bottle starts in the hand: "
@@ -145,7 +150,8 @@ class PourEnv(gym.Env):
         self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains, fill=fill,
                              pour_amount=pour_amount,
                              depth_noise_std=depth_noise_std, depth_dropout=depth_dropout,
-                             position_jitter_m=position_jitter_m, start_lift_m=start_lift_m, appearance=appearance,
+                             position_jitter_m=position_jitter_m, placement=placement, start_lift_m=start_lift_m,
+                             appearance=appearance,
                              cup_shift=cup_shift, grasp_slip=grasp_slip, first_frame_noise=first_frame_noise)
         self.defaults = merge_options(self.defaults, None)
         self.n_particles = tasks.check_n_particles(n_particles)
@@ -199,7 +205,8 @@ class PourEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         opts = self.options = merge_options(self.defaults, options)
-        self.configuration = scene.get_configuration(opts["configuration"])
+        table = opts["placement"] != "grid"
+        self.configuration = None if table else scene.get_configuration(opts["configuration"])
         sim, driver = self._sim, self._driver
         perturb = self._perturb = perturbations.EpisodePerturbations(opts, sim, driver, self.robot is not None)
         if sim.build(driver, opts["cup"], opts["bottle"], opts["n_grains"], opts["appearance"],
@@ -207,7 +214,11 @@ class PourEnv(gym.Env):
             driver.bind(sim)
         rng = self.np_random
         sim.reset_episode()
-        cup_xy, bottle_xy = self._placement(rng, opts["position_jitter_m"])
+        if table:
+            cup_xy, bottle_xy = draw_table_placement(rng, opts["placement"])
+            self.configuration = TablePlacement(tuple(map(float, bottle_xy)), tuple(map(float, cup_xy)))
+        else:
+            cup_xy, bottle_xy = self._placement(rng, opts["position_jitter_m"])
         perturb.place_cup(cup_xy)
         sim.place_cup(cup_xy)
         if self.cup_depth:

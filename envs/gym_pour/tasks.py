@@ -10,6 +10,7 @@ from gymnasium.envs.registration import register
 from . import perturbations, scene
 from .errors import PourEnvError
 from .perturbations import MAX_DEPTH_NOISE_STD_M
+from .placement import PLACEMENTS
 
 TASK_DESCRIPTION = "Pour the grains from the bottle into the cup."
 # robot envs: 15 s at 10 Hz, the oracle pour (8.7 s, up to 10.4 s with an OracleVariation)
@@ -215,10 +216,14 @@ def check_options(o: dict):
         check_name("cup", o["cup"], scene.CUP_VARIANTS, "cup variant")
     if "bottle" in o:
         check_name("bottle", o["bottle"], scene.BOTTLE_VARIANTS, "bottle variant")
-    if "configuration" in o:
+    if "configuration" in o and o.get("placement", "grid") == "grid":  # a table placement has none (placement.py)
         scene.get_configuration(o["configuration"])
     if "appearance" in o:
         check_name("appearance", o["appearance"], scene.APPEARANCES, "appearance")
+    if "placement" in o and (not isinstance(o["placement"], str) or o["placement"] not in PLACEMENTS):
+        _bad("placement", o["placement"], f"expected one of {list(PLACEMENTS)}",
+             "pass placement='grid' (the default), 'table' (anywhere on the table but the held-out corner) "
+             "or 'table_held_out' (the cup in that corner)")
     if "n_grains" in o:
         check_n_grains(o["n_grains"], o.get("bottle", "original"))
     if o.get("fill") is not None:

@@ -56,6 +56,10 @@ class GridEvalConfig:
     perturbations: dict = field(default_factory=dict)
     # None: gym_pour's default (3 mm around the grid points); up to 0.10 m: off the grid, anywhere between them
     position_jitter_m: float | None = None
+    # gym_pour's placement: "grid" (the default), "table" or "table_held_out" (both objects anywhere on the
+    # table; the cup in its held-out corner: gym_pour/placement.py). A table placement runs the configuration
+    # "table", ``trials`` times, each trial on its own drawn placement
+    placement: str = "grid"
     # end a trial once the policy's plan is executed and the grains stayed settled SETTLED_STEPS_TO_END
     # steps (run_trial); False: every trial runs episode_length steps
     stop_when_settled: bool = True
@@ -191,7 +195,25 @@ def check_grid_config(cfg: GridEvalConfig) -> list[str]:
             tasks.check_options({"position_jitter_m": cfg.position_jitter_m})
         except PourEnvError as exc:
             raise EvaluationError(str(exc)) from None
+    if cfg.placement != "grid":
+        return table_configurations(cfg)
     return configuration_list(cfg.configurations)
+
+
+def table_configurations(cfg: GridEvalConfig) -> list[str]:
+    """The one configuration, "table", of a table placement's run (its trials draw their placements)."""
+    from gym_pour.placement import PLACEMENTS, TABLE_CONFIGURATION
+
+    if cfg.placement not in PLACEMENTS:
+        raise EvaluationError(f"placement (--placement) {cfg.placement!r}: expected one of {list(PLACEMENTS)}")
+    if cfg.configurations not in (None, [TABLE_CONFIGURATION]):
+        raise EvaluationError(f"--placement {cfg.placement} draws both objects anywhere on the table: leave out "
+                              f"--configurations {' '.join(cfg.configurations)} (its trials run as the one "
+                              f"configuration {TABLE_CONFIGURATION!r}; --trials sets how many)")
+    if cfg.position_jitter_m is not None:
+        raise EvaluationError(f"--position-jitter jitters the grid points; --placement {cfg.placement} has none: "
+                              "leave one of them out")
+    return [TABLE_CONFIGURATION]
 
 
 def _nan_free(x):
@@ -276,7 +298,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
                    env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, **amount_env_kwargs(cfg),
                                "max_episode_steps": steps, **({} if full else {"start_lift_m": cfg.start_lift_m}),
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
-                               **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m})},
+                               **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),
+                               **({} if cfg.placement == "grid" else {"placement": cfg.placement})},
                    torch_threads=cfg.torch_threads, stop_when_settled=cfg.stop_when_settled, perception=perception)
     tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
@@ -298,6 +321,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
             "start_lift_m": 0.0 if full else cfg.start_lift_m, "appearance": cfg.appearance,
             "perturbations": cfg.perturbations,
             **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),
+            **({} if cfg.placement == "grid" else {"placement": cfg.placement}),
             "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",

@@ -43,6 +43,8 @@ class MainJobConfig:
     resume: bool = False  # keep the steps whose outputs already exist
     # demonstrations at continuous placements (collect --position-jitter); None: collect's default (3 mm)
     position_jitter_m: float | None = None
+    # collect --placement: "grid" or "table" (anywhere on the table but its held-out corner)
+    placement: str = "grid"
     # the cup frame's origin (prepare --cup-centre, --policy.cup_centre): "mean" (thesis 4.3.1) or "axis"
     # (the cup's symmetry axis; docs/policy.md)
     cup_centre: str = "axis"
@@ -87,6 +89,8 @@ class MainJobConfig:
         if self.rigid_reference not in RIGID_REFERENCES:
             raise EvaluationError(f"--rigid-reference {self.rigid_reference!r}: must be one of {list(RIGID_REFERENCES)}")
 
+        if self.placement not in ("grid", "table"):
+            raise EvaluationError(f"--placement {self.placement!r}: must be 'grid' or 'table'")
         if self.tracker not in ("pixel", "simulated"):
             raise EvaluationError(f"--tracker {self.tracker!r}: must be 'pixel' or 'simulated'")
         jitter = self.position_jitter_m
@@ -123,7 +127,8 @@ def run_main_job(cfg: MainJobConfig) -> dict:
         times["collect_s"] = run_logged([particle, "collect", "--output", str(raw), "--demos", str(cfg.demos),
                                          "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
                                          "--tracker", cfg.tracker, f"--workers={cfg.workers or os.cpu_count() or 1}",
-                                         *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)])],
+                                         *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)]),
+                                         "--placement", cfg.placement],
                                         logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
         times["prepare_s"] = run_logged([particle, "prepare", "--raw", str(raw), "--output", str(prepared),

@@ -20,6 +20,8 @@ OUTCOMES = ("perfect", "near", "fail", "none")
 HOLD_OUTCOMES = ("dropped", "knocked_over", "slipped")
 NOT_EXECUTED = ("infeasible", "sim_fault")
 POSITIONS = ("A1", "B1", "C1", "A2", "B2", "C2")
+#: the configuration of every trial on a table placement (gym_pour.placement.TABLE_CONFIGURATION)
+TABLE_CONFIGURATION = "table"
 
 
 def split_configuration(name: str) -> tuple[str, str]:
@@ -88,6 +90,15 @@ def table_5_3(trials: list[dict]) -> str:
     """Rows: bottle position; columns: cup position; each cell the share of
     perfect / near / fail / none over its trials, '*' where a trial was not executed."""
     cells = per_configuration(trials)
+    if set(cells) == {TABLE_CONFIGURATION}:  # table placements: no grid cells, the outcomes of the placements drawn
+        counts = cells[TABLE_CONFIGURATION]["counts"]
+        lines = ["table placements: " + ", ".join(f"{o} {counts[o]}" for o in OUTCOMES)]
+    else:
+        lines = _grid_rows(cells)
+    return "\n".join([*lines, _total_line(trials)])
+
+
+def _grid_rows(cells: dict) -> list[str]:
     head = "bottle\\cup " + "".join(f"{p:^22s}" for p in POSITIONS)
     lines = [head, " " * 11 + "".join(f"{'P   N   F   0':^22s}" for _ in POSITIONS)]
     for b in POSITIONS:
@@ -102,14 +113,17 @@ def table_5_3(trials: list[dict]) -> str:
             star = "*" if s["infeasible"] or s["sim_faults"] else " "
             row += f"{shares + star:^22s}"
         lines.append(row)
+    return lines
+
+
+def _total_line(trials: list[dict]) -> str:
     total = summarize(trials)
-    lines.append(
+    return (
         f"success {total['success']}/{total['valid_trials']} valid trials = {format_rate(total['success'], total['valid_trials'])} "
         f"(95 % Wilson interval; perfect {_pct(total['perfect_rate'])}, near {_pct(total['near_rate'])}); "
         f"{total['infeasible']} infeasible, {total['sim_faults']} simulation faults (marked *); "
         f"all trials {total['success']}/{total['trials']} = {format_rate(total['success'], total['trials'])}"
     )
-    return "\n".join(lines)
 
 
 def _pct(x: float) -> str:
@@ -123,7 +137,10 @@ def write_report(trials: list[dict], output_dir, meta: dict) -> dict:
     output_dir.mkdir(parents=True, exist_ok=True)
     report = {"meta": meta, "summary": summarize(trials), "per_configuration": per_configuration(trials), "trials": trials}
     (output_dir / "report.json").write_text(json.dumps(report, indent=2, default=float))
-    heatmap(trials, output_dir / "heatmap.png", title=meta.get("title", "success rate"))
+    if {t["configuration"] for t in trials} == {TABLE_CONFIGURATION}:
+        placement_map(trials, output_dir / "heatmap.png", title=meta.get("title", "success rate"))
+    else:
+        heatmap(trials, output_dir / "heatmap.png", title=meta.get("title", "success rate"))
     return report
 
 
@@ -158,6 +175,41 @@ def heatmap(trials: list[dict], path, title: str = "success rate") -> None:
     ax.set_title("\n".join(textwrap.wrap(title, 48)) or title, fontsize=10)
     fig.colorbar(im, ax=ax, fraction=0.046, label="success rate (executed trials)")
     fig.text(0.01, 0.01, "* trials not executed in the cell (infeasible or simulation fault); – no executed trial",
+             fontsize=7, color="0.3")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def placement_map(trials: list[dict], path, title: str = "success rate") -> None:
+    """Table placements seen from above: per trial an arrow from the bottle to the cup (m, world
+    frame), green where it poured, red where it failed, grey where it did not run; the held-out corner
+    (gym_pour.placement.HELD_OUT_REGION_M) drawn as a box."""
+    import textwrap
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from gym_pour.placement import HELD_OUT_REGION_M, TABLE_REGION_M
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for (x0, x1, y0, y1), style in ((TABLE_REGION_M, ":"), (HELD_OUT_REGION_M, "--")):
+        ax.plot([y0, y1, y1, y0, y0], [x0, x0, x1, x1, x0], style, color="0.4", lw=1)
+    for t in trials:
+        where = t.get("placement")
+        if where is None:
+            continue
+        (bx, by), (cx, cy) = where["bottle_xy_m"], where["cup_xy_m"]
+        colour = "0.6" if t["outcome"] in NOT_EXECUTED else ("tab:green" if t["outcome"] in ("perfect", "near") else "tab:red")
+        ax.annotate("", xy=(cy, cx), xytext=(by, bx), arrowprops={"arrowstyle": "->", "color": colour, "lw": 0.8})
+        ax.plot(cy, cx, "o", ms=3, color=colour)
+    ax.set_xlabel("y (m), the robot's left")
+    ax.set_ylabel("x (m), away from the robot")
+    ax.invert_xaxis()  # seen from behind the robot: its left on the left
+    ax.set_aspect("equal")
+    ax.set_title("\n".join(textwrap.wrap(title, 48)) or title, fontsize=10)
+    fig.text(0.01, 0.01, "arrow: bottle -> cup; green poured, red failed, grey not run; dashed: the held-out corner",
              fontsize=7, color="0.3")
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(path, dpi=120)

@@ -62,6 +62,9 @@ class CollectConfig:
     configurations: list | None = None  # names or indices; None: all 24
     # objects uniformly within this many metres (per axis) of their grid points; up to 0.10: off the grid
     position_jitter_m: float = 0.003
+    # gym_pour's placement: "grid" (the configurations' grid points, jittered) or "table" (anywhere on the
+    # table but its held-out corner, where no demonstration stands; gym_pour/placement.py)
+    placement: str = "grid"
     noise: TrackerNoise = field(default_factory=TrackerNoise)
     tracker: str = "pixel"
     pixel: PixelTrackerConfig = field(default_factory=PixelTrackerConfig)
@@ -102,6 +105,12 @@ class CollectConfig:
             raise ParticleDataError(f"position_jitter_m (--position-jitter) {self.position_jitter_m!r}: expected metres "
                                     f"in [0, {MAX_POSITION_JITTER_M:.2f}] (0.003: around the grid points; "
                                     f"{MAX_POSITION_JITTER_M:.2f}: anywhere between them)")
+        if self.placement not in ("grid", "table"):
+            raise ParticleDataError(f"placement (--placement) {self.placement!r}: expected 'grid' or 'table' (demonstrations "
+                                    "never stand in the held-out corner, 'table_held_out')")
+        if self.placement == "table" and self.configurations is not None:
+            raise ParticleDataError("--configurations names grid configurations; a 'table' placement draws both objects "
+                                    "anywhere on the table: leave --configurations out")
         if not isinstance(self.noise, TrackerNoise):
             raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
         if not isinstance(self.pixel, PixelTrackerConfig):
@@ -156,7 +165,8 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     base = env.unwrapped
     obs, info = env.reset(seed=seed, options={"configuration": configuration, "n_grains": cfg.n_grains,
                                               "cup": cfg.cup, "bottle": cfg.bottle,
-                                              "position_jitter_m": float(cfg.position_jitter_m)})
+                                              "position_jitter_m": float(cfg.position_jitter_m),
+                                              "placement": cfg.placement})
     camera = camera_model(env)
     label_of = {name: gym_pour.scene.LABELS[name] for name in OBJECTS}
     segmenter = LabelSegmenter(label_of)
@@ -334,7 +344,7 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
               "noise": cfg.noise.to_dict(), "seed": cfg.seed, "seeding": "per demonstration",
               "n_grains": cfg.n_grains, "cup": cfg.cup,
               "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),
-              "segmenter": ("TablePlaneSegmenter (depth only)" if cfg.segmenter == "plane"
+              "placement": cfg.placement, "segmenter": ("TablePlaneSegmenter (depth only)" if cfg.segmenter == "plane"
                             else "LabelSegmenter (simulator segmentation)")}
     try:
         ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
