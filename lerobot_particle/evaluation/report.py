@@ -191,6 +191,7 @@ def placement_map(trials: list[dict], path, title: str = "success rate") -> None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     from gym_pour.placement import HELD_OUT_REGION_M, TABLE_REGION_M
 
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
