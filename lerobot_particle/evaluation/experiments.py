@@ -44,15 +44,32 @@ def run_experiments(runs: str, *, seed: int = 0, trials: int = 4, only: list[str
     check_run_options(trials=trials, workers=workers, ray_address=ray_address)
     _check_names(only, EXPERIMENTS, "experiment")
     runs_dir = Path(runs)
-    checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
+    chosen = {name: split for name, split in EXPERIMENTS.items() if not only or name in only}
+    jobs = {split.job: job_folder(runs_dir, split.job) for split in chosen.values()}  # a missing job fails first
+    logs = logs_folder(runs_dir)
     times = {}
-    for name, split in EXPERIMENTS.items():
-        if only and name not in only:
-            continue
-        cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials or trials, output=runs_dir / name,
-                         workers=workers, ray_address=ray_address, runs_dir=runs_dir)
+    for name, split in chosen.items():
+        job = jobs[split.job]
+        cmd = _grid_eval(main_job_checkpoint(job), split, seed=seed, trials=split.trials or trials, output=runs_dir / name,
+                         workers=workers, ray_address=ray_address, runs_dir=job)
         times[name] = run_logged(cmd, logs / f"{name}.log")
     return times
+
+
+def job_folder(runs_dir: Path, job: str | None) -> Path:
+    """The run folder of a split's ``job`` (``registry.Split.job``): ``runs_dir`` itself, or its sub-folder,
+    which must hold a trained main job (an :class:`EvaluationError` naming the command that makes it)."""
+    if job is None:
+        main_job_checkpoint(runs_dir)
+        return runs_dir
+    folder = runs_dir / job
+    if not (folder / MAIN_JOB_CHECKPOINT).is_dir():
+        from .registry import TABLE_JOB
+
+        how = (f"lerobot-particle main-job --placement table --output {folder} --franka-configurations "
+               "--kinova-configurations --ur5e-configurations" if job == TABLE_JOB else f"lerobot-particle main-job --output {folder}")
+        raise EvaluationError(f"{folder / MAIN_JOB_CHECKPOINT}: no trained checkpoint of the job {job!r}; train it first: {how}")
+    return folder
 
 
 LOOP_MODES = ("open", "closed", "closed_segmentation")

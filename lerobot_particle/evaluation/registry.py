@@ -51,6 +51,9 @@ class Split:
     # the grid-eval protocol: every split so far is the lifted one (the bottle starts in the hand,
     # thesis 5.2); "full": the arm grasps it from the table (gym_pour's Pour*Full-v0)
     protocol: str = "lifted"
+    # the run folder under ``--runs`` whose main-job checkpoint and prepared dataset the split evaluates
+    # (None: the runs folder's own); TABLE_JOB: the job trained on demonstrations anywhere on the table
+    job: str | None = None
 
     def grid_eval_args(self, *, seed: int, trials: int) -> list[str]:
         """The ``lerobot-particle grid-eval`` arguments of this split (without policy and output):
@@ -92,6 +95,26 @@ MAIN_JOB = _table(
           compare_with=("franka_grid",)),
 )
 
+#: The whole table (gym_pour/placement.py): a main job on demonstrations drawn anywhere on the table but its
+#: far left corner (``main-job --placement table --output <runs>/table_job``), evaluated with the cup in that
+#: corner; beside it the same job where its demonstrations stood, the grid-trained main job in the corner, the
+#: reference and Table 5.4's variants, 96 placements each on the same trial seeds.
+TABLE_JOB = "table_job"
+TABLE_TRIALS = 96
+_HELD_OUT = ("--placement", "table_held_out")
+HARD_TABLE = _table(
+    Split("table_held_out", "whole table, cup in the held-out corner (demonstrations anywhere else)", flags=_HELD_OUT,
+          trials=TABLE_TRIALS, job=TABLE_JOB, thesis_reference="– (beyond the thesis)"),
+    Split("table_seen", "whole table where the demonstrations stood", flags=("--placement", "table"),
+          trials=TABLE_TRIALS, job=TABLE_JOB, thesis_reference="– (beyond the thesis)", compare_with=("table_held_out",)),
+    Split("table_held_out_grid_model", "whole table, held-out corner, the main job's grid-trained model", flags=_HELD_OUT,
+          trials=TABLE_TRIALS, thesis_reference="– (what continuous demonstrations earn)", compare_with=("table_held_out",)),
+    Split("reference_table_held_out", "reference: the nearest demonstrations replayed, whole table, held-out corner",
+          flags=(*REFERENCE_FLAGS, *_HELD_OUT), trials=TABLE_TRIALS, job=TABLE_JOB,
+          thesis_reference="– (what the model adds)", compare_with=("table_held_out",)),
+    *(Split(f"table_held_out_{name}", f"whole table, held-out corner, {label}", flags=(*flags, *_HELD_OUT),
+            trials=TABLE_TRIALS, job=TABLE_JOB, compare_with=("table_held_out",)) for name, label, flags in _ABLATIONS),
+)
 #: ``lerobot-particle experiments``: the thesis' further experiments with the main job's checkpoint.
 #: The thesis ran its ablations and unseen objects on 2 configurations x 4 trials; here the ablations
 #: run on the whole grid and the unseen objects on the 12-configuration subset, on the main grid's seeds.
@@ -143,6 +166,7 @@ EXPERIMENTS = _table(
     Split("reference_ur5e_full", "reference: the nearest demonstrations replayed, UR5e (full task)", robot="ur5e",
           protocol="full", flags=REFERENCE_FLAGS, thesis_reference="– (what the model adds)",
           compare_with=("ur5e_full",)),
+    *HARD_TABLE.values(),
 )
 
 #: A row the results page derives from the Franka grid's report (thesis 5.6 compares the arms on row 2).

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .errors import EvaluationError
 from .registry import AMOUNT, CLOSED_LOOP, FRANKA_ROW2, RESULT_ROWS, VISUAL, VISUAL_THESIS_PARTICLE
-from .report import NOT_EXECUTED, summarize, table_5_3
+from .report import NOT_EXECUTED, TABLE_CONFIGURATION, summarize, table_5_3
 from .results_amount import amount_section
 from .stats import compare_rates, format_rate
 
@@ -152,6 +152,8 @@ def grid_size(trials: list[dict]) -> str:
     for t in trials:
         per[t["configuration"]] = per.get(t["configuration"], 0) + 1
     lo, hi = min(per.values(), default=0), max(per.values(), default=0)
+    if set(per) == {TABLE_CONFIGURATION}:
+        return f"{lo} table placements"
     return f"{len(per)} configurations x {lo if lo == hi else f'{lo}-{hi}'}"
 
 

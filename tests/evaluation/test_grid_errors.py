@@ -31,6 +31,8 @@ from lerobot_particle.evaluation.grid import GridEvalConfig, check_grid_config
     (["--policy-override", "replan_hz=50"], "replan_hz: expected 0 (open loop) up to control_hz"),
     (["--nearest-demonstration", "no/such/folder"], "no meta/particle.json there; pass the prepared dataset"),
     (["--policy-override", "generator=nearest_demonstration"], "pass reference_dataset=PATH"),
+    (["--placement", "table", "--configurations", "A1->C1"], "leave out --configurations A1->C1"),
+    (["--placement", "table_held_out", "--position-jitter", "0.05"], "--placement table_held_out has none"),
 ])
 def test_grid_eval_rejects_bad_input(eval_checkpoint, tmp_path, capsys, args, message):
     out = tmp_path / "out"
