@@ -11,6 +11,7 @@ observation ("agent_pos") and to the info.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import mujoco
@@ -20,7 +21,7 @@ from . import grading, robots, scene
 from .control import MotionLimiter, OperationalSpaceController, SegmentInterpolator
 from .errors import PourEnvError
 from .feasibility import FeasibilityMonitor, limit_margin_rad
-from .human import StreamWatch, plan_human_demo
+from .human import StreamWatch, plan_around_obstacle, plan_human_demo
 from .transforms import inv_T, make_T, mat_to_quat, quat_to_mat
 
 # Start posture: IK from the home posture, then from random seeds (a fixed generator: the
@@ -156,8 +157,9 @@ class HumanDriver(AgentDriver):
         self._clock_s = 0.0  # where in its demonstration the human is (s): behind the episode's time by its holds
         self._clock_rate = 1.0  # +1: on along the demonstration, 0: held still, -1: turning back along it
         self.watch = None if self.pour_out_grains is None else StreamWatch(self.pour_out_grains, sim.n_grains, scene.TIMESTEP_S)
-        self.demo = plan_human_demo(T_world_bottle0[:3, 3], sim.T_world_cup[:3, 3], sim.bottle_spec, sim.cup_spec,
-                                    rng, dt_s=scene.TIMESTEP_S, part=self.pour_out_grains is not None)
+        plan = plan_human_demo if sim.obstacle is None else functools.partial(plan_around_obstacle, sim.obstacle)
+        self.demo = plan(T_world_bottle0[:3, 3], sim.T_world_cup[:3, 3], sim.bottle_spec, sim.cup_spec,
+                         rng, dt_s=scene.TIMESTEP_S, part=self.pour_out_grains is not None)
         d, a = self.data, self.bottle_qadr
         d.qpos[a:a + 3] = T_world_bottle0[:3, 3]
         d.qpos[a + 3:a + 7] = [1, 0, 0, 0]

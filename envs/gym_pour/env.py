@@ -43,6 +43,7 @@ from . import grading, perturbations, scene, tasks
 from .cameras import CUP_DEPTH_CAMERA, EXTRA_CAMERAS, Camera, CameraRig, above_cup
 from .drivers import GRIPPER_CLOSED_COMMAND, make_driver
 from .errors import PourEnvError
+from .obstacles import obstacle_pose
 from .perception import noisy_depth
 from .placement import TablePlacement, draw_table_placement
 from .pour_geometry import DeepestTilt, deepest_tilt_offset, pour_direction
@@ -56,6 +57,10 @@ SETTLE_S = 0.4  # the grains start on a loose lattice in the held bottle and set
 
 def _copy_obs(obs: dict) -> dict:
     return {k: _copy_obs(v) if isinstance(v, dict) else v.copy() for k, v in obs.items()}
+
+
+#: points of the scene cloud (scene_cloud=True): every obstacle's visible face, about 1 cm apart
+SCENE_CLOUD_POINTS = 256
 
 
 class PourEnv(gym.Env):
@@ -85,6 +90,12 @@ class PourEnv(gym.Env):
         "table" (both objects anywhere on about 60 x 40 cm of the table, 15-45 cm apart, neither in the
         held-out far left corner) or "table_held_out" (the cup in that corner); a table placement's
         configuration is named "table" (placement.py).
+      obstacle*: None, or what stands in the way (obstacles.py): "box" (between the bottle and the cup),
+        "bottle" (a second one beside the cup) or "shelf" (a board above the path); info["obstacle"] counts
+        the time the bottle, the arm or the hand touched it.
+      scene_cloud: True adds "scene_points" (SCENE_CLOUD_POINTS, 3) float32 m and "scene_points_count" (1,):
+        the depth points over the table not on the bottle, the cup, the grains or the robot (what stands in
+        the way, as the camera sees it), the first count real, the rest zeros.
       start_lift_m*: robot envs: the bottle starts grasped this high above its grid point
         (default 0: standing on the table). Thesis 5.2 evaluates the pour with the bottle
         already in the hand; 0.09 m is where the human demonstrations' *pour* phase starts.
@@ -127,7 +138,7 @@ class PourEnv(gym.Env):
                  position_jitter_m=0.003, start_lift_m=0.0, strict_quaternion=False, render_mode="rgb_array",
                  action_frame="world", appearance="default", extra_cameras=(), pixels_cameras=(), cup_shift=None,
                  grasp_slip=None, first_frame_noise=None, privileged_state=False, protocol="lifted", fill=None,
-                 pour_amount=1.0, cup_depth=False, placement="grid"):
+                 pour_amount=1.0, cup_depth=False, placement="grid", obstacle=None, scene_cloud=False):
         if not isinstance(protocol, str) or protocol not in PROTOCOLS:
             raise PourEnvError(f"unknown protocol {protocol!r}; valid: 'full' (grasp the bottle from the table, pour, "
                                f"put it back: the gym_pour/Pour*Full-v0 tasks) or 'lifted' (the bottle starts in the hand: "
@@ -150,7 +161,8 @@ class PourEnv(gym.Env):
         self.defaults = dict(cup=cup, bottle=bottle, configuration=configuration, n_grains=n_grains, fill=fill,
                              pour_amount=pour_amount,
                              depth_noise_std=depth_noise_std, depth_dropout=depth_dropout,
-                             position_jitter_m=position_jitter_m, placement=placement, start_lift_m=start_lift_m,
+                             position_jitter_m=position_jitter_m, placement=placement, obstacle=obstacle,
+                             start_lift_m=start_lift_m,
                              appearance=appearance,
                              cup_shift=cup_shift, grasp_slip=grasp_slip, first_frame_noise=first_frame_noise)
         self.defaults = merge_options(self.defaults, None)
@@ -162,6 +174,7 @@ class PourEnv(gym.Env):
         self.strict_quaternion = tasks.check_bool("strict_quaternion", strict_quaternion)
         self.privileged_state = tasks.check_bool("privileged_state", privileged_state)
         self.cup_depth = tasks.check_bool("cup_depth", cup_depth)
+        self.scene_cloud = tasks.check_bool("scene_cloud", scene_cloud)
         extra_cameras = tasks.check_camera_names("extra_cameras", extra_cameras)
         valid_pixels = {"front", *EXTRA_CAMERAS, *(c if isinstance(c, str) else getattr(c, "name", c)
                                                    for c in extra_cameras)}
@@ -186,7 +199,8 @@ class PourEnv(gym.Env):
                                                    self.privileged_state,
                                                    n_joints=7 if self.robot is None else
                                                    self.robot.n_joints + int(self.full_task),
-                                                   cup_depth_size=self._cup_depth_camera_size())
+                                                   cup_depth_size=self._cup_depth_camera_size(),
+                                                   scene_cloud_points=SCENE_CLOUD_POINTS if self.scene_cloud else 0)
         self.action_space = action_space(self.action_frame, gripper=self.full_task)
         self._obs = None
 
@@ -210,7 +224,7 @@ class PourEnv(gym.Env):
         sim, driver = self._sim, self._driver
         perturb = self._perturb = perturbations.EpisodePerturbations(opts, sim, driver, self.robot is not None)
         if sim.build(driver, opts["cup"], opts["bottle"], opts["n_grains"], opts["appearance"],
-                     movable_cup=opts["cup_shift"] is not None):
+                     movable_cup=opts["cup_shift"] is not None, obstacle=opts["obstacle"]):
             driver.bind(sim)
         rng = self.np_random
         sim.reset_episode()
@@ -221,6 +235,10 @@ class PourEnv(gym.Env):
             cup_xy, bottle_xy = self._placement(rng, opts["position_jitter_m"])
         perturb.place_cup(cup_xy)
         sim.place_cup(cup_xy)
+        if opts["obstacle"]:
+            sim.place_obstacle(obstacle_pose(opts["obstacle"], bottle_xy, cup_xy, scene.bottle_spec(opts["bottle"]).body_outer_radius_m,
+                                             self.cup_spec.outer_radius_m, rng))
+        self._obstacle_contact_steps = 0
         if self.cup_depth:
             sim.aim_camera(above_cup(sim.cameras.get(CUP_DEPTH_CAMERA), cup_xy, bottle_xy))
         lift = float(opts["start_lift_m"])
@@ -274,6 +292,8 @@ class PourEnv(gym.Env):
         if self._perturb.active:
             self._perturb.before_physics_step(self.step_count, self._t_in_seg == 0.0, self.time_s, hold)
         self._driver.physics_step(self.time_s, self._t_in_seg, hold)
+        if not hold and self._sim.obstacle is not None and self._sim.obstacle_touched():
+            self._obstacle_contact_steps += 1
         if not hold:
             self.time_s += scene.TIMESTEP_S
             self._t_in_seg += scene.TIMESTEP_S
@@ -328,7 +348,8 @@ class PourEnv(gym.Env):
     # ------------------------------------------------------------------ observation / info
     def _observe(self, rng, depth_noise_std=None):
         std = self.options["depth_noise_std"] if depth_noise_std is None else depth_noise_std
-        obs, rgb = self._sim.observe_clouds(rng, self.n_particles, std, self.options["depth_dropout"])
+        obs, rgb = self._sim.observe_clouds(rng, self.n_particles, std, self.options["depth_dropout"],
+                                            SCENE_CLOUD_POINTS if self.scene_cloud else 0)
         obs["pixels"] = rgb
         if self.pixels_cameras:
             size = (self.camera.height, self.camera.width)
@@ -373,6 +394,9 @@ class PourEnv(gym.Env):
                         is_success=bool(grading.is_success(out) and settled))
         info["fill"] = tasks.fill_of(self.n_grains, self.options["bottle"])
         info["amount"] = grading.amount_grade(info["grains"], self.options["pour_amount"])
+        if self._sim.obstacle is not None:  # physics steps in which the bottle, the arm or the hand touched it
+            info["obstacle"] = {"kind": self._sim.obstacle.kind, "contact_s": self._obstacle_contact_steps * scene.TIMESTEP_S,
+                                "touched": self._obstacle_contact_steps > 0}
         if self.sim_fault:  # the same keys, not graded
             info["amount"].update(in_cup=-1, error_grains=float("nan"), error_share=float("nan"), outcome="sim_fault")
         info.update(self._driver.info(self.time_s))

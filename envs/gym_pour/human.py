@@ -53,6 +53,11 @@ HUMAN_STEADY_FLOW_SHARE = 0.3
 HUMAN_STRONG_FLOW_SHARE = 1.0
 HUMAN_ANTICIPATION_S = 0.15
 HUMAN_END_HOLD_S = 3.0
+# with an obstacle on the table (obstacles.py) the human keeps its bottle this far from it (m): it plans
+# its motion as usual, and while the motion would pass closer it changes the drawn heights step by step
+# (over a box: lift and arc higher, the bottle steeper before the pour; under a shelf: lower), at most HUMAN_DETOUR_STEPS times
+HUMAN_OBSTACLE_MARGIN_M = 0.02
+HUMAN_DETOUR_STEPS = 30
 
 
 class StreamWatch:
@@ -177,10 +182,11 @@ class HumanDemo:
 
 
 def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec, rng: np.random.Generator,
-                    dt_s: float = 0.002, part: bool = False) -> HumanDemo:
+                    dt_s: float = 0.002, part: bool = False, adjust: dict | None = None) -> HumanDemo:
     """Plan one pick -> pour -> place demonstration (bottle base poses, world frame, m). ``part``:
     asked for part of the content, the human tilts into the pour PART_TILT_SLOWDOWN times slower
-    (the same draws), so that the flow builds up gently and it can stop it in time."""
+    (the same draws), so that the flow builds up gently and it can stop it in time. ``adjust``:
+    drawn parameters replaced after the draw (:func:`plan_around_obstacle`'s detours)."""
     b0 = np.asarray(bottle_start_m, dtype=float)
     cup_c = np.asarray(cup_pos_m, dtype=float)
     hg = bottle.grasp_height_m
@@ -204,8 +210,9 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
     )
     if part:
         p["tilt_s"] *= PART_TILT_SLOWDOWN
+    p.update(adjust or {})
     place_offset = rng.normal(size=2) * 0.015
-    place_xy = b0[:2] + np.clip(place_offset, -0.03, 0.03)
+    place_xy = b0[:2] + np.clip(place_offset, -0.03, 0.03) - d[:2] * p.get("place_back_m", 0.0)
     p["place_xy_m"] = place_xy
 
     # key geometry: the opening over the cup at full tilt, slightly toward the bottle side
@@ -276,7 +283,7 @@ def plan_human_demo(bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
                     return np.array([grip_for_opening(opening, t, yaw_from) for t in tilt]), tilt, yaw_from + 0 * s
                 segs_stop.append((dur, tilt_back))
             grip_from, tilt_from = grip_for_opening(opening, STOP_TILT_RAD, yaw_from), STOP_TILT_RAD
-        grip_back = grip_from - d * 0.04 + up * back_up_m
+        grip_back = grip_from - d * 0.04 + up * (back_up_m - p.get("untilt_drop_m", 0.0))
 
         def untilt(s):
             m = min_jerk(s)
@@ -338,3 +345,50 @@ def _bottle_poses(grip, tilt, yaw, axis, grip_height_m: float):
     quats[quats[:, 0] < 0] *= -1
     return base, quats
 
+
+
+def _detour(kind: str, p: dict) -> dict:
+    """One step of the human's detour round an obstacle of ``kind``: the drawn heights changed (m)."""
+    if kind == "box":  # over it
+        return {"lift_m": p["lift_m"] + 0.01, "arc_m": p["arc_m"] + 0.01, "pour_height_m": p["pour_height_m"] + 0.004,
+                "place_arc_m": p["place_arc_m"] + 0.01, "pre_tilt_rad": min(np.radians(95.0), p["pre_tilt_rad"] + 0.06),
+                "place_back_m": p.get("place_back_m", 0.0) + 0.005}  # put back a little farther from it
+    if kind == "shelf":  # under it
+        return {"lift_m": max(0.03, 0.9 * p["lift_m"]), "arc_m": 0.8 * p["arc_m"], "place_arc_m": 0.8 * p["place_arc_m"],
+                "pour_height_m": max(0.015, 0.9 * p["pour_height_m"]), "pour_rad": max(np.radians(115.0), p["pour_rad"] - 0.05),
+                "untilt_drop_m": p.get("untilt_drop_m", 0.0) + 0.01}  # the bottle lowered while it untilts
+    return {"bulge_m": p["bulge_m"] + 0.01}  # past it
+
+
+def obstacle_clearance(demo: HumanDemo, obstacle, bottle: BottleSpec, every: int = 15) -> float:
+    """The closest the demonstration's bottle comes to the obstacle (m; negative: into it), over every
+    ``every``-th sample of its motion (obstacles.signed_distance of the bottle's surface points)."""
+    from .obstacles import bottle_surface_points, signed_distance
+    from .transforms import quat_to_mat
+
+    surface = bottle_surface_points(bottle)
+    idx = np.arange(0, len(demo.positions_m), every)
+    R = np.stack([quat_to_mat(q) for q in demo.quats_wxyz[idx]])
+    points = np.einsum("kij,pj->kpi", R, surface) + demo.positions_m[idx, None, :]
+    return float(signed_distance(obstacle, points).min())
+
+
+def plan_around_obstacle(obstacle, bottle_start_m, cup_pos_m, bottle: BottleSpec, cup: CupSpec,
+                         rng: np.random.Generator, dt_s: float = 0.002, part: bool = False) -> HumanDemo:
+    """:func:`plan_human_demo` kept HUMAN_OBSTACLE_MARGIN_M clear of ``obstacle`` (obstacles.ObstaclePose):
+    the same draws, then the drawn heights changed step by step (:func:`_detour`) until the motion is
+    clear. ``params`` records the clearance (m) and the steps taken."""
+    from .errors import PourEnvError
+
+    start = rng.bit_generator.state
+    adjust: dict = {}
+    for step in range(HUMAN_DETOUR_STEPS + 1):
+        rng.bit_generator.state = start
+        demo = plan_human_demo(bottle_start_m, cup_pos_m, bottle, cup, rng, dt_s=dt_s, part=part, adjust=adjust)
+        clearance = obstacle_clearance(demo, obstacle, bottle)
+        if clearance >= HUMAN_OBSTACLE_MARGIN_M:
+            demo.params.update(obstacle_clearance_m=clearance, detour_steps=step)
+            return demo
+        adjust = {**adjust, **_detour(obstacle.kind, demo.params)}
+    raise PourEnvError(f"the human demonstrator found no motion {HUMAN_OBSTACLE_MARGIN_M} m clear of the {obstacle.kind} "
+                       f"in {HUMAN_DETOUR_STEPS} detour steps (closest {clearance:.3f} m); place the objects farther apart")

@@ -61,3 +61,26 @@ def object_points(depth_m: np.ndarray, labels: np.ndarray, label: int, n: int, K
     idx = rng.choice(count, size=n, replace=count < n)
     uv = np.stack([cols[idx], rows[idx]], axis=1).astype(float)
     return lift(uv, depth_m[rows[idx], cols[idx]], K, T_world_cam), int(count)
+
+
+def scene_points(depth_m: np.ndarray, labels: np.ndarray, object_labels, n: int, K, T_world_cam,
+                 rng: np.random.Generator, table_xy_m, table_half_m, min_height_m: float = 0.015,
+                 max_height_m: float = 1.0):
+    """The scene beyond the objects: up to n world points (m) lifted from the valid depth pixels
+    that are not labelled one of ``object_labels`` (the bottle, the cup, the grains, the robot) and
+    lie over the table top (centre ``table_xy_m``, half-sizes ``table_half_m``), between
+    ``min_height_m`` and ``max_height_m`` above it. Returns ((n, 3) float32 points, the first
+    ``count`` of them real and the rest zeros; count)."""
+    valid = (depth_m > 1e-3) & ~np.isin(labels, list(object_labels))
+    rows, cols = np.nonzero(valid)
+    out = np.zeros((n, 3), dtype=np.float32)
+    if rows.size == 0:
+        return out, 0
+    pts = lift(np.stack([cols, rows], axis=1).astype(float), depth_m[rows, cols], K, T_world_cam)
+    keep = ((np.abs(pts[:, 0] - table_xy_m[0]) <= table_half_m[0]) & (np.abs(pts[:, 1] - table_xy_m[1]) <= table_half_m[1])
+            & (pts[:, 2] >= min_height_m) & (pts[:, 2] <= max_height_m))
+    pts = pts[keep]
+    count = min(len(pts), n)
+    if count:
+        out[:count] = pts[rng.choice(len(pts), size=count, replace=False)]
+    return out, count

@@ -50,7 +50,7 @@ GRAIN_MASS_KG = 0.0007  # a dried chickpea
 DEFAULT_N_GRAINS = 60
 
 # segmentation labels (perception.py maps geom ids to these)
-LABELS = {"background": 0, "table": 1, "bottle": 2, "cup": 3, "grain": 4, "robot": 5, "hand": 6}
+LABELS = {"background": 0, "table": 1, "bottle": 2, "cup": 3, "grain": 4, "robot": 5, "hand": 6, "obstacle": 7}
 
 
 # --------------------------------------------------------------------------- objects

@@ -11,7 +11,8 @@ import numpy as np
 from . import scene
 from .cameras import Camera, CameraRig
 from .errors import PourEnvError
-from .perception import noisy_depth, object_points
+from .obstacles import obstacle_body_xml
+from .perception import noisy_depth, object_points, scene_points
 from .perturbations import CUP_SLIDE_ARMATURE_KG
 from .spaces import POINTS_HIGH_M, POINTS_LOW_M
 from .transforms import make_T, mat_to_quat
@@ -43,18 +44,23 @@ class Simulation:
 
     # ------------------------------------------------------------------ model
     def build(self, driver, cup_name: str, bottle_name: str, n_grains: int, appearance: str,
-              movable_cup: bool = False) -> bool:
+              movable_cup: bool = False, obstacle: str | None = None) -> bool:
         """Make the scene variant current (new MjData); False if it already was. movable_cup: the
-        cup on two slide joints (perturbations.py: cup_shift), else static."""
-        key = (cup_name, bottle_name, n_grains, appearance) + (("movable_cup",) if movable_cup else ())
+        cup on two slide joints (perturbations.py: cup_shift), else static. obstacle: a kind of
+        obstacles.OBSTACLES on the table (posed by place_obstacle), None: none."""
+        key = ((cup_name, bottle_name, n_grains, appearance) + (("movable_cup",) if movable_cup else ())
+               + ((obstacle,) if obstacle else ()))
         if key == self._key:
             return False
         if key not in self._models:
             cup, bottle = scene.cup_spec(cup_name), scene.bottle_spec(bottle_name)
+            parts = driver.scene_parts(bottle)
+            if obstacle:
+                parts["extra_worldbody"] = parts.get("extra_worldbody", "") + obstacle_body_xml(obstacle)
             xml = scene.scene_xml(cup, n_grains=n_grains, camera_xml=self.cameras.mjcf(),
                                   offscreen=self.cameras.offscreen(), appearance=appearance,
                                   cup_slide_armature_kg=CUP_SLIDE_ARMATURE_KG if movable_cup else None,
-                                  bottle=bottle, iterations=solver_iterations(n_grains), **driver.scene_parts(bottle))
+                                  bottle=bottle, iterations=solver_iterations(n_grains), **parts)
             self._models[key] = mujoco.MjModel.from_xml_string(xml, scene.scene_assets(cup, bottle, appearance))
         m = self.model = self._models[key]
         self.data = mujoco.MjData(m)
@@ -71,6 +77,10 @@ class Simulation:
         self.cup_qadr = np.array([m.jnt_qposadr[j] for j in cup_joints], dtype=int)  # empty: static cup
         self.cup_vadr = np.array([m.jnt_dofadr[j] for j in cup_joints], dtype=int)
         self.geom_label = self._geom_labels(driver.hand_label)
+        self.obstacle_kind, self.obstacle = obstacle, None  # its pose: place_obstacle
+        self.obstacle_geom = m.geom("obstacle_geom").id if obstacle else -1
+        # what may not touch it: the bottle, the arm and the hand
+        self.agent_geoms = np.isin(self.geom_label, [scene.LABELS[k] for k in ("bottle", "robot", "hand")])
         self.close()
         return True
 
@@ -87,6 +97,8 @@ class Simulation:
                 lab[g] = scene.LABELS["grain"]
             elif name == "hand":
                 lab[g] = hand_label
+            elif name == "obstacle":
+                lab[g] = scene.LABELS["obstacle"]
             elif b == 0:
                 lab[g] = scene.LABELS["table"]
             else:
@@ -103,6 +115,23 @@ class Simulation:
         """Stand the cup at xy_m (m) on the table; sets T_world_cup."""
         self.model.body_pos[self.cup_body] = [xy_m[0], xy_m[1], 0.0]
         self.T_world_cup = make_T(np.eye(3), [xy_m[0], xy_m[1], 0.0])
+
+    def place_obstacle(self, pose) -> None:
+        """Pose the obstacle body (obstacles.ObstaclePose); kept as ``self.obstacle``."""
+        b = self.model.body("obstacle").id
+        self.model.body_pos[b] = pose.centre_m
+        self.model.body_quat[b] = mat_to_quat(pose.to_world()[:3, :3])
+        self.obstacle = pose
+
+    def obstacle_touched(self) -> bool:
+        """Whether the bottle, the arm or the hand touches the obstacle now (MuJoCo's contacts)."""
+        if self.obstacle_geom < 0 or self.data.ncon == 0:
+            return False
+        pairs = self.data.contact.geom[:self.data.ncon]
+        other = np.where(pairs[:, 0] == self.obstacle_geom, pairs[:, 1],
+                         np.where(pairs[:, 1] == self.obstacle_geom, pairs[:, 0], -1))
+        other = other[other >= 0]
+        return bool(other.size and self.agent_geoms[other].any())
 
     def T_world_bottle(self) -> np.ndarray:
         """4x4 pose of the bottle frame (base centre) in the world frame."""
@@ -152,10 +181,13 @@ class Simulation:
         labels[is_geom] = self.geom_label[seg[..., 0][is_geom]]
         return rgb, depth, labels
 
-    def observe_clouds(self, rng, n_particles: int, depth_noise_std: float, depth_dropout: float):
+    def observe_clouds(self, rng, n_particles: int, depth_noise_std: float, depth_dropout: float,
+                       scene_cloud_points: int = 0):
         """Perceived clouds: {"particles.bottle", "particles.cup": (n_particles, 3) float32 m} and
         the camera's RGB image. An occluded object keeps its last cloud (or, at the first
-        observation, n_particles copies of its frame origin)."""
+        observation, n_particles copies of its frame origin). With ``scene_cloud_points``, also
+        "scene_points" (that many, 3) float32 m and "scene_points_count" (1,): the depth points not
+        on the bottle, the cup, the grains or the robot, over the table (perception.scene_points)."""
         rgb, depth, labels = self.render_views()
         depth_n = noisy_depth(depth, rng, depth_noise_std, depth_dropout)
         K, T = self.cameras.main.K, self.cameras.main.T_world_cam
@@ -171,6 +203,12 @@ class Simulation:
                     pts = np.repeat(T_obj[None, :3, 3], n_particles, 0)
             self.last_clouds[name] = pts
             clouds[f"particles.{name}"] = np.clip(pts, POINTS_LOW_M, POINTS_HIGH_M).astype(np.float32)
+        if scene_cloud_points:
+            objects = [scene.LABELS[k] for k in ("bottle", "cup", "grain", "robot", "hand")]
+            pts, count = scene_points(depth_n, labels, objects, scene_cloud_points, K, T, rng, scene.TABLE_CENTER_XY_M,
+                                      scene.TABLE_HALF_EXTENT_M)
+            clouds["scene_points"] = np.clip(pts, POINTS_LOW_M, POINTS_HIGH_M)
+            clouds["scene_points_count"] = np.array([count], dtype=np.float32)
         return clouds, rgb
 
     def render_rgb(self, cam: Camera, size=None) -> np.ndarray:

@@ -29,7 +29,7 @@ _POSE_HIGH = np.concatenate([POINTS_HIGH_M, [1] * 4]).astype(np.float32)
 
 
 def observation_space(n_particles: int, image_size, pixels_cameras=(), privileged_state: bool = False,
-                      n_joints: int = 7, cup_depth_size=None) -> Dict:
+                      n_joints: int = 7, cup_depth_size=None, scene_cloud_points: int = 0) -> Dict:
     """Dict of "particles.bottle", "particles.cup" (n, 3) float32 m, "pixels" uint8 (H, W, 3)
     (a Dict per camera with pixels_cameras) and "agent_pos" (7 + n_joints,) float32; with
     privileged_state also "environment_state" (14,) float32 (:func:`environment_state`); with
@@ -53,6 +53,10 @@ def observation_space(n_particles: int, image_size, pixels_cameras=(), privilege
         spaces["cup_depth"] = Box(0.0, np.inf, tuple(cup_depth_size), dtype=np.float32)
         spaces["cup_depth_camera"] = Box(-np.inf, np.inf, (25,), dtype=np.float32)
         spaces["pour_request"] = Box(0.0, np.inf, (3,), dtype=np.float32)
+    if scene_cloud_points:
+        spaces["scene_points"] = Box(np.tile(POINTS_LOW_M, (scene_cloud_points, 1)), np.tile(POINTS_HIGH_M, (scene_cloud_points, 1)),
+                                     dtype=np.float32)
+        spaces["scene_points_count"] = Box(0.0, float(scene_cloud_points), (1,), dtype=np.float32)
     return Dict(spaces)
 
 

@@ -9,6 +9,7 @@ from gymnasium.envs.registration import register
 
 from . import perturbations, scene
 from .errors import PourEnvError
+from .obstacles import check_obstacle
 from .perturbations import MAX_DEPTH_NOISE_STD_M
 from .placement import PLACEMENTS
 
@@ -220,6 +221,8 @@ def check_options(o: dict):
         scene.get_configuration(o["configuration"])
     if "appearance" in o:
         check_name("appearance", o["appearance"], scene.APPEARANCES, "appearance")
+    if "obstacle" in o:
+        check_obstacle(o["obstacle"])
     if "placement" in o and (not isinstance(o["placement"], str) or o["placement"] not in PLACEMENTS):
         _bad("placement", o["placement"], f"expected one of {list(PLACEMENTS)}",
              "pass placement='grid' (the default), 'table' (anywhere on the table but the held-out corner) "

@@ -16,7 +16,8 @@ def _collect(args) -> int:
     noise = TrackerNoise(depth_std_at_1m_m=args.depth_noise, drift_std_m=args.drift, lost_track_fraction=args.lost_tracks)
     cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
                         configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter,
-                        placement=args.placement, tracker=args.tracker, appearance=args.appearance, segmenter=args.segmenter,
+                        placement=args.placement, obstacles=tuple(args.obstacles), tracker=args.tracker,
+                        appearance=args.appearance, segmenter=args.segmenter,
                         image_hw=tuple(args.image_size) if args.image_size else None)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite, workers=workers)
@@ -134,6 +135,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--placement", choices=["grid", "table"], default="grid",
                    help="grid: the configurations' grid points (default); table: both objects anywhere on about "
                         "60 x 40 cm of the table, 15-45 cm apart, never in the held-out far left corner (gym_pour/placement.py)")
+    p.add_argument("--obstacles", nargs="*", default=[], choices=["none", "box", "bottle", "shelf"],
+                   help="what stands in the way: one of these drawn per demonstration ('none': nothing; gym_pour/obstacles.py); "
+                        "the human detours round it (default: nothing in the way)")
     p.add_argument("--tracker", choices=["pixel", "simulated"], default="pixel",
                    help="pixel: the OpenCV tracker on the rendered RGB-D frames (data/pixel_tracker.py); simulated: "
                         "the true poses plus a noise model (sim/tracker.py)")

@@ -55,7 +55,8 @@ def _grid_eval(args) -> int:
                          fill=args.fill, pour_amount=args.pour_amount, episode_length=args.episode_length, start_lift_m=args.start_lift,
                          feasibility_filter=not args.no_feasibility_filter, appearance=args.appearance,
                          policy_overrides=overrides, torch_threads=args.torch_threads, perturbations=perturbations,
-                         position_jitter_m=args.position_jitter, placement=args.placement, stop_when_settled=not args.full_episodes,
+                         position_jitter_m=args.position_jitter, placement=args.placement, obstacle=args.obstacle,
+                         stop_when_settled=not args.full_episodes,
                          perception=args.perception,
                          **run_options(args))
     report = grid_eval(cfg, args.output)
@@ -181,6 +182,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="grid: the configurations' grid points (default); table: both objects anywhere on the table but "
                         "its held-out far left corner; table_held_out: the cup in that corner (gym_pour/placement.py). "
                         "A table placement runs the one configuration 'table', --trials times")
+    p.add_argument("--obstacle", choices=["box", "bottle", "shelf"], default=None,
+                   help="what stands in the way on every trial's table (gym_pour/obstacles.py): a box between the bottle "
+                        "and the cup, a second bottle beside the cup, a shelf above the path; the policy sees it as the "
+                        "scene cloud (observation.scene_points)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch threads per trial, in every worker alike (a trial's numbers must not depend on how it ran)")
     add_run_options(p)

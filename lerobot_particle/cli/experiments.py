@@ -17,7 +17,8 @@ def _main_job(args) -> int:
                                franka_configurations=args.franka_configurations,
                                kinova_configurations=args.kinova_configurations,
                                ur5e_configurations=args.ur5e_configurations, resume=args.resume,
-                               position_jitter_m=args.position_jitter, placement=args.placement, cup_centre=args.cup_centre,
+                               position_jitter_m=args.position_jitter, placement=args.placement, obstacles=tuple(args.obstacles),
+                               cup_centre=args.cup_centre,
                                rigid_reference=args.rigid_reference, workers=args.workers,
                                train_loader_workers=args.train_loader_workers, tracker=args.tracker,
                                protocols=tuple(args.protocols)))
@@ -139,6 +140,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(per axis) of its grid point (default: collect's 0.003; up to 0.10)")
     p.add_argument("--placement", choices=["grid", "table"], default="grid",
                    help="collect --placement: the grid points (default) or anywhere on the table but its held-out corner")
+    p.add_argument("--obstacles", nargs="*", default=[], choices=["none", "box", "bottle", "shelf"],
+                   help="collect --obstacles: one drawn per demonstration, so that the human's detours are in the data")
     p.add_argument("--tracker", choices=["pixel", "simulated"], default="pixel",
                    help="collect --tracker: the pixel tracker on the rendered RGB-D video (default) or the simulated "
                         "tracker (true poses plus a noise model)")

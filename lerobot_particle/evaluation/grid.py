@@ -60,6 +60,9 @@ class GridEvalConfig:
     # table; the cup in its held-out corner: gym_pour/placement.py). A table placement runs the configuration
     # "table", ``trials`` times, each trial on its own drawn placement
     placement: str = "grid"
+    # what stands in the way (gym_pour/obstacles.py): "box", "bottle" or "shelf" on every trial's table, and the
+    # scene cloud the policy sees it by; None: nothing
+    obstacle: str | None = None
     # end a trial once the policy's plan is executed and the grains stayed settled SETTLED_STEPS_TO_END
     # steps (run_trial); False: every trial runs episode_length steps
     stop_when_settled: bool = True
@@ -195,6 +198,11 @@ def check_grid_config(cfg: GridEvalConfig) -> list[str]:
             tasks.check_options({"position_jitter_m": cfg.position_jitter_m})
         except PourEnvError as exc:
             raise EvaluationError(str(exc)) from None
+    if cfg.obstacle is not None:
+        from gym_pour.obstacles import OBSTACLES
+
+        if cfg.obstacle not in OBSTACLES:
+            raise EvaluationError(f"obstacle (--obstacle) {cfg.obstacle!r}: expected one of {list(OBSTACLES)}")
     if cfg.placement != "grid":
         return table_configurations(cfg)
     return configuration_list(cfg.configurations)
@@ -299,7 +307,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
                                "max_episode_steps": steps, **({} if full else {"start_lift_m": cfg.start_lift_m}),
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
                                **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),
-                               **({} if cfg.placement == "grid" else {"placement": cfg.placement})},
+                               **({} if cfg.placement == "grid" else {"placement": cfg.placement}),
+                               **({} if cfg.obstacle is None else {"obstacle": cfg.obstacle, "scene_cloud": True})},
                    torch_threads=cfg.torch_threads, stop_when_settled=cfg.stop_when_settled, perception=perception)
     tasks = trial_tasks(cfg.seed, names, cfg.trials)
     bar = None
@@ -322,6 +331,7 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
             "perturbations": cfg.perturbations,
             **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),
             **({} if cfg.placement == "grid" else {"placement": cfg.placement}),
+            **({} if cfg.obstacle is None else {"obstacle": cfg.obstacle}),
             "policy_type": config.type, "env_kwargs": {k: list(v) if isinstance(v, tuple) else v
                                                        for k, v in env_kwargs.items()},
             "seed_scheme": "trial_seed: sha256 of [seed, configuration, trial], 53 bits (evaluation/seeds.py)",

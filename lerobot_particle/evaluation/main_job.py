@@ -45,6 +45,8 @@ class MainJobConfig:
     position_jitter_m: float | None = None
     # collect --placement: "grid" or "table" (anywhere on the table but its held-out corner)
     placement: str = "grid"
+    # collect --obstacles: one drawn per demonstration ("none", "box", "bottle", "shelf"); (): nothing in the way
+    obstacles: tuple = ()
     # the cup frame's origin (prepare --cup-centre, --policy.cup_centre): "mean" (thesis 4.3.1) or "axis"
     # (the cup's symmetry axis; docs/policy.md)
     cup_centre: str = "axis"
@@ -128,7 +130,8 @@ def run_main_job(cfg: MainJobConfig) -> dict:
                                          "--seed", str(cfg.seed), "--grains", str(cfg.grains), "--overwrite",
                                          "--tracker", cfg.tracker, f"--workers={cfg.workers or os.cpu_count() or 1}",
                                          *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)]),
-                                         "--placement", cfg.placement],
+                                         "--placement", cfg.placement,
+                                         *(["--obstacles", *cfg.obstacles] if cfg.obstacles else [])],
                                         logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
         times["prepare_s"] = run_logged([particle, "prepare", "--raw", str(raw), "--output", str(prepared),

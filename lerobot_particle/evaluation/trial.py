@@ -221,6 +221,10 @@ def run_trial(env, policy, preprocessor, postprocessor, seed: int, stop_when_set
         **({"amount": info["amount"], "fill": info.get("fill")} if "amount" in info else {}),
         "episode_s": time.perf_counter() - t0,
         **({"placement": placement} if placement is not None else {}),
+        # what stood in the way (gym_pour's info["obstacle"]: the time the bottle, the arm or the hand touched
+        # it) and the closest the plan meant to carry the bottle to its cloud (m)
+        **({"obstacle": {**info["obstacle"], "plan_clearance_m": plans[0].obstacle_clearance_m if plans else None}}
+           if "obstacle" in info else {}),
         # the opening's offset from the cup at the deepest tilt (gym_pour.pour_geometry): executed, planned
         **({"pour_geometry": info["pour_geometry"]} if "pour_geometry" in info else {}),
         **({"plan_pour_geometry": plan_geometry} if plan_geometry is not None else {}),

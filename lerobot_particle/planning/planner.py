@@ -24,6 +24,7 @@ from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_
 from .actions import displacement_actions, world_displacements
 from .feasibility import TrackIK, first_true, target_clearance_failures, tool_offset_from_observation, track_ik
 from .kinematics import DEFAULT_TOOL_FRAME, load_arm
+from .obstacles import ARM_LINK_RADIUS_M, arm_points, carried, clash_steps, clearance, first_clear, held_body_points
 from .plan import CORRECTION_TARGETS, Plan, plan_from_candidates
 
 POSE_REFERENCES = ("first", "previous")
@@ -89,6 +90,9 @@ class PlannerConfig:
     there while the object is tilted past 90 degrees
     (:func:`~lerobot_particle.geometry.pour_point_shift`, the statistics' ``pour_point_mean``);
     () off, the thesis.
+
+    ``obstacle_clearance_m`` (beyond the thesis; None: off): the carried bottle and the arm stay this
+    far from the scene cloud ``obstacle_world`` (:mod:`~lerobot_particle.planning.obstacles`).
     """
 
     use_selection: bool = True
@@ -115,6 +119,7 @@ class PlannerConfig:
     feasibility_max_candidates: int = 10
     feasibility_lifts_m: tuple[float, ...] | None = None
     pour_point_correction: tuple[str, ...] = ("pour",)
+    obstacle_clearance_m: float | None = 0.02
     # control steps a label's T frames are executed over before the velocity-limited retiming (which
     # still slows the fast parts): the full task's pick and place at 3 s each; a label not named keeps
     # one frame per step (the thesis: T = 100 steps, 10 s), as the pour does
@@ -184,11 +189,11 @@ class PlanResult:
     feasibility: Feasibility | None = None
     stages: tuple[PlanResult, ...] = ()
     pour_point: str | None = None
+    obstacle_clearance_m: float | None = None  # the carried bottle's closest to the scene cloud (m); None: none seen
 
 
-#: the feasibility search's first IK batches, in (candidate, pose reference) pairs; then all the
-#: rest in one. An IK step costs about as much for one path as for a few dozen (the kinematics'
-#: per-call overhead dominates), so the later pairs are cheap together
+#: the feasibility search's first IK batches, in (candidate, pose reference) pairs; then all the rest in one.
+#: An IK step costs about as much for one path as for a few dozen (the kinematics' per-call overhead dominates)
 SEARCH_BATCH_PAIRS = (1, 3)
 
 
@@ -236,10 +241,11 @@ class Planner:
         self.arm = load_arm(config.feasibility_arm, config.feasibility_tool_frame) if config.feasibility_arm else None
 
     def plan_chain(self, labels: Sequence[str], moving_world, target_world, sample: SampleCandidates,
-                   stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None) -> PlanResult:
+                   stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None,
+                   obstacle_world=None) -> PlanResult:
         """Plan ``labels`` in turn (e.g. pick, then pour): each stage is conditioned on the moving
         cloud carried rigidly by the previous stage's final displacement; the actions are the
-        displacements since the first stage's first frame."""
+        displacements since the first stage's first frame; ``obstacle_world``: as plan_candidates'."""
         cloud, target = np.asarray(moving_world, dtype=np.float64), np.asarray(target_world, dtype=np.float64)
         D_acc, parts, stages = np.eye(4), [], []
         for k, label in enumerate(labels):
@@ -249,7 +255,8 @@ class Planner:
                 # the spins turn about the vertical, the axis of an upright bottle only: a stage that
                 # starts tilted (the place after a pour) would end tilted
                 planner = Planner(dataclasses.replace(self.config, feasibility_spins_deg=(0.0,)))
-            res = planner.plan_candidates(label, candidates, moving_cup, target_cup, centre, stats_for, arm_state)
+            res = planner.plan_candidates(label, candidates, moving_cup, target_cup, centre, stats_for, arm_state,
+                                          obstacle_world)
             P = res.poses_world
             D = P @ np.linalg.inv(P[0]) @ D_acc
             parts.append(D if k == 0 else D[1:])
@@ -265,10 +272,15 @@ class Planner:
                                    poses_world=D_all @ stages[0].poses_world[0])
 
     def plan_candidates(self, label: str, candidates, moving_cup, target_cup, cup_centre,
-                        stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None) -> PlanResult:
+                        stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None,
+                        obstacle_world=None) -> PlanResult:
         """One label's plan from its candidates (M, T, N, 3) and the observed clouds (N, 3), cup
-        frame; ``stats_for(label)`` gives μ_a, Σ_a (asked only when selection or correction is on)."""
+        frame; ``stats_for(label)`` gives μ_a, Σ_a (asked only when selection or correction is on);
+        ``obstacle_world`` (M, 3): the scene cloud to keep clear of (None: nothing in the way)."""
         cfg = self.config
+        obstacle = (None if obstacle_world is None or cfg.obstacle_clearance_m is None or len(obstacle_world) == 0
+                    else np.asarray(obstacle_world, dtype=np.float64).reshape(-1, 3))
+        body = None if obstacle is None else held_body_points(np.asarray(moving_cup) + cup_centre)
         pour_point = label in cfg.pour_point_correction
         need_stats = cfg.use_selection or cfg.use_rotation_correction or pour_point
         stats = stats_for(label) if need_stats else FeatureStats(np.zeros(3), np.eye(3), 0)
@@ -290,13 +302,20 @@ class Planner:
         plan = self.select(candidates, target_cup, stats)
         steps = dict(cfg.stage_steps).get(label)
         poses = self.execution_poses(plan, moving_cup, target_cup, goal, steps)
+        if obstacle is not None and arm_state is None:  # without an arm, selection keeps the bottle clear
+            def path(index: int):
+                plan_i = plan if index == plan.index else self.select(candidates, target_cup, stats, index,
+                                                                       features=plan.features)
+                poses_i = self.execution_poses(plan_i, moving_cup, target_cup, goal, steps)
+                return plan_i, poses_i, world_displacements(poses_i, cup_centre)
+            plan, poses = first_clear(self._order(plan, len(candidates)), path, body, obstacle, cfg.obstacle_clearance_m)
         D_world = world_displacements(poses, cup_centre)
         feasibility = None
         if arm_state is not None:
             if self.arm is None:
                 raise g.GeometryError("arm_state given but the planner has no feasibility_arm; set one or pass None")
             attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                                                   arm_state, goal, steps)
+                                                   arm_state, goal, steps, obstacle)
             plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
             ik, k, spins = attempt.ik, attempt.spin_index, self._spins_deg()
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
@@ -307,7 +326,9 @@ class Planner:
         poses_world = D_world @ translated(poses[0], cup_centre)
         return PlanResult(label=label, plan=plan, candidates=candidates, cup_centre=cup_centre, target_cup=target_cup,
                           poses_world=poses_world, actions=displacement_actions(D_world), feasibility=feasibility,
-                          pour_point=pour_note)
+                          pour_point=pour_note,
+                          obstacle_clearance_m=None if obstacle is None else clearance(carried(body, D_world), obstacle))
+
 
     def select(self, candidates, target_cup, stats: FeatureStats, index: int | None = None,
                pose_reference: str | None = None, features: np.ndarray | None = None) -> Plan:
@@ -344,6 +365,11 @@ class Planner:
             poses = g.retime_poses(poses, math.radians(cfg.max_rotation_step_deg), cfg.max_translation_step_m)
         return poses
 
+    def _order(self, plan: Plan, m: int) -> np.ndarray:
+        """The candidates the searches try, in order of D_M² (selection off: as sampled), at most ``feasibility_max_candidates``."""
+        order = np.argsort(plan.scores, kind="stable") if self.config.use_selection else np.arange(m)
+        return order[:max(1, self.config.feasibility_max_candidates)]
+
     def _spins_deg(self) -> list[float]:
         return [0.0] + [a for a in self.config.feasibility_spins_deg if a != 0]
 
@@ -351,7 +377,8 @@ class Planner:
         return [0.0] + [h for h in self.config.feasibility_lifts_m or () if h != 0]
 
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                         arm_state: ArmState, pour_point_goal_m=None, steps: int | None = None) -> tuple[_Attempt, int]:
+                         arm_state: ArmState, pour_point_goal_m=None, steps: int | None = None,
+                         obstacle=None) -> tuple[_Attempt, int]:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
         it follows longest; and how many candidates were tried.
 
@@ -361,8 +388,7 @@ class Planner:
         is independent of the others in its batch (bit for bit), so the answer is the one trying
         the pairs one by one gives, in a fraction of the time (``benchmarks/bench_feasibility.py``)."""
         cfg = self.config
-        order = np.argsort(plan.scores, kind="stable") if cfg.use_selection else np.arange(len(candidates))
-        order = order[:max(1, cfg.feasibility_max_candidates)]
+        order = self._order(plan, len(candidates))
         moving_world = moving_cup + cup_centre
         try:  # the bottle's own vertical axis: its visible half-shell's centroid lies off it
             bottle_xy, bottle_radius = g.vertical_axis_xy(moving_world)
@@ -389,8 +415,11 @@ class Planner:
                 plan_i = tracks[index] = self.select(candidates, target_cup, stats, index, reference, plan.features)
             return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m, steps), reference
 
+        # the held bottle's body in the tool frame, kept clear of the obstacle with the arm
+        body_tool = None if obstacle is None else carried(held_body_points(moving_world), np.linalg.inv(arm_state.T_base_tool))
         follow = functools.partial(self._follow_batch, cup_centre=cup_centre, axis_xy=axis_xy, arm_state=arm_state,
-                                   target_world=target_world, held_radius_m=bottle_radius)
+                                   target_world=target_world, held_radius_m=bottle_radius, obstacle=obstacle,
+                                   body_tool=body_tool)
         best, start = None, 0
         for size in (*SEARCH_BATCH_PAIRS, len(pairs)):
             batch = pairs[start:start + size]
@@ -405,7 +434,7 @@ class Planner:
         return best, pairs[-1][0]
 
     def _follow_batch(self, paths, *, cup_centre, axis_xy, arm_state: ArmState, target_world,
-                      held_radius_m: float) -> list[_Attempt]:
+                      held_radius_m: float, obstacle=None, body_tool=None) -> list[_Attempt]:
         """IK of the arm's tool along each path's D_world (K_i, 4, 4) and each spin of it about the
         bottle axis (then each spin lifted by each of ``feasibility_lifts_m``), all in one
         :func:`track_ik` batch (paths shorter than the longest are padded with their last pose; the
@@ -435,20 +464,20 @@ class Planner:
         ik_all = track_ik(self.arm, batch @ T_tool0, q0, tool_offset_from_observation(self.arm, q0, T_tool0),
                           min_margin_rad=min_margin, spin_axis_tool=spin_axis,
                           floor_clearance_m=cfg.feasibility_floor_clearance_m)
-        clash_all = None
+        tool_poses = ik_all.tool_poses if spin_axis is not None else batch @ T_tool0
+        # a clash counts only before a path's first kinematic failure: the steps from there on
+        # are not checked (the padding's steps are, where no failure comes before them)
+        failure = first_true(ik_all.failed_steps(min_margin))
+        checked = np.arange(K)[None, :] < np.where(failure < 0, K, failure)[:, None]
+        clash_all = None if obstacle is None else (  # the arm and the held bottle clear of the scene cloud
+            clash_steps(arm_points(self.arm, ik_all.q, tool_poses), obstacle, cfg.obstacle_clearance_m + ARM_LINK_RADIUS_M, checked)
+            | clash_steps(carried(body_tool, tool_poses), obstacle, cfg.obstacle_clearance_m, checked))
         if cfg.feasibility_target_clearance_m is not None:
-            tool_poses = ik_all.tool_poses if spin_axis is not None else batch @ T_tool0
-            tool_points = tool_poses[..., :3, 3]
-            # a clash counts only before a path's first kinematic failure: the steps from there on
-            # are not checked (the padding's steps are, where no failure comes before them)
-            failure = first_true(ik_all.failed_steps(min_margin))
-            checked = np.arange(K)[None, :] < np.where(failure < 0, K, failure)[:, None]
-            clash_all = target_clearance_failures(self.arm, ik_all.q, tool_points, target_world,
-                                                  clearance_m=cfg.feasibility_target_clearance_m,
-                                                  held_radius_m=held_radius_m, per_step=True, checked=checked,
-                                                  tool_rotations=tool_poses[..., :3, :3],
-                                                  finger_clearance_m=cfg.feasibility_finger_clearance_m,
-                                                  held_points_tool=arm_state.held_points_tool)
+            cup_clash = target_clearance_failures(
+                self.arm, ik_all.q, tool_poses[..., :3, 3], target_world, clearance_m=cfg.feasibility_target_clearance_m,
+                held_radius_m=held_radius_m, per_step=True, checked=checked, tool_rotations=tool_poses[..., :3, :3],
+                finger_clearance_m=cfg.feasibility_finger_clearance_m, held_points_tool=arm_state.held_points_tool)
+            clash_all = cup_clash if clash_all is None else clash_all | cup_clash
         attempts = []
         for i, ((plan, poses, reference), D, length) in enumerate(zip(paths, Ds, lengths)):
             rows = slice(i * S, (i + 1) * S)

@@ -29,11 +29,19 @@ from .statistics import as_numpy
 FULL_TASK_LIFTS_M = (0.0, 0.04, 0.08)
 
 
-def planner_config(config) -> PlannerConfig:
+def planner_config(config, obstacle: bool = False) -> PlannerConfig:
     """The planner's settings of a policy config; the full task checks the gripper's fingers
     against the cup (FULL_TASK_FINGER_CLEARANCE_M unless ``feasibility_finger_clearance_m`` says)
-    and lifts a path over the cup where it must (FULL_TASK_LIFTS_M unless ``feasibility_lifts_m`` says)."""
+    and lifts a path over the cup where it must (FULL_TASK_LIFTS_M unless ``feasibility_lifts_m`` says).
+    With something in the way (``obstacle``), a path may be lifted over it (OBSTACLE_LIFTS_M, unless
+    ``feasibility_lifts_m`` says)."""
     planner = PlannerConfig.from_config(config)
+    clearance = planner.obstacle_clearance_m
+    if clearance is not None and (isinstance(clearance, bool) or not isinstance(clearance, int | float) or clearance <= 0):
+        raise ParticlePolicyError(f"obstacle_clearance_m: expected metres > 0 (e.g. 0.02) or None (nothing kept clear), "
+                                  f"got {clearance!r}")
+    if obstacle and planner.feasibility_lifts_m is None:
+        planner = dataclasses.replace(planner, feasibility_lifts_m=OBSTACLE_LIFTS_M)
     if config.protocol == "full" and planner.feasibility_finger_clearance_m is None:
         planner = dataclasses.replace(planner, feasibility_finger_clearance_m=FULL_TASK_FINGER_CLEARANCE_M)
     if config.protocol == "full" and planner.feasibility_lifts_m is None:
@@ -81,6 +89,26 @@ def arm_states(config: ParticleDiffusionConfig, robot_state, batch_size: int,
             arms[b] = dataclasses.replace(arms[b], held_points_tool=np.asarray(held, dtype=np.float64)
                                           @ T_tool_base[:3, :3].T + T_tool_base[:3, 3])
     return arms
+
+
+#: the heights (m) a path may be raised by before the tilt when something stands in the way (a box between
+#: the objects is 10 cm high; the lifted protocol's bottle starts 9 cm up)
+OBSTACLE_LIFTS_M = (0.05, 0.10)
+#: observation keys of the scene cloud (gym_pour's scene_cloud): the points, and how many of them are real
+SCENE_POINTS_KEY, SCENE_COUNT_KEY = "observation.scene_points", "observation.scene_points_count"
+
+
+def scene_obstacles(batch, batch_size: int) -> list[np.ndarray | None] | None:
+    """Per scene what stands in the way: the first ``observation.scene_points_count`` points (M, 3) of
+    ``observation.scene_points`` (world frame, m), None for a scene with none; None without the keys."""
+    if SCENE_POINTS_KEY not in batch:
+        return None
+    points = as_numpy(batch[SCENE_POINTS_KEY]).reshape(batch_size, -1, 3)
+    if SCENE_COUNT_KEY not in batch:
+        raise ParticlePolicyError(f"{SCENE_POINTS_KEY} comes without {SCENE_COUNT_KEY}, how many of its points are real "
+                                  "(gym_pour: scene_cloud=True gives both)")
+    counts = as_numpy(batch[SCENE_COUNT_KEY]).reshape(batch_size).astype(int)
+    return [points[b, :counts[b]].astype(np.float64) if counts[b] > 0 else None for b in range(batch_size)]
 
 
 def tool_poses(batch, batch_size: int) -> list[np.ndarray | None]:

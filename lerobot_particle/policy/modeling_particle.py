@@ -37,7 +37,7 @@ from . import augmentation as aug
 from . import rigid_motion, time_knots
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
-from .execution import PlanExecution, arm_states, as_cloud_batch, planner_config
+from .execution import PlanExecution, arm_states, as_cloud_batch, planner_config, scene_obstacles
 from .full_task import FullTaskExecution
 from .reference import demonstration_bank
 from .statistics import ParticleStatistics, as_numpy
@@ -274,7 +274,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None, generator: torch.Generator | None = None,
-             robot_state=None, chain=None, held_points_world=None) -> list[PlanResult]:
+             robot_state=None, chain=None, held_points_world=None, obstacle_world=None) -> list[PlanResult]:
         """Plan for B scenes from world-frame clouds (B, n, 3) and task labels (one
         :class:`~lerobot_particle.planning.PlanResult` each).
 
@@ -284,13 +284,14 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         ``config.feasibility_arm`` is set. ``chain``: the labels to plan in turn for every
         scene, whatever its task (the full task's pick, pour, place). ``held_points_world``: per
         scene the held bottle's body (H, 3), world frame, or None; kept clear of the cup (:func:`arm_states`).
+        ``obstacle_world``: per scene the scene cloud (M, 3) to keep clear of, or None (:func:`scene_obstacles`).
         """
         cfg = self.config
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
         target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
         tasks = [tasks] * len(moving) if isinstance(tasks, str) else list(tasks)
         arms = arm_states(cfg, robot_state, len(moving), held_points_world)
-        planner = Planner(planner_config(cfg))
+        planner = Planner(planner_config(cfg, obstacle=obstacle_world is not None and any(o is not None for o in obstacle_world)))
 
         def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str):
             m, t, centres = self.prepare_observation(moving_w[None], target_w[None])
@@ -301,7 +302,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         for b in range(len(moving)):
             label = cfg.action_labels[cfg.label_index(tasks[b])]
             labels = tuple(chain) if chain else dict(cfg.plan_chains).get(label, (label,))
-            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, self.feature_stats, arms[b]))
+            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, self.feature_stats, arms[b],
+                                            None if obstacle_world is None else obstacle_world[b]))
         return plans
 
     @torch.no_grad()
@@ -316,7 +318,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         if tasks is None:
             raise ParticlePolicyError(f"batch has no {TASK!r}; give the action label ({cfg.action_labels})")
         plans = self.plan(moving, target, tasks, generator=kwargs.get("generator"), robot_state=batch.get(OBS_STATE),
-                          chain=kwargs.get("chain"), held_points_world=kwargs.get("held_points_world"))
+                          chain=kwargs.get("chain"), held_points_world=kwargs.get("held_points_world"),
+                          obstacle_world=scene_obstacles(batch, len(moving)))
         self.last_plans = plans
         # retimed plans differ in length: hold each one's final pose up to the longest
         longest = max(len(p.actions) for p in plans)

@@ -65,6 +65,9 @@ class CollectConfig:
     # gym_pour's placement: "grid" (the configurations' grid points, jittered) or "table" (anywhere on the
     # table but its held-out corner, where no demonstration stands; gym_pour/placement.py)
     placement: str = "grid"
+    # what stands in the way of each demonstration: one of these drawn per demonstration ("none": nothing;
+    # gym_pour/obstacles.py: "box", "bottle", "shelf"), so that the human's detours are in the data; (): nothing
+    obstacles: tuple = ()
     noise: TrackerNoise = field(default_factory=TrackerNoise)
     tracker: str = "pixel"
     pixel: PixelTrackerConfig = field(default_factory=PixelTrackerConfig)
@@ -111,6 +114,12 @@ class CollectConfig:
         if self.placement == "table" and self.configurations is not None:
             raise ParticleDataError("--configurations names grid configurations; a 'table' placement draws both objects "
                                     "anywhere on the table: leave --configurations out")
+        self.obstacles = tuple(self.obstacles)
+        from gym_pour.obstacles import OBSTACLES
+
+        unknown = [k for k in self.obstacles if k not in ("none", *OBSTACLES)]
+        if unknown:
+            raise ParticleDataError(f"obstacles (--obstacles) {unknown}: expected some of {['none', *OBSTACLES]}")
         if not isinstance(self.noise, TrackerNoise):
             raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
         if not isinstance(self.pixel, PixelTrackerConfig):
@@ -157,8 +166,10 @@ def tracking_errors(tracks: dict, valid: dict, seed_uv: dict, depth0_true_m, pos
     return out
 
 
-def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, configuration) -> RawEpisode:
-    """Run one human demonstration, render it and track its objects (``cfg.tracker``)."""
+def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, configuration,
+                obstacle: str | None = None) -> RawEpisode:
+    """Run one human demonstration, render it and track its objects (``cfg.tracker``); ``obstacle``:
+    what stands in the way (None: nothing)."""
     import gym_pour
     from gym_pour.perception import noisy_depth
 
@@ -166,7 +177,7 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     obs, info = env.reset(seed=seed, options={"configuration": configuration, "n_grains": cfg.n_grains,
                                               "cup": cfg.cup, "bottle": cfg.bottle,
                                               "position_jitter_m": float(cfg.position_jitter_m),
-                                              "placement": cfg.placement})
+                                              "placement": cfg.placement, "obstacle": obstacle})
     camera = camera_model(env)
     label_of = {name: gym_pour.scene.LABELS[name] for name in OBJECTS}
     segmenter = LabelSegmenter(label_of)
@@ -230,7 +241,7 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     errors = tracking_errors(tracks, valid, seed_uv, depth0, true_poses, camera)
     return RawEpisode(tracks=tracks, valid=valid, phases=phases,
                       info={"seed": seed, "configuration": info["configuration"] if "configuration" in info else str(configuration),
-                            "outcome": info.get("outcome"), "grains": info.get("grains"),
+                            "outcome": info.get("outcome"), "grains": info.get("grains"), "obstacle": obstacle,
                             "tracking_errors_m": errors, "tracker_s": tracker_s,
                             "first_frame_particles": {n: np.isfinite(seed_uv[n]).all(axis=1) for n in OBJECTS}})
 
@@ -240,7 +251,9 @@ def record_demo_at(env, cfg: CollectConfig, configs: list, index: int) -> RawEpi
     :func:`demo_rng`, its env seed from :func:`demo_env_seed`."""
     rng = demo_rng(cfg.seed, index)
     configuration = configs[int(rng.integers(len(configs)))]
-    return record_demo(env, rng, cfg, demo_env_seed(cfg.seed, index), configuration)
+    obstacle = cfg.obstacles[int(rng.integers(len(cfg.obstacles)))] if cfg.obstacles else "none"
+    return record_demo(env, rng, cfg, demo_env_seed(cfg.seed, index), configuration,
+                       None if obstacle == "none" else obstacle)
 
 
 def _make_env(cfg: CollectConfig):
@@ -344,7 +357,8 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
               "noise": cfg.noise.to_dict(), "seed": cfg.seed, "seeding": "per demonstration",
               "n_grains": cfg.n_grains, "cup": cfg.cup,
               "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),
-              "placement": cfg.placement, "segmenter": ("TablePlaneSegmenter (depth only)" if cfg.segmenter == "plane"
+              "placement": cfg.placement, "obstacles": list(cfg.obstacles),
+              "segmenter": ("TablePlaneSegmenter (depth only)" if cfg.segmenter == "plane"
                             else "LabelSegmenter (simulator segmentation)")}
     try:
         ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
