@@ -64,10 +64,11 @@ def job_folder(runs_dir: Path, job: str | None) -> Path:
         return runs_dir
     folder = runs_dir / job
     if not (folder / MAIN_JOB_CHECKPOINT).is_dir():
-        from .registry import TABLE_JOB
+        from .registry import OBSTACLE_JOB, TABLE_JOB
 
-        how = (f"lerobot-particle main-job --placement table --output {folder} --franka-configurations "
-               "--kinova-configurations --ur5e-configurations" if job == TABLE_JOB else f"lerobot-particle main-job --output {folder}")
+        data = {TABLE_JOB: "--placement table", OBSTACLE_JOB: "--obstacles none box bottle shelf"}.get(job, "")
+        how = (f"lerobot-particle main-job {data} --output {folder} --franka-configurations --kinova-configurations "
+               "--ur5e-configurations")
         raise EvaluationError(f"{folder / MAIN_JOB_CHECKPOINT}: no trained checkpoint of the job {job!r}; train it first: {how}")
     return folder
 

@@ -115,6 +115,30 @@ HARD_TABLE = _table(
     *(Split(f"table_held_out_{name}", f"whole table, held-out corner, {label}", flags=(*flags, *_HELD_OUT),
             trials=TABLE_TRIALS, job=TABLE_JOB, compare_with=("table_held_out",)) for name, label, flags in _ABLATIONS),
 )
+#: What stands in the way (gym_pour/obstacles.py), the 12-configuration subset x 4 per kind: a main job on
+#: demonstrations with an obstacle drawn per demonstration, so that the human's detours are in the data
+#: (``main-job --obstacles none box bottle shelf --output <runs>/obstacle_job``), the policy keeping the bottle
+#: and the arm clear of the scene cloud; beside it the grid-trained main job, the same model blind to the cloud,
+#: the reference and Table 5.4's variants, on the same trial seeds.
+OBSTACLE_JOB = "obstacle_job"
+OBSTACLE_KINDS = ("box", "bottle", "shelf")
+_OBSTACLE_LABELS = {"box": "a box between bottle and cup", "bottle": "a second bottle beside the cup",
+                    "shelf": "a shelf edge above the path"}
+HARD_OBSTACLES = _table(*(split for kind in OBSTACLE_KINDS for split in (
+    Split(f"obstacle_{kind}", f"obstacle: {_OBSTACLE_LABELS[kind]} (demonstrations with obstacles)", configurations=_SUBSET,
+          flags=("--obstacle", kind), trials=4, job=OBSTACLE_JOB, thesis_reference="– (thesis 6.2: not modeled)"),
+    Split(f"obstacle_{kind}_grid_model", f"obstacle: {_OBSTACLE_LABELS[kind]}, the main job's model (no obstacle in its data)",
+          configurations=_SUBSET, flags=("--obstacle", kind), trials=4, compare_with=(f"obstacle_{kind}",)),
+    Split(f"obstacle_{kind}_blind", f"obstacle: {_OBSTACLE_LABELS[kind]}, the scene cloud ignored (obstacle_clearance_m=null)",
+          configurations=_SUBSET, flags=("--obstacle", kind, "--policy-override", "obstacle_clearance_m=null"), trials=4,
+          job=OBSTACLE_JOB, compare_with=(f"obstacle_{kind}",)),
+    Split(f"reference_obstacle_{kind}", f"reference: the nearest demonstrations replayed, {_OBSTACLE_LABELS[kind]}",
+          configurations=_SUBSET, flags=(*REFERENCE_FLAGS, "--obstacle", kind), trials=4, job=OBSTACLE_JOB,
+          thesis_reference="– (what the model adds)", compare_with=(f"obstacle_{kind}",)),
+    *(Split(f"obstacle_{kind}_{name}", f"obstacle: {_OBSTACLE_LABELS[kind]}, {label}", configurations=_SUBSET,
+            flags=(*flags, "--obstacle", kind), trials=4, job=OBSTACLE_JOB, compare_with=(f"obstacle_{kind}",))
+      for name, label, flags in _ABLATIONS))))
+
 #: ``lerobot-particle experiments``: the thesis' further experiments with the main job's checkpoint.
 #: The thesis ran its ablations and unseen objects on 2 configurations x 4 trials; here the ablations
 #: run on the whole grid and the unseen objects on the 12-configuration subset, on the main grid's seeds.
@@ -167,6 +191,7 @@ EXPERIMENTS = _table(
           protocol="full", flags=REFERENCE_FLAGS, thesis_reference="– (what the model adds)",
           compare_with=("ur5e_full",)),
     *HARD_TABLE.values(),
+    *HARD_OBSTACLES.values(),
 )
 
 #: A row the results page derives from the Franka grid's report (thesis 5.6 compares the arms on row 2).
