@@ -372,6 +372,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
     ``validation.json`` (``validation``, or ``<runs_dir>/validation/`` or its sibling ``validation/``);
     with ``compare``, each split beside an earlier page's reports (``results_seeing.comparison_section``)."""
     from .results_full_task import full_task_section
+    from .results_hard import hard_splits_section
     from .results_seeing import comparison_section, tracking_section
     from .results_speed import speed_section
 
@@ -437,7 +438,7 @@ def build_results_page(runs_dir, *, title: str = "Results in simulation (gym_pou
     return (head + "\n".join(rows) + "\n" + comparison_section(reports, earlier, Path(compare) if compare else None)
             + tracking_section(runs_dir) + speed_section(runs_dir)
             + full_task_section(reports, runs_dir) + _validation_section(Path(validation) if validation else None)
-            + _differences_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
+            + _differences_section(reports) + hard_splits_section(reports) + _visual_section(runs_dir) + _privileged_section(runs_dir)
             + _closed_loop_section(runs_dir) + amount_section(runs_dir, read_report) + _pour_offset_section(runs_dir)
             + _missing_section(runs_dir, reports)
             + "\n## Per-configuration outcomes (P / N / F / 0 in %)\n\n" + "\n".join(sections))
