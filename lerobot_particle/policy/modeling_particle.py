@@ -278,20 +278,19 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         """Plan for B scenes from world-frame clouds (B, n, 3) and task labels (one
         :class:`~lerobot_particle.planning.PlanResult` each).
 
-        A label in ``config.plan_chains`` is planned as its chain of labels (e.g. pick, then
-        pour from the pick's predicted end). ``robot_state`` (B, 7 + n) (``observation.state``:
-        tool xyz, quaternion wxyz, the n joint angles) enables the feasibility filter when
-        ``config.feasibility_arm`` is set. ``chain``: the labels to plan in turn for every
-        scene, whatever its task (the full task's pick, pour, place). ``held_points_world``: per
-        scene the held bottle's body (H, 3), world frame, or None; kept clear of the cup (:func:`arm_states`).
-        ``obstacle_world``: per scene the scene cloud (M, 3) to keep clear of, or None (:func:`scene_obstacles`).
+        A label in ``config.plan_chains`` is planned as its chain of labels (e.g. pick, then pour from the
+        pick's predicted end). ``robot_state`` (B, 7 + n) (``observation.state``: tool xyz, quaternion wxyz,
+        the n joint angles) enables the feasibility filter when ``config.feasibility_arm`` is set. ``chain``:
+        the labels to plan in turn for every scene, whatever its task (the full task's pick, pour, place).
+        Per scene or None: ``held_points_world`` the held bottle's body (H, 3), world frame, kept clear of the
+        cup (:func:`arm_states`); ``obstacle_world`` the scene cloud (M, 3) to keep clear of (:func:`scene_obstacles`).
         """
         cfg = self.config
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
         target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
         tasks = [tasks] * len(moving) if isinstance(tasks, str) else list(tasks)
-        arms = arm_states(cfg, robot_state, len(moving), held_points_world)
-        planner = Planner(planner_config(cfg, obstacle=obstacle_world is not None and any(o is not None for o in obstacle_world)))
+        arms, obstacles = arm_states(cfg, robot_state, len(moving), held_points_world), obstacle_world or [None] * len(moving)
+        planner = Planner(planner_config(cfg, obstacle=any(o is not None for o in obstacles)))
 
         def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str):
             m, t, centres = self.prepare_observation(moving_w[None], target_w[None])
@@ -302,8 +301,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         for b in range(len(moving)):
             label = cfg.action_labels[cfg.label_index(tasks[b])]
             labels = tuple(chain) if chain else dict(cfg.plan_chains).get(label, (label,))
-            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, self.feature_stats, arms[b],
-                                            None if obstacle_world is None else obstacle_world[b]))
+            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, self.feature_stats, arms[b], obstacles[b]))
         return plans
 
     @torch.no_grad()
@@ -323,8 +321,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         self.last_plans = plans
         # retimed plans differ in length: hold each one's final pose up to the longest
         longest = max(len(p.actions) for p in plans)
-        chunk = np.stack([np.concatenate([p.actions, np.repeat(p.actions[-1:], longest - len(p.actions), 0)])
-                          for p in plans])
+        chunk = np.stack([np.concatenate([p.actions, np.repeat(p.actions[-1:], longest - len(p.actions), 0)]) for p in plans])
         return torch.as_tensor(chunk, device=moving.device if isinstance(moving, Tensor) else "cpu")
 
     @torch.no_grad()

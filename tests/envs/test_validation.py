@@ -63,6 +63,8 @@ BAD_KWARGS = [
     ("fill", 0.05, "fill=0.05"), ("fill", 1.5, "fill=1.5"), ("fill", "half", "fill='half'"),
     ("pour_amount", 1.5, "pour_amount=1.5"), ("pour_amount", 0.0, "pour_amount=0.0"),
     ("cup_depth", 1, "True or False"), ("cup_depth", "yes", "True or False"),
+    ("scene_cloud", 1, "True or False"), ("placement", "anywhere", "'table_held_out'"), ("placement", None, "'grid'"),
+    ("obstacle", "wall", "'shelf'"), ("obstacle", 3, "'box'"),
 ]
 
 # messages name the argument (the errors of the other modules say "unknown robot ..." etc.)
