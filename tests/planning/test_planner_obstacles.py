@@ -1,0 +1,86 @@
+"""Keeping clear of the scene cloud: the held body, the clash test, selection without an arm and the
+feasibility search with one (known answers on synthetic candidates)."""
+
+import numpy as np
+import pytest
+from test_planner import FRANKA_HOME_RAD, TOOL
+
+from lerobot_particle.planning import ArmState, Planner, PlannerConfig, get_arm, tool_pose_and_jacobian
+from lerobot_particle.planning.actions import world_displacements
+from lerobot_particle.planning.obstacles import carried, clash_steps, clearance, held_body_points
+
+
+def _half_shell(radius=0.036, height=0.2, centre=(0.4, 0.1)):
+    a = np.linspace(-np.pi / 2, np.pi / 2, 20)  # the camera's half
+    return np.array([[centre[0] + radius * np.cos(t), centre[1] + radius * np.sin(t), z]
+                     for t in a for z in np.linspace(0.0, height, 6)])
+
+
+def test_the_held_body_is_the_whole_cylinder_the_half_shell_spans():
+    body = held_body_points(_half_shell())
+    r = np.linalg.norm(body[:, :2] - [0.4, 0.1], axis=1)
+    np.testing.assert_allclose(r, 0.036, atol=1e-6)
+    assert body[:, 0].min() == pytest.approx(0.4 - 0.036, abs=1e-6)  # the half the camera does not see
+    assert body[:, 2].min() == pytest.approx(0.0) and body[:, 2].max() == pytest.approx(0.2)
+
+
+def test_clash_steps_and_clearance_known_answers():
+    obstacle = np.array([[0.0, 0.0, 0.0]])
+    points = np.array([[[[0.05, 0, 0]], [[0.01, 0, 0]]]])  # (R=1, K=2, P=1, 3)
+    assert clash_steps(points, obstacle, 0.02).tolist() == [[False, True]]
+    assert clash_steps(points, obstacle, 0.02, checked=np.array([[True, False]])).tolist() == [[False, False]]
+    assert clash_steps(points, np.zeros((0, 3)), 0.02).tolist() == [[False, False]]
+    assert clearance(points, obstacle) == pytest.approx(0.01)
+    D = np.eye(4)
+    D[:3, 3] = [0.1, 0, 0]
+    np.testing.assert_allclose(carried(np.zeros((1, 3)), D[None]), [[[0.1, 0, 0]]])
+
+
+def _wall_on_path(plan, scene):
+    """A small cloud on the path of the selected plan's carried bottle, halfway through it."""
+    body = held_body_points(scene["moving"] + scene["centre"])
+    path = carried(body, world_displacements(plan.poses_world @ np.linalg.inv(plan.poses_world[0]), np.zeros(3)))
+    return path[len(path) // 2].mean(axis=0)[None] + np.random.default_rng(0).normal(scale=0.002, size=(20, 3))
+
+
+def test_selection_skips_the_candidates_whose_bottle_would_hit_the_cloud(scene):
+    planner = Planner(PlannerConfig())
+    free = planner.plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                   lambda _: scene["stats"])
+    wall = _wall_on_path(free, scene)
+    res = planner.plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                  lambda _: scene["stats"], obstacle_world=wall)
+    assert free.plan.index == 0 and res.plan.index != 0
+    assert res.obstacle_clearance_m >= PlannerConfig().obstacle_clearance_m and free.obstacle_clearance_m is None
+    blind = Planner(PlannerConfig(obstacle_clearance_m=None))  # the check off: the cloud changes nothing
+    assert blind.plan_candidates("pour", scene["candidates"], scene["moving"], scene["cup"], scene["centre"],
+                                 lambda _: scene["stats"], obstacle_world=wall).plan.index == 0
+
+
+def test_the_feasibility_search_looks_on_where_the_arm_or_bottle_would_hit_the_cloud(scene):
+    arm = get_arm("franka")
+    T_tool, _ = tool_pose_and_jacobian(arm, FRANKA_HOME_RAD[None], TOOL)
+    state = ArmState(q_rad=FRANKA_HOME_RAD, T_base_tool=T_tool[0])
+    shifted = {**scene, "centre": scene["centre"] + T_tool[0, :3, 3] - (scene["moving"].mean(axis=0) + scene["centre"])}
+    planner = Planner(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=6))
+
+    def plan(obstacle=None):
+        return planner.plan_candidates("pour", shifted["candidates"], shifted["moving"], shifted["cup"], shifted["centre"],
+                                       lambda _: shifted["stats"], state, obstacle)
+    free = plan()
+    wall = _wall_on_path(free, shifted)
+    res = plan(wall)
+    assert res.obstacle_clearance_m >= planner.config.obstacle_clearance_m or not res.feasibility.feasible
+    assert (res.plan.index, res.feasibility.spin_deg, res.feasibility.pose_reference) != (
+        free.plan.index, free.feasibility.spin_deg, free.feasibility.pose_reference)
+
+
+def test_a_bad_clearance_is_a_typed_error():
+    from lerobot_particle.policy import ParticleDiffusionConfig
+    from lerobot_particle.policy.errors import ParticlePolicyError
+    from lerobot_particle.policy.execution import planner_config
+
+    cfg = ParticleDiffusionConfig()
+    cfg.obstacle_clearance_m = -0.01
+    with pytest.raises(ParticlePolicyError, match="obstacle_clearance_m: expected metres > 0"):
+        planner_config(cfg)
