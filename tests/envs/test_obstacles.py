@@ -72,7 +72,7 @@ def test_a_bottle_pushed_into_the_obstacle_is_counted():
     target = env.bottle_pose().copy()
     box = env._sim.obstacle.centre_m
     info = {}
-    for k in range(1, 12):  # the bottle's base carried through the box
+    for _ in range(11):  # the bottle's base carried through the box
         target[:3] = env.bottle_pose()[:3] + 0.3 * (np.r_[box[:2], 0.05] - env.bottle_pose()[:3])
         _, _, term, trunc, info = env.step(target.astype(np.float32))
         if term or trunc:
