@@ -79,6 +79,11 @@ class PourEnvConfig(EnvConfig):
     fill: float | None = None
     pour_amount: float = 1.0
     cup_depth: bool = False
+    # where the objects stand ("grid", "table", "table_held_out": gym_pour/placement.py) and what stands in the way
+    # ("box", "bottle", "shelf": gym_pour/obstacles.py; it turns on observation.scene_points, the scene cloud the
+    # particle policy keeps clear of)
+    placement: str = "grid"
+    obstacle: str | None = None
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -116,6 +121,11 @@ class PourEnvConfig(EnvConfig):
             self.features.update(cup_depth=PolicyFeature(type=FeatureType.ENV, shape=(cam.height, cam.width)),
                                  cup_depth_camera=PolicyFeature(type=FeatureType.ENV, shape=(25,)),
                                  pour_request=PolicyFeature(type=FeatureType.ENV, shape=(3,)))
+        if self.obstacle is not None:
+            from gym_pour.env import SCENE_CLOUD_POINTS
+
+            self.features.update(scene_points=PolicyFeature(type=FeatureType.ENV, shape=(SCENE_CLOUD_POINTS, 3)),
+                                 scene_points_count=PolicyFeature(type=FeatureType.ENV, shape=(1,)))
         self.features_map = {
             ACTION: ACTION,
             "particles.bottle": "observation.particles.bottle",
@@ -125,6 +135,7 @@ class PourEnvConfig(EnvConfig):
             "environment_state": OBS_ENV_STATE,
             **{f"pixels/{c}": f"{OBS_IMAGES}.{c}" for c in self.cameras},
             **{k: f"observation.{k}" for k in ("cup_depth", "cup_depth_camera", "pour_request") if self.cup_depth},
+            **{k: f"observation.{k}" for k in ("scene_points", "scene_points_count") if self.obstacle is not None},
         }
 
     @property
@@ -148,6 +159,8 @@ class PourEnvConfig(EnvConfig):
             **({"cup_depth": True} if self.cup_depth else {}),
             "max_episode_steps": self.episode_length,
             **({} if self.position_jitter_m is None else {"position_jitter_m": self.position_jitter_m}),
+            **({} if self.placement == "grid" else {"placement": self.placement}),
+            **({} if self.obstacle is None else {"obstacle": self.obstacle, "scene_cloud": True}),
             **perturbation_kwargs(self.cup_shift, self.grasp_slip, self.first_frame_noise),
         }
 
