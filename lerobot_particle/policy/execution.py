@@ -33,14 +33,14 @@ def planner_config(config, obstacle: bool = False) -> PlannerConfig:
     """The planner's settings of a policy config; the full task checks the gripper's fingers
     against the cup (FULL_TASK_FINGER_CLEARANCE_M unless ``feasibility_finger_clearance_m`` says)
     and lifts a path over the cup where it must (FULL_TASK_LIFTS_M unless ``feasibility_lifts_m`` says).
-    With something in the way (``obstacle``), a path may be lifted over it (OBSTACLE_LIFTS_M, unless
-    ``feasibility_lifts_m`` says)."""
+    With something in the way (``obstacle``) that it keeps clear of, a path may be lifted over it
+    (OBSTACLE_LIFTS_M, unless ``feasibility_lifts_m`` says)."""
     planner = PlannerConfig.from_config(config)
     clearance = planner.obstacle_clearance_m
     if clearance is not None and (isinstance(clearance, bool) or not isinstance(clearance, int | float) or clearance <= 0):
         raise ParticlePolicyError(f"obstacle_clearance_m: expected metres > 0 (e.g. 0.02) or None (nothing kept clear), "
                                   f"got {clearance!r}")
-    if obstacle and planner.feasibility_lifts_m is None:
+    if obstacle and clearance is not None and planner.feasibility_lifts_m is None:
         planner = dataclasses.replace(planner, feasibility_lifts_m=OBSTACLE_LIFTS_M)
     if config.protocol == "full" and planner.feasibility_finger_clearance_m is None:
         planner = dataclasses.replace(planner, feasibility_finger_clearance_m=FULL_TASK_FINGER_CLEARANCE_M)
