@@ -47,6 +47,9 @@ class MainJobConfig:
     placement: str = "grid"
     # collect --obstacles: one drawn per demonstration ("none", "box", "bottle", "shelf"); (): nothing in the way
     obstacles: tuple = ()
+    # lerobot-train --policy.rigid_translation_scale_m (x, y, z metres; None: the policy's default): the motions
+    # the model learns must stay within it (a human lifting the bottle over a box goes higher than 0.2 m)
+    rigid_translation_scale_m: tuple | None = None
     # the cup frame's origin (prepare --cup-centre, --policy.cup_centre): "mean" (thesis 4.3.1) or "axis"
     # (the cup's symmetry axis; docs/policy.md)
     cup_centre: str = "axis"
@@ -161,6 +164,8 @@ def run_main_job(cfg: MainJobConfig) -> dict:
             f"--dataset.root={prepared}", *episodes,
             "--dataset.video_backend=pyav", "--policy.device=cpu", f"--policy.cup_centre={cfg.cup_centre}",
             f"--policy.rigid_reference={cfg.rigid_reference}", f"--num_workers={cfg.train_loader_workers}",
+            *([] if cfg.rigid_translation_scale_m is None else
+              [f"--policy.rigid_translation_scale_m={json.dumps([float(v) for v in cfg.rigid_translation_scale_m])}"]),
             "--policy.push_to_hub=false", f"--steps={cfg.train_steps}", f"--batch_size={cfg.batch_size}",
             f"--save_freq={cfg.train_steps}", f"--log_freq={max(1, cfg.train_steps // 20)}", f"--seed={cfg.seed}",
             f"--output_dir={train}", "--job_name=particle_main"], logs / "train.log",
