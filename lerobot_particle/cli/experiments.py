@@ -18,7 +18,8 @@ def _main_job(args) -> int:
                                kinova_configurations=args.kinova_configurations,
                                ur5e_configurations=args.ur5e_configurations, resume=args.resume,
                                position_jitter_m=args.position_jitter, placement=args.placement, obstacles=tuple(args.obstacles),
-                               rigid_translation_scale_m=None if args.rigid_translation_scale is None else tuple(args.rigid_translation_scale),
+                               rigid_translation_scale_m=(None if args.rigid_translation_scale is None
+                                                          else tuple(args.rigid_translation_scale)),
                                cup_centre=args.cup_centre,
                                rigid_reference=args.rigid_reference, workers=args.workers,
                                train_loader_workers=args.train_loader_workers, tracker=args.tracker,
