@@ -109,7 +109,7 @@ REPORT_EXTRAS = ("table.txt", "heatmap.png")
 def archive_reports(runs_dir, archive) -> Path:
     """Replace the folder ``archive`` by copies of the reports under ``runs_dir`` (``<split>/``,
     ``visual_<split>/<policy>/``, ``loop_<split>/<mode>/``, ``amount_<split>/<mode>/``), its ``validation/`` and its
-    ``pipeline.json`` (as ``main_job.json``), its ``tracking_error.json``, the speed benchmarks'
+    ``pipeline.json`` (as ``main_job.json``; the table and obstacle jobs' under their names), its ``tracking_error.json``, the speed benchmarks'
     files (``results_speed.SPEED_BENCHMARKS``), the cup-content estimator's (``results_amount.AMOUNT_BENCHMARK``) and the full task's
     (``results_full_task.FULL_TASK_BENCHMARKS``): what the page of one checkpoint is made from,
     and nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
@@ -138,6 +138,13 @@ def archive_reports(runs_dir, archive) -> Path:
                 shutil.copy2(runs / "validation" / name, partial / "validation" / name)
         if (runs / "pipeline.json").is_file():
             shutil.copy2(runs / "pipeline.json", partial / "main_job.json")
+        from .registry import OBSTACLE_JOB, TABLE_JOB
+
+        for job in (TABLE_JOB, OBSTACLE_JOB):  # the hard splits' own jobs: their record and validation
+            for name, as_name in (("pipeline.json", "main_job.json"), ("validation/validation.json", "validation.json")):
+                if (runs / job / name).is_file():
+                    (partial / job).mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(runs / job / name, partial / job / as_name)
         for name in (TRACKING_BENCHMARK, *SPEED_BENCHMARKS, AMOUNT_BENCHMARK):
             if (runs / name).is_file():
                 shutil.copy2(runs / name, partial / name)
