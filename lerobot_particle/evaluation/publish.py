@@ -112,7 +112,8 @@ def archive_reports(runs_dir, archive) -> Path:
     ``pipeline.json`` (as ``main_job.json``; the table and obstacle jobs' under their names), its
     ``tracking_error.json``, the speed benchmarks' files (``results_speed.SPEED_BENCHMARKS``), the cup-content
     estimator's (``results_amount.AMOUNT_BENCHMARK``) and the full task's (``results_full_task.FULL_TASK_BENCHMARKS``):
-    what the page of one checkpoint is made from, and nothing of another. Built beside ``archive`` and swapped in, so a failure leaves it as it was."""
+    what the page of one checkpoint is made from, and nothing of another. Built beside ``archive`` and swapped in,
+    so a failure leaves it as it was."""
     import shutil
 
     runs, archive = Path(runs_dir), Path(archive)
