@@ -84,3 +84,14 @@ def test_a_bottle_pushed_into_the_obstacle_is_counted():
 def test_an_unknown_obstacle_is_one_clear_error():
     with pytest.raises(PourEnvError, match="obstacle='wall'.*'box', 'bottle', 'shelf'"):
         gym.make("gym_pour/PourHuman-v0", obstacle="wall")
+
+
+def test_check_env_passes_with_an_obstacle_and_the_scene_cloud():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("gym_pour/PourFranka-v0", start_lift_m=0.09, obstacle="shelf", scene_cloud=True, n_grains=6,
+                   image_size=(48, 64))
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    env.close()
