@@ -28,28 +28,42 @@ def _touched(trials: list[dict]) -> str:
     return f"{sum(1 for t in with_obstacle if t['obstacle'].get('touched'))}/{len(with_obstacle)}"
 
 
+def _rate(success: int, n: int) -> str:
+    return f"{format_rate(success, n)} ({success}/{n})"
+
+
+def _provenance(meta: dict) -> str:
+    """The seed, commit and checkpoint cells of a report's row."""
+    sha = meta.get("policy_sha256")
+    return f"{meta.get('seed')} | `{meta.get('commit')}` | " + (f"`{sha[:8]}`" if sha else "–")
+
+
 def hard_splits_section(reports: dict[str, dict]) -> str:
-    """Markdown: per hard split its variants' success (executed trials, then all) against the default's."""
+    """Markdown: per hard split its variants' success (executed trials, then all) against the default's.
+
+    Variants without a report are left to the page's "Not measured on this checkpoint".
+    """
     splits = {**HARD_TABLE, **HARD_OBSTACLES}
     blocks = []
     for title, default, variants in _GROUPS:
         if default not in reports:
             continue
         d = reports[default]["summary"]
-        rows = [f"| {splits[default].label} (the default) | {format_rate(d['success'], d['valid_trials'])} | "
-                f"{format_rate(d['success'], d['trials'])} | – | {_touched(reports[default]['trials'])} |"]
-        for name in variants:
-            if name not in reports:
-                continue
+        rows = [f"| {splits[default].label} (the default) | {_rate(d['success'], d['valid_trials'])} | "
+                f"{_rate(d['success'], d['trials'])} | – | {_touched(reports[default]['trials'])} | "
+                f"{_provenance(reports[default]['meta'])} |"]
+        for name in (n for n in variants if n in reports):
             s = summarize(reports[name]["trials"])
-            rows.append(f"| {splits[name].label} | {format_rate(s['success'], s['valid_trials'])} | "
-                        f"{format_rate(s['success'], s['trials'])} | "
+            rows.append(f"| {splits[name].label} | {_rate(s['success'], s['valid_trials'])} | "
+                        f"{_rate(s['success'], s['trials'])} | "
                         f"{compare_rates(s['success'], s['trials'], d['success'], d['trials'])} | "
-                        f"{_touched(reports[name]['trials'])} |")
+                        f"{_touched(reports[name]['trials'])} | {_provenance(reports[name]['meta'])} |")
         blocks.append(f"### {title}\n\n| variant | success (executed) | success (all trials) | vs. the default, all "
-                      f"trials | touched the obstacle |\n| --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+                      f"trials | touched the obstacle | seed | commit | checkpoint |\n"
+                      f"| --- | --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
     if not blocks:
         return ""
+    machines = ", ".join(dict.fromkeys(str(reports[n]["meta"].get("machine")) for n in splits if n in reports))
     return ("\n## The hard splits: what each part earns\n\n"
             "Where the grid no longer tells the variants apart: the whole table (demonstrations anywhere on about "
             "60 x 40 cm but the far left corner, evaluated with the cup in that corner) and what stands in the way "
@@ -57,4 +71,4 @@ def hard_splits_section(reports: dict[str, dict]) -> str:
             "docs/gym_pour.md). Each variant runs on the default's trial seeds; 'higher' or 'lower' only where "
             "the 95 % Wilson intervals over all trials do not overlap. The reference replays the nearest "
             "training demonstrations through the same planner (no model); its infeasible trials are the "
-            "demonstrations the arm cannot follow.\n\n" + "\n".join(blocks))
+            f"demonstrations the arm cannot follow. Machine: {machines}.\n\n" + "\n".join(blocks))
