@@ -5,7 +5,7 @@ The obstacle is what the camera sees beyond the two objects: the scene cloud, th
 the table that are not on the bottle, the cup or the robot (gym_pour's ``scene_cloud``). A path
 clashes at a step where the carried bottle, or the arm, comes within ``clearance_m`` of any of those
 points. The bottle is the upright cylinder its first cloud spans (:func:`held_body_points`). The arm
-is its joints from the elbow on and points along the hand (:func:`arm_points`). Pure numpy (+ scipy's
+is points along its links from the shoulder on and along the hand (:func:`arm_points`). Pure numpy (+ scipy's
 k-d tree); metres, base = world frame.
 """
 
@@ -20,6 +20,8 @@ from .kinematics import joint_positions
 HELD_BODY_AROUND, HELD_BODY_RINGS = 12, 8
 #: points along the hand from the last joint to the tool point (m apart)
 HAND_SPACING_M = 0.03
+#: points on each link between two joints, from the shoulder on (a link of an arm is up to about 0.4 m long)
+LINK_POINTS = 8
 #: the arm's points stand for links this thick (m): they keep this much more clearance than the bottle's
 #: surface (a Franka link is about 6 cm in radius; its elbow passed under a shelf whose edge it hit)
 ARM_LINK_RADIUS_M = 0.06
@@ -54,11 +56,16 @@ def carried(points_world, D_world) -> np.ndarray:
 
 def arm_points(arm, q, tool_poses) -> np.ndarray:
     """(R, K, P, 3) points of the arm at joint angles ``q`` (R, K, n) with its tool at ``tool_poses``
-    (R, K, 4, 4): the joints from the elbow on, and points every HAND_SPACING_M from the last joint to
-    the tool point. The held object's body is checked on its own (:func:`carried`)."""
+    (R, K, 4, 4): LINK_POINTS on each link from the shoulder (joint 2) on, and points every
+    HAND_SPACING_M from the last joint to the tool point. A link's middle, not only its joints: a
+    link 30-40 cm long passes an edge that both its joints clear. The held object's body is
+    checked on its own (:func:`carried`)."""
     q = np.asarray(q, dtype=np.float64)
     R, K, n = q.shape
-    joints = joint_positions(arm, q.reshape(R * K, n)).reshape(R, K, -1, 3)
+    axes = joint_positions(arm, q.reshape(R * K, n), first_joint=2).reshape(R, K, -1, 3)
+    f = np.linspace(0.0, 1.0, LINK_POINTS, endpoint=False)[None, None, None, :, None]
+    links = axes[..., :-1, None, :] + f * (axes[..., 1:, None, :] - axes[..., :-1, None, :])
+    joints = np.concatenate([links.reshape(R, K, -1, 3), axes[..., -1:, :]], axis=2)
     tool = np.asarray(tool_poses, dtype=np.float64)[..., None, :3, 3]  # (R, K, 1, 3)
     last = joints[..., -1:, :]
     length = float(np.linalg.norm(last - tool, axis=-1).max())
@@ -112,3 +119,53 @@ def first_clear(order, path, body_world, obstacle_world, clearance_m: float):
         if best is None or gap > best[0]:
             best = (gap, plan, poses)
     return best[1], best[2]
+
+
+#: a lift over the scene cloud ramps in and out over this many steps on either side of where it is needed
+CLOUD_LIFT_RAMP_STEPS = 12
+
+
+def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float,
+                    ramp_steps: int = CLOUD_LIFT_RAMP_STEPS) -> tuple[np.ndarray, float]:
+    """The path ``D_world`` (K, 4, 4) raised, step by step, just enough that the carried body
+    (``body_world`` (P, 3), moved by each D_k) passes ``clearance_m`` (m) above every point of the
+    obstacle cloud (M, 3) under it: within ``clearance_m`` horizontally of a body point and lower than
+    the body's top plus ``clearance_m`` at that step (what hangs above it, a shelf, is left to the
+    arm's check). The
+    height needed at each step is spread over ``ramp_steps`` steps either side (minimum jerk), and
+    the start is kept where it was observed. Returns the path and its largest lift (m).
+
+    Unlike :func:`~lerobot_particle.geometry.lift_over`, which raises a path by a fixed height until
+    the bottle tilts, this one holds as long as the body is over the obstacle: a generated pour
+    that starts to tilt while it still crosses a box between the bottle and the cup."""
+    from scipy.spatial import cKDTree
+
+    from ..geometry.rigid import min_jerk
+
+    D = np.asarray(D_world, dtype=np.float64)
+    obstacle = np.asarray(obstacle_world, dtype=np.float64).reshape(-1, 3)
+    if D.ndim != 3 or D.shape[1:] != (4, 4) or len(D) < 2 or not np.isfinite(clearance_m) or clearance_m <= 0:
+        raise g.GeometryError(f"lift_over_cloud: expected (K >= 2, 4, 4) displacements and a clearance > 0 m, "
+                              f"got shape {D.shape} and {clearance_m!r}")
+    K = len(D)
+    if len(obstacle) == 0:
+        return D.copy(), 0.0
+    moved = carried(body_world, D)
+    top = moved[..., 2].max(axis=1)  # (K,)
+    moved = moved.reshape(-1, 3)  # (K * P, 3)
+    pairs = cKDTree(moved[:, :2]).sparse_distance_matrix(cKDTree(obstacle[:, :2]), clearance_m, output_type="ndarray")
+    need = np.zeros(K)
+    if len(pairs):
+        i, j = pairs["i"], pairs["j"]
+        step = i // (len(moved) // K)
+        below = obstacle[j, 2] <= top[step] + clearance_m
+        np.maximum.at(need, step[below], obstacle[j[below], 2] + clearance_m - moved[i[below], 2])
+    if not need.any():
+        return D.copy(), 0.0
+    steps = np.arange(K)
+    weight = min_jerk(np.clip(1.0 - np.abs(steps[:, None] - steps[None, :]) / max(ramp_steps, 1), 0.0, 1.0))  # (K, K)
+    lift = (weight * need[None, :]).max(axis=1)
+    lift *= min_jerk(np.clip(steps / max(ramp_steps, 1), 0.0, 1.0))  # the start stays where it was observed
+    out = D.copy()
+    out[:, 2, 3] += lift
+    return out, float(lift.max())

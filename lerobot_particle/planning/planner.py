@@ -24,7 +24,7 @@ from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_
 from .actions import displacement_actions, world_displacements
 from .feasibility import TrackIK, first_true, target_clearance_failures, tool_offset_from_observation, track_ik
 from .kinematics import DEFAULT_TOOL_FRAME, load_arm
-from .obstacles import ARM_LINK_RADIUS_M, arm_points, carried, clash_steps, clearance, first_clear, held_body_points
+from .obstacles import ARM_LINK_RADIUS_M, arm_points, carried, clash_steps, clearance, first_clear, held_body_points, lift_over_cloud
 from .plan import CORRECTION_TARGETS, Plan, plan_from_candidates
 
 POSE_REFERENCES = ("first", "previous")
@@ -207,6 +207,7 @@ class _Attempt:
     ik: TrackIK
     spin_index: int
     pose_reference: str
+    lift_m: float = 0.0  # the row's largest lift (feasibility_lifts_m, or over the scene cloud)
 
 
 #: (moving world cloud (n, 3), target world cloud (n, 3), label) -> (candidates (M, T, N, 3),
@@ -214,8 +215,7 @@ class _Attempt:
 SampleCandidates = Callable[[np.ndarray, np.ndarray, str], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 
 
-#: a lifted path (feasibility_lifts_m) is back at its own height by the step that tilts the bottle
-#: this far (deg): before any grain pours
+#: a lifted path (feasibility_lifts_m) is back at its own height by the step that tilts the bottle this far (deg): before any grain pours
 LIFT_UNTIL_TILT_DEG = 30.0
 #: a chained stage starts upright where the moving object's axis is within this of where it began (deg)
 UPRIGHT_START_MAX_TILT_DEG = 10.0
@@ -231,21 +231,18 @@ class Planner:
     """Turns candidate tracks into an executable plan (see the module docstring)."""
 
     def __init__(self, config: PlannerConfig):
-        if config.pose_reference not in POSE_REFERENCES:
-            raise g.GeometryError(f"pose_reference: expected one of {POSE_REFERENCES}, got {config.pose_reference!r}")
-        if config.feasibility_spin_axis not in SPIN_AXES:
-            raise g.GeometryError(f"feasibility_spin_axis: expected one of {SPIN_AXES}, got {config.feasibility_spin_axis!r}")
-        if config.correction_target not in CORRECTION_TARGETS:
-            raise g.GeometryError(f"correction_target: expected one of {CORRECTION_TARGETS}, got {config.correction_target!r}")
+        for name, allowed in (("pose_reference", POSE_REFERENCES), ("feasibility_spin_axis", SPIN_AXES),
+                              ("correction_target", CORRECTION_TARGETS)):
+            if getattr(config, name) not in allowed:
+                raise g.GeometryError(f"{name}: expected one of {allowed}, got {getattr(config, name)!r}")
         self.config = config
         self.arm = load_arm(config.feasibility_arm, config.feasibility_tool_frame) if config.feasibility_arm else None
 
     def plan_chain(self, labels: Sequence[str], moving_world, target_world, sample: SampleCandidates,
                    stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None,
                    obstacle_world=None) -> PlanResult:
-        """Plan ``labels`` in turn (e.g. pick, then pour): each stage is conditioned on the moving
-        cloud carried rigidly by the previous stage's final displacement; the actions are the
-        displacements since the first stage's first frame; ``obstacle_world``: as plan_candidates'."""
+        """Plan ``labels`` in turn (e.g. pick, then pour): each stage is conditioned on the moving cloud carried rigidly by
+        the previous stage's final displacement; the actions are the displacements since the first stage's first frame."""
         cloud, target = np.asarray(moving_world, dtype=np.float64), np.asarray(target_world, dtype=np.float64)
         D_acc, parts, stages = np.eye(4), [], []
         for k, label in enumerate(labels):
@@ -320,7 +317,7 @@ class Planner:
             ik, k, spins = attempt.ik, attempt.spin_index, self._spins_deg()
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
                                       pose_reference=attempt.pose_reference, spin_deg=float(spins[k % len(spins)]),
-                                      lift_m=float(self._lifts_m()[k // len(spins)]),
+                                      lift_m=attempt.lift_m,
                                       first_failure=int(ik.first_failure[k]), q_end=ik.q[k, -1].copy(),
                                       min_margin_rad=float(ik.margin_rad[k].min()))
         poses_world = D_world @ translated(poses[0], cup_centre)
@@ -344,10 +341,9 @@ class Planner:
 
     def execution_poses(self, plan: Plan, moving_cup: np.ndarray, target_cup: np.ndarray | None = None,
                         pour_point_goal_m: np.ndarray | None = None, steps: int | None = None) -> np.ndarray:
-        """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving
-        cloud; with ``pour_point_goal_m`` (3,) shifted so that the observed cloud, carried by them,
-        pours at that offset from ``target_cup`` (:func:`~lerobot_particle.geometry.pour_point_shift`);
-        resampled to ``steps`` poses (None: kept, one per frame; ``stage_steps``), then retimed."""
+        """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving cloud; with
+        ``pour_point_goal_m`` (3,) shifted so that the observed cloud, carried by them, pours at that offset from
+        ``target_cup`` (:func:`~lerobot_particle.geometry.pour_point_shift`); resampled to ``steps`` (None: as is), then retimed."""
         cfg = self.config
         poses = plan.poses
         if cfg.start_anchor_fraction > 0:
@@ -382,11 +378,10 @@ class Planner:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
         it follows longest; and how many candidates were tried.
 
-        The (candidate, reference) pairs go to the IK in batches of :data:`SEARCH_BATCH_PAIRS`
-        pairs, then all the rest: the selected candidate with the configured pose reference alone
-        (the usual case ends there), the next few, then every other pair at once. Each path's IK
-        is independent of the others in its batch (bit for bit), so the answer is the one trying
-        the pairs one by one gives, in a fraction of the time (``benchmarks/bench_feasibility.py``)."""
+        The (candidate, reference) pairs go to the IK in batches of :data:`SEARCH_BATCH_PAIRS` pairs, then all the
+        rest: the selected candidate with the configured pose reference alone (the usual case ends there), the
+        next few, then every other pair at once. Each path's IK is independent of the others in its batch (bit
+        for bit): the answer of trying pairs one by one, in a fraction of the time (``bench_feasibility.py``)."""
         cfg = self.config
         order = self._order(plan, len(candidates))
         moving_world = moving_cup + cup_centre
@@ -416,10 +411,11 @@ class Planner:
             return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m, steps), reference
 
         # the held bottle's body in the tool frame, kept clear of the obstacle with the arm
-        body_tool = None if obstacle is None else carried(held_body_points(moving_world), np.linalg.inv(arm_state.T_base_tool))
+        body_world = None if obstacle is None else held_body_points(moving_world)
+        body_tool = None if obstacle is None else carried(body_world, np.linalg.inv(arm_state.T_base_tool))
         follow = functools.partial(self._follow_batch, cup_centre=cup_centre, axis_xy=axis_xy, arm_state=arm_state,
                                    target_world=target_world, held_radius_m=bottle_radius, obstacle=obstacle,
-                                   body_tool=body_tool)
+                                   body_tool=body_tool, body_world=body_world)
         best, start = None, 0
         for size in (*SEARCH_BATCH_PAIRS, len(pairs)):
             batch = pairs[start:start + size]
@@ -434,9 +430,10 @@ class Planner:
         return best, pairs[-1][0]
 
     def _follow_batch(self, paths, *, cup_centre, axis_xy, arm_state: ArmState, target_world,
-                      held_radius_m: float, obstacle=None, body_tool=None) -> list[_Attempt]:
+                      held_radius_m: float, obstacle=None, body_tool=None, body_world=None) -> list[_Attempt]:
         """IK of the arm's tool along each path's D_world (K_i, 4, 4) and each spin of it about the
-        bottle axis (then each spin lifted by each of ``feasibility_lifts_m``), all in one
+        bottle axis (then each spin lifted by each of ``feasibility_lifts_m``, then, with an ``obstacle``,
+        each spin lifted over it, :func:`lift_over_cloud`), all in one
         :func:`track_ik` batch (paths shorter than the longest are padded with their last pose; the
         padding is cut off again); per path the first feasible row, else the one followed longest.
         ``paths``: (plan, poses, pose reference) triples. With ``feasibility_target_clearance_m``, a
@@ -444,13 +441,17 @@ class Planner:
         (N, 3) (:func:`target_clearance_failures`; with the fingers, the held object's body
         ``arm_state.held_points_tool``)."""
         cfg = self.config
-        Ds = []
+        Ds, heights = [], []
         for _, poses, _ in paths:  # rows: every spin unlifted, then every spin with each lift
             D_world = world_displacements(poses, cup_centre)
             spun = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
                                 for a in cfg.feasibility_spins_deg if a != 0]
-            Ds.append(np.stack(spun + [g.lift_over(D, h, math.radians(LIFT_UNTIL_TILT_DEG))
-                                       for h in self._lifts_m()[1:] for D in spun]))
+            rows = [(D, 0.0) for D in spun] + [(g.lift_over(D, h, math.radians(LIFT_UNTIL_TILT_DEG)), h)
+                                               for h in self._lifts_m()[1:] for D in spun]
+            if obstacle is not None and body_world is not None:
+                rows += [lift_over_cloud(D, body_world, obstacle, cfg.obstacle_clearance_m) for D in spun]
+            Ds.append(np.stack([D for D, _ in rows]))
+            heights.append([h for _, h in rows])
         lengths = [D.shape[1] for D in Ds]
         K, S = max(lengths), Ds[0].shape[0]
         batch = np.concatenate([np.concatenate([D, np.repeat(D[:, -1:], K - D.shape[1], axis=1)], axis=1) for D in Ds])
@@ -495,5 +496,5 @@ class Planner:
                 reach = int(ik.first_failure[k])
             D_k = D[k] if spin_axis is None else ik.tool_poses[k] @ np.linalg.inv(T_tool0)  # with the spin the IK chose
             attempts.append(_Attempt(feasible=bool(ok.size), reach=reach, plan=plan, poses=poses, D_world=D_k, ik=ik,
-                                     spin_index=k, pose_reference=reference))
+                                     spin_index=k, pose_reference=reference, lift_m=float(heights[i][k])))
         return attempts

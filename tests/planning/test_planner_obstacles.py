@@ -7,7 +7,7 @@ from test_planner import FRANKA_HOME_RAD, TOOL
 
 from lerobot_particle.planning import ArmState, Planner, PlannerConfig, get_arm, tool_pose_and_jacobian
 from lerobot_particle.planning.actions import world_displacements
-from lerobot_particle.planning.obstacles import carried, clash_steps, clearance, held_body_points
+from lerobot_particle.planning.obstacles import arm_points, carried, clash_steps, clearance, held_body_points, lift_over_cloud
 
 
 def _half_shell(radius=0.036, height=0.2, centre=(0.4, 0.1)):
@@ -34,6 +34,50 @@ def test_clash_steps_and_clearance_known_answers():
     D = np.eye(4)
     D[:3, 3] = [0.1, 0, 0]
     np.testing.assert_allclose(carried(np.zeros((1, 3)), D[None]), [[[0.1, 0, 0]]])
+
+
+def _straight_path(steps=60, length_m=0.3):
+    D = np.tile(np.eye(4), (steps, 1, 1))
+    D[:, 0, 3] = np.linspace(0.0, length_m, steps)
+    return D
+
+
+def _box(x=(0.13, 0.17), y=(-0.05, 0.05), z=(0.0, 0.10), n=5):
+    return np.array([[a, b, c] for a in np.linspace(*x, n) for b in np.linspace(*y, n) for c in np.linspace(*z, n)])
+
+
+def test_the_lift_over_the_cloud_clears_a_box_on_the_path_and_only_there():
+    body = held_body_points(_half_shell(centre=(0.0, 0.0)))  # 20 cm tall, standing on the table
+    D = _straight_path()
+    lifted, height = lift_over_cloud(D, body, _box(), 0.02)
+    assert clearance(carried(body, D), _box()) < 0.01  # the path as it was runs into the box
+    assert height == pytest.approx(0.12, abs=1e-6)  # the box's top plus the clearance, under the body's lowest point
+    assert clearance(carried(body, lifted), _box()) >= 0.02 - 1e-6
+    np.testing.assert_allclose(lifted[[0, -1], 2, 3], 0.0, atol=1e-12)  # starts and ends where it was
+    np.testing.assert_allclose(lifted[:, :2, :], D[:, :2, :])  # only raised
+    assert np.all(np.diff(lifted[:, 2, 3][:30]) >= -1e-12)  # ramps in without a dip
+
+
+def test_the_lift_over_the_cloud_leaves_a_clear_path_and_a_shelf_above_alone():
+    body = held_body_points(_half_shell(centre=(0.0, 0.0)))
+    D = _straight_path()
+    for cloud in (_box(y=(0.2, 0.3)), _box(z=(0.25, 0.27)), np.zeros((0, 3))):  # beside the path; above the bottle's top
+        lifted, height = lift_over_cloud(D, body, cloud, 0.02)
+        assert height == 0.0 and np.array_equal(lifted, D)
+    with pytest.raises(Exception, match="clearance > 0"):
+        lift_over_cloud(D, body, _box(), 0.0)
+
+
+def test_the_arm_points_cover_its_links_between_the_joints():
+    from lerobot_particle.planning.kinematics import joint_positions
+
+    arm = get_arm("franka")
+    T_tool, _ = tool_pose_and_jacobian(arm, FRANKA_HOME_RAD[None], TOOL)
+    points = arm_points(arm, FRANKA_HOME_RAD[None, None], T_tool[None])[0, 0]
+    axes = joint_positions(arm, FRANKA_HOME_RAD[None], first_joint=2)[0]
+    for a, b in zip(axes[:-1], axes[1:]):  # every link's middle is within a few cm of a checked point
+        assert np.linalg.norm(points - (a + b) / 2, axis=1).min() < 0.03
+    assert np.linalg.norm(points - T_tool[0, :3, 3], axis=1).min() < 0.031  # and the hand down to the tool point
 
 
 def _wall_on_path(plan, scene):
