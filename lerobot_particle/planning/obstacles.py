@@ -123,14 +123,17 @@ def first_clear(order, path, body_world, obstacle_world, clearance_m: float):
 
 #: a lift over the scene cloud ramps in and out over this many steps on either side of where it is needed
 CLOUD_LIFT_RAMP_STEPS = 12
+#: a lift over the scene cloud keeps this much more than the clearance (m): in 6 of 48 trials over a box, the
+#: bottle touched it with the plan 2.0-2.4 cm clear (the arm's tracking, the bottle's lowest point the camera misses)
+CLOUD_LIFT_MARGIN_M = 0.02
 
 
-def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float,
+def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float, margin_m: float = CLOUD_LIFT_MARGIN_M,
                     ramp_steps: int = CLOUD_LIFT_RAMP_STEPS) -> tuple[np.ndarray, float]:
     """The path ``D_world`` (K, 4, 4) raised, step by step, just enough that the carried body
-    (``body_world`` (P, 3), moved by each D_k) passes ``clearance_m`` (m) above every point of the
-    obstacle cloud (M, 3) under it: within ``clearance_m`` horizontally of a body point and lower than
-    the body's top plus ``clearance_m`` at that step (what hangs above it, a shelf, is left to the
+    (``body_world`` (P, 3), moved by each D_k) passes ``clearance_m + margin_m`` (m) above every point
+    of the obstacle cloud (M, 3) under it: within ``clearance_m`` horizontally of a body point and lower
+    than the body's top plus ``clearance_m`` at that step (what hangs above it, a shelf, is left to the
     arm's check). The
     height needed at each step is spread over ``ramp_steps`` steps either side (minimum jerk), and
     the start is kept where it was observed. Returns the path and its largest lift (m).
@@ -144,7 +147,7 @@ def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float,
 
     D = np.asarray(D_world, dtype=np.float64)
     obstacle = np.asarray(obstacle_world, dtype=np.float64).reshape(-1, 3)
-    if D.ndim != 3 or D.shape[1:] != (4, 4) or len(D) < 2 or not np.isfinite(clearance_m) or clearance_m <= 0:
+    if D.ndim != 3 or D.shape[1:] != (4, 4) or len(D) < 2 or not np.isfinite(clearance_m) or clearance_m <= 0 or margin_m < 0:
         raise g.GeometryError(f"lift_over_cloud: expected (K >= 2, 4, 4) displacements and a clearance > 0 m, "
                               f"got shape {D.shape} and {clearance_m!r}")
     K = len(D)
@@ -159,7 +162,7 @@ def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float,
         i, j = pairs["i"], pairs["j"]
         step = i // (len(moved) // K)
         below = obstacle[j, 2] <= top[step] + clearance_m
-        np.maximum.at(need, step[below], obstacle[j[below], 2] + clearance_m - moved[i[below], 2])
+        np.maximum.at(need, step[below], obstacle[j[below], 2] + clearance_m + margin_m - moved[i[below], 2])
     if not need.any():
         return D.copy(), 0.0
     steps = np.arange(K)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from test_planner import FRANKA_HOME_RAD, TOOL
 
-from lerobot_particle.planning import ArmState, Planner, PlannerConfig, get_arm, tool_pose_and_jacobian
+from lerobot_particle.planning import ArmState, Planner, PlannerConfig, get_arm, obstacles, tool_pose_and_jacobian
 from lerobot_particle.planning.actions import world_displacements
 from lerobot_particle.planning.obstacles import arm_points, carried, clash_steps, clearance, held_body_points, lift_over_cloud
 
@@ -49,10 +49,11 @@ def _box(x=(0.13, 0.17), y=(-0.05, 0.05), z=(0.0, 0.10), n=5):
 def test_the_lift_over_the_cloud_clears_a_box_on_the_path_and_only_there():
     body = held_body_points(_half_shell(centre=(0.0, 0.0)))  # 20 cm tall, standing on the table
     D = _straight_path()
-    lifted, height = lift_over_cloud(D, body, _box(), 0.02)
+    lifted, height = lift_over_cloud(D, body, _box(), 0.02, margin_m=0.0)
     assert clearance(carried(body, D), _box()) < 0.01  # the path as it was runs into the box
     assert height == pytest.approx(0.12, abs=1e-6)  # the box's top plus the clearance, under the body's lowest point
     assert clearance(carried(body, lifted), _box()) >= 0.02 - 1e-6
+    assert lift_over_cloud(D, body, _box(), 0.02)[1] == pytest.approx(0.12 + obstacles.CLOUD_LIFT_MARGIN_M, abs=1e-6)
     np.testing.assert_allclose(lifted[[0, -1], 2, 3], 0.0, atol=1e-12)  # starts and ends where it was
     np.testing.assert_allclose(lifted[:, :2, :], D[:, :2, :])  # only raised
     assert np.all(np.diff(lifted[:, 2, 3][:30]) >= -1e-12)  # ramps in without a dip
