@@ -134,9 +134,9 @@ def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float, mar
     (``body_world`` (P, 3), moved by each D_k) passes ``clearance_m + margin_m`` (m) above every point
     of the obstacle cloud (M, 3) under it: within ``clearance_m`` horizontally of a body point and lower
     than the body's top plus ``clearance_m`` at that step (what hangs above it, a shelf, is left to the
-    arm's check). The
-    height needed at each step is spread over ``ramp_steps`` steps either side (minimum jerk), and
-    the start is kept where it was observed. Returns the path and its largest lift (m).
+    arm's check). The height needed at each step is spread over ``ramp_steps`` steps either side
+    (minimum jerk), and the start is kept where it was observed. Returns the path and its largest
+    lift (m).
 
     Unlike :func:`~lerobot_particle.geometry.lift_over`, which raises a path by a fixed height until
     the bottle tilts, this one holds as long as the body is over the obstacle: a generated pour
@@ -148,8 +148,8 @@ def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float, mar
     D = np.asarray(D_world, dtype=np.float64)
     obstacle = np.asarray(obstacle_world, dtype=np.float64).reshape(-1, 3)
     if D.ndim != 3 or D.shape[1:] != (4, 4) or len(D) < 2 or not np.isfinite(clearance_m) or clearance_m <= 0 or margin_m < 0:
-        raise g.GeometryError(f"lift_over_cloud: expected (K >= 2, 4, 4) displacements and a clearance > 0 m, "
-                              f"got shape {D.shape} and {clearance_m!r}")
+        raise g.GeometryError(f"lift_over_cloud: expected (K >= 2, 4, 4) displacements, a clearance > 0 m and a margin "
+                              f">= 0 m, got shape {D.shape}, {clearance_m!r} and {margin_m!r}")
     K = len(D)
     if len(obstacle) == 0:
         return D.copy(), 0.0
