@@ -5,8 +5,9 @@ The obstacle is what the camera sees beyond the two objects: the scene cloud, th
 the table that are not on the bottle, the cup or the robot (gym_pour's ``scene_cloud``). A path
 clashes at a step where the carried bottle, or the arm, comes within ``clearance_m`` of any of those
 points. The bottle is the upright cylinder its first cloud spans (:func:`held_body_points`). The arm
-is points along its links from the shoulder on and along the hand (:func:`arm_points`). Pure numpy (+ scipy's
-k-d tree); metres, base = world frame.
+is points along its links from the shoulder on and along the hand (:func:`arm_points`). A path may be
+raised over the points under the bottle (:func:`lift_over_cloud`). Pure numpy (+ scipy's k-d tree);
+metres, base = world frame.
 """
 
 from __future__ import annotations
