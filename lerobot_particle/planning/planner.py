@@ -312,7 +312,7 @@ class Planner:
             if self.arm is None:
                 raise g.GeometryError("arm_state given but the planner has no feasibility_arm; set one or pass None")
             attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                                                   arm_state, goal, steps, obstacle)
+                                                   arm_state, goal, steps, obstacle, body)
             plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
             ik, k, spins = attempt.ik, attempt.spin_index, self._spins_deg()
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
@@ -374,7 +374,7 @@ class Planner:
 
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
                          arm_state: ArmState, pour_point_goal_m=None, steps: int | None = None,
-                         obstacle=None) -> tuple[_Attempt, int]:
+                         obstacle=None, body_world=None) -> tuple[_Attempt, int]:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
         it follows longest; and how many candidates were tried.
 
@@ -411,7 +411,6 @@ class Planner:
             return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m, steps), reference
 
         # the held bottle's body in the tool frame, kept clear of the obstacle with the arm
-        body_world = None if obstacle is None else held_body_points(moving_world)
         body_tool = None if obstacle is None else carried(body_world, np.linalg.inv(arm_state.T_base_tool))
         follow = functools.partial(self._follow_batch, cup_centre=cup_centre, axis_xy=axis_xy, arm_state=arm_state,
                                    target_world=target_world, held_radius_m=bottle_radius, obstacle=obstacle,
