@@ -11,8 +11,10 @@ same, per scene (:class:`CupWatch`):
    times the measured packing, :data:`AmountLoopConfig.amount_packing`) and how fast they come.
 3. While the stream is steady (at least ``amount_steady_flow_share`` of the content per second),
    the plan holds its tilt; once the grains seen, plus what the stream brings within
-   ``amount_anticipation_s``, reach the request, the pour ends: the servo turns the bottle back
-   about its opening (:meth:`~lerobot_particle.planning.closed_loop.PlanServo.end_pour`).
+   ``amount_anticipation_s``, plus what still comes once a stream has flowed and the bottle turns
+   back (``amount_after_stop_share`` of the content: the grains in the neck and sliding), reach the
+   request, the pour ends: the servo turns the bottle back about its opening
+   (:meth:`~lerobot_particle.planning.closed_loop.PlanServo.end_pour`).
 
 A request for all of the content (share 1, and every observation without a request) is the
 thesis' pour: nothing changes.
@@ -48,6 +50,10 @@ class AmountLoopConfig:
     amount_grain_radius_m: the grains' radius (m); gym_pour's chickpeas: 5 mm.
     amount_anticipation_s: the pour ends when the grains seen plus the stream times this reach
         the request (the grains in flight and in the neck still come while the bottle turns back).
+    amount_after_stop_share: and, once a steady stream has been seen, plus this share of the content:
+        the grains that leave the bottle after the turn back is commanded, which grow with the
+        content, not with the stream seen (measured on four configurations outside the benchmark:
+        docs/policy.md, "The amount asked").
     amount_steady_flow_share: the plan holds its tilt while the stream is at least this share of
         the content per second (and until it thins to a third of that); above
         ``amount_strong_flow_share`` it goes back along the plan (the tilt eases) until it is not.
@@ -67,6 +73,7 @@ class AmountLoopConfig:
     amount_packing_slope: float = -1.44e-3
     amount_grain_radius_m: float = 0.005
     amount_anticipation_s: float = 0.25
+    amount_after_stop_share: float = 0.08
     amount_steady_flow_share: float = 0.3
     amount_strong_flow_share: float = 1.0
     amount_slow_above_deg: float = 30.0
@@ -85,7 +92,8 @@ class AmountLoopConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
-        for name in ("amount_anticipation_s", "amount_steady_flow_share", "amount_strong_flow_share", "amount_slow_above_deg"):
+        for name in ("amount_anticipation_s", "amount_after_stop_share", "amount_steady_flow_share", "amount_strong_flow_share",
+                     "amount_slow_above_deg"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")
@@ -162,6 +170,7 @@ class CupWatch:
         self.floor = g.cup_floor(cup_cloud0, depth_points0)
         self.history: list[tuple[float, float]] = []  # (time s, grains in the cup)
         self.verdict = "pour"
+        self.stream_seen = False  # a steady stream has flowed: grains will come after the stop
 
     @property
     def grains(self) -> float:
@@ -180,11 +189,14 @@ class CupWatch:
         before = [(t, x) for t, x in self.history if t <= time_s - cfg.amount_flow_window_s + 1e-9]
         t0, n0 = before[-1] if before else self.history[0]  # the stream over the last window (or since the first look)
         rate = max(n - n0, 0.0) / (time_s - t0) if time_s > t0 else 0.0  # grains per second
-        if n + rate * cfg.amount_anticipation_s >= self.request.grains:
+        content = self.request.content_grains
+        self.stream_seen = self.stream_seen or rate >= cfg.amount_steady_flow_share * content
+        after_stop = cfg.amount_after_stop_share * content if self.stream_seen else 0.0
+        if n + rate * cfg.amount_anticipation_s + after_stop >= self.request.grains:
             self.verdict = "stop"
-        elif rate >= cfg.amount_strong_flow_share * self.request.content_grains:
+        elif rate >= cfg.amount_strong_flow_share * content:
             self.verdict = "back"
-        elif rate >= cfg.amount_steady_flow_share * self.request.content_grains * (0.3 if self.verdict == "hold" else 1.0):
+        elif rate >= cfg.amount_steady_flow_share * content * (0.3 if self.verdict == "hold" else 1.0):
             self.verdict = "hold"  # and it holds on until the stream has thinned to a third of that
         else:
             self.verdict = "pour"

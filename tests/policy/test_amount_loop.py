@@ -72,7 +72,28 @@ def test_the_watch_anticipates_the_stream():
     assert watch.observe(_frame(_layer_for(40, config)), 0.4) == "stop"
 
 
+def test_the_watch_stops_ahead_by_what_comes_after_the_turn_back_once_a_stream_flowed():
+    def watch(share):
+        w = CupWatch(PourRequest(0.5, 0.08, 100.0), _cup_cloud(), _frame(),
+                     AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_share=share))
+        w.observe(_frame(), 0.1)
+        return w
+    config = AmountLoopConfig()
+    # asked for 8 of 100 grains, 10 still come after the stop: but only once a stream flowed. A trickle
+    # (4 grains in 0.3 s, below 0.3 x 100 per second) brings none, so the watch pours on
+    trickle = watch(0.1)
+    assert trickle.observe(_frame(_layer_for(1, config)), 1.0) == "pour"
+    assert trickle.observe(_frame(_layer_for(5, config)), 1.3) == "pour" and not trickle.stream_seen
+    # a stream (5 grains in 0.1 s): 5 + 10 >= 8, the pour ends before the cup holds the request
+    stream = watch(0.1)
+    assert stream.observe(_frame(_layer_for(5, config)), 0.2) == "stop" and stream.stream_seen
+    # without the share it holds the tilt until the cup holds the request
+    assert watch(0.0).observe(_frame(_layer_for(5, config)), 0.2) == "hold"
+
+
 def test_bad_amount_settings_are_refused():
+    with pytest.raises(ParticlePolicyError, match="amount_after_stop_share"):
+        AmountLoopConfig(amount_after_stop_share=-0.1).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_packing"):
         AmountLoopConfig(amount_packing=0.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_cut_deg"):
