@@ -17,14 +17,16 @@ def _collect(args) -> int:
     cfg = CollectConfig(num_demos=args.demos, seed=args.seed, n_grains=args.grains, cup=args.cup, bottle=args.bottle,
                         configurations=args.configurations, noise=noise, position_jitter_m=args.position_jitter,
                         placement=args.placement, obstacles=tuple(args.obstacles), tracker=args.tracker,
-                        appearance=args.appearance, segmenter=args.segmenter,
+                        fills=tuple(args.fills), pour_amounts=tuple(args.pour_amounts), appearance=args.appearance,
+                        segmenter=args.segmenter,
                         image_hw=tuple(args.image_size) if args.image_size else None)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     ds, stats = collect_human_demos(args.output, cfg, repo_id=args.repo_id, overwrite=args.overwrite, workers=workers)
     rate = 60.0 * cfg.num_demos / max(stats["seconds"], 1e-9)
     print(f"Wrote {ds.meta.total_episodes} demonstrations ({ds.meta.total_frames} frames) to {args.output} "
           f"in {stats['seconds']:.1f} s ({rate:.1f} demos/min, {stats['workers']} worker process(es)); "
-          f"demonstrator outcomes {stats['outcomes']}")
+          f"demonstrator outcomes {stats['outcomes']}"
+          + (f"; {stats['fault_retries']} demonstration(s) recorded again after a simulation fault" if stats.get("fault_retries") else ""))
     print(tracking_table(stats["tracking"], cfg.tracker))
     print("Invalid readings and tracks per phase (stored in meta/particle_raw.json):")
     print(counts_table(load_raw_meta(args.output).invalid or {}, INVALID_COLUMNS))
@@ -138,6 +140,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--obstacles", nargs="*", default=[], choices=["none", "box", "bottle", "shelf"],
                    help="what stands in the way: one of these drawn per demonstration ('none': nothing; gym_pour/obstacles.py); "
                         "the human detours round it (default: nothing in the way)")
+    p.add_argument("--fills", nargs="*", type=float, default=[], metavar="SHARE",
+                   help="the bottle's fill level (share of its grain capacity, 0.2..1, instead of --grains): one of these "
+                        "drawn per demonstration; with --fills or --pour-amounts the dataset carries each demonstration's "
+                        "request (observation.pour_request) and a policy trained on it is conditioned on it")
+    p.add_argument("--pour-amounts", nargs="*", type=float, default=[], metavar="SHARE",
+                   help="the share of the bottle's content the human pours (0.1..1; 1: all of it): one drawn per demonstration")
     p.add_argument("--tracker", choices=["pixel", "simulated"], default="pixel",
                    help="pixel: the OpenCV tracker on the rendered RGB-D frames (data/pixel_tracker.py); simulated: "
                         "the true poses plus a noise model (sim/tracker.py)")

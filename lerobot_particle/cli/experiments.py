@@ -18,6 +18,7 @@ def _main_job(args) -> int:
                                kinova_configurations=args.kinova_configurations,
                                ur5e_configurations=args.ur5e_configurations, resume=args.resume,
                                position_jitter_m=args.position_jitter, placement=args.placement, obstacles=tuple(args.obstacles),
+                               fills=tuple(args.fills), pour_amounts=tuple(args.pour_amounts),
                                rigid_translation_scale_m=(None if args.rigid_translation_scale is None
                                                           else tuple(args.rigid_translation_scale)),
                                cup_centre=args.cup_centre,
@@ -144,6 +145,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="collect --placement: the grid points (default) or anywhere on the table but its held-out corner")
     p.add_argument("--obstacles", nargs="*", default=[], choices=["none", "box", "bottle", "shelf"],
                    help="collect --obstacles: one drawn per demonstration, so that the human's detours are in the data")
+    p.add_argument("--fills", nargs="*", type=float, default=[], metavar="SHARE",
+                   help="collect --fills: one fill level drawn per demonstration; the model is conditioned on the request")
+    p.add_argument("--pour-amounts", nargs="*", type=float, default=[], metavar="SHARE",
+                   help="collect --pour-amounts: one share of the content to pour drawn per demonstration")
     p.add_argument("--rigid-translation-scale", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
                    help="lerobot-train --policy.rigid_translation_scale_m (metres; default: the policy's 0.5 0.5 0.2); "
                         "demonstrations that lift the bottle over an obstacle need a higher Z, e.g. 0.5 0.5 0.3")

@@ -114,7 +114,8 @@ def prepare_episode(episode: RawEpisode, rng, *, N: int = 25, T: int = 100, movi
             cup_cup, _ = g.to_cup_frame(cup, cup, cup_centre)
         except g.GeometryError as exc:
             raise ParticleDataError(f"{where}, phase {action!r}: {exc}") from None
-        samples.append(PreparedSample(track=track_cup, target=cup_cup, action=action, source_episode=episode_index))
+        samples.append(PreparedSample(track=track_cup, target=cup_cup, action=action, source_episode=episode_index,
+                                      request=episode.request))
     return samples
 
 
@@ -167,15 +168,19 @@ def prepare_dataset(raw_root, output_root, repo_id: str, *, N: int = 25, T: int 
              "validation": [k for k, d in enumerate(sample_demo) if d not in train_set]}
     by_action: dict[str, list[np.ndarray]] = {}
     distances: dict[str, list[float]] = {}
+    requests: dict[str, list[np.ndarray]] = {}
     for k in split["train"]:
         s = samples[k]
         by_action.setdefault(s.action, []).append(g.trajectory_features(s.track, s.target))
         distances.setdefault(s.action, []).append(g.initial_distance(s.track[0], s.target))
+        if s.request is not None:
+            requests.setdefault(s.action, []).append(np.asarray(s.request, dtype=np.float64)[:2])
     missing = [a for a in ACTIONS if len(by_action.get(a, [])) < 2]
     if missing:
         raise ParticleDataError(f"{raw_root}: fewer than 2 training samples for actions {missing}; collect more demonstrations")
     stats = g.fit_feature_stats({a: np.stack(f) for a, f in by_action.items()}, distances,
-                                pour_points_of(samples[k] for k in split["train"]))
+                                pour_points_of(samples[k] for k in split["train"]),
+                                {a: np.stack(r) for a, r in requests.items()} if requests else None)
     source = {"raw_dataset": str(Path(raw_root)), "raw_source": meta.source, "seed": seed, "N": N, "T": T,
               "order": {"axes": list(g.ORDER_AXES), "y_down": g.ORDER_Y_DOWN}, "cup_centre": cup_centre,
               "cleaning": cleaning, "skipped_phases": skipped}

@@ -13,6 +13,9 @@ t = 0 and carried through the track, the frame holds:
   delta timestamps, and a flat list converts to a tensor faster than a nested one: LeRobot's
   loader turns every stored array into Python lists and back (``benchmarks/bench_train_step.py``).
   The policy's ``forward`` gives it back its (T, N, 3) shape;
+- optional ``observation.pour_request`` float32 (3,): what the demonstrator was asked (the fill
+  level, the share poured, the grains; beyond the thesis, its 6.3): a policy trained on it is
+  conditioned on the fill level and the share;
 - ``task``: the action label (``pick``, ``pour`` or ``place``).
 
 ``meta/particle.json`` beside LeRobot's own metadata holds what the policy and the
@@ -48,6 +51,8 @@ from .errors import ParticleDataError
 
 #: The action labels a of eq. 4.2, in one-hot order (also the phase labels of a demonstration).
 ACTIONS = ("pick", "pour", "place")
+#: what a demonstration was asked, and what the policy is asked (gym_pour's ``pour_request``): fill level, share, grains
+REQUEST_KEY = "observation.pour_request"
 PARTICLE_META_FILE = "meta/particle.json"
 #: 3: the track stored flat (T·N·3,); 2: stored (T, N, 3); 1: the validation samples at the root too
 FORMAT_VERSION = 3
@@ -61,15 +66,16 @@ def particle_key(obj: str) -> str:
 
 
 def prepared_features(N: int, T: int, moving: str = "bottle", target: str = "cup", *,
-                      format_version: int = FORMAT_VERSION) -> dict:
+                      format_version: int = FORMAT_VERSION, with_request: bool = False) -> dict:
     """LeRobot ``features`` of a prepared dataset with ``N`` particles and ``T`` timesteps
-    (``format_version`` 3: the track flat; 2: (T, N, 3))."""
+    (``format_version`` 3: the track flat; 2: (T, N, 3)); ``with_request``: and the request."""
     cloud = {"dtype": "float32", "shape": (N, 3), "names": ["particle", "xyz"]}
     if format_version >= 3:
         track = {"dtype": "float32", "shape": (T * N * 3,), "names": None}
     else:
         track = {"dtype": "float32", "shape": (T, N, 3), "names": ["timestep", "particle", "xyz"]}
-    return {particle_key(moving): dict(cloud), particle_key(target): dict(cloud), "action": track}
+    request = {REQUEST_KEY: {"dtype": "float32", "shape": (3,), "names": ["fill", "share", "grains"]}} if with_request else {}
+    return {particle_key(moving): dict(cloud), particle_key(target): dict(cloud), **request, "action": track}
 
 
 def track_from_action(action, T: int, N: int):
@@ -87,12 +93,13 @@ def track_from_action(action, T: int, N: int):
 @dataclass(frozen=True)
 class PreparedSample:
     """One training sample: the moving object's track (T, N, 3), the target cloud (N, 3),
-    the action label; cup-frame metres, grid-ordered."""
+    the action label; cup-frame metres, grid-ordered; optionally the demonstration's request (3,)."""
 
     track: np.ndarray
     target: np.ndarray
     action: str
     source_episode: int = -1
+    request: np.ndarray | None = None
 
     def __post_init__(self):
         tr = np.asarray(self.track)
@@ -165,18 +172,21 @@ def load_particle_meta(root) -> ParticleMeta:
 
 
 def _write_episodes(samples: list[PreparedSample], root: Path, repo_id: str, N: int, T: int, moving: str, target: str,
-                    fps: int, format_version: int):
+                    fps: int, format_version: int, with_request: bool = False):
     """One LeRobotDataset at ``root`` (must not exist) with one single-frame episode per sample."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    features = prepared_features(N, T, moving, target, format_version=format_version)
+    features = prepared_features(N, T, moving, target, format_version=format_version, with_request=with_request)
     ds = LeRobotDataset.create(repo_id, fps=fps, features=features, root=root, use_videos=False)
     try:
         key_m, key_t = particle_key(moving), particle_key(target)
         for s in samples:
             track = s.track.astype(np.float32)
-            ds.add_frame({key_m: track[0], key_t: s.target.astype(np.float32),
-                          "action": track.reshape(features["action"]["shape"]), "task": s.action})
+            frame = {key_m: track[0], key_t: s.target.astype(np.float32), "action": track.reshape(features["action"]["shape"]),
+                     "task": s.action}
+            if with_request:
+                frame[REQUEST_KEY] = np.asarray(s.request, dtype=np.float32)
+            ds.add_frame(frame)
             ds.save_episode()
     except BaseException:
         discard_partial(ds, root)  # closes the parquet writer; the caller removes the rest
@@ -231,16 +241,20 @@ def write_prepared_dataset(
     if not samples:
         raise ParticleDataError("write_prepared_dataset: no samples to write")
     T, N = samples[0].track.shape[:2]
+    with_request = samples[0].request is not None
     for i, s in enumerate(samples):
         if s.track.shape != (T, N, 3):
             raise ParticleDataError(f"sample {i}: track shape {s.track.shape}, expected {(T, N, 3)} like sample 0")
+        if (s.request is not None) != with_request:
+            raise ParticleDataError(f"sample {i}: {'no request' if with_request else 'a request'}, unlike sample 0; every "
+                                    f"sample carries its demonstration's request, or none does")
     train, val = _split_order(len(samples), splits)
     order = train + val
     try:
-        _write_episodes([samples[i] for i in train], partial, repo_id, N, T, moving, target, fps, format_version)
+        _write_episodes([samples[i] for i in train], partial, repo_id, N, T, moving, target, fps, format_version, with_request)
         if val:
             _write_episodes([samples[i] for i in val], partial / VALIDATION_DIR, f"{repo_id}_{VALIDATION_DIR}", N, T,
-                            moving, target, fps, format_version)
+                            moving, target, fps, format_version, with_request)
             stats, val_stats = load_stats(partial), load_stats(partial / VALIDATION_DIR)
             for key in (particle_key(moving), particle_key(target), "action"):
                 stats[key] = aggregate_feature_stats([stats[key], val_stats[key]])

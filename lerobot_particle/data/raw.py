@@ -8,6 +8,9 @@ One LeRobot episode per demonstration. Per frame:
   particle or depth was invalid (the coordinates are then NaN);
 - optional ``observation.images.<camera>`` (H, W, 3) uint8 and ``observation.depth.<camera>``
   float32 (H, W) metres;
+- optional ``observation.pour_request`` float32 (3,): what the demonstrator was asked (beyond the
+  thesis, its 6.3): the bottle's fill level (share of its capacity), the share of its content
+  poured, the grains in the bottle; the same every frame of an episode;
 - ``task``: the phase label of the frame (``pick``, ``pour``, ``place``).
 
 ``meta/particle_raw.json`` holds the object names, the coordinate frame, the camera
@@ -30,7 +33,7 @@ from .atomic_write import begin_write, discard_partial, finish_write
 from .camera import CameraModel
 from .dataset_files import open_lerobot_dataset
 from .errors import ParticleDataError
-from .prepared import ACTIONS, particle_key
+from .prepared import ACTIONS, REQUEST_KEY, particle_key
 from .quality import add_counts, reading_counts
 from .raw_meta import RAW_META_FILE, RawMeta, load_raw_meta
 
@@ -40,7 +43,7 @@ def valid_key(obj: str) -> str:
 
 
 def raw_features(objects: dict[str, int], *, camera_name: str = "front", image_hw: tuple[int, int] | None = None,
-                 with_depth: bool = False) -> dict:
+                 with_depth: bool = False, with_request: bool = False) -> dict:
     """LeRobot ``features`` of a raw dataset: ``objects`` maps object name -> particle count."""
     if not objects:
         raise ParticleDataError("raw_features: give at least one object, e.g. {'bottle': 200, 'cup': 200}")
@@ -55,12 +58,15 @@ def raw_features(objects: dict[str, int], *, camera_name: str = "front", image_h
         feats[f"observation.images.{camera_name}"] = {"dtype": "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]}
         if with_depth:
             feats[f"observation.depth.{camera_name}"] = {"dtype": "float32", "shape": (h, w), "names": ["height", "width"]}
+    if with_request:
+        feats[REQUEST_KEY] = {"dtype": "float32", "shape": (3,), "names": ["fill", "share", "grains"]}
     return feats
 
 
 @dataclass
 class RawEpisode:
-    """One demonstration: per object a track (T, N, 3) and validity (T, N); a phase per frame."""
+    """One demonstration: per object a track (T, N, 3) and validity (T, N); a phase per frame;
+    optionally what the demonstrator was asked, ``request`` (3,): fill level, share, grains."""
 
     tracks: dict[str, np.ndarray]
     valid: dict[str, np.ndarray]
@@ -68,6 +74,7 @@ class RawEpisode:
     rgb: np.ndarray | None = None
     depth: np.ndarray | None = None
     info: dict = field(default_factory=dict)
+    request: np.ndarray | None = None
 
     @property
     def num_frames(self) -> int:
@@ -95,6 +102,17 @@ class RawEpisode:
         for key, arr, nd in (("rgb", self.rgb, 4), ("depth", self.depth, 3)):
             if arr is not None and (np.ndim(arr) != nd or len(arr) != T):
                 raise ParticleDataError(f"{where}: {key} has shape {np.shape(arr)}, expected {T} frames")
+        if self.request is not None:
+            check_request(self.request, where)
+
+
+def check_request(request, where: str) -> np.ndarray:
+    """A demonstration's request (3,): fill level in (0, 1], share in (0, 1], grains >= 1 (a typed error otherwise)."""
+    r = np.asarray(request, dtype=np.float64).reshape(-1)
+    if r.shape != (3,) or not np.all(np.isfinite(r)) or not (0 < r[0] <= 1 and 0 < r[1] <= 1 and r[2] >= 1):
+        raise ParticleDataError(f"{where}: request {np.asarray(request).tolist()}: expected (fill level in (0, 1], share "
+                                f"poured in (0, 1], grains in the bottle >= 1)")
+    return r
 
 
 def write_raw_dataset(
@@ -110,10 +128,12 @@ def write_raw_dataset(
     camera_name: str = "front",
     image_hw: tuple[int, int] | None = None,
     with_depth: bool = False,
+    with_request: bool = False,
     overwrite: bool = False,
     on_episode: Callable[[int], None] | None = None,
 ):
-    """Write demonstrations as a raw particle-track LeRobotDataset at ``root``.
+    """Write demonstrations as a raw particle-track LeRobotDataset at ``root``. ``with_request``:
+    every episode carries its request (``observation.pour_request``); without it none may.
 
     ``episodes`` may be a generator (e.g. a running collection). The dataset is built in
     ``<root>.partial`` and renamed only once every episode and the metadata are written: an
@@ -125,7 +145,7 @@ def write_raw_dataset(
     if int(fps) < 1:
         raise ParticleDataError(f"fps: expected a frame rate >= 1, got {fps}")
     root, partial = begin_write(root, overwrite)
-    features = raw_features(objects, camera_name=camera_name, image_hw=image_hw, with_depth=with_depth)
+    features = raw_features(objects, camera_name=camera_name, image_hw=image_hw, with_depth=with_depth, with_request=with_request)
     count = 0
     invalid: dict = {}
     ds = None
@@ -141,8 +161,14 @@ def write_raw_dataset(
             for name, n in objects.items():
                 if ep.tracks[name].shape[1] != n:
                     raise ParticleDataError(f"episode {i}: object {name!r} has {ep.tracks[name].shape[1]} particles, expected {n}")
+            if (ep.request is not None) != with_request:
+                raise ParticleDataError(f"episode {i}: " + ("no request, but the dataset has observation.pour_request: give every "
+                                        "episode its request" if with_request else "a request, but the dataset was "
+                                        "written without one: pass with_request=True"))
             for t in range(ep.num_frames):
                 frame_dict = {"task": ep.phases[t]}
+                if with_request:
+                    frame_dict[REQUEST_KEY] = np.asarray(ep.request, dtype=np.float32)
                 for name in objects:
                     v = np.asarray(ep.valid[name][t], dtype=bool)
                     pts = np.where(v[:, None], ep.tracks[name][t], np.nan).astype(np.float32)
@@ -184,6 +210,8 @@ def load_raw_episodes(root, repo_id: str = "local/raw") -> tuple[RawMeta, list[R
     cols = [particle_key(o) for o in meta.objects] + [valid_key(o) for o in meta.objects]
     ep_index = np.asarray(hf["episode_index"])
     task_index = np.asarray(hf["task_index"])
+    if REQUEST_KEY in ds.features:
+        cols.append(REQUEST_KEY)
     data = {c: np.stack(hf[c]) if not isinstance(hf[c], np.ndarray) else hf[c] for c in cols}
     episodes = []
     for e in np.unique(ep_index):
@@ -193,5 +221,6 @@ def load_raw_episodes(root, repo_id: str = "local/raw") -> tuple[RawMeta, list[R
             valid={o: data[valid_key(o)][rows].astype(bool) for o in meta.objects},
             phases=[tasks[int(i)] for i in task_index[rows]],
             info={"episode_index": int(e)},
+            request=data[REQUEST_KEY][rows[0]].astype(np.float64) if REQUEST_KEY in data else None,
         ))
     return meta, episodes

@@ -19,6 +19,7 @@ are moved into the cup frame (origin at the mean of the N-point cup cloud), as
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -75,16 +76,20 @@ def make_synthetic_samples(n_demos: int, seed: int, actions=ACTIONS, *, N: int =
 
 
 def make_synthetic_prepared_dataset(root, n_demos: int, seed: int, actions=ACTIONS, *, repo_id: str = "local/synthetic_particle",
-                                    validation_fraction: float = 0.2, N: int = 25, T: int = 100, overwrite: bool = False):
+                                    validation_fraction: float = 0.2, N: int = 25, T: int = 100, overwrite: bool = False,
+                                    requests: list | None = None):
     """Write a prepared particle dataset of synthetic phases at ``root`` (see module doc).
 
     The last ``validation_fraction`` of the demonstrations (all their phases) form the
     validation split; per-action feature statistics (μ_a, Σ_a of eq. 4.8, and their line on the
     initial distance, thesis 5.6, and where each upright-starting action pours) are fitted on the training split (each action needs at least
-    2 training samples). Returns the
-    LeRobotDataset.
+    2 training samples). ``requests``: (fill level, share, grains) per demonstration, cycled, carried by
+    its samples (``observation.pour_request``) with the statistics' plane on them. Returns the LeRobotDataset.
     """
     samples = make_synthetic_samples(n_demos, seed, actions, N=N, T=T)
+    if requests:
+        samples = [dataclasses.replace(s, request=np.asarray(requests[s.source_episode % len(requests)], dtype=np.float64))
+                   for s in samples]
     n_val_demos = int(round(validation_fraction * n_demos)) if n_demos > 2 else 0
     val_demos = set(range(n_demos - n_val_demos, n_demos))
     splits = {"train": [i for i, s in enumerate(samples) if s.source_episode not in val_demos],
@@ -93,7 +98,9 @@ def make_synthetic_prepared_dataset(root, n_demos: int, seed: int, actions=ACTIO
                              for i in splits["train"] if samples[i].action == a]) for a in actions}
     distances = {a: [g.initial_distance(samples[i].track[0], samples[i].target)
                      for i in splits["train"] if samples[i].action == a] for a in actions}
-    stats = g.fit_feature_stats(features, distances, pour_points_of(samples[i] for i in splits["train"]))
+    asked = {a: np.stack([samples[i].request[:2] for i in splits["train"] if samples[i].action == a]) for a in actions} \
+        if requests else None
+    stats = g.fit_feature_stats(features, distances, pour_points_of(samples[i] for i in splits["train"]), asked)
     return write_prepared_dataset(samples, root, repo_id, feature_stats=stats, splits=splits,
                                   source={"kind": "synthetic", "seed": int(seed), "n_demos": int(n_demos)},
                                   overwrite=overwrite)

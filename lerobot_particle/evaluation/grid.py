@@ -16,6 +16,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..data.prepared import REQUEST_KEY
 from .errors import EvaluationError
 from .protocol import ARMS, EPISODE_STEPS, FULL_EPISODE_STEPS, PROTOCOLS, START_LIFT_M
 from .report import table_5_3, write_report
@@ -72,9 +73,11 @@ class GridEvalConfig:
     perception: str | None = None
 
 
-def amount_env_kwargs(cfg: GridEvalConfig) -> dict:
-    """gym_pour's grains, fill level, amount and cup camera of a grid-eval config."""
-    depth = cfg.pour_amount < 1.0 if cfg.cup_depth is None else cfg.cup_depth
+def amount_env_kwargs(cfg: GridEvalConfig, conditioned: bool = False) -> dict:
+    """gym_pour's grains, fill level, amount and cup camera of a grid-eval config; ``conditioned``: the policy
+    is conditioned on the request (``observation.pour_request``, which comes with the cup camera), so a
+    stated fill level turns the camera on even for a request of all of it."""
+    depth = (cfg.pour_amount < 1.0 or (conditioned and cfg.fill is not None)) if cfg.cup_depth is None else cfg.cup_depth
     return {**({"n_grains": cfg.n_grains} if cfg.fill is None else {"fill": cfg.fill}),
             **({} if cfg.pour_amount == 1.0 else {"pour_amount": cfg.pour_amount}), **({"cup_depth": True} if depth else {})}
 
@@ -303,7 +306,8 @@ def grid_eval(cfg: GridEvalConfig, output_dir, *, progress: bool = True) -> dict
         env_kwargs["image_size"] = TRACKER_IMAGE_HW
     spec = RunSpec(policy_path=str(cfg.policy_path), overrides=overrides, device=cfg.device,
                    env_id=env_id(cfg.robot, cfg.protocol),
-                   env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle, **amount_env_kwargs(cfg),
+                   env_kwargs={"cup": cfg.cup, "bottle": cfg.bottle,
+                               **amount_env_kwargs(cfg, is_particle and REQUEST_KEY in (config.input_features or {})),
                                "max_episode_steps": steps, **({} if full else {"start_lift_m": cfg.start_lift_m}),
                                "appearance": cfg.appearance, **env_kwargs, **check_perturbations(cfg.perturbations),
                                **({} if cfg.position_jitter_m is None else {"position_jitter_m": cfg.position_jitter_m}),

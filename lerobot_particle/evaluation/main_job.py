@@ -47,6 +47,10 @@ class MainJobConfig:
     placement: str = "grid"
     # collect --obstacles: one drawn per demonstration ("none", "box", "bottle", "shelf"); (): nothing in the way
     obstacles: tuple = ()
+    # collect --fills / --pour-amounts: one fill level and one share drawn per demonstration, and the model
+    # conditioned on them (beyond the thesis, its 6.3); (): the grains of --grains, all of it poured
+    fills: tuple = ()
+    pour_amounts: tuple = ()
     # lerobot-train --policy.rigid_translation_scale_m (x, y, z metres; None: the policy's default): the motions
     # the model learns must stay within it (a human lifting the bottle over a box goes higher than 0.2 m)
     rigid_translation_scale_m: tuple | None = None
@@ -134,7 +138,9 @@ def run_main_job(cfg: MainJobConfig) -> dict:
                                          "--tracker", cfg.tracker, f"--workers={cfg.workers or os.cpu_count() or 1}",
                                          *([] if cfg.position_jitter_m is None else ["--position-jitter", str(cfg.position_jitter_m)]),
                                          "--placement", cfg.placement,
-                                         *(["--obstacles", *cfg.obstacles] if cfg.obstacles else [])],
+                                         *(["--obstacles", *cfg.obstacles] if cfg.obstacles else []),
+                                         *(["--fills", *map(str, cfg.fills)] if cfg.fills else []),
+                                         *(["--pour-amounts", *map(str, cfg.pour_amounts)] if cfg.pour_amounts else [])],
                                         logs / "collect.log")
     if not (cfg.resume and prepared.exists()):
         times["prepare_s"] = run_logged([particle, "prepare", "--raw", str(raw), "--output", str(prepared),

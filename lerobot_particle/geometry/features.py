@@ -6,6 +6,7 @@ Tracks are in a z-up frame (world, or the cup-centred frame of 4.3.1); angles in
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -96,6 +97,11 @@ class FeatureStats:
     (3,) (feature units per metre) and ``residual_cov`` (3, 3), so that
     :meth:`at_initial_distance` gives μ_a(d_0) = μ_a + slope (d_0 − d̄_0) with the residual Σ.
 
+    Optionally (beyond the thesis, its 6.3) the features' linear dependence on the request the
+    demonstrations were asked: ``request_mean`` (2,) (the mean fill level and share poured),
+    ``request_slope`` (3, 2) (feature units per unit of each) and ``request_residual_cov`` (3, 3),
+    so that :meth:`at_request` gives μ_a(c) = μ_a + S (c − c̄) with the residual Σ.
+
     Optionally (beyond the thesis) where the demonstrations pour: ``pour_point_mean`` (3,) and
     ``pour_point_cov`` (3, 3) of :func:`~lerobot_particle.geometry.pour_point.pour_point_offset`
     (along, lateral, above_rim; metres), kept for an action whose every demonstration starts
@@ -110,10 +116,30 @@ class FeatureStats:
     residual_cov: np.ndarray | None = None
     pour_point_mean: np.ndarray | None = None
     pour_point_cov: np.ndarray | None = None
+    request_mean: np.ndarray | None = None
+    request_slope: np.ndarray | None = None
+    request_residual_cov: np.ndarray | None = None
 
     @property
     def distance_conditioned(self) -> bool:
         return self.residual_cov is not None
+
+    @property
+    def request_conditioned(self) -> bool:
+        return self.request_residual_cov is not None
+
+    def at_request(self, fill: float, share: float) -> FeatureStats:
+        """The features' distribution for a bottle filled to ``fill`` of its capacity and asked for
+        ``share`` of its content; the initial-distance fit, if any, stays (it applies on top)."""
+        if not self.request_conditioned:
+            raise GeometryError("these feature statistics carry no fit on the request (prepared from demonstrations "
+                                "without observation.pour_request, or all asked the same); select without it")
+        c = np.array([fill, share], dtype=np.float64)
+        if not np.all(np.isfinite(c)):
+            raise GeometryError(f"request: expected a finite fill level and share, got {fill!r}, {share!r}")
+        mean = self.mean + self.request_slope @ (c - self.request_mean)
+        return dataclasses.replace(self, mean=mean, cov=self.request_residual_cov, request_mean=None, request_slope=None,
+                                   request_residual_cov=None)
 
     def at_initial_distance(self, distance_m: float) -> FeatureStats:
         """The features' distribution for scenes whose objects start ``distance_m`` apart (metres)."""
@@ -133,6 +159,9 @@ class FeatureStats:
                      residual_cov=self.residual_cov.tolist())
         if self.pour_point_mean is not None:
             d.update(pour_point_mean=self.pour_point_mean.tolist(), pour_point_cov=self.pour_point_cov.tolist())
+        if self.request_conditioned:
+            d.update(request_mean=self.request_mean.tolist(), request_slope=self.request_slope.tolist(),
+                     request_residual_cov=self.request_residual_cov.tolist())
         return d
 
     @classmethod
@@ -149,19 +178,26 @@ class FeatureStats:
             if "pour_point_mean" in d:
                 extra.update(pour_point_mean=np.asarray(d["pour_point_mean"], dtype=np.float64),
                              pour_point_cov=np.asarray(d["pour_point_cov"], dtype=np.float64))
+            if "request_residual_cov" in d:
+                extra.update(request_mean=np.asarray(d["request_mean"], dtype=np.float64).reshape(2),
+                             request_slope=np.asarray(d["request_slope"], dtype=np.float64).reshape(3, 2),
+                             request_residual_cov=np.asarray(d["request_residual_cov"], dtype=np.float64))
         except (KeyError, TypeError, ValueError) as exc:
             raise GeometryError(f"FeatureStats: expected keys mean, cov, count (and optionally distance_mean_m, "
-                                f"distance_slope, residual_cov, pour_point_mean, pour_point_cov); got {d!r} ({exc})") from None
+                                f"distance_slope, residual_cov, pour_point_mean, pour_point_cov, request_mean, request_slope, "
+                                f"request_residual_cov); got {d!r} ({exc})") from None
         _check_stats(mean, cov)
         if "residual_cov" in extra:
             _check_stats(extra["distance_slope"], extra["residual_cov"])
         if "pour_point_mean" in extra:
             _check_stats(extra["pour_point_mean"], extra["pour_point_cov"])
+        if "request_residual_cov" in extra:
+            _check_stats(mean, extra["request_residual_cov"])
         return cls(mean=mean, cov=cov, count=count, **extra)
 
 
 def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dict | None = None,
-                      pour_points_by_action: dict | None = None) -> dict[str, FeatureStats]:
+                      pour_points_by_action: dict | None = None, requests_by_action: dict | None = None) -> dict[str, FeatureStats]:
     """μ_a and Σ_a per action from {action: (K, 3) features} (eq. 4.8; Table 4.1).
 
     Needs K >= 2 samples per action; Σ_a is the unbiased sample covariance. With
@@ -170,7 +206,9 @@ def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dic
     K >= 3 samples (a line and a residual spread need three); an action with two has none, and
     :meth:`FeatureStats.at_initial_distance` says so. ``pour_points_by_action`` ({action: (K_a, 3)
     offsets}, metres; an action may be absent) adds the pour point's mean and covariance for
-    each action given with K_a >= 2.
+    each action given with K_a >= 2. ``requests_by_action`` ({action: (K, 2) fill level, share asked})
+    adds the least-squares plane of the features on the request and its residual covariance
+    (:meth:`FeatureStats.at_request`) for every action with K >= 4 samples whose requests vary.
     """
     if not isinstance(features_by_action, dict) or not features_by_action:
         raise GeometryError("features_by_action: expected a non-empty dict {action: (K, 3) array}")
@@ -198,8 +236,26 @@ def fit_feature_stats(features_by_action: dict, initial_distances_by_action: dic
                 raise GeometryError(f"pour_points_by_action[{action!r}]: need at least 2 pour points for a "
                                     f"covariance, got {len(p)}")
             extra.update(pour_point_mean=p.mean(axis=0), pour_point_cov=np.cov(p, rowvar=False))
+        if requests_by_action is not None:
+            extra.update(_request_fit(f, requests_by_action.get(action), action))
         stats[str(action)] = FeatureStats(mean=f.mean(axis=0), cov=np.cov(f, rowvar=False), count=len(f), **extra)
     return stats
+
+
+def _request_fit(f: np.ndarray, requests, action) -> dict:
+    """The plane of features f (K, 3) on the requests (K, 2) and its residual covariance; {} when
+    fewer than 4 samples (three parameters per feature, and a spread) or the requests never vary."""
+    c = np.asarray(() if requests is None else requests, dtype=np.float64)
+    if c.shape != (len(f), 2) or not np.all(np.isfinite(c)):
+        raise GeometryError(f"requests_by_action[{action!r}]: expected {len(f)} finite (fill level, share) rows (one per "
+                            f"feature row), got shape {c.shape}")
+    cc = c - c.mean(axis=0)
+    rank = np.linalg.matrix_rank(cc, tol=1e-9) if len(f) else 0
+    if len(f) < 4 or rank == 0:
+        return {}
+    coef, *_ = np.linalg.lstsq(cc, f - f.mean(axis=0), rcond=None)  # (2, 3); the least-norm one if a column is constant
+    residual = f - f.mean(axis=0) - cc @ coef
+    return dict(request_mean=c.mean(axis=0), request_slope=coef.T, request_residual_cov=residual.T @ residual / (len(f) - 1 - rank))
 
 
 def _check_stats(mu: np.ndarray, sigma: np.ndarray) -> None:

@@ -35,6 +35,7 @@ from ..geometry import FeatureStats
 from ..planning import Planner, PlanResult
 from . import augmentation as aug
 from . import rigid_motion, time_knots
+from .amount import REQUEST_KEY, pour_requests
 from .configuration_particle import TASK, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
 from .execution import PlanExecution, arm_states, as_cloud_batch, planner_config, scene_obstacles
@@ -63,6 +64,44 @@ def one_hot_labels(config: ParticleDiffusionConfig, tasks, batch_size: int, devi
         raise ParticlePolicyError(f"{TASK!r}: {len(tasks)} labels for a batch of {batch_size}")
     idx = torch.tensor([config.label_index(t) for t in tasks], device=device)
     return F.one_hot(idx, len(config.action_labels)).float()
+
+
+def request_conditioned(config: ParticleDiffusionConfig) -> bool:
+    """Whether the model is conditioned on the request (fill level, share; beyond the thesis, its 6.3):
+    it was trained on a dataset with ``observation.pour_request``."""
+    return REQUEST_KEY in (config.input_features or {})
+
+
+def request_condition(config: ParticleDiffusionConfig, batch, batch_size: int, device) -> Tensor | None:
+    """c_req (B, 2): the fill level and the share asked of each scene, the condition beside e_a; None
+    for a model trained without it. A batch without a request asks for all of a full bottle (1, 1);
+    one outside what the policy was made for is a typed error (:func:`~.amount.pour_requests`)."""
+    if not request_conditioned(config):
+        return None
+    requests = pour_requests(batch, batch_size) if REQUEST_KEY in batch else None
+    rows = [(1.0, 1.0)] * batch_size if requests is None else [(r.fill, r.share) for r in requests]
+    return torch.tensor(rows, dtype=torch.float32, device=device)
+
+
+def training_track(config: ParticleDiffusionConfig, action: Tensor) -> Tensor:
+    """A training batch's ``action`` as tracks (B, T, N, 3): given so (format 2), or flat (B, T·N·3) as prepared
+    format 3 stores each track."""
+    T, N = config.horizon, config.n_particles
+    if action.ndim == 2 and action.shape[1] == T * N * 3:
+        action = action.reshape(-1, T, N, 3)
+    if action.ndim != 4 or tuple(action.shape[1:]) != (T, N, 3):
+        raise ParticlePolicyError(f"batch['action']: expected (B, T={T}, N={N}, 3) or (B, {T * N * 3}) (each sample's "
+                                  f"stored track, format 2 or 3), got {tuple(action.shape)}")
+    return action
+
+
+def stats_at_request(feature_stats, request: Tensor | None):
+    """``feature_stats`` (label -> FeatureStats) for a scene asked ``request`` (1, 2): μ, Σ at the request
+    where the statistics were fitted on it (:meth:`~lerobot_particle.geometry.FeatureStats.at_request`)."""
+    if request is None:
+        return feature_stats
+    fill, share = (float(v) for v in request[0])
+    return lambda label: s.at_request(fill, share) if (s := feature_stats(label)).request_conditioned else s
 
 
 def prepare_observation(config: ParticleDiffusionConfig, moving_world, target_world, rng=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -104,9 +143,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         """
         Args:
             config: the policy configuration.
-            dataset_stats: LeRobot dataset statistics; the ``min`` / ``max`` of ``action`` and
-                the target cloud give the [-1, 1] normalisation bounds. Not needed when the
-                weights (and buffers) are loaded afterwards (``from_pretrained``).
+            dataset_stats: LeRobot dataset statistics; the ``min`` / ``max`` of ``action`` and the target cloud
+                give the [-1, 1] normalisation bounds (not needed before ``from_pretrained`` loads the buffers).
             dataset_meta: LeRobot dataset metadata; its ``root`` must hold
                 ``meta/particle.json`` (per-action feature statistics μ_a, Σ_a of eq. 4.8).
         """
@@ -192,18 +230,12 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         for key in (ACTION, cfg.moving_key, cfg.target_key):
             if key not in batch:
                 raise ParticlePolicyError(f"batch: missing {key!r} (have {sorted(batch)}); train on a prepared particle dataset")
-        traj = batch[ACTION]
-        T, N = cfg.horizon, cfg.n_particles
-        if traj.ndim == 2 and traj.shape[1] == T * N * 3:  # prepared format 3 stores each track flat
-            traj = traj.reshape(-1, T, N, 3)
-        if traj.ndim != 4 or tuple(traj.shape[1:]) != (T, N, 3):
-            raise ParticlePolicyError(
-                f"batch['action']: expected (B, T={T}, N={N}, 3) or (B, {T * N * 3}) (each sample's stored track, "
-                f"format 2 or 3), got {tuple(traj.shape)}")
+        traj = training_track(cfg, batch[ACTION])
         moving, target = batch[cfg.moving_key], batch[cfg.target_key]
         if moving.ndim == 4:  # (B, 1, N, 3) if an observation time axis was kept
             moving, target = moving[:, 0], target[:, 0]
         labels = one_hot_labels(cfg, batch.get(TASK), traj.shape[0], traj.device)
+        request = request_condition(cfg, batch, traj.shape[0], traj.device)
         traj, moving, target = traj.float(), moving.float(), target.float()
         if cfg.trajectory_representation == "rigid":
             self._check_rigid_reach(traj, batch.get("index"))
@@ -218,14 +250,15 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             x0 = track_to_image(normalize(traj))
         if cfg.sample_knots:
             x0 = time_knots.to_knots(x0, cfg.sample_knots)
-        loss = self.model.compute_loss(x0, normalize(moving), normalize(target), labels)
+        loss = self.model.compute_loss(x0, normalize(moving), normalize(target), labels, request)
         return loss, {"loss": float(loss.detach())}
 
     @torch.no_grad()
     def generate_tracks(self, moving_cup, target_cup, tasks, num_candidates: int | None = None,
-                        generator: torch.Generator | None = None) -> Tensor:
+                        generator: torch.Generator | None = None, request: Tensor | None = None) -> Tensor:
         """M candidate trajectories (B, M, T, N, 3), metres, cup frame, for prepared inputs:
-        clouds (B, N, 3) already resampled to N, grid-ordered and in the cup frame."""
+        clouds (B, N, 3) already resampled to N, grid-ordered and in the cup frame; ``request`` (B, 2)
+        the fill level and share asked (:func:`request_condition`) of a model conditioned on them."""
         cfg = self.config
         M = int(num_candidates or cfg.num_candidates)
         device = self.statistics.bounds_low.device
@@ -243,7 +276,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         # (B * M, ...): the candidates of one scene side by side
         moving_m, target_m = (normalize(x).repeat_interleave(M, dim=0) for x in (moving, target))
         sampler = self.ema_model if self.ema_model is not None else self.model
-        image = sampler.sample(moving_m, target_m, labels.repeat_interleave(M, dim=0), generator=generator)
+        request = None if request is None else request.to(device).repeat_interleave(M, dim=0)
+        image = sampler.sample(moving_m, target_m, labels.repeat_interleave(M, dim=0), generator=generator, request=request)
         if cfg.sample_knots:  # the spline through the sampled knots, every frame
             image = time_knots.from_knots(image, cfg.horizon)
         if cfg.trajectory_representation == "rigid":
@@ -274,7 +308,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def plan(self, moving_world, target_world, tasks, num_candidates: int | None = None, generator: torch.Generator | None = None,
-             robot_state=None, chain=None, held_points_world=None, obstacle_world=None) -> list[PlanResult]:
+             robot_state=None, chain=None, held_points_world=None, obstacle_world=None, request=None) -> list[PlanResult]:
         """Plan for B scenes from world-frame clouds (B, n, 3) and task labels (one
         :class:`~lerobot_particle.planning.PlanResult` each).
 
@@ -284,6 +318,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         the labels to plan in turn for every scene, whatever its task (the full task's pick, pour, place).
         Per scene or None: ``held_points_world`` the held bottle's body (H, 3), world frame, kept clear of the
         cup (:func:`arm_states`); ``obstacle_world`` the scene cloud (M, 3) to keep clear of (:func:`scene_obstacles`).
+        ``request`` (B, 2): the fill level and share asked (:func:`request_condition`; the selection's μ, Σ at it).
         """
         cfg = self.config
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
@@ -292,16 +327,19 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         arms, obstacles = arm_states(cfg, robot_state, len(moving), held_points_world), obstacle_world or [None] * len(moving)
         planner = Planner(planner_config(cfg, obstacle=any(o is not None for o in obstacles)))
 
-        def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str):
-            m, t, centres = self.prepare_observation(moving_w[None], target_w[None])
-            cands = self.generate_tracks(torch.as_tensor(m), torch.as_tensor(t), [label], num_candidates, generator)
-            return cands.cpu().double().numpy()[0], m[0], t[0], centres[0]
-
         plans = []
         for b in range(len(moving)):
+            asked = None if request is None else request[b:b + 1]
+
+            def sample(moving_w: np.ndarray, target_w: np.ndarray, label: str, asked=asked):
+                m, t, centres = self.prepare_observation(moving_w[None], target_w[None])
+                cands = self.generate_tracks(torch.as_tensor(m), torch.as_tensor(t), [label], num_candidates, generator, asked)
+                return cands.cpu().double().numpy()[0], m[0], t[0], centres[0]
+
             label = cfg.action_labels[cfg.label_index(tasks[b])]
             labels = tuple(chain) if chain else dict(cfg.plan_chains).get(label, (label,))
-            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, self.feature_stats, arms[b], obstacles[b]))
+            plans.append(planner.plan_chain(labels, moving[b], target[b], sample, stats_at_request(self.feature_stats, asked),
+                                            arms[b], obstacles[b]))
         return plans
 
     @torch.no_grad()
@@ -317,7 +355,8 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
             raise ParticlePolicyError(f"batch has no {TASK!r}; give the action label ({cfg.action_labels})")
         plans = self.plan(moving, target, tasks, generator=kwargs.get("generator"), robot_state=batch.get(OBS_STATE),
                           chain=kwargs.get("chain"), held_points_world=kwargs.get("held_points_world"),
-                          obstacle_world=scene_obstacles(batch, len(moving)))
+                          obstacle_world=scene_obstacles(batch, len(moving)),
+                          request=request_condition(cfg, batch, len(moving), "cpu"))
         self.last_plans = plans
         # retimed plans differ in length: hold each one's final pose up to the longest
         longest = max(len(p.actions) for p in plans)
@@ -374,7 +413,7 @@ class ParticleDiffusionModel(nn.Module):
         self.sample_channels, self.sample_rows = (
             (rigid_motion.RIGID_CHANNELS, 1) if config.trajectory_representation == "rigid" else (3, N))
         self.sample_length = config.sample_knots or config.horizon  # knots, or one value per frame
-        d_in = 2 * 3 * N + L + (1 if config.condition_on_timestep else 0)
+        d_in = 2 * 3 * N + L + (2 if request_conditioned(config) else 0) + (1 if config.condition_on_timestep else 0)
         self.condition_projection = nn.Linear(d_in, config.condition_dim)  # φ
         if config.backbone == "unet2d":
             self.unet = UNet2DConditionModel(
@@ -390,13 +429,18 @@ class ParticleDiffusionModel(nn.Module):
                 step_embed_dim=config.unet1d_step_embed_dim, film_scale=config.unet1d_film_scale)
         self.noise_scheduler = make_noise_scheduler(config)
 
-    def condition(self, moving: Tensor, target: Tensor, labels: Tensor, timesteps: Tensor, keep: Tensor | None = None) -> Tensor:
-        """c (B, d_c) from normalised clouds (B, N, 3), one-hot labels (B, L), diffusion steps (B,).
+    def condition(self, moving: Tensor, target: Tensor, labels: Tensor, timesteps: Tensor, keep: Tensor | None = None,
+                  request: Tensor | None = None) -> Tensor:
+        """c (B, d_c) from normalised clouds (B, N, 3), one-hot labels (B, L), diffusion steps (B,) and,
+        for a model conditioned on it, the request (B, 2): fill level and share, in [0, 1] as they are.
 
         ``keep`` (B,) in {0, 1} zeroes the observation and label of dropped samples: the ∅
         condition of classifier-free guidance (k stays, it is not part of the condition).
         """
-        parts = torch.cat([moving.flatten(1), target.flatten(1), labels], dim=1)
+        if (request is not None) != request_conditioned(self.config):
+            raise ParticlePolicyError("the model is " + ("not " if request is not None else "") + "conditioned on the "
+                                      f"request ({REQUEST_KEY}); " + ("drop it" if request is not None else "give it"))
+        parts = torch.cat([moving.flatten(1), target.flatten(1), labels, *([] if request is None else [request.to(labels)])], dim=1)
         if keep is not None:
             parts = parts * keep[:, None]
         if self.config.condition_on_timestep:
@@ -412,7 +456,7 @@ class ParticleDiffusionModel(nn.Module):
         out = self.unet(x.reshape(B, C * N, T), timesteps, cond)
         return out.reshape(B, C, N, T)
 
-    def compute_loss(self, x0: Tensor, moving: Tensor, target: Tensor, labels: Tensor) -> Tensor:
+    def compute_loss(self, x0: Tensor, moving: Tensor, target: Tensor, labels: Tensor, request: Tensor | None = None) -> Tensor:
         """Eq. 4.5: ‖ε − ε_θ(X_k, c, k)‖² with X_k of eq. 4.4 (or x0-prediction)."""
         B = x0.shape[0]
         noise = torch.randn_like(x0)
@@ -421,12 +465,13 @@ class ParticleDiffusionModel(nn.Module):
         keep = None
         if self.training and self.config.condition_dropout_prob > 0:
             keep = (torch.rand(B, device=x0.device) >= self.config.condition_dropout_prob).to(x0.dtype)
-        pred = self.denoise(noisy, timesteps, self.condition(moving, target, labels, timesteps, keep))
+        pred = self.denoise(noisy, timesteps, self.condition(moving, target, labels, timesteps, keep, request))
         goal = noise if self.config.prediction_type == "epsilon" else x0
         return F.mse_loss(pred, goal)
 
     @torch.no_grad()
-    def sample(self, moving: Tensor, target: Tensor, labels: Tensor, generator: torch.Generator | None = None) -> Tensor:
+    def sample(self, moving: Tensor, target: Tensor, labels: Tensor, generator: torch.Generator | None = None,
+               request: Tensor | None = None) -> Tensor:
         """Reverse process (eq. 4.6, 4.7) from X_K ~ N(0, I): samples (B, C, rows, T) in [-1, 1]
         (the image (B, 3, N, T) of the thesis, or (B, 9, 1, T) rigid motions; K knots instead of
         T frames with ``sample_knots``)."""
@@ -445,11 +490,11 @@ class ParticleDiffusionModel(nn.Module):
         for k in scheduler.timesteps:
             t = torch.full((B,), int(k), device=device, dtype=torch.long)
             if guided:  # eq. 3.17, conditional and ∅ in one batch
-                cond = self.condition(moving, target, labels, t)
-                null = self.condition(moving, target, labels, t, keep=torch.zeros(B, device=device, dtype=dtype))
+                cond = self.condition(moving, target, labels, t, request=request)
+                null = self.condition(moving, target, labels, t, keep=torch.zeros(B, device=device, dtype=dtype), request=request)
                 eps_c, eps_u = self.denoise(torch.cat([x, x]), torch.cat([t, t]), torch.cat([cond, null])).chunk(2)
                 eps = eps_u + cfg.guidance_scale * (eps_c - eps_u)
             else:
-                eps = self.denoise(x, t, self.condition(moving, target, labels, t))
+                eps = self.denoise(x, t, self.condition(moving, target, labels, t, request=request))
             x = scheduler.step(eps, k, x, **step_kwargs).prev_sample
         return x.clamp(-cfg.clip_sample_range, cfg.clip_sample_range) if cfg.clip_sample else x

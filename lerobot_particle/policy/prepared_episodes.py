@@ -12,12 +12,14 @@ from .errors import ParticlePolicyError
 
 @dataclass
 class PreparedEpisodes:
-    """A prepared dataset in memory: tracks (E, T, N, 3), target clouds (E, N, 3), labels."""
+    """A prepared dataset in memory: tracks (E, T, N, 3), target clouds (E, N, 3), labels, and what each
+    demonstration was asked (E, 3) (fill level, share, grains; None: a dataset without requests)."""
 
     tracks: np.ndarray
     targets: np.ndarray
     tasks: list[str]
     meta: object  # ParticleMeta
+    requests: np.ndarray | None = None
 
     def split(self, name: str) -> list[int]:
         idx = self.meta.splits.get(name)
@@ -31,10 +33,12 @@ class PreparedEpisodes:
         return list(idx)
 
 
-def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Tracks (E, T, N, 3), target clouds (E, N, 3) and labels of one LeRobotDataset, by episode."""
+def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray | None]:
+    """Tracks (E, T, N, 3), target clouds (E, N, 3), labels and requests (E, 3) or None of one LeRobotDataset,
+    by episode."""
     from ..data import ParticleDataError, particle_key, track_from_action
     from ..data.dataset_files import open_lerobot_dataset
+    from ..data.prepared import REQUEST_KEY
 
     ds = open_lerobot_dataset(repo_id, root)
     hf = ds.hf_dataset.with_format("numpy")
@@ -53,7 +57,8 @@ def _read_samples(root, repo_id: str, meta) -> tuple[np.ndarray, np.ndarray, lis
     target = np.stack(list(hf[key_t])).astype(np.float64)[order]
     task_index = np.asarray(hf["task_index"])[order]
     names = {int(i): str(t) for t, i in zip(ds.meta.tasks.index, ds.meta.tasks["task_index"])}
-    return tracks, target, [names[int(i)] for i in task_index]
+    requests = np.stack(list(hf[REQUEST_KEY])).astype(np.float64)[order] if REQUEST_KEY in hf.column_names else None
+    return tracks, target, [names[int(i)] for i in task_index], requests
 
 
 def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpisodes:
@@ -69,4 +74,5 @@ def load_prepared_episodes(root, repo_id: str = "local/prepared") -> PreparedEpi
     if meta.format_version >= 2 and len(tracks) != n:
         raise ParticlePolicyError(f"{root}: {len(tracks)} samples on disk but meta/particle.json splits list {n}; "
                                   "re-run `lerobot-particle prepare`")
-    return PreparedEpisodes(tracks, target, [t for p in parts for t in p[2]], meta)
+    requests = None if any(p[3] is None for p in parts) else np.concatenate([p[3] for p in parts])
+    return PreparedEpisodes(tracks, target, [t for p in parts for t in p[2]], meta, requests)

@@ -31,7 +31,8 @@ class ParticleStatistics(nn.Module):
     ``feature_distance_slope`` (L, 3) and ``feature_residual_cov`` (L, 3, 3) (all zero: none,
     e.g. a checkpoint trained before it was kept); where the demonstrations pour as
     ``pour_point_mean`` (L, 3) metres, ``pour_point_cov`` (L, 3, 3) and ``pour_point_count`` (L,)
-    (0: none)."""
+    (0: none); the plane on the request (beyond the thesis, its 6.3) as ``feature_request_mean`` (L, 2),
+    ``feature_request_slope`` (L, 3, 2) and ``feature_request_residual_cov`` (L, 3, 3) (all zero: none)."""
 
     def __init__(self, action_labels: tuple[str, ...]):
         super().__init__()
@@ -48,6 +49,11 @@ class ParticleStatistics(nn.Module):
         self.register_buffer("pour_point_mean", torch.zeros(L, 3, dtype=torch.float64))
         self.register_buffer("pour_point_cov", torch.zeros(L, 3, 3, dtype=torch.float64))
         self.register_buffer("pour_point_count", torch.zeros(L, dtype=torch.long))
+        # the features' plane on the request (fill level, share; FeatureStats.at_request): all zero without one.
+        # A checkpoint written before them loads with them zero (LeRobot loads non-strictly)
+        self.register_buffer("feature_request_mean", torch.zeros(L, 2, dtype=torch.float64))
+        self.register_buffer("feature_request_slope", torch.zeros(L, 3, 2, dtype=torch.float64))
+        self.register_buffer("feature_request_residual_cov", torch.zeros(L, 3, 3, dtype=torch.float64))
 
     # --- normalisation bounds ---------------------------------------------------------
     def set_bounds_from_dataset_stats(self, dataset_stats: dict, config) -> None:
@@ -138,6 +144,9 @@ class ParticleStatistics(nn.Module):
                 self.pour_point_mean[i] = 0.0
                 self.pour_point_cov[i] = 0.0
                 self.pour_point_count[i] = 0
+            fit = (s.request_mean, s.request_slope, s.request_residual_cov) if s.request_conditioned else (0.0, 0.0, 0.0)
+            for buffer, value in zip((self.feature_request_mean, self.feature_request_slope, self.feature_request_residual_cov), fit):
+                buffer[i] = torch.as_tensor(value, dtype=torch.float64)
 
     def feature_stats(self, label: str) -> FeatureStats:
         """μ_a, Σ_a of an action label (exact, as in ``action_labels``)."""
@@ -154,5 +163,9 @@ class ParticleStatistics(nn.Module):
         if int(self.pour_point_count[i]) > 0:
             extra.update(pour_point_mean=self.pour_point_mean[i].cpu().numpy(),
                          pour_point_cov=self.pour_point_cov[i].cpu().numpy())
+        request_residual = self.feature_request_residual_cov[i].cpu().numpy()
+        if np.any(request_residual != 0):
+            extra.update(request_mean=self.feature_request_mean[i].cpu().numpy(),
+                         request_slope=self.feature_request_slope[i].cpu().numpy(), request_residual_cov=request_residual)
         return FeatureStats(mean=self.feature_mean[i].cpu().numpy(), cov=self.feature_cov[i].cpu().numpy(),
                             count=int(self.feature_count[i]), **extra)

@@ -26,9 +26,11 @@ import torch
 
 from .. import geometry as g
 from ..planning import plan_from_candidates
+from .amount import REQUEST_KEY
 from .card import metrics_table
 from .checkpoint import load_particle_policy
 from .errors import ParticlePolicyError
+from .modeling_particle import request_conditioned, stats_at_request
 from .prepared_episodes import PreparedEpisodes, load_prepared_episodes
 from .reference import nearest_order, replay
 
@@ -68,7 +70,13 @@ def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidat
         moving0 = torch.as_tensor(episodes.tracks[chunk, 0], dtype=torch.float32)
         target = torch.as_tensor(episodes.targets[chunk], dtype=torch.float32)
         tasks = [episodes.tasks[i] for i in chunk]
-        cands = policy.generate_tracks(moving0, target, tasks, num_candidates, generator=gen).cpu().double().numpy()
+        asked = None  # a model conditioned on the request is asked what each demonstration was asked
+        if request_conditioned(policy.config):
+            if episodes.requests is None:
+                raise ParticlePolicyError(f"the policy is conditioned on the request ({REQUEST_KEY}); the dataset has none")
+            asked = torch.as_tensor(episodes.requests[chunk, :2], dtype=torch.float32)
+        cands = policy.generate_tracks(moving0, target, tasks, num_candidates, generator=gen,
+                                       request=asked).cpu().double().numpy()
         for j, i in enumerate(chunk):
             truth, cup, label = episodes.tracks[i], episodes.targets[i], tasks[j]
             stats = policy.feature_stats(label)
@@ -79,10 +87,12 @@ def evaluate_policy(policy, episodes: PreparedEpisodes, indices, *, num_candidat
                    # how the demonstration itself turns per step: the floor for the step rotations
                    "demonstration_peak_step_rotation_deg": float(g.step_rotations_deg(truth).max())}
             if num_candidates > 1:
-                # selection as the policy plans (over all distances, or at this scene's, thesis 5.6);
-                # the metrics below always score against the action's whole distribution
-                chosen = stats.at_initial_distance(g.initial_distance(truth[0], cup)) \
-                    if policy.config.selection_distance_conditioned else stats
+                # selection as the policy plans (at the demonstration's request where it is conditioned on one;
+                # over all distances, or at this scene's, thesis 5.6); the metrics below always score against
+                # the action's whole distribution
+                chosen = stats_at_request(policy.feature_stats, None if asked is None else asked[j:j + 1])(label)
+                if policy.config.selection_distance_conditioned:
+                    chosen = chosen.at_initial_distance(g.initial_distance(truth[0], cup))
                 sel = plan_from_candidates(cands[j], cup, chosen, select=True, correct=False)
                 cor = plan_from_candidates(cands[j], cup, chosen, select=True, correct=True,
                                            correction_fraction=policy.config.correction_fraction,

@@ -48,6 +48,14 @@ DEFAULT_IMAGE_HW = {"pixel": (240, 320), "simulated": (120, 160)}
 #: frames a second the camera records, per tracker; the dataset keeps DATASET_FPS of them
 CAMERA_FPS = {"pixel": 20, "simulated": 10}
 DATASET_FPS = 10
+#: a demonstration whose simulation faults (gym_pour's fault detector: a full bottle's grain pushed through its
+#: wall) is recorded again from the next env seed, at most this many times; the retries are counted in the
+#: dataset's source (``fault_retries``)
+FAULT_RETRIES = 3
+
+
+class SimulationFaultError(ParticleDataError):
+    """The simulator faulted during a demonstration (gym_pour's ``info["sim_fault"]``)."""
 
 
 @dataclass
@@ -68,6 +76,12 @@ class CollectConfig:
     # what stands in the way of each demonstration: one of these drawn per demonstration ("none": nothing;
     # gym_pour/obstacles.py: "box", "bottle", "shelf"), so that the human's detours are in the data; (): nothing
     obstacles: tuple = ()
+    # the amount asked (beyond the thesis, its 6.3): one fill level (share of the bottle's capacity, instead of
+    # n_grains) and one share of the content to pour drawn per demonstration; the dataset then carries each
+    # demonstration's request (observation.pour_request), on which the policy trained on it is conditioned.
+    # (): n_grains grains, all of it poured, and no request in the dataset
+    fills: tuple = ()
+    pour_amounts: tuple = ()
     noise: TrackerNoise = field(default_factory=TrackerNoise)
     tracker: str = "pixel"
     pixel: PixelTrackerConfig = field(default_factory=PixelTrackerConfig)
@@ -120,6 +134,15 @@ class CollectConfig:
         unknown = [k for k in self.obstacles if k not in ("none", *OBSTACLES)]
         if unknown:
             raise ParticleDataError(f"obstacles (--obstacles) {unknown}: expected some of {['none', *OBSTACLES]}")
+        from gym_pour.tasks import MAX_FILL, MAX_POUR_AMOUNT, MIN_FILL, MIN_POUR_AMOUNT
+
+        self.fills, self.pour_amounts = tuple(self.fills), tuple(self.pour_amounts)
+        for flag, values, lo, hi in (("--fills", self.fills, MIN_FILL, MAX_FILL),
+                                     ("--pour-amounts", self.pour_amounts, MIN_POUR_AMOUNT, MAX_POUR_AMOUNT)):
+            bad = [v for v in values if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi]
+            if bad:
+                raise ParticleDataError(f"{flag.strip('-').replace('-', '_')} ({flag}) {bad}: expected shares in "
+                                        f"[{lo:g}, {hi:g}]")
         if not isinstance(self.noise, TrackerNoise):
             raise ParticleDataError(f"noise: expected a TrackerNoise, got {type(self.noise).__name__}")
         if not isinstance(self.pixel, PixelTrackerConfig):
@@ -167,15 +190,18 @@ def tracking_errors(tracks: dict, valid: dict, seed_uv: dict, depth0_true_m, pos
 
 
 def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, configuration,
-                obstacle: str | None = None) -> RawEpisode:
+                obstacle: str | None = None, request: tuple | None = None) -> RawEpisode:
     """Run one human demonstration, render it and track its objects (``cfg.tracker``); ``obstacle``:
-    what stands in the way (None: nothing)."""
+    what stands in the way (None: nothing); ``request``: (fill level or None for ``cfg.n_grains``, share
+    to pour) asked of the human, recorded in the episode (None: n_grains, all of it, no request)."""
     import gym_pour
     from gym_pour.perception import noisy_depth
 
     base = env.unwrapped
-    obs, info = env.reset(seed=seed, options={"configuration": configuration, "n_grains": cfg.n_grains,
-                                              "cup": cfg.cup, "bottle": cfg.bottle,
+    fill, share = request if request is not None else (None, 1.0)
+    obs, info = env.reset(seed=seed, options={"configuration": configuration,
+                                              **({"n_grains": cfg.n_grains} if fill is None else {"fill": float(fill)}),
+                                              "pour_amount": float(share), "cup": cfg.cup, "bottle": cfg.bottle,
                                               "position_jitter_m": float(cfg.position_jitter_m),
                                               "placement": cfg.placement, "obstacle": obstacle})
     camera = camera_model(env)
@@ -219,7 +245,7 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     while True:
         obs, _, terminated, truncated, info = env.step(action)
         if info.get("sim_fault"):
-            raise ParticleDataError(f"demo seed {seed}: simulation fault {info['sim_fault']!r} ({configuration})")
+            raise SimulationFaultError(f"demo seed {seed}: simulation fault {info['sim_fault']!r} ({configuration})")
         step += 1
         if cfg.tracker == "pixel":
             rgb, depth, _ = base.render_views(segmentation=False)  # the masks were the first frame's
@@ -240,6 +266,7 @@ def record_demo(env, rng: np.random.Generator, cfg: CollectConfig, seed: int, co
     valid = {n: np.stack([f[n][1] for f in frames]) for n in OBJECTS}
     errors = tracking_errors(tracks, valid, seed_uv, depth0, true_poses, camera)
     return RawEpisode(tracks=tracks, valid=valid, phases=phases,
+                      request=None if request is None else np.array([info["fill"], share, base.n_grains], dtype=np.float64),
                       info={"seed": seed, "configuration": info["configuration"] if "configuration" in info else str(configuration),
                             "outcome": info.get("outcome"), "grains": info.get("grains"), "obstacle": obstacle,
                             "tracking_errors_m": errors, "tracker_s": tracker_s,
@@ -252,8 +279,21 @@ def record_demo_at(env, cfg: CollectConfig, configs: list, index: int) -> RawEpi
     rng = demo_rng(cfg.seed, index)
     configuration = configs[int(rng.integers(len(configs)))]
     obstacle = cfg.obstacles[int(rng.integers(len(cfg.obstacles)))] if cfg.obstacles else "none"
-    return record_demo(env, rng, cfg, demo_env_seed(cfg.seed, index), configuration,
-                       None if obstacle == "none" else obstacle)
+    request = None
+    if cfg.fills or cfg.pour_amounts:  # drawn after the rest: a collection without a request draws as before
+        fill = cfg.fills[int(rng.integers(len(cfg.fills)))] if cfg.fills else None
+        request = (fill, cfg.pour_amounts[int(rng.integers(len(cfg.pour_amounts)))] if cfg.pour_amounts else 1.0)
+    for retry in range(FAULT_RETRIES + 1):
+        try:  # a retry draws its noise afresh from the next stream, so that the demonstration stays reproducible
+            ep = record_demo(env, rng if retry == 0 else demo_rng(cfg.seed, index + retry * (1 << 24)), cfg,
+                             demo_env_seed(cfg.seed, index) + retry * (1 << 24), configuration,
+                             None if obstacle == "none" else obstacle, request)
+        except SimulationFaultError:
+            if retry == FAULT_RETRIES:
+                raise
+            continue
+        ep.info["fault_retries"] = retry
+        return ep
 
 
 def _make_env(cfg: CollectConfig):
@@ -328,6 +368,7 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
     def episodes():
         for ep in recorded:
             stats["outcomes"][ep.info["outcome"]] = stats["outcomes"].get(ep.info["outcome"], 0) + 1
+            source["fault_retries"] = stats["fault_retries"] = stats.get("fault_retries", 0) + ep.info["fault_retries"]
             for name in OBJECTS:
                 errors[name].append(ep.info["tracking_errors_m"][name])
                 first = ep.info["first_frame_particles"][name]
@@ -358,11 +399,12 @@ def collect_human_demos(output, cfg: CollectConfig, *, repo_id: str = "local/pou
               "n_grains": cfg.n_grains, "cup": cfg.cup,
               "bottle": cfg.bottle, "position_jitter_m": float(cfg.position_jitter_m),
               "placement": cfg.placement, "obstacles": list(cfg.obstacles),
+              **({"fills": list(cfg.fills), "pour_amounts": list(cfg.pour_amounts)} if cfg.fills or cfg.pour_amounts else {}),
               "segmenter": ("TablePlaneSegmenter (depth only)" if cfg.segmenter == "plane"
                             else "LabelSegmenter (simulator segmentation)")}
     try:
         ds = write_raw_dataset(episodes(), output, repo_id, objects=dict(cfg.particles), camera=camera, source=source,
-                               fps=fps, overwrite=overwrite,
+                               fps=fps, overwrite=overwrite, with_request=bool(cfg.fills or cfg.pour_amounts),
                                on_episode=(lambda k: bar.update(1)) if bar else None)
     finally:
         if bar:

@@ -164,3 +164,38 @@ def test_raw_task_indices_do_not_depend_on_the_process(tmp_path, camera):
         assert proc.returncode == 0, proc.stderr[-2000:]
         tables.append([(root / f).read_bytes() for f in ("meta/tasks.parquet", "data/chunk-000/file-000.parquet")])
     assert tables[0] == tables[1] == tables[2]
+
+
+def test_the_request_travels_from_the_raw_dataset_into_the_prepared_one(tmp_path, camera):
+    """What each demonstration was asked (fill level, share, grains) is a raw feature, each sample's
+    prepared feature, and the plane the selection statistics are fitted on (beyond the thesis, its 6.3)."""
+    from lerobot_particle.data.prepared import REQUEST_KEY
+
+    rng = np.random.default_rng(0)
+    asked = [(0.25, 0.5, 47.0), (0.5, 0.25, 94.0), (1.0, 1.0, 189.0), (0.75, 0.75, 142.0), (0.5, 1.0, 94.0), (1.0, 0.5, 189.0)]
+    eps = []
+    for request in asked:
+        ep = synthetic_demo(rng)[0]
+        ep.request = np.array(request)
+        eps.append(ep)
+    write_raw_dataset(eps, tmp_path / "raw", "local/raw", objects=OBJECTS, camera=camera, source={}, fps=20, with_request=True)
+    _, back = load_raw_episodes(tmp_path / "raw")
+    np.testing.assert_allclose([b.request for b in back], asked, rtol=1e-6)
+    ds, _ = prepare_dataset(tmp_path / "raw", tmp_path / "prepared", "local/prepared", val_demos=1, seed=1)
+    meta = load_particle_meta(tmp_path / "prepared")
+    item = ds[0]
+    assert item[REQUEST_KEY].shape == (3,) and ds.meta.features[REQUEST_KEY]["names"] == ["fill", "share", "grains"]
+    source = json.loads((tmp_path / "prepared" / "meta" / "particle.json").read_text())["source_episodes"][0]
+    np.testing.assert_allclose(item[REQUEST_KEY].numpy(), asked[source], rtol=1e-6)  # the first sample's demonstration's
+    pour = meta.feature_stats["pour"]
+    assert pour.request_conditioned and pour.request_slope.shape == (3, 2)
+    # a demonstration without its request in a dataset of requests is refused before anything is written
+    eps[1].request = None
+    with pytest.raises(ParticleDataError, match="episode 1: no request"):
+        write_raw_dataset(eps, tmp_path / "raw2", "local/raw", objects=OBJECTS, camera=camera, source={}, fps=20,
+                          with_request=True)
+    assert not (tmp_path / "raw2").exists()
+    eps[1].request = np.array([1.5, 0.5, 10.0])
+    with pytest.raises(ParticleDataError, match=r"request \[1.5, 0.5, 10.0\]: expected \(fill level in \(0, 1\]"):
+        write_raw_dataset(eps, tmp_path / "raw3", "local/raw", objects=OBJECTS, camera=camera, source={}, fps=20,
+                          with_request=True)

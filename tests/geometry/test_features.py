@@ -213,3 +213,41 @@ def test_distance_conditioning_refuses_what_it_cannot_do():
     stats = fit_feature_stats({"a": np.random.default_rng(0).normal(size=(6, 3))}, {"a": np.linspace(0.1, 0.6, 6)})["a"]
     with pytest.raises(GeometryError, match="distance_m"):
         stats.at_initial_distance(float("nan"))
+
+
+def test_request_conditioned_stats_recover_a_planted_plane_and_round_trip():
+    rng = np.random.default_rng(2)
+    requests = np.stack([rng.choice([0.25, 0.5, 0.75, 1.0], 80), rng.choice([0.25, 0.5, 0.75, 1.0], 80)], axis=1)
+    slope, noise = np.array([[0.0, 0.01], [-0.3, 0.6], [-0.2, 0.5]]), np.array([0.004, 0.02, 0.02])
+    feats = np.array([0.2, 2.0, 2.1]) + (requests - 0.6) @ slope.T + rng.normal(size=(80, 3)) * noise
+    stats = fit_feature_stats({"pour": feats}, requests_by_action={"pour": requests})["pour"]
+    assert stats.request_conditioned and not stats.distance_conditioned
+    np.testing.assert_allclose(stats.request_mean, requests.mean(axis=0))
+    np.testing.assert_allclose(stats.request_slope, slope, atol=0.03)
+    np.testing.assert_allclose(np.sqrt(np.diag(stats.request_residual_cov)), noise, rtol=0.3)
+    at = stats.at_request(0.25, 0.5)
+    np.testing.assert_allclose(at.mean, stats.mean + stats.request_slope @ (np.array([0.25, 0.5]) - requests.mean(axis=0)))
+    np.testing.assert_array_equal(at.cov, stats.request_residual_cov)
+    assert not at.request_conditioned  # a conditioned distribution is not conditioned again
+    back = FeatureStats.from_dict(stats.to_dict())
+    np.testing.assert_array_equal(back.request_slope, stats.request_slope)
+    np.testing.assert_array_equal(back.request_residual_cov, stats.request_residual_cov)
+    # asked for a quarter of a half-full bottle, the candidate typical there beats the one typical over all requests
+    best, _ = mahalanobis_select(np.stack([stats.mean, at.mean]), at.mean, at.cov)
+    assert best == 1
+
+
+def test_request_conditioning_refuses_what_it_cannot_do():
+    feats = np.random.default_rng(0).normal(size=(6, 3))
+    same = fit_feature_stats({"pour": feats}, requests_by_action={"pour": np.ones((6, 2))})["pour"]
+    assert not same.request_conditioned and "request_slope" not in same.to_dict()  # every demonstration asked the same
+    with pytest.raises(GeometryError, match="no fit on the request"):
+        same.at_request(0.5, 0.5)
+    with pytest.raises(GeometryError, match=r"expected 6 finite \(fill level, share\) rows"):
+        fit_feature_stats({"pour": feats}, requests_by_action={"pour": np.ones((5, 2))})
+    # one varying column (the share) is enough; the fill's slope is then the least-norm one, 0
+    c = np.stack([np.full(6, 0.5), np.linspace(0.25, 1.0, 6)], axis=1)
+    one = fit_feature_stats({"pour": feats}, requests_by_action={"pour": c})["pour"]
+    assert one.request_conditioned and np.allclose(one.request_slope[:, 0], 0.0)
+    with pytest.raises(GeometryError, match="finite fill level"):
+        one.at_request(float("nan"), 0.5)
