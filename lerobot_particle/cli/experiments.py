@@ -49,7 +49,8 @@ def _amount_eval(args) -> int:
     from ..evaluation.experiments import run_amount_comparison
 
     times = run_amount_comparison(args.runs, seed=args.seed, only=args.only, modes=tuple(args.modes),
-                                  configurations=args.configurations, replan_hz=args.replan_hz, **run_options(args))
+                                  configurations=args.configurations, replan_hz=args.replan_hz, conditioned=args.conditioned,
+                                  **run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 
@@ -107,6 +108,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--modes", nargs="+", default=["open", "closed"], choices=["open", "closed"])
     p.add_argument("--configurations", nargs="*", default=None, help="fewer configurations than the 12 of the subset")
     p.add_argument("--replan-hz", type=float, default=10.0, help="the closed loop's rate (Hz; it watches every frame)")
+    p.add_argument("--conditioned", action="store_true",
+                   help="the amount job's checkpoint (<runs>/amount_job: main-job --fills ... --pour-amounts ...), conditioned "
+                        "on the request, into <runs>/amount_conditioned_<cell>/<mode>")
     add_run_options(p)
     p.set_defaults(func=_amount_eval)
 

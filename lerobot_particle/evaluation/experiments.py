@@ -64,9 +64,10 @@ def job_folder(runs_dir: Path, job: str | None) -> Path:
         return runs_dir
     folder = runs_dir / job
     if not (folder / MAIN_JOB_CHECKPOINT).is_dir():
-        from .registry import OBSTACLE_JOB, TABLE_JOB
+        from .registry import AMOUNT_JOB, AMOUNT_JOB_FLAGS, OBSTACLE_JOB, TABLE_JOB
 
-        data = {TABLE_JOB: "--placement table", OBSTACLE_JOB: "--obstacles none box bottle shelf"}.get(job, "")
+        data = {TABLE_JOB: "--placement table", OBSTACLE_JOB: "--obstacles none box bottle shelf",
+                AMOUNT_JOB: AMOUNT_JOB_FLAGS}.get(job, "")
         how = (f"lerobot-particle main-job {data} --output {folder} --franka-configurations --kinova-configurations "
                "--ur5e-configurations")
         raise EvaluationError(f"{folder / MAIN_JOB_CHECKPOINT}: no trained checkpoint of the job {job!r}; train it first: {how}")
@@ -120,16 +121,22 @@ AMOUNT_MODES = ("open", "closed")
 def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = None,
                           modes: tuple[str, ...] = AMOUNT_MODES, configurations: list[str] | None = None,
                           replan_hz: float = LOOP_REPLAN_HZ, workers: int | None = None,
-                          ray_address: str | None = None) -> dict:
+                          ray_address: str | None = None, conditioned: bool = False) -> dict:
     """The main job's particle checkpoint asked for amounts (``registry.AMOUNT``: fill x share asked),
     open loop (it pours what its plan pours) and closed loop (it watches the cup fill from the camera
     above it and ends the pour at the amount, policy/amount.py), Franka, into
-    ``<runs>/amount_<split>/<mode>/report.json``. ``configurations``: fewer than the splits' own."""
+    ``<runs>/amount_<split>/<mode>/report.json``. ``configurations``: fewer than the splits' own.
+    ``conditioned``: the amount job's checkpoint instead (``<runs>/amount_job``, conditioned on the request),
+    into ``<runs>/amount_conditioned_<split>/<mode>``."""
+    from .registry import AMOUNT_JOB
+
     check_run_options(workers=workers, ray_address=ray_address)
     _check_names(only, AMOUNT, "split")
     _check_loop(modes, AMOUNT_MODES, replan_hz)
     runs_dir = Path(runs)
-    checkpoint, logs = main_job_checkpoint(runs_dir), logs_folder(runs_dir)
+    job = job_folder(runs_dir, AMOUNT_JOB if conditioned else None)
+    checkpoint, logs = main_job_checkpoint(job), logs_folder(runs_dir)
+    prefix = "amount_conditioned" if conditioned else "amount"
     times = {}
     for name, split in AMOUNT.items():
         if only and name not in only:
@@ -137,11 +144,11 @@ def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = 
         if configurations:
             split = dataclasses.replace(split, configurations=tuple(configurations))
         for mode in modes:
-            cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials, output=runs_dir / f"amount_{name}" / mode,
-                             workers=workers, ray_address=ray_address, runs_dir=runs_dir)
+            cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials, output=runs_dir / f"{prefix}_{name}" / mode,
+                             workers=workers, ray_address=ray_address, runs_dir=job)
             if mode == "closed":
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
-            times[f"{name}/{mode}"] = run_logged(cmd, logs / f"amount_{name}_{mode}.log")
+            times[f"{name}/{mode}"] = run_logged(cmd, logs / f"{prefix}_{name}_{mode}.log")
     return times
 
 

@@ -215,6 +215,11 @@ CLOSED_LOOP = _table(
     Split("bottle_tall", "unseen tall bottle, 12 x 4", configurations=_SUBSET, flags=("--bottle", "tall"), target=0.70),
 )
 
+#: the amount job (``main-job --fills ... --pour-amounts ... --output <runs>/amount_job``): demonstrations at
+#: fill x amount, the model conditioned on the request; ``amount-eval --conditioned`` evaluates its checkpoint
+#: into ``amount_conditioned_<name>/<mode>``
+AMOUNT_JOB = "amount_job"
+AMOUNT_JOB_FLAGS = "--demos 96 --fills 0.25 0.5 0.75 1 --pour-amounts 0.25 0.5 0.75 1"
 #: ``lerobot-particle amount-eval`` (beyond the thesis, its 6.2): the bottle's fill level (a share of its
 #: grain capacity) x the share of its content asked, on the 12-configuration subset, one trial each, open loop
 #: and closed loop (reports in ``amount_<name>/<mode>``). The last column (all of it) is the thesis' pour.

@@ -36,13 +36,14 @@ def _total(trials: list[dict]) -> str:
     return f"{met}/{n} = {100 * met / n:.1f} % [{100 * lo:.1f}–{100 * hi:.1f}], median |error| {median} grains"
 
 
-def amount_section(runs_dir: Path, read_report) -> str:
-    """The fill x request grid: per cell the trials that met the amount, closed loop (open loop), and the
-    totals with Wilson intervals; empty without an ``amount_*`` report (read by ``read_report(path)``)."""
-    reports = {(name, mode): read_report(p) for name in AMOUNT for mode in MODES
-               if (p := runs_dir / f"amount_{name}" / mode / "report.json").is_file()}
-    if not reports:
-        return ""
+#: the amount split's reports per checkpoint: ``<prefix>_<cell>/<mode>`` in the run folder, and what the checkpoint is
+CHECKPOINTS = (("amount", "the main job's checkpoint, not conditioned on the amount: open loop it pours what its plan pours"),
+               ("amount_conditioned", "the amount job's checkpoint (`main-job --fills ... --pour-amounts ...`): "
+                                      "conditioned on the fill level and the share asked"))
+
+
+def _grid(reports: dict) -> str:
+    """One checkpoint's fill x request table and totals."""
     rows = []
     for fill in AMOUNT_FILLS:
         cells = []
@@ -61,6 +62,25 @@ def amount_section(runs_dir: Path, read_report) -> str:
     configurations = "; ".join(f"{mode} loop: {', '.join(c)}" for mode in MODES if (c := sorted(
         {t["configuration"] for (_, m), r in reports.items() if m == mode for t in r["trials"]})))
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
+    checkpoints = ", ".join(f"`{c[:8]}`" for c in dict.fromkeys(r["meta"].get("policy_sha256") or "–" for r in reports.values()))
+    return (f"Configurations: {configurations}. Seed {meta.get('seed')}, machine: {meta.get('machine', '–')}, commit "
+            f"{commits}, checkpoint {checkpoints}.\n\n"
+            "| fill | 25 % asked | 50 % asked | 75 % asked | 100 % asked |\n| --- | --- | --- | --- | --- |\n"
+            + "\n".join(rows) + "\n\n" + "\n".join(totals) + "\n")
+
+
+def amount_section(runs_dir: Path, read_report) -> str:
+    """Per checkpoint (:data:`CHECKPOINTS`) the fill x request grid: per cell the trials that met the amount,
+    closed loop (open loop), and the totals with Wilson intervals; empty without an ``amount_*`` report (read
+    by ``read_report(path)``)."""
+    tables = []
+    for prefix, what in CHECKPOINTS:
+        reports = {(name, mode): read_report(p) for name in AMOUNT for mode in MODES
+                   if (p := runs_dir / f"{prefix}_{name}" / mode / "report.json").is_file()}
+        if reports:
+            tables.append(f"**{what[0].upper() + what[1:]}.** " + _grid(reports))
+    if not tables:
+        return ""
     estimator = ""
     if (p := runs_dir / AMOUNT_BENCHMARK).is_file():
         e = json.loads(p.read_text())
@@ -74,12 +94,8 @@ def amount_section(runs_dir: Path, read_report) -> str:
     return ("\n## The amount asked (beyond the thesis, its 6.2)\n\n"
             "gym_pour's bottle filled to a share of its grain capacity (189 grains full), asked for a share of its "
             "content (`grid-eval --fill F --pour-amount A`, `lerobot-particle amount-eval`), Franka, lifted, one trial "
-            f"per cell and configuration of the 12-configuration subset ({configurations}). Met: the cup holds the "
-            "request within 10 % of the content, "
-            "under 10 % spilled (gym_pour's `info[\"amount\"]`). The closed loop watches the cup fill through the "
-            "depth frames of the camera above it and ends the pour at the amount (docs/policy.md, \"The amount "
-            "asked\"); the open loop pours what its plan pours: the model is not conditioned on the amount. "
-            f"Cells: closed loop met (open loop met). Seed {meta.get('seed')}, machine: {meta.get('machine', '–')}, "
-            f"commit {commits}.\n\n"
-            "| fill | 25 % asked | 50 % asked | 75 % asked | 100 % asked |\n| --- | --- | --- | --- | --- |\n"
-            + "\n".join(rows) + "\n\n" + "\n".join(totals) + "\n" + estimator)
+            "per cell and configuration of the 12-configuration subset. Met: the cup holds the request within 10 % of "
+            "the content, under 10 % spilled (gym_pour's `info[\"amount\"]`). The closed loop watches the cup fill "
+            "through the depth frames of the camera above it and ends the pour at the amount (docs/policy.md, \"The "
+            "amount asked\"); the open loop pours what its plan pours. Cells: closed loop met (open loop met).\n\n"
+            + "\n".join(tables) + estimator)

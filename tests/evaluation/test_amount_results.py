@@ -45,6 +45,16 @@ def test_the_results_page_sets_the_closed_loop_beside_the_open_loop_per_cell(tmp
     assert "- open loop, every cell: 0/2 = 0.0 %" in page
     assert "median error 1.20 grains over every frame" in page
     assert "`lerobot-particle amount-eval`: f25_a25" in page  # the cells not measured
+    assert "The amount job's checkpoint" not in page
+    # the checkpoint conditioned on the request gets a table of its own beside the main one
+    write_report([_trial("A1->C1", "fail", "met", 1.0), _trial("B1->A2", "fail", "met", 3.0)],
+                 runs / "amount_conditioned_f50_a50" / "open", {**meta, "policy_sha256": "f00dcafe1234"})
+    page = build_results_page(runs)
+    tables = page[page.index("## The amount asked"):]
+    assert "**The main job's checkpoint, not conditioned on the amount" in tables
+    assert "**The amount job's checkpoint" in tables and "checkpoint `f00dcafe`" in tables
+    rows = [line for line in tables.splitlines() if line.startswith("| 50 % |")]
+    assert rows == ["| 50 % | – (–) | 1/2 (0/2) | – (–) | – (–) |", "| 50 % | – (–) | – (2/2) | – (–) | – (–) |"]
 
 
 def test_amount_eval_refuses_unknown_cells_and_modes(tmp_path):
@@ -54,3 +64,10 @@ def test_amount_eval_refuses_unknown_cells_and_modes(tmp_path):
         run_amount_comparison(str(tmp_path), only=["f10_a10"])
     with pytest.raises(EvaluationError, match="modes"):
         run_amount_comparison(str(tmp_path), modes=("closed_segmentation",))
+
+
+def test_amount_eval_of_the_conditioned_checkpoint_names_the_job_that_makes_it(tmp_path):
+    from lerobot_particle.evaluation.experiments import run_amount_comparison
+
+    with pytest.raises(EvaluationError, match="--fills 0.25 0.5 0.75 1 --pour-amounts 0.25 0.5 0.75 1"):
+        run_amount_comparison(str(tmp_path), conditioned=True)
