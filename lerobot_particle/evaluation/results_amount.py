@@ -33,7 +33,9 @@ def _total(trials: list[dict]) -> str:
     met, n, errors = _met(trials)
     lo, hi = wilson_interval(met, n)
     median = f"{statistics.median(errors):.1f}" if errors else "–"
-    return f"{met}/{n} = {100 * met / n:.1f} % [{100 * lo:.1f}–{100 * hi:.1f}], median |error| {median} grains"
+    infeasible = sum(1 for t in trials if t["outcome"] == "infeasible")
+    return (f"{met}/{n} = {100 * met / n:.1f} % [{100 * lo:.1f}–{100 * hi:.1f}], median |error| {median} grains"
+            + (f" ({infeasible} not executed: infeasible)" if infeasible else ""))
 
 
 #: the amount split's reports per checkpoint: ``<prefix>_<cell>/<mode>`` in the run folder, and what the checkpoint is
