@@ -28,11 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import geometry as g
+from ..data.prepared import REQUEST_KEY  # the request, as the datasets carry it (re-exported here)
 from .errors import ParticlePolicyError
 from .statistics import as_numpy
 
-#: observation keys (gym_pour: "pour_request", "cup_depth", "cup_depth_camera")
-REQUEST_KEY = "observation.pour_request"
+#: observation keys (gym_pour: "cup_depth", "cup_depth_camera"; "pour_request" is REQUEST_KEY)
 DEPTH_KEY = "observation.cup_depth"
 CAMERA_KEY = "observation.cup_depth_camera"
 #: the fill levels and shares the policy may be asked for (gym_pour's demonstrations cover them)
