@@ -14,8 +14,8 @@ from .kinematics import (
     load_arm,
     tool_pose_and_jacobian,
 )
-from .plan import Plan, plan_from_candidates
-from .planner import ArmState, Feasibility, Planner, PlannerConfig, PlanResult
+from .plan import Feasibility, Plan, PlanResult, plan_from_candidates
+from .planner import ArmState, Planner, PlannerConfig
 
 __all__ = ["KNOWN_ARMS", "ArmKinematics", "ArmState", "Feasibility", "Plan", "PlanResult", "Planner", "PlannerConfig",
            "TrackIK", "description_path", "displacement_actions", "forward_kinematics", "get_arm", "joint_positions", "load_arm",

@@ -248,6 +248,10 @@ FINGER_ALONG_APPROACH_M = (-0.03, 0.0, 0.03)
 #: the held object's body (``held_points_tool``) may come this close (m) to the cup's cylinder below its
 #: rim: it fails a path where it would go into the wall, not where it passes near it
 HELD_BODY_CLEARANCE_M = 0.0
+#: nor deeper than this (m) below the table top (z = 0 of the base frame; or below its own lowest point at
+#: the start, a bottle that stands on it): a placed bottle's planned end may press a little into the
+#: table, a plan that drives a lifted bottle down through it fails
+HELD_BODY_FLOOR_TOLERANCE_M = 0.02
 
 
 def finger_points_tool(held_radius_m: float) -> np.ndarray:
@@ -282,9 +286,11 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
     checked too (:func:`finger_points_tool`), against that smaller clearance: they hold the
     bottle, whose mouth goes over the cup, so the finger under a bottle tilted toward the cup
     passes close to the rim (the full task's physical fingers hit it where the tilt is low).
-    ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand),
-    are checked with them, against HELD_BODY_CLEARANCE_M: a bottle carried toward the cup below
-    its rim knocks its base against the wall, and the arm, pushed off its path, no longer follows it.
+    ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand;
+    checked with ``tool_rotations``, fingers or not), against HELD_BODY_CLEARANCE_M: a bottle carried
+    toward the cup below its rim knocks its base against the wall, and the arm, pushed off its path,
+    no longer follows it; and against the table (HELD_BODY_FLOOR_TOLERANCE_M): a plan that lowers a
+    lifted bottle into it.
     """
     from ..geometry import vertical_axis_xy
 
@@ -318,16 +324,20 @@ def target_clearance_failures(arm: ArmKinematics, q, tool_points, target_points,
         points = np.concatenate([joints, hand], axis=1)
         hit = ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + clearance_m)
                & (points[..., 2] < top + clearance_m)).any(axis=1)
-        if tool_rotations is not None and finger_clearance_m is not None:
+        if tool_rotations is not None and (finger_clearance_m is not None or held_points_tool is not None):
             R = np.asarray(tool_rotations, dtype=np.float64)
             if R.shape != (B, K, 3, 3):
                 raise GeometryError(f"tool_rotations: expected (B, K, 3, 3) = {(B, K, 3, 3)}, got shape {R.shape}")
-            parts = [(finger_points_tool(held_radius_m), finger_clearance_m)]
-            if held_points_tool is not None:
-                parts.append((np.asarray(held_points_tool, dtype=np.float64).reshape(-1, 3), HELD_BODY_CLEARANCE_M))
+            held = None if held_points_tool is None else np.asarray(held_points_tool, dtype=np.float64).reshape(-1, 3)
+            parts = [] if finger_clearance_m is None else [(finger_points_tool(held_radius_m), finger_clearance_m)]
+            if held is not None:
+                parts.append((held, HELD_BODY_CLEARANCE_M))
             for local, margin in parts:
                 points = tool + np.einsum("cij,fj->cfi", R[checked], local)
                 hit |= ((np.linalg.norm(points[..., :2] - axis_xy, axis=-1) < radius + margin)
                         & (points[..., 2] < top + margin)).any(axis=1)
+                if local is held:  # and above the table: z = 0, or the body's lowest point at the start
+                    start_z = float((np.asarray(tool_points, dtype=np.float64)[0, 0] + held @ R[0, 0].T)[:, 2].min())
+                    hit |= points[..., 2].min(axis=1) < min(0.0, start_z) - HELD_BODY_FLOOR_TOLERANCE_M
         inside[checked] = hit
     return inside if per_step else first_true(inside)

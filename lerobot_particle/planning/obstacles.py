@@ -127,6 +127,9 @@ CLOUD_LIFT_RAMP_STEPS = 12
 #: a lift over the scene cloud keeps this much more than the clearance (m): in 6 of 48 trials over a box, the
 #: bottle touched it with the plan 2.0-2.4 cm clear (the arm's tracking, the bottle's lowest point the camera misses)
 CLOUD_LIFT_MARGIN_M = 0.02
+#: the held body is raised this far (m) over the cup's points (and CLOUD_LIFT_MARGIN_M more) where a path
+#: would graze the cup's wall (the feasibility search's last row: planning.planner)
+CUP_LIFT_CLEARANCE_M = 0.01
 
 
 def lift_over_cloud(D_world, body_world, obstacle_world, clearance_m: float, margin_m: float = CLOUD_LIFT_MARGIN_M,

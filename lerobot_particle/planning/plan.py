@@ -120,3 +120,47 @@ def least_d2_correction(track, target_points, stats: FeatureStats, fraction: flo
     best = int(np.argmin(scores))  # the first of equal scores, the unchanged track among them
     return np.asarray(track, dtype=np.float64) if best == 0 else correct_rotation(track, target_points, float(angles[best - 1]),
                                                                                   fraction)
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """The arm check of the executed path: ``tried`` candidates, the ``spin_deg`` and
+    ``pose_reference`` that were executed, the first failing step (-1: none), the joints at
+    the end ``q_end`` (n,) rad and the smallest joint-limit margin (rad) along the path."""
+
+    arm: str
+    feasible: bool
+    tried: int
+    pose_reference: str
+    spin_deg: float
+    first_failure: int
+    q_end: np.ndarray
+    min_margin_rad: float
+    lift_m: float = 0.0  # the most the path was raised by (feasibility_lifts_m before the tilt, or over the scene cloud)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What one scene's plan executes.
+
+    ``plan``: the chosen candidate's :class:`Plan` (cup frame); ``candidates`` (M, T, N, 3)
+    cup frame; ``cup_centre`` (3,) world; ``target_cup`` (N, 3) the target cloud, cup frame;
+    ``poses_world`` (K, 4, 4) the object's poses; ``actions`` (K, 7) ``relative_pose_wxyz``;
+    ``feasibility`` (None without an arm); ``stages``: each label's result when a chain of
+    labels was planned (the last stage's fields are repeated at the top). ``pour_point``: None
+    when the pour-point correction is off for the label, "corrected", or "not corrected: <why>"
+    (the observed object is not upright, so its opening cannot be read; the plan is executed
+    as generated and a warning is logged).
+    """
+
+    label: str
+    plan: Plan
+    candidates: np.ndarray
+    cup_centre: np.ndarray
+    target_cup: np.ndarray
+    poses_world: np.ndarray
+    actions: np.ndarray
+    feasibility: Feasibility | None = None
+    stages: tuple[PlanResult, ...] = ()
+    pour_point: str | None = None
+    obstacle_clearance_m: float | None = None  # the carried bottle's closest to the scene cloud (m); None: none seen

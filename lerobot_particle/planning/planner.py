@@ -24,8 +24,18 @@ from ..geometry.transforms import matrix_to_quaternion_wxyz, pose_from_position_
 from .actions import displacement_actions, world_displacements
 from .feasibility import TrackIK, first_true, target_clearance_failures, tool_offset_from_observation, track_ik
 from .kinematics import DEFAULT_TOOL_FRAME, load_arm
-from .obstacles import ARM_LINK_RADIUS_M, arm_points, carried, clash_steps, clearance, first_clear, held_body_points, lift_over_cloud
-from .plan import CORRECTION_TARGETS, Plan, plan_from_candidates
+from .obstacles import (
+    ARM_LINK_RADIUS_M,
+    CUP_LIFT_CLEARANCE_M,
+    arm_points,
+    carried,
+    clash_steps,
+    clearance,
+    first_clear,
+    held_body_points,
+    lift_over_cloud,
+)
+from .plan import CORRECTION_TARGETS, Feasibility, Plan, PlanResult, plan_from_candidates
 
 POSE_REFERENCES = ("first", "previous")
 SPIN_AXES = ("cloud", "tool")
@@ -78,8 +88,9 @@ class PlannerConfig:
     that drives the hand into the cup fails, so the search turns the grasp about the bottle
     instead (:func:`~lerobot_particle.planning.feasibility.target_clearance_failures`); docs/policy.md,
     "Hand clear of the cup". ``feasibility_finger_clearance_m`` (None: off; the full task: 0.005 m):
-    the gripper's fingers beside the held bottle must stay this far outside the cup too, and the held
-    bottle's body (``ArmState.held_points_tool``) out of it (``HELD_BODY_CLEARANCE_M``).
+    the gripper's fingers beside the held bottle must stay this far outside the cup too. The held
+    bottle's body (``ArmState.held_points_tool``) stays out of the cup and the table; where none lets it, the
+    path lifted over the cup's rim is tried last (:func:`~lerobot_particle.planning.obstacles.lift_over_cloud`).
     ``feasibility_lifts_m`` (beyond the thesis): after every spin fails, the same paths raised by
     each of these heights (m) before the tilt (:func:`~lerobot_particle.geometry.lift_over`: the
     bottle carried over the cup's rim instead of past it); None or (0.0,): no lift (the policy's
@@ -120,9 +131,8 @@ class PlannerConfig:
     feasibility_lifts_m: tuple[float, ...] | None = None
     pour_point_correction: tuple[str, ...] = ("pour",)
     obstacle_clearance_m: float | None = 0.02
-    # control steps a label's T frames are executed over before the velocity-limited retiming (which
-    # still slows the fast parts): the full task's pick and place at 3 s each; a label not named keeps
-    # one frame per step (the thesis: T = 100 steps, 10 s), as the pour does
+    # control steps a label's T frames are executed over before the velocity-limited retiming (which still slows the
+    # fast parts): the full task's pick and place at 3 s each; a label not named: a frame a step (thesis: T = 100, 10 s)
     stage_steps: dict = dataclasses.field(default_factory=lambda: {"pick": 30, "place": 30})
 
     @classmethod
@@ -134,8 +144,7 @@ class PlannerConfig:
 @dataclass(frozen=True)
 class ArmState:
     """The arm as observed: joint angles ``q_rad`` (n,) and the tool pose ``T_base_tool`` (4, 4);
-    ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand;
-    the full task's bottle), kept out of the cup where the fingers are checked (``feasibility_finger_clearance_m``)."""
+    ``held_points_tool`` (H, 3), the held object's body in the tool frame (it moves with the hand), kept out of the cup."""
 
     q_rad: np.ndarray
     T_base_tool: np.ndarray
@@ -148,52 +157,8 @@ class ArmState:
         return cls(q_rad=s[7:].copy(), T_base_tool=pose_from_position_quaternion(s[:3], s[3:7]))
 
 
-@dataclass(frozen=True)
-class Feasibility:
-    """The arm check of the executed path: ``tried`` candidates, the ``spin_deg`` and
-    ``pose_reference`` that were executed, the first failing step (-1: none), the joints at
-    the end ``q_end`` (n,) rad and the smallest joint-limit margin (rad) along the path."""
-
-    arm: str
-    feasible: bool
-    tried: int
-    pose_reference: str
-    spin_deg: float
-    first_failure: int
-    q_end: np.ndarray
-    min_margin_rad: float
-    lift_m: float = 0.0  # the most the path was raised by (feasibility_lifts_m before the tilt, or over the scene cloud)
-
-
-@dataclass(frozen=True)
-class PlanResult:
-    """What one scene's plan executes.
-
-    ``plan``: the chosen candidate's :class:`Plan` (cup frame); ``candidates`` (M, T, N, 3)
-    cup frame; ``cup_centre`` (3,) world; ``target_cup`` (N, 3) the target cloud, cup frame;
-    ``poses_world`` (K, 4, 4) the object's poses; ``actions`` (K, 7) ``relative_pose_wxyz``;
-    ``feasibility`` (None without an arm); ``stages``: each label's result when a chain of
-    labels was planned (the last stage's fields are repeated at the top). ``pour_point``: None
-    when the pour-point correction is off for the label, "corrected", or "not corrected: <why>"
-    (the observed object is not upright, so its opening cannot be read; the plan is executed
-    as generated and a warning is logged).
-    """
-
-    label: str
-    plan: Plan
-    candidates: np.ndarray
-    cup_centre: np.ndarray
-    target_cup: np.ndarray
-    poses_world: np.ndarray
-    actions: np.ndarray
-    feasibility: Feasibility | None = None
-    stages: tuple[PlanResult, ...] = ()
-    pour_point: str | None = None
-    obstacle_clearance_m: float | None = None  # the carried bottle's closest to the scene cloud (m); None: none seen
-
-
-#: the feasibility search's first IK batches, in (candidate, pose reference) pairs; then all the rest in one.
-#: An IK step costs about as much for one path as for a few dozen (the kinematics' per-call overhead dominates)
+#: the feasibility search's first IK batches, in (candidate, pose reference) pairs; then all the rest in one
+#: (an IK step costs about as much for one path as for a few dozen: the kinematics' per-call overhead dominates)
 SEARCH_BATCH_PAIRS = (1, 3)
 
 
@@ -210,8 +175,8 @@ class _Attempt:
     lift_m: float = 0.0  # the row's largest lift (feasibility_lifts_m, or over the scene cloud)
 
 
-#: (moving world cloud (n, 3), target world cloud (n, 3), label) -> (candidates (M, T, N, 3),
-#: moving (N, 3), target (N, 3), cup centre (3,)), all but the centre in the cup frame.
+#: (moving world cloud (n, 3), target world cloud (n, 3), label) -> (candidates (M, T, N, 3), moving (N, 3), target (N, 3),
+#: cup centre (3,)), all but the centre in the cup frame
 SampleCandidates = Callable[[np.ndarray, np.ndarray, str], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 
 
@@ -432,15 +397,15 @@ class Planner:
                       held_radius_m: float, obstacle=None, body_tool=None, body_world=None) -> list[_Attempt]:
         """IK of the arm's tool along each path's D_world (K_i, 4, 4) and each spin of it about the
         bottle axis (then each spin lifted by each of ``feasibility_lifts_m``, then, with an ``obstacle``,
-        each spin lifted over it, :func:`lift_over_cloud`), all in one
-        :func:`track_ik` batch (paths shorter than the longest are padded with their last pose; the
-        padding is cut off again); per path the first feasible row, else the one followed longest.
-        ``paths``: (plan, poses, pose reference) triples. With ``feasibility_target_clearance_m``, a
-        path also fails where the arm comes that close to the target object's cloud ``target_world``
-        (N, 3) (:func:`target_clearance_failures`; with the fingers, the held object's body
-        ``arm_state.held_points_tool``)."""
+        each spin lifted over it, :func:`lift_over_cloud`; with a held body, last, the unspun path lifted over
+        the cup), all in one :func:`track_ik` batch (paths shorter than the longest are padded with their last
+        pose, cut off again); per path the first feasible row, else the one followed longest. ``paths``: (plan,
+        poses, pose reference) triples. With ``feasibility_target_clearance_m``, a path also fails where the arm
+        comes that close to the target object's cloud ``target_world`` (N, 3), or the held body
+        ``arm_state.held_points_tool`` into the cup or the table (:func:`target_clearance_failures`)."""
         cfg = self.config
-        Ds, heights = [], []
+        Ds, heights, held = [], [], arm_state.held_points_tool
+        held_world = None if held is None or cfg.feasibility_target_clearance_m is None else carried(held, arm_state.T_base_tool)
         for _, poses, _ in paths:  # rows: every spin unlifted, then every spin with each lift
             D_world = world_displacements(poses, cup_centre)
             spun = [D_world] + [g.spin_about_axis(D_world, axis_xy, math.radians(a), cfg.feasibility_spin_fraction)
@@ -449,6 +414,8 @@ class Planner:
                                                for h in self._lifts_m()[1:] for D in spun]
             if obstacle is not None and body_world is not None:
                 rows += [lift_over_cloud(D, body_world, obstacle, cfg.obstacle_clearance_m) for D in spun]
+            if held_world is not None:  # last: the held body raised over the cup's rim where it would graze the wall
+                rows.append(lift_over_cloud(D_world, held_world, target_world, CUP_LIFT_CLEARANCE_M))
             Ds.append(np.stack([D for D, _ in rows]))
             heights.append([h for _, h in rows])
         lengths = [D.shape[1] for D in Ds]

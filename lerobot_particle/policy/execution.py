@@ -19,6 +19,7 @@ from torch import Tensor
 from .. import geometry as g
 from ..planning import ArmState, PlannerConfig, PlanResult, load_arm
 from ..planning.closed_loop import PlanServo, ServoConfig
+from ..planning.obstacles import held_body_points
 from .amount import CAMERA_KEY, DEPTH_KEY, REQUEST_KEY, CupWatch, depth_points, pour_requests
 from .configuration_particle import FULL_TASK_FINGER_CLEARANCE_M, ParticleDiffusionConfig
 from .errors import ParticlePolicyError
@@ -65,10 +66,12 @@ def as_cloud_batch(x, key: str) -> Tensor:
 
 
 def arm_states(config: ParticleDiffusionConfig, robot_state, batch_size: int,
-               held_points_world=None) -> list[ArmState | None]:
+               held_points_world=None, moving_world=None) -> list[ArmState | None]:
     """Per scene the observed arm (``observation.state``: tool xyz, quaternion wxyz, the joint
     angles), or None when the feasibility filter is off; ``held_points_world``: per scene the held
-    object's body (H, 3) now, world frame, or None, kept in the tool frame (``held_points_tool``)."""
+    object's body (H, 3) now, world frame, or None, kept in the tool frame (``held_points_tool``).
+    The lifted protocol holds the object from the first frame: without ``held_points_world`` its
+    body is the upright cylinder of its cloud ``moving_world`` (B, n, 3) (:func:`held_body_points`)."""
     if not config.feasibility_arm:
         return [None] * batch_size
     if robot_state is None:
@@ -83,6 +86,8 @@ def arm_states(config: ParticleDiffusionConfig, robot_state, batch_size: int,
         raise ParticlePolicyError(f"{OBS_STATE}: expected ({batch_size}, {7 + n}) (tool xyz, quaternion wxyz, "
                                   f"{n} joint angles of {config.feasibility_arm!r}), got {state.shape}")
     arms = [ArmState.from_observation_state(s) for s in state]
+    if held_points_world is None and moving_world is not None and config.protocol == "lifted":
+        held_points_world = [held_body_points(cloud) for cloud in moving_world]
     for b, held in enumerate(held_points_world or []):
         if held is not None:
             T_tool_base = np.linalg.inv(arms[b].T_base_tool)

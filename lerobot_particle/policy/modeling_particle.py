@@ -324,7 +324,7 @@ class ParticleDiffusionPolicy(PreTrainedPolicy):
         moving = as_numpy(as_cloud_batch(moving_world, cfg.moving_key))
         target = as_numpy(as_cloud_batch(target_world, cfg.target_key))
         tasks = [tasks] * len(moving) if isinstance(tasks, str) else list(tasks)
-        arms, obstacles = arm_states(cfg, robot_state, len(moving), held_points_world), obstacle_world or [None] * len(moving)
+        arms, obstacles = arm_states(cfg, robot_state, len(moving), held_points_world, moving), obstacle_world or [None] * len(moving)
         planner = Planner(planner_config(cfg, obstacle=any(o is not None for o in obstacles)))
 
         plans = []

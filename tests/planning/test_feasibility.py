@@ -305,6 +305,34 @@ def test_the_held_bottle_entering_the_cup_fails_where_the_fingers_are_clear():
     assert tool[0, hit, 2] < cup[:, 2].max() <= tool[0, hit - 1, 2]
 
 
+def test_the_held_bottle_is_checked_without_fingers_and_kept_above_the_table():
+    """The lifted protocol has no fingers to check, but the held body still fails a path that
+    drives it into the cup's wall (at the same step as with the fingers), and one that lowers it
+    more than HELD_BODY_FLOOR_TOLERANCE_M into the table (z = 0), not one that stays above."""
+    from lerobot_particle.planning.feasibility import HELD_BODY_FLOOR_TOLERANCE_M, target_clearance_failures
+
+    arm, q0, T0, path = lowered_home_path("franka")
+    ik = track_ik(arm, path, q0, np.eye(4))
+    tool, R = path[..., :3, 3], path[..., :3, :3]
+    y_tool = T0[0, :3, 1] / np.linalg.norm(T0[0, :2, 1])
+    centre = T0[0, :2, 3] + y_tool[:2] * 0.12
+    cup = _cup_cloud(centre, radius=0.04, height=float(tool[0, -1, 2]) + 0.01)
+    into_wall = np.array([[0.0, 0.09, 0.0]])
+    kwargs = dict(clearance_m=0.0, held_radius_m=0.03, tool_rotations=R)
+    with_fingers = target_clearance_failures(arm, ik.q, tool, cup, held_points_tool=into_wall, finger_clearance_m=0.0, **kwargs)
+    alone = target_clearance_failures(arm, ik.q, tool, cup, held_points_tool=into_wall, **kwargs)
+    assert alone[0] >= 0 and alone[0] == with_fingers[0]
+    assert target_clearance_failures(arm, ik.q, tool, cup, **kwargs)[0] == -1  # nothing held: the hand alone is clear
+    # the table: a point 5 cm above it at the start (straight below the tool), far from the cup
+    far_cup = cup + np.array([1.0, 1.0, 0.0])
+    start_z = float(tool[0, 0, 2])
+    below = R[0, 0].T @ np.array([0.0, 0.0, 0.05 - start_z])
+    per_step = target_clearance_failures(arm, ik.q, tool, far_cup, held_points_tool=below[None], per_step=True, **kwargs)[0]
+    point_z = tool[0, :, 2] - start_z + 0.05
+    np.testing.assert_array_equal(per_step, point_z < -HELD_BODY_FLOOR_TOLERANCE_M)
+    assert per_step.any() and not per_step[:5].any()
+
+
 def test_the_full_task_checks_the_fingers_and_the_lifted_protocol_does_not():
     from lerobot_particle.policy import ParticleDiffusionConfig, ParticlePolicyError
     from lerobot_particle.policy.configuration_particle import FULL_TASK_FINGER_CLEARANCE_M

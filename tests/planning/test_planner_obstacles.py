@@ -129,3 +129,52 @@ def test_a_bad_clearance_is_a_typed_error():
     cfg.obstacle_clearance_m = -0.01
     with pytest.raises(ParticlePolicyError, match="obstacle_clearance_m: expected metres > 0"):
         planner_config(cfg)
+
+
+def test_a_held_body_that_would_graze_the_cup_is_carried_over_its_rim(scene):
+    """The synthetic pour's bottle, held from the first frame (the lifted protocol), passes through the
+    cup's wall below its rim on every unlifted row: the search executes the path lifted over the cup
+    (its last row), feasible, and the carried body stays out of the cup's cylinder below the rim at
+    every step; without the held body the lift is never tried."""
+    from lerobot_particle.geometry import vertical_axis_xy
+
+    arm = get_arm("franka")
+    T_tool, _ = tool_pose_and_jacobian(arm, FRANKA_HOME_RAD[None], TOOL)
+    shifted = {**scene, "centre": scene["centre"] + T_tool[0, :3, 3] - (scene["moving"].mean(axis=0) + scene["centre"])}
+    body = held_body_points(shifted["moving"] + shifted["centre"])
+    planner = Planner(PlannerConfig(feasibility_arm="franka", feasibility_max_candidates=6))
+
+    def plan(held):
+        state = ArmState(q_rad=FRANKA_HOME_RAD, T_base_tool=T_tool[0], held_points_tool=held)
+        return planner.plan_candidates("pour", shifted["candidates"], shifted["moving"], shifted["cup"], shifted["centre"],
+                                       lambda _: shifted["stats"], state)
+    free, held = plan(None), plan(carried(body, np.linalg.inv(T_tool[0])))
+    assert free.feasibility.lift_m == 0.0
+    assert held.feasibility.feasible and held.feasibility.lift_m > 0.02
+    cup = shifted["cup"] + shifted["centre"]
+    axis, _ = vertical_axis_xy(cup)
+    radius, top = np.linalg.norm(cup[:, :2] - axis, axis=1).max(), cup[:, 2].max()
+    moved = carried(body, held.poses_world @ np.linalg.inv(held.poses_world[0]))  # (K, P, 3)
+    inside = (np.linalg.norm(moved[..., :2] - axis, axis=-1) < radius) & (moved[..., 2] < top)
+    assert not inside.any()
+    unlifted = carried(body, free.poses_world @ np.linalg.inv(free.poses_world[0]))
+    assert ((np.linalg.norm(unlifted[..., :2] - axis, axis=-1) < radius) & (unlifted[..., 2] < top)).any()
+
+
+def test_the_lifted_protocol_holds_the_observed_bottle_from_the_first_frame():
+    """arm_states: in the lifted protocol the held body is the observed cloud's upright cylinder, kept in
+    the tool frame; the full task gives its own (its bottle is not held at the first frame)."""
+    from lerobot_particle.geometry.transforms import matrix_to_quaternion_wxyz
+    from lerobot_particle.policy import ParticleDiffusionConfig
+    from lerobot_particle.policy.execution import arm_states
+
+    arm = get_arm("franka")
+    T_tool, _ = tool_pose_and_jacobian(arm, FRANKA_HOME_RAD[None], TOOL)
+    quat = matrix_to_quaternion_wxyz(T_tool[0, :3, :3])
+    state = np.concatenate([T_tool[0, :3, 3], quat, FRANKA_HOME_RAD])[None]
+    cloud = _half_shell()[None]
+    lifted = arm_states(ParticleDiffusionConfig(device="cpu", feasibility_arm="franka"), state, 1, None, cloud)[0]
+    world = carried(lifted.held_points_tool, lifted.T_base_tool)
+    np.testing.assert_allclose(world, held_body_points(cloud[0]), atol=1e-9)
+    full = ParticleDiffusionConfig(device="cpu", feasibility_arm="franka", protocol="full")
+    assert arm_states(full, state, 1, None, cloud)[0].held_points_tool is None
