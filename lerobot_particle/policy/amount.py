@@ -38,6 +38,8 @@ CAMERA_KEY = "observation.cup_depth_camera"
 #: the fill levels and shares the policy may be asked for (gym_pour's demonstrations cover them)
 FILL_RANGE = (0.2, 1.0)
 SHARE_RANGE = (0.1, 1.0)
+#: amount_finish_s never asks for a stream below this share of the content per second
+FINISH_MIN_FLOW_SHARE = 0.05
 
 
 @dataclass
@@ -57,6 +59,10 @@ class AmountLoopConfig:
     amount_steady_flow_share: the plan holds its tilt while the stream is at least this share of
         the content per second (and until it thins to a third of that); above
         ``amount_strong_flow_share`` it goes back along the plan (the tilt eases) until it is not.
+    amount_finish_s: near the request the stream may bring at most what remains within this long (s; 0:
+        off): the plan holds its tilt above remaining / amount_finish_s per second and eases it above twice
+        that (or above the content-based rates, whichever is lower). A person slows the pour as the cup
+        nears the amount: a slow stream at the stop leaves little to come after it.
     amount_slow_above_deg / amount_slow_pace: beyond this tilt the plan advances one frame every
         ``amount_slow_pace`` control steps: near the tilt at which the grains start to flow, a
         person asked for part of the content tilts slowly.
@@ -76,6 +82,7 @@ class AmountLoopConfig:
     amount_after_stop_share: float = 0.08
     amount_steady_flow_share: float = 0.3
     amount_strong_flow_share: float = 1.0
+    amount_finish_s: float = 0.0
     amount_slow_above_deg: float = 30.0
     amount_slow_pace: int = 5
     amount_flow_window_s: float = 0.3
@@ -93,7 +100,7 @@ class AmountLoopConfig:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
         for name in ("amount_anticipation_s", "amount_after_stop_share", "amount_steady_flow_share", "amount_strong_flow_share",
-                     "amount_slow_above_deg"):
+                     "amount_finish_s", "amount_slow_above_deg"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")
@@ -192,11 +199,17 @@ class CupWatch:
         content = self.request.content_grains
         self.stream_seen = self.stream_seen or rate >= cfg.amount_steady_flow_share * content
         after_stop = cfg.amount_after_stop_share * content if self.stream_seen else 0.0
+        steady, strong = cfg.amount_steady_flow_share * content, cfg.amount_strong_flow_share * content  # grains/s
+        if cfg.amount_finish_s > 0:  # near the request, what remains within amount_finish_s at most
+            remaining = max(self.request.grains - n - after_stop, 0.0)
+            floor = FINISH_MIN_FLOW_SHARE * content  # below it the count's own noise would hold the tilt
+            steady = min(steady, max(remaining / cfg.amount_finish_s, floor))
+            strong = min(strong, max(2.0 * remaining / cfg.amount_finish_s, 2.0 * floor))
         if n + rate * cfg.amount_anticipation_s + after_stop >= self.request.grains:
             self.verdict = "stop"
-        elif rate >= cfg.amount_strong_flow_share * content:
+        elif rate >= strong:
             self.verdict = "back"
-        elif rate >= cfg.amount_steady_flow_share * content * (0.3 if self.verdict == "hold" else 1.0):
+        elif rate >= steady * (0.3 if self.verdict == "hold" else 1.0):
             self.verdict = "hold"  # and it holds on until the stream has thinned to a third of that
         else:
             self.verdict = "pour"

@@ -91,10 +91,31 @@ def test_the_watch_stops_ahead_by_what_comes_after_the_turn_back_once_a_stream_f
     assert watch(0.0).observe(_frame(_layer_for(5, config)), 0.2) == "hold"
 
 
+def test_the_watch_slows_the_stream_as_the_cup_nears_the_request():
+    """amount_finish_s: the stream may bring at most what remains within that long. Asked for 50 of 100
+    grains, 35 in the cup, 4.5 more in 0.3 s (15 a second, below the content-based steady stream of 30):
+    with 1 s to finish (10.5 remain: at most 10.5 a second) the plan holds its tilt, without it pours on;
+    7.5 more (25 a second, above twice the 7.5 that remain) eases the tilt. Never below FINISH_MIN_FLOW_SHARE
+    of the content per second."""
+    from lerobot_particle.policy.amount import FINISH_MIN_FLOW_SHARE
+
+    def verdict(finish_s, more, grains=35.0):
+        config = AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_share=0.0, amount_finish_s=finish_s)
+        w = CupWatch(PourRequest(0.5, 0.5, 100.0), _cup_cloud(), _frame(), config)
+        w.observe(_frame(_layer_for(grains, config)), 1.0)
+        return w.observe(_frame(_layer_for(grains + more, config)), 1.3)
+    assert verdict(0.0, 4.5) == "pour" and verdict(1.0, 4.5) == "hold" and verdict(1.0, 7.5) == "back"
+    assert verdict(1.0, 1.5) == "pour"  # 5 a second, 13.5 remain: nothing to slow
+    # 48 of 50: 2 remain, but a stream of 3.3 a second (under the floor of 5) is not held
+    assert FINISH_MIN_FLOW_SHARE * 100 == pytest.approx(5.0) and verdict(1.0, 1.0, grains=47.0) == "pour"
+
+
 def test_bad_amount_settings_are_refused():
     with pytest.raises(ParticlePolicyError, match="amount_after_stop_share"):
         AmountLoopConfig(amount_after_stop_share=-0.1).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_packing"):
         AmountLoopConfig(amount_packing=0.0).check_amount_loop()
+    with pytest.raises(ParticlePolicyError, match="amount_finish_s"):
+        AmountLoopConfig(amount_finish_s=-1.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_cut_deg"):
         AmountLoopConfig(amount_cut_deg=0.0).check_amount_loop()
