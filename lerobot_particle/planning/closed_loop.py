@@ -196,17 +196,20 @@ class PlanServo:
         """The plan's displacement (4, 4) at the frame being executed (before the corrections)."""
         return self._D[self.step]
 
-    def end_pour(self, opening0, axis0, base0, cut_rad: float, cut_steps: int, back_to_rad: float, back_steps: int) -> None:
-        """End the pour now: the rest of the plan becomes a turn back, first about the bottle's
-        opening by ``cut_rad`` within ``cut_steps`` control steps (fastest at the start: it cuts
-        the stream while the opening stays over the cup), then about its base, slowly, to
+    def end_pour(self, opening0, axis0, base0, cut_rad: float, cut_steps: int, back_to_rad: float, back_steps: int,
+                 pivot_m: float = 0.0) -> None:
+        """End the pour now: the rest of the plan becomes a turn back, first about a point on the bottle's
+        axis ``pivot_m`` (m) from its opening toward its base by ``cut_rad`` within ``cut_steps`` control
+        steps (fastest at the start: it cuts the stream while the opening stays over the cup; about the
+        opening itself, 0, the shoulder of a bottle tilted far past horizontal swings down onto the cup's
+        rim, about a point behind it the opening rises out of the stream), then about its base, slowly, to
         ``back_to_rad`` from upright within ``back_steps`` (the opening rises: turned about the
         opening, the base would go down into the table); the plan then holds there. ``opening0``,
         ``axis0`` (up the bottle) and ``base0`` (3,) are the bottle's in the plan's first frame, world frame."""
         D = self._D[self.step]
-        opening = D[:3, :3] @ np.asarray(opening0, dtype=np.float64) + D[:3, 3]
         axis = D[:3, :3] @ np.asarray(axis0, dtype=np.float64)
         axis /= np.linalg.norm(axis)
+        opening = D[:3, :3] @ np.asarray(opening0, dtype=np.float64) + D[:3, 3] - pivot_m * axis
         up = np.array([0.0, 0.0, 1.0])
         tilt = math.acos(float(np.clip(axis @ up, -1.0, 1.0)))
         turn = np.cross(axis, up)

@@ -69,6 +69,8 @@ class AmountLoopConfig:
     amount_flow_window_s: the stream is judged over this long (s).
     amount_cut_deg / amount_cut_s: the first, quick turn back about the opening (quicker, and the
         arm falls behind it: gym_pour flags the Franka's tracking at 60 deg in 0.3 s).
+    amount_cut_pivot_m: the quick turn back is about the point on the bottle's axis this far (m) from
+        the opening toward the base (0: the opening itself).
     amount_back_deg / amount_back_s: then a slow one about the base, to this tilt from upright.
 
     The defaults were chosen on four configurations at fill 0.5 and 1.0 (docs/policy.md, "The
@@ -88,6 +90,7 @@ class AmountLoopConfig:
     amount_flow_window_s: float = 0.3
     amount_cut_deg: float = 40.0
     amount_cut_s: float = 0.4
+    amount_cut_pivot_m: float = 0.0
     amount_back_deg: float = 20.0
     amount_back_s: float = 2.0
 
@@ -100,7 +103,7 @@ class AmountLoopConfig:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
         for name in ("amount_anticipation_s", "amount_after_stop_share", "amount_steady_flow_share", "amount_strong_flow_share",
-                     "amount_finish_s", "amount_slow_above_deg"):
+                     "amount_finish_s", "amount_slow_above_deg", "amount_cut_pivot_m"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")

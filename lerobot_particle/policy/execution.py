@@ -254,7 +254,7 @@ class PlanExecution:
             if verdict == "stop":
                 cut_steps, back_steps = (max(1, round(s * cfg.control_hz)) for s in (cfg.amount_cut_s, cfg.amount_back_s))
                 servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), cut_steps,
-                               np.radians(cfg.amount_back_deg), back_steps)
+                               np.radians(cfg.amount_back_deg), back_steps, cfg.amount_cut_pivot_m)
 
     def _start_servos(self, batch) -> list[PlanServo]:
         """One servo per scene for the plan just made from this observation, which starts where

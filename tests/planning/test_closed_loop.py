@@ -223,3 +223,23 @@ def test_holding_keeps_the_plans_frame_and_ending_the_pour_turns_back_about_open
         np.testing.assert_allclose(A[:3, :3] @ base + A[:3, 3], base_after_cut, atol=1e-9)
     assert (rest[-1][:3, :3] @ opening + rest[-1][:3, 3])[2] > (rest[2][:3, :3] @ opening + rest[2][:3, 3])[2]
     assert servo.finished
+
+
+def test_the_cut_about_a_point_behind_the_opening_raises_the_opening_and_keeps_that_point():
+    """end_pour(pivot_m=0.05): the quick cut turns about the point on the bottle's axis 5 cm from the
+    opening toward the base; it stays put, and the opening, which the cut about itself keeps in place,
+    rises (by 5 cm x (cos 60 - cos 120) = 5 cm for a cut from 120 to 60 degrees)."""
+    rng = np.random.default_rng(0)
+    opening, base = np.array([0.5, 0.1, 0.15]), np.array([0.5, 0.1, -0.05])
+    servo = PlanServo(_tilting_plan(opening=opening), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng), np.eye(4))
+    for _ in range(29):
+        servo.next_action()
+    D = _matrix(servo.next_action())  # the plan's last frame: tilted 120 degrees about the opening
+    axis = D[:3, :3] @ np.array([0.0, 0.0, 1.0])
+    pivot = D[:3, :3] @ opening + D[:3, 3] - 0.05 * axis
+    servo.end_pour(opening, [0.0, 0.0, 1.0], base, math.radians(60), 3, math.radians(20), 10, pivot_m=0.05)
+    cut = [_matrix(servo.next_action()) for _ in range(3)]
+    for A in cut:
+        np.testing.assert_allclose(A[:3, :3] @ (opening - 0.05 * np.array([0.0, 0.0, 1.0])) + A[:3, 3], pivot, atol=1e-9)
+    rise = (cut[-1][:3, :3] @ opening + cut[-1][:3, 3])[2] - (D[:3, :3] @ opening + D[:3, 3])[2]
+    assert rise == pytest.approx(0.05, abs=1e-6)
