@@ -40,6 +40,8 @@ FILL_RANGE = (0.2, 1.0)
 SHARE_RANGE = (0.1, 1.0)
 #: amount_finish_s never asks for a stream below this share of the content per second
 FINISH_MIN_FLOW_SHARE = 0.05
+#: what the quick turn back at the end of a pour turns about (AmountLoopConfig.amount_cut_about)
+CUT_PIVOTS = ("opening", "hand")
 
 
 @dataclass
@@ -69,8 +71,9 @@ class AmountLoopConfig:
     amount_flow_window_s: the stream is judged over this long (s).
     amount_cut_deg / amount_cut_s: the first, quick turn back about the opening (quicker, and the
         arm falls behind it: gym_pour flags the Franka's tracking at 60 deg in 0.3 s).
-    amount_cut_pivot_m: the quick turn back is about the point on the bottle's axis this far (m) from
-        the opening toward the base (0: the opening itself).
+    amount_cut_about: what the quick turn back turns about: "opening" (the bottle's opening: it stays
+        over the cup) or "hand" (the point of the bottle's axis level with the hand: the wrist turns,
+        the hand stays, the opening rises out of the stream; the arm need not reach down and out).
     amount_back_deg / amount_back_s: then a slow one about the base, to this tilt from upright.
 
     The defaults were chosen on four configurations at fill 0.5 and 1.0 (docs/policy.md, "The
@@ -90,7 +93,7 @@ class AmountLoopConfig:
     amount_flow_window_s: float = 0.3
     amount_cut_deg: float = 40.0
     amount_cut_s: float = 0.4
-    amount_cut_pivot_m: float = 0.0
+    amount_cut_about: str = "opening"
     amount_back_deg: float = 20.0
     amount_back_s: float = 2.0
 
@@ -103,13 +106,15 @@ class AmountLoopConfig:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParticlePolicyError(f"{name}: expected a positive number, got {v!r}")
         for name in ("amount_anticipation_s", "amount_after_stop_share", "amount_steady_flow_share", "amount_strong_flow_share",
-                     "amount_finish_s", "amount_slow_above_deg", "amount_cut_pivot_m"):
+                     "amount_finish_s", "amount_slow_above_deg"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ParticlePolicyError(f"{name}: expected a number >= 0, got {v!r}")
         if not (isinstance(self.amount_slow_pace, int) and self.amount_slow_pace >= 1):
             raise ParticlePolicyError(f"amount_slow_pace: expected a whole number of control steps >= 1, got "
                                       f"{self.amount_slow_pace!r}")
+        if self.amount_cut_about not in CUT_PIVOTS:
+            raise ParticlePolicyError(f"amount_cut_about: expected one of {CUT_PIVOTS}, got {self.amount_cut_about!r}")
         if not 0 < self.amount_cut_deg <= 180 or not 0 <= self.amount_back_deg < 90:
             raise ParticlePolicyError(f"amount_cut_deg: expected (0, 180], amount_back_deg [0, 90); got "
                                       f"{self.amount_cut_deg!r}, {self.amount_back_deg!r}")

@@ -156,6 +156,7 @@ class PlanExecution:
         self._first_tools: list[np.ndarray | None] = []  # the hand's pose at the first frame, per scene
         self._first_depth: list[np.ndarray] | None = None  # the cup camera's first frame, per scene
         self._bottle_frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # opening, axis, base at the plan's frame
+        self._cut_pivots: list[float] = []  # per scene, m from the opening down the axis (amount_cut_about)
 
     @property
     def observation_period(self) -> int:
@@ -235,6 +236,10 @@ class PlanExecution:
             raise ParticlePolicyError(f"asked for part of the content ({REQUEST_KEY}), the closed loop watches the cup "
                                       f"through {DEPTH_KEY}; the observation has none (gym_pour: cup_depth=True)")
         self._bottle_frames = [bottle_frame(b) for b in moving]
+        # the quick turn back's pivot: its distance (m) from the opening down the bottle's axis (0: the opening)
+        tools = tool_poses(batch, len(moving)) if self.config.amount_cut_about == "hand" else [None] * len(moving)
+        self._cut_pivots = [0.0 if T is None else max(float((opening - T[:3, 3]) @ axis), 0.0)
+                            for (opening, axis, _), T in zip(self._bottle_frames, tools)]
         return [None if r.share >= 1.0 else CupWatch(r, cup, first, self.config)
                 for r, cup, first in zip(requests, target, self._first_depth)]
 
@@ -254,7 +259,7 @@ class PlanExecution:
             if verdict == "stop":
                 cut_steps, back_steps = (max(1, round(s * cfg.control_hz)) for s in (cfg.amount_cut_s, cfg.amount_back_s))
                 servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), cut_steps,
-                               np.radians(cfg.amount_back_deg), back_steps, cfg.amount_cut_pivot_m)
+                               np.radians(cfg.amount_back_deg), back_steps, self._cut_pivots[b])
 
     def _start_servos(self, batch) -> list[PlanServo]:
         """One servo per scene for the plan just made from this observation, which starts where

@@ -119,3 +119,26 @@ def test_bad_amount_settings_are_refused():
         AmountLoopConfig(amount_finish_s=-1.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_cut_deg"):
         AmountLoopConfig(amount_cut_deg=0.0).check_amount_loop()
+
+
+def test_the_quick_turn_back_turns_about_the_hand_when_asked():
+    """amount_cut_about="hand": the pivot is where the hand holds the bottle, its distance down the axis
+    from the opening (a 20 cm bottle held 8.5 cm above its base: 11.5 cm); "opening": 0."""
+    from lerobot_particle.policy import ParticleDiffusionConfig
+    from lerobot_particle.policy.execution import PlanExecution
+
+    a = np.linspace(-np.pi / 2, np.pi / 2, 12)
+    bottle = np.array([[0.3 + 0.03 * np.cos(t), 0.2 + 0.03 * np.sin(t), z] for t in a for z in np.linspace(0.0, 0.2, 9)])
+    state = np.concatenate([[0.3, 0.2, 0.085], [1.0, 0.0, 0.0, 0.0], np.zeros(7)])
+    batch = {REQUEST_KEY: torch.tensor([[0.5, 0.5, 94.0]]), "observation.state": torch.tensor(state[None], dtype=torch.float32)}
+    pivots = {}
+    for about in ("opening", "hand"):
+        cfg = ParticleDiffusionConfig(device="cpu", amount_cut_about=about)
+        batch.update({cfg.moving_key: torch.tensor(bottle[None]), cfg.target_key: torch.tensor(_cup_cloud()[None])})
+        execution = PlanExecution(cfg, plan_chunk=None, last_plans=None)
+        execution._first_depth = [_frame()]
+        assert execution._start_watches(batch)[0] is not None
+        pivots[about] = execution._cut_pivots[0]
+    assert pivots["opening"] == 0.0 and pivots["hand"] == pytest.approx(0.115, abs=0.01)
+    with pytest.raises(ParticlePolicyError, match="amount_cut_about"):
+        AmountLoopConfig(amount_cut_about="elbow").check_amount_loop()
