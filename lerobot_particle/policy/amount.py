@@ -41,7 +41,7 @@ SHARE_RANGE = (0.1, 1.0)
 #: amount_finish_s never asks for a stream below this share of the content per second
 FINISH_MIN_FLOW_SHARE = 0.05
 #: what the quick turn back at the end of a pour turns about (AmountLoopConfig.amount_cut_about)
-CUT_PIVOTS = ("opening", "hand")
+CUT_PIVOTS = ("opening", "hand", "hand_past_horizontal")
 
 
 @dataclass
@@ -73,7 +73,9 @@ class AmountLoopConfig:
         arm falls behind it: gym_pour flags the Franka's tracking at 60 deg in 0.3 s).
     amount_cut_about: what the quick turn back turns about: "opening" (the bottle's opening: it stays
         over the cup) or "hand" (the point of the bottle's axis level with the hand: the wrist turns,
-        the hand stays, the opening rises out of the stream; the arm need not reach down and out).
+        the hand stays, the opening rises out of the stream; the arm need not reach down and out) or
+        "hand_past_horizontal" (the hand where the bottle is tilted past horizontal, the opening below:
+        turned about the hand at a lower tilt, the opening swings back off the cup).
     amount_back_deg / amount_back_s: then a slow one about the base, to this tilt from upright.
 
     The defaults were chosen on four configurations at fill 0.5 and 1.0 (docs/policy.md, "The

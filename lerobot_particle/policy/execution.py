@@ -237,7 +237,7 @@ class PlanExecution:
                                       f"through {DEPTH_KEY}; the observation has none (gym_pour: cup_depth=True)")
         self._bottle_frames = [bottle_frame(b) for b in moving]
         # the quick turn back's pivot: its distance (m) from the opening down the bottle's axis (0: the opening)
-        tools = tool_poses(batch, len(moving)) if self.config.amount_cut_about == "hand" else [None] * len(moving)
+        tools = tool_poses(batch, len(moving)) if self.config.amount_cut_about != "opening" else [None] * len(moving)
         self._cut_pivots = [0.0 if T is None else max(float((opening - T[:3, 3]) @ axis), 0.0)
                             for (opening, axis, _), T in zip(self._bottle_frames, tools)]
         return [None if r.share >= 1.0 else CupWatch(r, cup, first, self.config)
@@ -258,8 +258,9 @@ class PlanExecution:
             servo.pace = cfg.amount_slow_pace if axis[2] < np.cos(np.radians(cfg.amount_slow_above_deg)) else 1
             if verdict == "stop":
                 cut_steps, back_steps = (max(1, round(s * cfg.control_hz)) for s in (cfg.amount_cut_s, cfg.amount_back_s))
+                about_hand = cfg.amount_cut_about == "hand" or axis[2] < 0.0  # hand_past_horizontal: the opening below
                 servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), cut_steps,
-                               np.radians(cfg.amount_back_deg), back_steps, self._cut_pivots[b])
+                               np.radians(cfg.amount_back_deg), back_steps, self._cut_pivots[b] if about_hand else 0.0)
 
     def _start_servos(self, batch) -> list[PlanServo]:
         """One servo per scene for the plan just made from this observation, which starts where

@@ -132,7 +132,7 @@ def test_the_quick_turn_back_turns_about_the_hand_when_asked():
     state = np.concatenate([[0.3, 0.2, 0.085], [1.0, 0.0, 0.0, 0.0], np.zeros(7)])
     batch = {REQUEST_KEY: torch.tensor([[0.5, 0.5, 94.0]]), "observation.state": torch.tensor(state[None], dtype=torch.float32)}
     pivots = {}
-    for about in ("opening", "hand"):
+    for about in ("opening", "hand", "hand_past_horizontal"):
         cfg = ParticleDiffusionConfig(device="cpu", amount_cut_about=about)
         batch.update({cfg.moving_key: torch.tensor(bottle[None]), cfg.target_key: torch.tensor(_cup_cloud()[None])})
         execution = PlanExecution(cfg, plan_chunk=None, last_plans=None)
@@ -140,5 +140,6 @@ def test_the_quick_turn_back_turns_about_the_hand_when_asked():
         assert execution._start_watches(batch)[0] is not None
         pivots[about] = execution._cut_pivots[0]
     assert pivots["opening"] == 0.0 and pivots["hand"] == pytest.approx(0.115, abs=0.01)
+    assert pivots["hand_past_horizontal"] == pivots["hand"]  # used where the bottle is tilted past horizontal
     with pytest.raises(ParticlePolicyError, match="amount_cut_about"):
         AmountLoopConfig(amount_cut_about="elbow").check_amount_loop()
