@@ -89,7 +89,7 @@ class AmountLoopConfig:
     amount_after_stop_share: float = 0.08
     amount_steady_flow_share: float = 0.3
     amount_strong_flow_share: float = 1.0
-    amount_finish_s: float = 0.0
+    amount_finish_s: float = 1.0
     amount_slow_above_deg: float = 30.0
     amount_slow_pace: int = 5
     amount_flow_window_s: float = 0.3

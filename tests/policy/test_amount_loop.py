@@ -75,7 +75,7 @@ def test_the_watch_anticipates_the_stream():
 def test_the_watch_stops_ahead_by_what_comes_after_the_turn_back_once_a_stream_flowed():
     def watch(share):
         w = CupWatch(PourRequest(0.5, 0.08, 100.0), _cup_cloud(), _frame(),
-                     AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_share=share))
+                     AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_share=share, amount_finish_s=0.0))
         w.observe(_frame(), 0.1)
         return w
     config = AmountLoopConfig()
