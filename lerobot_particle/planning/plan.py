@@ -136,7 +136,7 @@ class Feasibility:
     first_failure: int
     q_end: np.ndarray
     min_margin_rad: float
-    lift_m: float = 0.0  # the most the path was raised by (feasibility_lifts_m before the tilt, or over the scene cloud)
+    lift_m: float = 0.0  # the most the path was raised by (feasibility_lifts_m before the tilt, or over the scene cloud or the cup)
 
 
 @dataclass(frozen=True)
