@@ -218,7 +218,7 @@ class Planner:
                 # starts tilted (the place after a pour) would end tilted
                 planner = Planner(dataclasses.replace(self.config, feasibility_spins_deg=(0.0,)))
             res = planner.plan_candidates(label, candidates, moving_cup, target_cup, centre, stats_for, arm_state,
-                                          obstacle_world)
+                                          obstacle_world, observed_cup=(cloud - centre, target - centre))
             P = res.poses_world
             D = P @ np.linalg.inv(P[0]) @ D_acc
             parts.append(D if k == 0 else D[1:])
@@ -235,10 +235,14 @@ class Planner:
 
     def plan_candidates(self, label: str, candidates, moving_cup, target_cup, cup_centre,
                         stats_for: Callable[[str], FeatureStats], arm_state: ArmState | None = None,
-                        obstacle_world=None) -> PlanResult:
+                        obstacle_world=None, observed_cup=None) -> PlanResult:
         """One label's plan from its candidates (M, T, N, 3) and the observed clouds (N, 3), cup
         frame; ``stats_for(label)`` gives μ_a, Σ_a (asked only when selection or correction is on);
-        ``obstacle_world`` (M, 3): the scene cloud to keep clear of (None: nothing in the way)."""
+        ``obstacle_world`` (M, 3): the scene cloud to keep clear of (None: nothing in the way).
+        ``observed_cup``: (moving (n, 3), target (n_t, 3)), the clouds as observed, before their resampling to
+        the model's N points, cup frame: the pour point is read from them (None: from the N-point clouds). The
+        opening is a cloud's highest point; of 25 points that is up to 2.5 cm below the 64-point cloud's, and
+        tilted past 90 degrees a low opening pours that much farther along (docs/policy.md, "Where the opening pours")."""
         cfg = self.config
         obstacle = (None if obstacle_world is None or cfg.obstacle_clearance_m is None or len(obstacle_world) == 0
                     else np.asarray(obstacle_world, dtype=np.float64).reshape(-1, 3))
@@ -255,20 +259,21 @@ class Planner:
                 f"upright): re-run `lerobot-particle prepare` and `lerobot-particle refresh-stats`, or pass "
                 f"--policy.pour_point_correction=[]")
         goal, pour_note = (stats.pour_point_mean, "corrected") if pour_point else (None, None)
+        pour_clouds = (moving_cup, target_cup) if observed_cup is None else observed_cup
         if goal is not None:
             try:  # the opening is read from the observed cloud: upright, off the target's axis
-                g.check_pourable(moving_cup, target_cup)
+                g.check_pourable(*pour_clouds)
             except g.GeometryError as exc:
                 goal, pour_note = None, f"not corrected: {exc}"
                 logging.getLogger("lerobot_particle").warning("pour-point correction skipped for %r: %s", label, exc)
         plan = self.select(candidates, target_cup, stats)
         steps = dict(cfg.stage_steps).get(label)
-        poses = self.execution_poses(plan, moving_cup, target_cup, goal, steps)
+        poses = self.execution_poses(plan, moving_cup, target_cup, goal, steps, pour_clouds)
         if obstacle is not None and arm_state is None:  # without an arm, selection keeps the bottle clear
             def path(index: int):
                 plan_i = plan if index == plan.index else self.select(candidates, target_cup, stats, index,
                                                                        features=plan.features)
-                poses_i = self.execution_poses(plan_i, moving_cup, target_cup, goal, steps)
+                poses_i = self.execution_poses(plan_i, moving_cup, target_cup, goal, steps, pour_clouds)
                 return plan_i, poses_i, world_displacements(poses_i, cup_centre)
             plan, poses = first_clear(self._order(plan, len(candidates)), path, body, obstacle, cfg.obstacle_clearance_m)
         D_world = world_displacements(poses, cup_centre)
@@ -277,7 +282,7 @@ class Planner:
             if self.arm is None:
                 raise g.GeometryError("arm_state given but the planner has no feasibility_arm; set one or pass None")
             attempt, tried = self._search_feasible(plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
-                                                   arm_state, goal, steps, obstacle, body)
+                                                   arm_state, goal, steps, obstacle, body, pour_clouds)
             plan, poses, D_world = attempt.plan, attempt.poses, attempt.D_world
             ik, k, spins = attempt.ik, attempt.spin_index, self._spins_deg()
             feasibility = Feasibility(arm=self.arm.name, feasible=bool(ik.feasible[k]), tried=tried,
@@ -305,10 +310,13 @@ class Planner:
                                     correction_target=cfg.correction_target, features=features)
 
     def execution_poses(self, plan: Plan, moving_cup: np.ndarray, target_cup: np.ndarray | None = None,
-                        pour_point_goal_m: np.ndarray | None = None, steps: int | None = None) -> np.ndarray:
+                        pour_point_goal_m: np.ndarray | None = None, steps: int | None = None,
+                        pour_clouds=None) -> np.ndarray:
         """The poses (K, 4, 4), cup frame, that execute ``plan``: anchored to the observed moving cloud; with
         ``pour_point_goal_m`` (3,) shifted so that the observed cloud, carried by them, pours at that offset from
-        ``target_cup`` (:func:`~lerobot_particle.geometry.pour_point_shift`); resampled to ``steps`` (None: as is), then retimed."""
+        the target (:func:`~lerobot_particle.geometry.pour_point_shift`; both read from ``pour_clouds``, (moving,
+        target) cup frame, when given, else ``moving_cup``, ``target_cup``); resampled to ``steps`` (None: as is),
+        then retimed."""
         cfg = self.config
         poses = plan.poses
         if cfg.start_anchor_fraction > 0:
@@ -316,10 +324,11 @@ class Planner:
         if cfg.execution_free_spin:
             poses = g.remove_spin(poses)
         if pour_point_goal_m is not None:
-            if target_cup is None:
+            moving_pour, target_pour = (moving_cup, target_cup) if pour_clouds is None else pour_clouds
+            if target_pour is None:
                 raise g.GeometryError("execution_poses: a pour-point goal needs the target cloud target_cup")
             poses = poses.copy()
-            poses[:, :3, 3] += g.pour_point_shift(g.apply_poses(moving_cup, poses), target_cup, pour_point_goal_m)
+            poses[:, :3, 3] += g.pour_point_shift(g.apply_poses(moving_pour, poses), target_pour, pour_point_goal_m)
         if steps is not None:
             poses = g.resample_poses(poses, steps)
         if cfg.max_rotation_step_deg > 0 and cfg.max_translation_step_m > 0:
@@ -339,7 +348,7 @@ class Planner:
 
     def _search_feasible(self, plan: Plan, poses, candidates, moving_cup, target_cup, cup_centre, stats,
                          arm_state: ArmState, pour_point_goal_m=None, steps: int | None = None,
-                         obstacle=None, body_world=None) -> tuple[_Attempt, int]:
+                         obstacle=None, body_world=None, pour_clouds=None) -> tuple[_Attempt, int]:
         """The first (candidate, pose reference) the arm can follow, in order of D_M², or the one
         it follows longest; and how many candidates were tried.
 
@@ -373,7 +382,7 @@ class Planner:
                 plan_i = dataclasses.replace(tracks[index], poses=g.poses_from_track(tracks[index].track, reference))
             else:
                 plan_i = tracks[index] = self.select(candidates, target_cup, stats, index, reference, plan.features)
-            return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m, steps), reference
+            return plan_i, self.execution_poses(plan_i, moving_cup, target_cup, pour_point_goal_m, steps, pour_clouds), reference
 
         # the held bottle's body in the tool frame, kept clear of the obstacle with the arm
         body_tool = None if obstacle is None else carried(body_world, np.linalg.inv(arm_state.T_base_tool))

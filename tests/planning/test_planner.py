@@ -266,6 +266,31 @@ def test_the_pour_point_correction_moves_the_executed_pour_to_the_demonstrations
     np.testing.assert_allclose(other.poses_world, plain.poses_world)
 
 
+def test_the_pour_point_is_read_from_the_observed_cloud_not_its_resampled_points(scene):
+    """The opening is a cloud's highest point: the N points the model sees can miss the top of the
+    bottle the camera saw. Read from the observed cloud, the executed pour is at the goal for it."""
+    import dataclasses
+
+    goal = np.array([0.0, 0.0, 0.04])
+    stats = dataclasses.replace(scene["stats"], pour_point_mean=goal, pour_point_cov=np.eye(3) * 1e-4)
+    model_cloud = scene["moving"]
+    axis_xy, radius = g.vertical_axis_xy(model_cloud)
+    a = np.linspace(0.0, 2 * np.pi, 6, endpoint=False)
+    top = np.column_stack([axis_xy + 0.8 * radius * np.stack([np.cos(a), np.sin(a)], axis=1),
+                           np.full(6, model_cloud[:, 2].max() + 0.02)])
+    observed = np.concatenate([model_cloud, top])  # 2 cm more of the bottle than the model's points show
+
+    def planned(observed_cup):
+        res = Planner(PlannerConfig()).plan_candidates("pour", scene["candidates"], model_cloud, scene["cup"],
+                                                       scene["centre"], lambda _: stats, observed_cup=observed_cup)
+        carried = g.apply_poses(observed + scene["centre"], res.poses_world)
+        return g.pour_point_offset(carried, scene["cup"] + scene["centre"])[0]
+
+    np.testing.assert_allclose(planned((observed, scene["cup"])), goal, atol=1e-6)
+    off = planned(None)  # read from the model's points: the true opening pours past the goal
+    assert abs(off[0] - goal[0]) > 0.01
+
+
 def test_stage_steps_resample_a_label_before_the_retiming(scene):
     """stage_steps: the pick's frames are executed over that many steps (then retimed, never faster
     than the step limits), the pour keeps one frame a step; the path's ends are the same."""
