@@ -241,8 +241,8 @@ class Planner:
         ``obstacle_world`` (M, 3): the scene cloud to keep clear of (None: nothing in the way).
         ``observed_cup``: (moving (n, 3), target (n_t, 3)), the clouds as observed, before their resampling to
         the model's N points, cup frame: the pour point is read from them (None: from the N-point clouds). The
-        opening is a cloud's highest point; of 25 points that is up to 2.5 cm below the 64-point cloud's, and
-        tilted past 90 degrees a low opening pours that much farther along (docs/policy.md, "Where the opening pours")."""
+        opening is a cloud's highest point, which N points can leave below the bottle's top; tilted past 90
+        degrees, an opening read too low pours farther along (docs/policy.md, "Where it pours")."""
         cfg = self.config
         obstacle = (None if obstacle_world is None or cfg.obstacle_clearance_m is None or len(obstacle_world) == 0
                     else np.asarray(obstacle_world, dtype=np.float64).reshape(-1, 3))
