@@ -65,6 +65,10 @@ def _baseline_eval(args) -> int:
     return 0
 
 
+#: amount-eval --variant's names (evaluation.registry.AMOUNT_VARIANTS; not imported here, so that the CLI starts quickly)
+AMOUNT_VARIANT_NAMES = ("no_pour_point", "no_rotation", "random_order", "reference", "single")
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("baseline-eval", help="visual baseline vs. the particle policy on the same splits and seeds "
                                              "(thesis Tables 5.5, 5.6, appearance shift)")
@@ -111,6 +115,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--conditioned", action="store_true",
                    help="the amount job's checkpoint (<runs>/amount_job: main-job --fills ... --pour-amounts ...), conditioned "
                         "on the request, into <runs>/amount_conditioned_<cell>/<mode>")
+    p.add_argument("--variant", default=None, choices=AMOUNT_VARIANT_NAMES,
+                   help="one part changed, on the same seeds, into <runs>/amount_<variant>_<cell>/<mode>: the reference "
+                        "(the nearest demonstrations replayed, no model) or a Table 5.4 variant")
     add_run_options(p)
     p.set_defaults(func=_amount_eval)
 

@@ -121,28 +121,31 @@ AMOUNT_MODES = ("open", "closed")
 def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = None,
                           modes: tuple[str, ...] = AMOUNT_MODES, configurations: list[str] | None = None,
                           replan_hz: float = LOOP_REPLAN_HZ, workers: int | None = None,
-                          ray_address: str | None = None, conditioned: bool = False) -> dict:
+                          ray_address: str | None = None, conditioned: bool = False, variant: str | None = None) -> dict:
     """The main job's particle checkpoint asked for amounts (``registry.AMOUNT``: fill x share asked),
     open loop (it pours what its plan pours) and closed loop (it watches the cup fill from the camera
     above it and ends the pour at the amount, policy/amount.py), Franka, into
     ``<runs>/amount_<split>/<mode>/report.json``. ``configurations``: fewer than the splits' own.
     ``conditioned``: the amount job's checkpoint instead (``<runs>/amount_job``, conditioned on the request),
-    into ``<runs>/amount_conditioned_<split>/<mode>``."""
+    into ``<runs>/amount_conditioned_<split>/<mode>``. ``variant`` (``registry.AMOUNT_VARIANTS``: the reference,
+    Table 5.4's variants): that part changed, into ``<runs>/amount_<variant>_<split>/<mode>``."""
     from .registry import AMOUNT_JOB
 
     check_run_options(workers=workers, ray_address=ray_address)
     _check_names(only, AMOUNT, "split")
     _check_loop(modes, AMOUNT_MODES, replan_hz)
+    amount_variant_split(next(iter(AMOUNT.values())), variant)  # an unknown variant fails before anything runs
     runs_dir = Path(runs)
     job = job_folder(runs_dir, AMOUNT_JOB if conditioned else None)
     checkpoint, logs = main_job_checkpoint(job), logs_folder(runs_dir)
-    prefix = "amount_conditioned" if conditioned else "amount"
+    prefix = ("amount_conditioned" if conditioned else "amount") + (f"_{variant}" if variant else "")
     times = {}
     for name, split in AMOUNT.items():
         if only and name not in only:
             continue
         if configurations:
             split = dataclasses.replace(split, configurations=tuple(configurations))
+        split = amount_variant_split(split, variant)
         for mode in modes:
             cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials, output=runs_dir / f"{prefix}_{name}" / mode,
                              workers=workers, ray_address=ray_address, runs_dir=job)
@@ -150,6 +153,17 @@ def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = 
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
             times[f"{name}/{mode}"] = run_logged(cmd, logs / f"{prefix}_{name}_{mode}.log")
     return times
+
+
+def amount_variant_split(split, variant: str | None):
+    """An amount cell's ``split`` with ``registry.AMOUNT_VARIANTS[variant]``'s grid-eval flags (None: the default)."""
+    from .registry import AMOUNT_VARIANTS
+
+    if variant is None:
+        return split
+    if variant not in AMOUNT_VARIANTS:
+        raise EvaluationError(f"variant {variant!r}: expected one of {sorted(AMOUNT_VARIANTS)} (or none: the default)")
+    return dataclasses.replace(split, flags=(*split.flags, *AMOUNT_VARIANTS[variant][1]))
 
 
 def run_baseline_comparison(runs: str, baseline_checkpoint: str, *, seed: int = 0, only: list[str] | None = None,

@@ -228,6 +228,10 @@ AMOUNT_REQUESTS = (0.25, 0.5, 0.75, 1.0)
 AMOUNT = _table(*(Split(f"f{round(100 * f)}_a{round(100 * a)}", f"fill {100 * f:.0f} %, {100 * a:.0f} % asked",
                         configurations=_SUBSET, trials=1, flags=("--fill", str(f), "--pour-amount", str(a)))
                   for f in AMOUNT_FILLS for a in AMOUNT_REQUESTS))
+#: ``amount-eval --variant NAME``: the fill x amount split with one part changed, on the same trial seeds
+#: (reports in ``amount_<name>_<cell>/<mode>``): the non-learned reference and Table 5.4's variants.
+AMOUNT_VARIANTS = {"reference": ("reference: the nearest demonstrations replayed", REFERENCE_FLAGS),
+                   **{name: (label, flags) for name, label, flags in _ABLATIONS}}
 
 #: ``lerobot-particle baseline-eval`` (thesis 5.4-5.5): the visual baseline and the particle policy on
 #: the same splits and seeds (reports in ``visual_<name>/<policy>``). ``thesis``: the thesis' baseline;

@@ -7,8 +7,8 @@ import json
 import statistics
 from pathlib import Path
 
-from .registry import AMOUNT, AMOUNT_FILLS, AMOUNT_REQUESTS
-from .stats import wilson_interval
+from .registry import AMOUNT, AMOUNT_FILLS, AMOUNT_REQUESTS, AMOUNT_VARIANTS
+from .stats import compare_rates, format_rate, wilson_interval
 
 MODES = ("closed", "open")
 #: the cup-content estimator's benchmark in the run folder (``benchmarks/bench_cup_content.py --json``)
@@ -71,6 +71,35 @@ def _grid(reports: dict) -> str:
             + "\n".join(rows) + "\n\n" + "\n".join(totals) + "\n")
 
 
+def _variants(runs_dir: Path, read_report) -> str:
+    """The closed loop with one part changed (``amount-eval --variant``) beside the main checkpoint's default,
+    on the cells and trial seeds both ran; empty without a variant's report."""
+    default = {name: read_report(p) for name in AMOUNT if (p := runs_dir / f"amount_{name}" / "closed" / "report.json").is_file()}
+    rows = []
+    for variant, (label, _) in AMOUNT_VARIANTS.items():
+        reports = {name: read_report(p) for name in AMOUNT
+                   if (p := runs_dir / f"amount_{variant}_{name}" / "closed" / "report.json").is_file()}
+        if not reports:
+            continue
+        seeds = {(name, t["seed"]) for name, r in reports.items() for t in r["trials"]}
+        trials = [t for r in reports.values() for t in r["trials"]]
+        base = [t for name, r in default.items() for t in r["trials"] if (name, t["seed"]) in seeds]
+        met, n, errors = _met(trials)
+        base_met, base_n, _ = _met(base)
+        infeasible = sum(1 for t in trials if t["outcome"] == "infeasible")
+        median = f"{statistics.median(errors):.1f}" if errors else "–"
+        commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
+        rows.append(f"| {label} | {format_rate(met, n)} ({met}/{n}) | {format_rate(base_met, base_n)} ({base_met}/{base_n}) | "
+                    f"{compare_rates(met, n, base_met, base_n)} | {median} | {infeasible} | {commits} |")
+    if not rows:
+        return ""
+    return ("\n**What each part earns: the main job's checkpoint, closed loop, one part changed** (`amount-eval --variant "
+            "NAME`; the default on the same cells and trial seeds beside it; 'higher' or 'lower' only where the 95 % "
+            "Wilson intervals do not overlap).\n\n"
+            "| variant | met | the default, met | vs. the default | median abs. error (grains) | not executed | commit |\n"
+            "| --- | --- | --- | --- | --- | --- | --- |\n" + "\n".join(rows) + "\n")
+
+
 def amount_section(runs_dir: Path, read_report) -> str:
     """Per checkpoint (:data:`CHECKPOINTS`) the fill x request grid: per cell the trials that met the amount,
     closed loop (open loop), and the totals with Wilson intervals; empty without an ``amount_*`` report (read
@@ -100,4 +129,4 @@ def amount_section(runs_dir: Path, read_report) -> str:
             "the content, under 10 % spilled (gym_pour's `info[\"amount\"]`). The closed loop watches the cup fill "
             "through the depth frames of the camera above it and ends the pour at the amount (docs/policy.md, \"The "
             "amount asked\"); the open loop pours what its plan pours. Cells: closed loop met (open loop met).\n\n"
-            + "\n".join(tables) + estimator)
+            + "\n".join(tables) + _variants(runs_dir, read_report) + estimator)

@@ -71,3 +71,46 @@ def test_amount_eval_of_the_conditioned_checkpoint_names_the_job_that_makes_it(t
 
     with pytest.raises(EvaluationError, match="--fills 0.25 0.5 0.75 1 --pour-amounts 0.25 0.5 0.75 1"):
         run_amount_comparison(str(tmp_path), conditioned=True)
+
+
+def test_amount_eval_variants_add_their_flags_to_every_cell(tmp_path):
+    """--variant: the reference reads the main job's prepared dataset, a Table 5.4 variant its switch;
+    the cell's fill and request stay; an unknown name fails before anything runs."""
+    from lerobot_particle.cli.experiments import AMOUNT_VARIANT_NAMES
+    from lerobot_particle.evaluation.experiments import _grid_eval, amount_variant_split, run_amount_comparison
+    from lerobot_particle.evaluation.registry import AMOUNT_VARIANTS
+
+    assert AMOUNT_VARIANT_NAMES == tuple(sorted(AMOUNT_VARIANTS))
+    cell = AMOUNT["f25_a50"]
+    assert amount_variant_split(cell, None) is cell
+    reference = _grid_eval("ckpt", amount_variant_split(cell, "reference"), seed=0, trials=1, output=tmp_path / "r",
+                           workers=None, ray_address=None, runs_dir=tmp_path)
+    assert reference[reference.index("--nearest-demonstration") + 1] == str(tmp_path / "prepared")
+    assert reference[reference.index("--fill") + 1] == "0.25" and reference[reference.index("--pour-amount") + 1] == "0.5"
+    no_pour_point = _grid_eval("ckpt", amount_variant_split(cell, "no_pour_point"), seed=0, trials=1, output=tmp_path / "p",
+                               workers=None, ray_address=None, runs_dir=tmp_path)
+    assert no_pour_point[no_pour_point.index("--policy-override") + 1] == "pour_point_correction=[]"
+    with pytest.raises(EvaluationError, match="variant 'no_model'"):
+        run_amount_comparison(str(tmp_path), variant="no_model")
+
+
+def test_the_results_page_sets_each_variant_beside_the_default_on_the_same_seeds(tmp_path):
+    from lerobot_particle.evaluation.results_page import build_results_page
+
+    runs, meta = tmp_path / "runs", {"seed": 0, "commit": "abc123", "machine": "x", "utc": "now"}
+    write_report([{"configuration": "A1->C1", "seed": 0, "outcome": "perfect"}], runs / "franka_grid", meta)
+    default = [_trial(c, "perfect", "met", 1.0) for c in ("A1->C1", "B1->A2", "A2->B1", "C2->B1")]
+    write_report(default, runs / "amount_f50_a50" / "closed", meta)
+    write_report([_trial(c, "perfect", "met", 0.0) for c in ("A1->C1", "B1->A2")], runs / "amount_f50_a75" / "closed", meta)
+    reference = [_trial("A1->C1", "fail", "over", 30.0), _trial("B1->A2", "infeasible", "under", -47.0),
+                 _trial("A2->B1", "fail", "under", -20.0), _trial("C2->B1", "perfect", "met", 2.0)]
+    for i, t in enumerate(reference):
+        t["seed"] = default[i]["seed"] = i
+    write_report(default, runs / "amount_f50_a50" / "closed", meta)
+    write_report(reference, runs / "amount_reference_f50_a50" / "closed", {**meta, "commit": "def456"})
+    page = build_results_page(runs)
+    section = page[page.index("## The amount asked"):]
+    row = next(line for line in section.splitlines() if line.startswith("| reference: the nearest demonstrations replayed"))
+    # the default on the variant's cell and seeds only (not f50_a75): 4/4 against 1/4
+    assert "| 25.0 % [4.6–69.9] (1/4) | 100.0 % [51.0–100.0] (4/4) | no clear difference | 25.0 | 1 | `def456` |" in row
+    assert "amount_reference" not in section.split("What each part earns")[0]  # the variant is no grid of its own
