@@ -80,7 +80,7 @@ def test_amount_eval_variants_add_their_flags_to_every_cell(tmp_path):
     from lerobot_particle.evaluation.experiments import _grid_eval, amount_variant_split, run_amount_comparison
     from lerobot_particle.evaluation.registry import AMOUNT_VARIANTS
 
-    assert AMOUNT_VARIANT_NAMES == tuple(sorted(AMOUNT_VARIANTS))
+    assert tuple(sorted(AMOUNT_VARIANTS)) == AMOUNT_VARIANT_NAMES
     cell = AMOUNT["f25_a50"]
     assert amount_variant_split(cell, None) is cell
     reference = _grid_eval("ckpt", amount_variant_split(cell, "reference"), seed=0, trials=1, output=tmp_path / "r",
