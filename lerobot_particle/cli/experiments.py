@@ -50,7 +50,7 @@ def _amount_eval(args) -> int:
 
     times = run_amount_comparison(args.runs, seed=args.seed, only=args.only, modes=tuple(args.modes),
                                   configurations=args.configurations, replan_hz=args.replan_hz, conditioned=args.conditioned,
-                                  **run_options(args))
+                                  variant=args.variant, **run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 

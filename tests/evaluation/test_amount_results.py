@@ -114,3 +114,14 @@ def test_the_results_page_sets_each_variant_beside_the_default_on_the_same_seeds
     # the default on the variant's cell and seeds only (not f50_a75): 4/4 against 1/4
     assert "| 25.0 % [4.6–69.9] (1/4) | 100.0 % [51.0–100.0] (4/4) | no clear difference | 25.0 | 1 | `def456` |" in row
     assert "amount_reference" not in section.split("What each part earns")[0]  # the variant is no grid of its own
+
+
+def test_the_cli_hands_the_variant_to_amount_eval(monkeypatch, tmp_path):
+    from lerobot_particle.cli import main
+    from lerobot_particle.evaluation import experiments
+
+    seen = {}
+    monkeypatch.setattr(experiments, "run_amount_comparison", lambda runs, **kw: seen.update(kw) or {})
+    assert main(["amount-eval", "--runs", str(tmp_path), "--modes", "closed", "--variant", "reference"]) == 0
+    assert seen["variant"] == "reference" and seen["modes"] == ("closed",)
+    assert main(["amount-eval", "--runs", str(tmp_path)]) == 0 and seen["variant"] is None
