@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 from ..evaluation.protocol import LOOP_REPLAN_HZ
-from .evaluation import add_run_options, run_options
+from .evaluation import add_run_options, parse_policy_overrides, run_options
 
 
 def _main_job(args) -> int:
@@ -48,9 +48,10 @@ def _closed_loop_eval(args) -> int:
 def _amount_eval(args) -> int:
     from ..evaluation.experiments import run_amount_comparison
 
+    parse_policy_overrides(args.policy_override)  # a malformed KEY=VALUE fails before anything runs
     times = run_amount_comparison(args.runs, seed=args.seed, only=args.only, modes=tuple(args.modes),
                                   configurations=args.configurations, replan_hz=args.replan_hz, conditioned=args.conditioned,
-                                  variant=args.variant, **run_options(args))
+                                  variant=args.variant, policy_overrides=args.policy_override, **run_options(args))
     print("wall times: " + ", ".join(f"{k} {v / 60:.1f} min" for k, v in times.items()))
     return 0
 
@@ -118,6 +119,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", default=None, choices=AMOUNT_VARIANT_NAMES,
                    help="one part changed, on the same seeds, into <runs>/amount_<variant>_<cell>/<mode>: the reference "
                         "(the nearest demonstrations replayed, no model) or a Table 5.4 variant")
+    p.add_argument("--policy-override", action="append", metavar="KEY=VALUE",
+                   help="a policy config setting for every trial (VALUE in JSON or a bare string), passed to grid-eval, e.g. "
+                        "amount_anticipation_s=0 for a checkpoint saved with an older closed loop's settings")
     add_run_options(p)
     p.set_defaults(func=_amount_eval)
 

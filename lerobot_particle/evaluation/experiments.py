@@ -121,14 +121,16 @@ AMOUNT_MODES = ("open", "closed")
 def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = None,
                           modes: tuple[str, ...] = AMOUNT_MODES, configurations: list[str] | None = None,
                           replan_hz: float = LOOP_REPLAN_HZ, workers: int | None = None,
-                          ray_address: str | None = None, conditioned: bool = False, variant: str | None = None) -> dict:
+                          ray_address: str | None = None, conditioned: bool = False, variant: str | None = None,
+                          policy_overrides: list[str] | None = None) -> dict:
     """The main job's particle checkpoint asked for amounts (``registry.AMOUNT``: fill x share asked),
     open loop (it pours what its plan pours) and closed loop (it watches the cup fill from the camera
     above it and ends the pour at the amount, policy/amount.py), Franka, into
     ``<runs>/amount_<split>/<mode>/report.json``. ``configurations``: fewer than the splits' own.
     ``conditioned``: the amount job's checkpoint instead (``<runs>/amount_job``, conditioned on the request),
     into ``<runs>/amount_conditioned_<split>/<mode>``. ``variant`` (``registry.AMOUNT_VARIANTS``: the reference,
-    Table 5.4's variants): that part changed, into ``<runs>/amount_<variant>_<split>/<mode>``."""
+    Table 5.4's variants): that part changed, into ``<runs>/amount_<variant>_<split>/<mode>``.
+    ``policy_overrides``: ``KEY=VALUE`` items for grid-eval's ``--policy-override``, every trial."""
     from .registry import AMOUNT_JOB
 
     check_run_options(workers=workers, ray_address=ray_address)
@@ -149,6 +151,8 @@ def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = 
         for mode in modes:
             cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials, output=runs_dir / f"{prefix}_{name}" / mode,
                              workers=workers, ray_address=ray_address, runs_dir=job)
+            for item in policy_overrides or ():
+                cmd += ["--policy-override", item]
             if mode == "closed":
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
             times[f"{name}/{mode}"] = run_logged(cmd, logs / f"{prefix}_{name}_{mode}.log")

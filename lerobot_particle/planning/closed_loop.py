@@ -197,14 +197,18 @@ class PlanServo:
         return self._D[self.step]
 
     def end_pour(self, opening0, axis0, base0, cut_rad: float, cut_steps: int, back_to_rad: float, back_steps: int,
-                 pivot_m: float = 0.0) -> None:
+                 pivot_m: float = 0.0, keep_height: bool = False) -> None:
         """End the pour now: the rest of the plan becomes a turn back, first about a point on the bottle's
         axis ``pivot_m`` (m) from its opening toward its base by ``cut_rad`` within ``cut_steps`` control
         steps (fastest at the start: it cuts the stream while the opening stays over the cup; about the
         opening itself, 0, the shoulder of a bottle tilted far past horizontal swings down onto the cup's
         rim, about a point behind it the opening rises out of the stream), then about its base, slowly, to
         ``back_to_rad`` from upright within ``back_steps`` (the opening rises: turned about the
-        opening, the base would go down into the table); the plan then holds there. ``opening0``,
+        opening, the base would go down into the table); the plan then holds there. ``keep_height``:
+        each frame of the quick cut is also lifted by as much as the lower of the opening and the base
+        would drop below its height at the stop, so no point of the bottle's axis goes down (turned
+        about the opening near or past horizontal, the body swings down onto the cup's rim; lifted, the
+        opening rises out of the stream instead). ``opening0``,
         ``axis0`` (up the bottle) and ``base0`` (3,) are the bottle's in the plan's first frame, world frame."""
         D = self._D[self.step]
         axis = D[:3, :3] @ np.asarray(axis0, dtype=np.float64)
@@ -230,6 +234,11 @@ class PlanServo:
             T[:3, 3] = point - T[:3, :3] @ point
             return T
         cut_frames = [about(opening, a) @ D for a in cut * (1.0 - (1.0 - s1) ** 2)]
+        if keep_height:
+            ends = [np.asarray(opening0, dtype=np.float64), np.asarray(base0, dtype=np.float64)]
+            heights = [float((D[:3, :3] @ p + D[:3, 3])[2]) for p in ends]
+            for F in cut_frames:
+                F[2, 3] += max(0.0, *(h - float((F[:3, :3] @ p + F[:3, 3])[2]) for p, h in zip(ends, heights)))
         C = cut_frames[-1]
         base_cut = C[:3, :3] @ np.asarray(base0, dtype=np.float64) + C[:3, 3]
         back_frames = [about(base_cut, a) @ C for a in (tilt - back_to_rad - cut) * min_jerk(s2)]

@@ -12,7 +12,8 @@ same, per scene (:class:`CupWatch`):
 3. While the stream is steady (at least ``amount_steady_flow_share`` of the content per second),
    the plan holds its tilt; once the grains seen, plus what the stream brings within
    ``amount_anticipation_s``, plus what still comes once a stream has flowed and the bottle turns
-   back (``amount_after_stop_share`` of the content: the grains in the neck and sliding), reach the
+   back (``amount_after_stop_remaining_share`` of what is still in the bottle, plus
+   ``amount_after_stop_share`` of the content: the grains in the neck and sliding), reach the
    request, the pour ends: the servo turns the bottle back about its opening
    (:meth:`~lerobot_particle.planning.closed_loop.PlanServo.end_pour`).
 
@@ -54,10 +55,12 @@ class AmountLoopConfig:
     amount_grain_radius_m: the grains' radius (m); gym_pour's chickpeas: 5 mm.
     amount_anticipation_s: the pour ends when the grains seen plus the stream times this reach
         the request (the grains in flight and in the neck still come while the bottle turns back).
-    amount_after_stop_share: and, once a steady stream has been seen, plus this share of the content:
-        the grains that leave the bottle after the turn back is commanded, which grow with the
-        content, not with the stream seen (measured on four configurations outside the benchmark:
-        docs/policy.md, "The amount asked").
+    amount_after_stop_remaining_share / amount_after_stop_share: and, once a steady stream has been
+        seen, plus the first share of what is still in the bottle (the content less the grains seen)
+        and the second of the content: the grains that reach the cup after the watch decides (those
+        landed and not yet seen, in flight, and leaving the bottle while it turns back), which grow
+        with what the bottle still holds, not with the stream seen (measured on four configurations
+        outside the benchmark: docs/policy.md, "The amount asked").
     amount_steady_flow_share: the plan holds its tilt while the stream is at least this share of
         the content per second (and until it thins to a third of that); above
         ``amount_strong_flow_share`` it goes back along the plan (the tilt eases) until it is not.
@@ -76,6 +79,10 @@ class AmountLoopConfig:
         the hand stays, the opening rises out of the stream; the arm need not reach down and out) or
         "hand_past_horizontal" (the hand where the bottle is tilted past horizontal, the opening below:
         turned about the hand at a lower tilt, the opening swings back off the cup).
+    amount_cut_keeps_height: the quick turn back lifts the bottle so that neither its opening nor its
+        base goes below where it was at the stop (:meth:`~lerobot_particle.planning.closed_loop.PlanServo.
+        end_pour`, ``keep_height``): turned about the opening near or past horizontal, the bottle's body
+        swings down onto the cup's rim and the arm, held there, falls behind (gym_pour: ``tracking``).
     amount_back_deg / amount_back_s: then a slow one about the base, to this tilt from upright.
 
     The defaults were chosen on four configurations at fill 0.5 and 1.0 (docs/policy.md, "The
@@ -85,8 +92,9 @@ class AmountLoopConfig:
     amount_packing: float = 0.513
     amount_packing_slope: float = -1.44e-3
     amount_grain_radius_m: float = 0.005
-    amount_anticipation_s: float = 0.25
-    amount_after_stop_share: float = 0.08
+    amount_anticipation_s: float = 0.0
+    amount_after_stop_remaining_share: float = 0.2
+    amount_after_stop_share: float = 0.0
     amount_steady_flow_share: float = 0.3
     amount_strong_flow_share: float = 1.0
     amount_finish_s: float = 1.0
@@ -96,6 +104,7 @@ class AmountLoopConfig:
     amount_cut_deg: float = 40.0
     amount_cut_s: float = 0.4
     amount_cut_about: str = "opening"
+    amount_cut_keeps_height: bool = True
     amount_back_deg: float = 20.0
     amount_back_s: float = 2.0
 
@@ -115,8 +124,14 @@ class AmountLoopConfig:
         if not (isinstance(self.amount_slow_pace, int) and self.amount_slow_pace >= 1):
             raise ParticlePolicyError(f"amount_slow_pace: expected a whole number of control steps >= 1, got "
                                       f"{self.amount_slow_pace!r}")
+        if not isinstance(self.amount_cut_keeps_height, bool):
+            raise ParticlePolicyError(f"amount_cut_keeps_height: expected true or false, got {self.amount_cut_keeps_height!r}")
         if self.amount_cut_about not in CUT_PIVOTS:
             raise ParticlePolicyError(f"amount_cut_about: expected one of {CUT_PIVOTS}, got {self.amount_cut_about!r}")
+        if not (isinstance(self.amount_after_stop_remaining_share, int | float)
+                and 0 <= self.amount_after_stop_remaining_share < 1):
+            raise ParticlePolicyError(f"amount_after_stop_remaining_share: expected a share in [0, 1) of what is still in the "
+                                      f"bottle, got {self.amount_after_stop_remaining_share!r}")
         if not 0 < self.amount_cut_deg <= 180 or not 0 <= self.amount_back_deg < 90:
             raise ParticlePolicyError(f"amount_cut_deg: expected (0, 180], amount_back_deg [0, 90); got "
                                       f"{self.amount_cut_deg!r}, {self.amount_back_deg!r}")
@@ -208,7 +223,8 @@ class CupWatch:
         rate = max(n - n0, 0.0) / (time_s - t0) if time_s > t0 else 0.0  # grains per second
         content = self.request.content_grains
         self.stream_seen = self.stream_seen or rate >= cfg.amount_steady_flow_share * content
-        after_stop = cfg.amount_after_stop_share * content if self.stream_seen else 0.0
+        after_stop = (cfg.amount_after_stop_remaining_share * max(content - n, 0.0) + cfg.amount_after_stop_share * content
+                      if self.stream_seen else 0.0)
         steady, strong = cfg.amount_steady_flow_share * content, cfg.amount_strong_flow_share * content  # grains/s
         if cfg.amount_finish_s > 0:  # near the request, what remains within amount_finish_s at most
             remaining = max(self.request.grains - n - after_stop, 0.0)

@@ -260,7 +260,8 @@ class PlanExecution:
                 cut_steps, back_steps = (max(1, round(s * cfg.control_hz)) for s in (cfg.amount_cut_s, cfg.amount_back_s))
                 about_hand = cfg.amount_cut_about == "hand" or axis[2] < 0.0  # hand_past_horizontal: the opening below
                 servo.end_pour(*self._bottle_frames[b], np.radians(cfg.amount_cut_deg), cut_steps,
-                               np.radians(cfg.amount_back_deg), back_steps, self._cut_pivots[b] if about_hand else 0.0)
+                               np.radians(cfg.amount_back_deg), back_steps, self._cut_pivots[b] if about_hand else 0.0,
+                               keep_height=cfg.amount_cut_keeps_height)
 
     def _start_servos(self, batch) -> list[PlanServo]:
         """One servo per scene for the plan just made from this observation, which starts where

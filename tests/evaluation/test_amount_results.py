@@ -125,3 +125,22 @@ def test_the_cli_hands_the_variant_to_amount_eval(monkeypatch, tmp_path):
     assert main(["amount-eval", "--runs", str(tmp_path), "--modes", "closed", "--variant", "reference"]) == 0
     assert seen["variant"] == "reference" and seen["modes"] == ("closed",)
     assert main(["amount-eval", "--runs", str(tmp_path)]) == 0 and seen["variant"] is None
+
+
+def test_amount_eval_passes_policy_overrides_to_every_cell_and_refuses_a_malformed_one(monkeypatch, tmp_path, capsys):
+    from lerobot_particle.cli import main
+    from lerobot_particle.evaluation import experiments
+
+    cmds = []
+    monkeypatch.setattr(experiments, "main_job_checkpoint", lambda job: "ckpt")
+    monkeypatch.setattr(experiments, "run_logged", lambda cmd, log: cmds.append(cmd) or 1.0)
+    experiments.run_amount_comparison(str(tmp_path), only=["f25_a50"], policy_overrides=["amount_anticipation_s=0"])
+    assert len(cmds) == 2  # open and closed
+    for cmd in cmds:
+        overrides = [cmd[i + 1] for i, arg in enumerate(cmd) if arg == "--policy-override"]
+        assert "amount_anticipation_s=0" in overrides
+    open_loop, closed_loop = ([a for a in cmd if a.startswith("replan_hz=")] for cmd in cmds)
+    assert not open_loop and closed_loop
+    cmds.clear()
+    assert main(["amount-eval", "--runs", str(tmp_path), "--policy-override", "amount_anticipation_s"]) != 0
+    assert "expected KEY=VALUE" in capsys.readouterr().err and not cmds

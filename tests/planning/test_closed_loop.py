@@ -243,3 +243,33 @@ def test_the_cut_about_a_point_behind_the_opening_raises_the_opening_and_keeps_t
         np.testing.assert_allclose(A[:3, :3] @ (opening - 0.05 * np.array([0.0, 0.0, 1.0])) + A[:3, 3], pivot, atol=1e-9)
     rise = (cut[-1][:3, :3] @ opening + cut[-1][:3, 3])[2] - (D[:3, :3] @ opening + D[:3, 3])[2]
     assert rise == pytest.approx(0.05, abs=1e-6)
+
+
+def test_the_cut_that_keeps_its_height_lifts_the_bottle_so_that_nothing_goes_down():
+    """end_pour(keep_height=True): turned about the opening from past horizontal, the base would swing
+    down (onto the cup's rim, in gym_pour); each frame of the quick cut is lifted by that drop, so the
+    opening stays above the cup (only higher) and neither end goes below its height at the stop."""
+    rng = np.random.default_rng(0)
+    opening, base = np.array([0.5, 0.1, 0.15]), np.array([0.5, 0.1, -0.05])
+
+    def cut(keep_height):
+        servo = PlanServo(_tilting_plan(opening=opening), _half_cylinder(rng, base=(0.7, 0.0, 0.0)), _half_cylinder(rng),
+                          np.eye(4))
+        for _ in range(29):
+            servo.next_action()
+        D = _matrix(servo.next_action())  # tilted 120 degrees about the opening
+        servo.end_pour(opening, [0.0, 0.0, 1.0], base, math.radians(60), 3, math.radians(20), 10, keep_height=keep_height)
+        return D, [_matrix(servo.next_action()) for _ in range(3)]
+
+    def at(A, p):
+        return A[:3, :3] @ p + A[:3, 3]
+    D, plain = cut(False)
+    _, lifted = cut(True)
+    assert at(plain[-1], base)[2] < at(D, base)[2] - 0.1  # 20 cm x (cos 60 - cos 120) = 20 cm down
+    for P, L in zip(plain, lifted):
+        np.testing.assert_allclose(L[:3, :3], P[:3, :3], atol=1e-6)  # the same turn (float32 actions)
+        for p in (opening, base):
+            assert at(L, p)[2] >= at(D, p)[2] - 1e-6
+        np.testing.assert_allclose(at(L, opening)[:2], at(D, opening)[:2], atol=1e-6)  # over the same point
+    assert at(lifted[-1], base)[2] == pytest.approx(at(D, base)[2], abs=1e-6)  # the base, the lower end, stays level
+    assert at(lifted[-1], opening)[2] - at(D, opening)[2] == pytest.approx(0.2, abs=1e-6)

@@ -75,7 +75,8 @@ def test_the_watch_anticipates_the_stream():
 def test_the_watch_stops_ahead_by_what_comes_after_the_turn_back_once_a_stream_flowed():
     def watch(share):
         w = CupWatch(PourRequest(0.5, 0.08, 100.0), _cup_cloud(), _frame(),
-                     AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_share=share, amount_finish_s=0.0))
+                     AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_share=share, amount_after_stop_remaining_share=0.0,
+                                      amount_finish_s=0.0))
         w.observe(_frame(), 0.1)
         return w
     config = AmountLoopConfig()
@@ -89,6 +90,23 @@ def test_the_watch_stops_ahead_by_what_comes_after_the_turn_back_once_a_stream_f
     assert stream.observe(_frame(_layer_for(5, config)), 0.2) == "stop" and stream.stream_seen
     # without the share it holds the tilt until the cup holds the request
     assert watch(0.0).observe(_frame(_layer_for(5, config)), 0.2) == "hold"
+
+
+def test_what_comes_after_the_stop_grows_with_what_is_still_in_the_bottle():
+    """amount_after_stop_remaining_share (the default): a share of the content less the grains seen."""
+    def verdict(grains, content=100.0, share=0.5, t=1.1):
+        config = AmountLoopConfig(amount_anticipation_s=0.0, amount_after_stop_remaining_share=0.2, amount_finish_s=0.0)
+        w = CupWatch(PourRequest(0.5, share, content), _cup_cloud(), _frame(), config)
+        w.observe(_frame(), 0.1)
+        return w.observe(_frame(_layer_for(grains, config)), t), w
+    # asked for 50 of 100, a stream of 35-40 a second (steady: above 0.3 x the content, below all of it):
+    # 40 seen + 0.2 x (100 - 40) = 52 >= 50, the pour ends; 35 + 13 = 48, it holds
+    (stop, w), (hold, _) = verdict(40.0), verdict(35.0)
+    assert stop == "stop" and hold == "hold" and w.stream_seen
+    # the same 40 seen of a bottle twice as full (asked for 100 of 200): 40 + 32 < 100, it pours on (holding)
+    assert verdict(40.0, content=200.0, t=0.4)[0] == "hold"
+    # the default: the share of what remains, none of the content
+    assert AmountLoopConfig().amount_after_stop_share == 0.0 and AmountLoopConfig().amount_after_stop_remaining_share > 0
 
 
 def test_the_watch_slows_the_stream_as_the_cup_nears_the_request():
@@ -113,6 +131,8 @@ def test_the_watch_slows_the_stream_as_the_cup_nears_the_request():
 def test_bad_amount_settings_are_refused():
     with pytest.raises(ParticlePolicyError, match="amount_after_stop_share"):
         AmountLoopConfig(amount_after_stop_share=-0.1).check_amount_loop()
+    with pytest.raises(ParticlePolicyError, match="amount_after_stop_remaining_share"):
+        AmountLoopConfig(amount_after_stop_remaining_share=1.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_packing"):
         AmountLoopConfig(amount_packing=0.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_finish_s"):
