@@ -11,6 +11,8 @@ from .registry import AMOUNT, AMOUNT_FILLS, AMOUNT_REQUESTS, AMOUNT_VARIANTS
 from .stats import compare_rates, format_rate, wilson_interval
 
 MODES = ("closed", "open")
+#: the policy overrides amount-eval always passes (the loop, the arm, the protocol); the page names any other
+ROUTINE_OVERRIDES = ("replan_hz", "feasibility_arm", "protocol")
 #: the cup-content estimator's benchmark in the run folder (``benchmarks/bench_cup_content.py --json``)
 AMOUNT_BENCHMARK = "cup_content.json"
 
@@ -65,8 +67,10 @@ def _grid(reports: dict) -> str:
         {t["configuration"] for (_, m), r in reports.items() if m == mode for t in r["trials"]})))
     commits = ", ".join(f"`{c}`" for c in dict.fromkeys(r["meta"].get("commit") for r in reports.values()))
     checkpoints = ", ".join(f"`{c[:8]}`" for c in dict.fromkeys(r["meta"].get("policy_sha256") or "–" for r in reports.values()))
+    settings = ", ".join(dict.fromkeys(f"`{k}={json.dumps(v)}`" for r in reports.values()
+                                       for k, v in (r["meta"].get("policy_overrides") or {}).items() if k not in ROUTINE_OVERRIDES))
     return (f"Configurations: {configurations}. Seed {meta.get('seed')}, machine: {meta.get('machine', '–')}, commit "
-            f"{commits}, checkpoint {checkpoints}.\n\n"
+            f"{commits}, checkpoint {checkpoints}" + (f", its settings overridden: {settings}" if settings else "") + ".\n\n"
             "| fill | 25 % asked | 50 % asked | 75 % asked | 100 % asked |\n| --- | --- | --- | --- | --- |\n"
             + "\n".join(rows) + "\n\n" + "\n".join(totals) + "\n")
 

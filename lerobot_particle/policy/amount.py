@@ -85,8 +85,8 @@ class AmountLoopConfig:
         swings down onto the cup's rim and the arm, held there, falls behind (gym_pour: ``tracking``).
     amount_back_deg / amount_back_s: then a slow one about the base, to this tilt from upright.
 
-    The defaults were chosen on four configurations at fill 0.5 and 1.0 (docs/policy.md, "The
-    amount asked"), not on the benchmark's twelve.
+    The defaults were chosen on four configurations outside the benchmark's closed loop, every fill
+    (docs/policy.md, "The amount asked"), not on the benchmark.
     """
 
     amount_packing: float = 0.513

@@ -55,6 +55,13 @@ def test_the_results_page_sets_the_closed_loop_beside_the_open_loop_per_cell(tmp
     assert "**The amount job's checkpoint" in tables and "checkpoint `f00dcafe`" in tables
     rows = [line for line in tables.splitlines() if line.startswith("| 50 % |")]
     assert rows == ["| 50 % | – (–) | 1/2 (0/2) | – (–) | – (–) |", "| 50 % | – (–) | – (2/2) | – (–) | – (–) |"]
+    assert "overridden" not in tables
+    # a setting handed to every trial (amount-eval --policy-override) is named beside the checkpoint;
+    # the ones amount-eval always passes are not
+    write_report([_trial("A1->C1", "fail", "met", 2.0)], runs / "amount_f50_a50" / "closed",
+                 {**meta, "policy_overrides": {"replan_hz": 10.0, "protocol": "lifted", "amount_anticipation_s": 0}})
+    tables = build_results_page(runs)
+    assert "its settings overridden: `amount_anticipation_s=0`." in tables and "`replan_hz" not in tables
 
 
 def test_amount_eval_refuses_unknown_cells_and_modes(tmp_path):
