@@ -205,8 +205,8 @@ class PlanServo:
         rim, about a point behind it the opening rises out of the stream), then about its base, slowly, to
         ``back_to_rad`` from upright within ``back_steps`` (the opening rises: turned about the
         opening, the base would go down into the table); the plan then holds there. ``keep_height``:
-        each frame of the quick cut is also lifted by as much as the lower of the opening and the base
-        would drop below its height at the stop, so no point of the bottle's axis goes down (turned
+        each frame of the quick cut is also lifted by the larger of the drops of the opening and the
+        base below their heights at the stop, so no point of the bottle's axis goes down (turned
         about the opening near or past horizontal, the body swings down onto the cup's rim; lifted, the
         opening rises out of the stream instead). ``opening0``,
         ``axis0`` (up the bottle) and ``base0`` (3,) are the bottle's in the plan's first frame, world frame."""
