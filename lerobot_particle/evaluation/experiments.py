@@ -151,8 +151,7 @@ def run_amount_comparison(runs: str, *, seed: int = 0, only: list[str] | None = 
         for mode in modes:
             cmd = _grid_eval(checkpoint, split, seed=seed, trials=split.trials, output=runs_dir / f"{prefix}_{name}" / mode,
                              workers=workers, ray_address=ray_address, runs_dir=job)
-            for item in policy_overrides or ():
-                cmd += ["--policy-override", item]
+            cmd += [arg for item in policy_overrides or [] for arg in ("--policy-override", item)]
             if mode == "closed":
                 cmd += ["--policy-override", f"replan_hz={float(replan_hz)}"]
             times[f"{name}/{mode}"] = run_logged(cmd, logs / f"{prefix}_{name}_{mode}.log")
