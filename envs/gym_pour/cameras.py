@@ -76,7 +76,7 @@ EXTRA_CAMERAS: dict[str, Camera] = {
 #: the cup from straight above while it pours)
 CUP_DEPTH_CAMERA = "above"
 CUP_CAMERA_HEIGHT_M = 0.9
-CUP_CAMERA_BACK_M = 0.3
+CUP_CAMERA_BACK_M = 0.15
 
 
 def above_cup(camera: Camera, cup_xy_m, bottle_xy_m) -> Camera:

@@ -15,13 +15,14 @@ Pipeline order (thesis sections):
   :func:`apply_poses`;
 - 5.1 validation: :func:`trajectory_metrics` (Table 5.1 rows);
 - beyond the thesis (its 6.2), the amount poured: :func:`cup_floor`, :func:`fill_volume`,
-  :func:`grains_from_volume` (the grains a camera sees in the cup).
+  :func:`grains_from_calibration` (the grains a camera sees in the cup, fitted by
+  :func:`fit_grains_calibration`; :func:`grains_from_volume`, the older packing form).
 
 Every function raises :class:`GeometryError` on bad input.
 """
 
 from .augmentation import apply_similarity, augment_observation, augment_trajectory, similarity_about
-from .cup_content import CupFloor, cup_floor, fill_volume, grains_from_volume
+from .cup_content import CupFloor, cup_floor, fill_volume, fit_grains_calibration, grains_from_calibration, grains_from_volume
 from .errors import GeometryError
 from .features import (
     FEATURE_NAMES,
@@ -126,6 +127,8 @@ __all__ = [
     "fill_rigid_gaps",
     "fill_volume",
     "fit_feature_stats",
+    "fit_grains_calibration",
+    "grains_from_calibration",
     "grains_from_volume",
     "grid_order",
     "hausdorff_distance",

@@ -123,6 +123,48 @@ def grains_from_volume(volume_m3: float, grain_radius_m: float, packing: float, 
     return x * (packing - packing_slope * x)
 
 
+def grains_from_calibration(volume_m3: float, grain_radius_m: float, grain_volumes, grains) -> float:
+    """Grains under a seen surface enclosing ``volume_m3``, read off a measured calibration: the line
+    through (0, 0) and the knots (``grain_volumes`` x = V / v_grain, strictly increasing, ``grains``
+    n, non-decreasing), straight on past the last knot along its last piece. The share of the grains
+    the surface stands for changes as the pile grows (the first grains gather along the wall the
+    camera cannot see past the rim, a deeper pile shows them): measured, not modelled
+    (``benchmarks/bench_cup_content.py``)."""
+    if not (math.isfinite(grain_radius_m) and grain_radius_m > 0):
+        raise GeometryError(f"grain_radius_m: expected a positive radius in metres, got {grain_radius_m!r}")
+    xs = np.concatenate([[0.0], np.asarray(grain_volumes, dtype=np.float64).reshape(-1)])
+    ns = np.concatenate([[0.0], np.asarray(grains, dtype=np.float64).reshape(-1)])
+    if len(xs) != len(ns) or len(xs) < 2 or not (np.isfinite(xs).all() and np.isfinite(ns).all()):
+        raise GeometryError(f"calibration: expected as many finite grain counts as grain volumes (at least one knot), got "
+                            f"{len(xs) - 1} grain volumes and {len(ns) - 1} grain counts")
+    if (np.diff(xs) <= 0).any() or (np.diff(ns) < 0).any():
+        raise GeometryError(f"calibration: expected grain volumes rising from above 0 and grain counts that never fall, got "
+                            f"{xs[1:].tolist()} and {ns[1:].tolist()}")
+    x = volume_m3 / (4.0 / 3.0 * math.pi * grain_radius_m ** 3)
+    j = int(np.clip(np.searchsorted(xs, x, side="right") - 1, 0, len(xs) - 2))
+    return float(ns[j] + (x - xs[j]) * (ns[j + 1] - ns[j]) / (xs[j + 1] - xs[j]))
+
+
+def fit_grains_calibration(grain_volumes, grains, knots) -> list[float]:
+    """The grains at ``knots`` (grain volumes, rising) of the calibration (:func:`grains_from_calibration`)
+    that fits the grain counts ``grains`` (N,) seen over ``grain_volumes`` (N,) (x = V / v_grain), least
+    squares on the error relative to each count (at least 5 grains); made never to fall."""
+    x, n = np.asarray(grain_volumes, dtype=np.float64).reshape(-1), np.asarray(grains, dtype=np.float64).reshape(-1)
+    edges = np.concatenate([[0.0], np.asarray(knots, dtype=np.float64).reshape(-1)])
+    if len(x) != len(n) or len(x) < len(edges) - 1 or (np.diff(edges) <= 0).any():
+        raise GeometryError(f"fit_grains_calibration: expected as many counts as volumes, at least one per knot, and knots "
+                            f"rising from above 0; got {len(x)} volumes, {len(n)} counts, knots {edges[1:].tolist()}")
+    j = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+    t = (x - edges[j]) / (edges[j + 1] - edges[j])
+    basis = np.zeros((len(x), len(edges) - 1))  # n(x) = basis @ grains at the knots: the two knots about each x
+    basis[np.arange(len(x)), j] += t
+    inner = j > 0
+    basis[np.arange(len(x))[inner], j[inner] - 1] += 1.0 - t[inner]
+    weight = 1.0 / np.maximum(n, 5.0)
+    fitted, *_ = np.linalg.lstsq(basis * weight[:, None], n * weight, rcond=None)
+    return np.maximum.accumulate(np.maximum(fitted, 0.0)).tolist()
+
+
 def _pixel_points(points, name: str) -> np.ndarray:
     p = np.asarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3:

@@ -7,8 +7,9 @@ calibration ``observation.cup_depth_camera``; gym_pour's ``cup_depth=True``), th
 same, per scene (:class:`CupWatch`):
 
 1. From the first frame: the cup's floor (:func:`~lerobot_particle.geometry.cup_floor`).
-2. Every observation tick: the grains in the cup (:func:`~lerobot_particle.geometry.fill_volume`
-   times the measured packing, :data:`AmountLoopConfig.amount_packing`) and how fast they come.
+2. Every observation tick: the grains in the cup (:func:`~lerobot_particle.geometry.fill_volume`,
+   read off the measured calibration, :data:`AmountLoopConfig.amount_calibration_grains`) and how
+   fast they come.
 3. While the stream is steady (at least ``amount_steady_flow_share`` of the content per second),
    the plan holds its tilt; once the grains seen, plus what the stream brings within
    ``amount_anticipation_s``, plus what still comes once a stream has flowed and the bottle turns
@@ -49,9 +50,13 @@ CUT_PIVOTS = ("opening", "hand", "hand_past_horizontal")
 class AmountLoopConfig:
     """The closed loop on the amount (module docstring); the policy config inherits these fields.
 
-    amount_packing / amount_packing_slope: grains per grain volume under the surface the camera
-        sees, and minus its change per grain volume as the pile grows (:func:`~lerobot_particle.geometry.
-        grains_from_volume`; measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``).
+    amount_calibration_grain_volumes / amount_calibration_grains: the grains under the surface the
+        camera sees, read off a measured line through (0, 0) and these knots (x = volume / one grain's
+        volume, and the grains n there: :func:`~lerobot_particle.geometry.grains_from_calibration`;
+        measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``).
+    amount_packing / amount_packing_slope: the older form, used where the calibration is empty (a
+        checkpoint saved with it keeps it only if it also says ``amount_calibration_grain_volumes=[]``):
+        n = x (φ − k x) (:func:`~lerobot_particle.geometry.grains_from_volume`).
     amount_grain_radius_m: the grains' radius (m); gym_pour's chickpeas: 5 mm.
     amount_anticipation_s: the pour ends when the grains seen plus the stream times this reach
         the request (the grains in flight and in the neck still come while the bottle turns back).
@@ -89,6 +94,8 @@ class AmountLoopConfig:
     (docs/policy.md, "The amount asked"), not on the benchmark.
     """
 
+    amount_calibration_grain_volumes: tuple[float, ...] = (40.0, 80.0, 120.0, 160.0, 200.0, 280.0)
+    amount_calibration_grains: tuple[float, ...] = (27.6, 54.2, 90.9, 117.2, 143.3, 187.7)
     amount_packing: float = 0.513
     amount_packing_slope: float = -1.44e-3
     amount_grain_radius_m: float = 0.005
@@ -124,6 +131,11 @@ class AmountLoopConfig:
         if not (isinstance(self.amount_slow_pace, int) and self.amount_slow_pace >= 1):
             raise ParticlePolicyError(f"amount_slow_pace: expected a whole number of control steps >= 1, got "
                                       f"{self.amount_slow_pace!r}")
+        if self.amount_calibration_grain_volumes or self.amount_calibration_grains:
+            try:
+                g.grains_from_calibration(0.0, 0.005, self.amount_calibration_grain_volumes, self.amount_calibration_grains)
+            except (g.GeometryError, TypeError, ValueError) as e:
+                raise ParticlePolicyError(f"amount_calibration_grain_volumes / amount_calibration_grains: {e}") from e
         if not isinstance(self.amount_cut_keeps_height, bool):
             raise ParticlePolicyError(f"amount_cut_keeps_height: expected true or false, got {self.amount_cut_keeps_height!r}")
         if self.amount_cut_about not in CUT_PIVOTS:
@@ -175,6 +187,15 @@ def pour_requests(batch, batch_size: int) -> list[PourRequest] | None:
     return out
 
 
+def grains_under(volume_m3: float, config: AmountLoopConfig) -> float:
+    """The grains under a seen surface that encloses ``volume_m3`` (m³): the config's calibration, or
+    its packing form where the calibration is empty."""
+    if config.amount_calibration_grain_volumes:
+        return g.grains_from_calibration(volume_m3, config.amount_grain_radius_m, config.amount_calibration_grain_volumes,
+                                         config.amount_calibration_grains)
+    return g.grains_from_volume(volume_m3, config.amount_grain_radius_m, config.amount_packing, config.amount_packing_slope)
+
+
 def depth_points(depth_m: np.ndarray, camera: np.ndarray) -> np.ndarray:
     """World points (H*W, 3), metres, one per pixel (NaN where the depth is 0: no reading) of a
     depth frame (H, W) and its camera ((25,): K row-major, then T_world_cam)."""
@@ -216,7 +237,7 @@ class CupWatch:
         volume, _ = g.fill_volume(depth_points, self.floor)
         if not math.isfinite(volume):  # the cup is hidden: keep the last verdict
             return self.verdict
-        n = g.grains_from_volume(volume, cfg.amount_grain_radius_m, cfg.amount_packing, cfg.amount_packing_slope)
+        n = grains_under(volume, cfg)
         self.history.append((float(time_s), n))
         before = [(t, x) for t, x in self.history if t <= time_s - cfg.amount_flow_window_s + 1e-9]
         t0, n0 = before[-1] if before else self.history[0]  # the stream over the last window (or since the first look)

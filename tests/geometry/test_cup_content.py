@@ -6,7 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from lerobot_particle.geometry import GeometryError, cup_floor, fill_volume, grains_from_volume
+from lerobot_particle.geometry import (
+    GeometryError,
+    cup_floor,
+    fill_volume,
+    fit_grains_calibration,
+    grains_from_calibration,
+    grains_from_volume,
+)
 
 FLOOR_Z, RIM_Z, R_IN, R_OUT = 0.006, 0.09, 0.05, 0.056
 
@@ -69,6 +76,30 @@ def test_the_bottle_above_the_rim_does_not_count_and_a_hidden_cup_is_nan():
     assert math.isnan(volume) and n == 0
 
 
+def test_the_calibration_is_read_along_its_pieces_and_straight_on_past_its_last_knot():
+    v = 4 / 3 * math.pi * 0.005 ** 3  # one grain's volume (m³)
+    knots, grains = (40.0, 80.0, 120.0), (20.0, 50.0, 100.0)
+    assert grains_from_calibration(0.0, 0.005, knots, grains) == pytest.approx(0.0, abs=1e-12)
+    assert grains_from_calibration(20 * v, 0.005, knots, grains) == pytest.approx(10.0)  # the first piece, from (0, 0)
+    assert grains_from_calibration(60 * v, 0.005, knots, grains) == pytest.approx(35.0)
+    assert grains_from_calibration(80 * v, 0.005, knots, grains) == pytest.approx(50.0)
+    assert grains_from_calibration(160 * v, 0.005, knots, grains) == pytest.approx(150.0)  # on along the last piece
+    assert grains_from_calibration(-4 * v, 0.005, knots, grains) == pytest.approx(-2.0)  # depth noise below the floor
+    # one knot on the packing line: the calibration reads as the packing form with no slope
+    assert grains_from_calibration(33 * v, 0.005, (100.0,), (60.0,)) == pytest.approx(grains_from_volume(33 * v, 0.005, 0.6))
+
+
+def test_the_calibration_fitted_to_counts_on_a_known_line_finds_that_line_and_never_falls():
+    knots = (40.0, 80.0, 120.0)
+    x = np.linspace(5.0, 150.0, 40)
+    truth = [grains_from_calibration(v * 4 / 3 * math.pi * 0.005 ** 3, 0.005, knots, (20.0, 60.0, 90.0)) for v in x]
+    np.testing.assert_allclose(fit_grains_calibration(x, truth, knots), [20.0, 60.0, 90.0], atol=1e-6)
+    noisy = np.array(truth) + np.random.default_rng(0).normal(0.0, 0.5, len(x))
+    assert np.diff(fit_grains_calibration(x, noisy, (40.0, 41.0, 120.0))).min() >= 0.0
+    with pytest.raises(GeometryError, match="knots rising"):
+        fit_grains_calibration(x, truth, (40.0, 30.0))
+
+
 def test_bad_input_is_a_typed_error():
     floor = cup_floor(_cup_cloud(), _frame())
     with pytest.raises(GeometryError, match="same camera"):
@@ -83,3 +114,9 @@ def test_bad_input_is_a_typed_error():
         grains_from_volume(1e-5, 0.005, 0.6, float("nan"))
     with pytest.raises(GeometryError, match="grain_radius_m"):
         grains_from_volume(1e-5, -1.0, 0.6)
+    with pytest.raises(GeometryError, match="as many finite grain counts"):
+        grains_from_calibration(1e-5, 0.005, (40.0, 80.0), (20.0,))
+    with pytest.raises(GeometryError, match="never fall"):
+        grains_from_calibration(1e-5, 0.005, (40.0, 30.0), (20.0, 30.0))
+    with pytest.raises(GeometryError, match="never fall"):
+        grains_from_calibration(1e-5, 0.005, (40.0, 80.0), (20.0, 10.0))

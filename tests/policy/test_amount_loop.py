@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_particle.policy.amount import REQUEST_KEY, AmountLoopConfig, CupWatch, PourRequest, pour_requests
+from lerobot_particle.policy.amount import REQUEST_KEY, AmountLoopConfig, CupWatch, PourRequest, grains_under, pour_requests
 from lerobot_particle.policy.errors import ParticlePolicyError
 
 FLOOR_Z, RIM_Z, R_IN, R_OUT = 0.006, 0.09, 0.05, 0.056
@@ -29,9 +29,11 @@ def _frame(layer_m=0.0, side=0.12, step=0.002):
 def _layer_for(grains, config):
     """The layer height (m) whose volume the watch reads as ``grains``."""
     area = math.pi * (R_IN - 0.001) ** 2  # about the floor the watch finds
-    phi, k = config.amount_packing, config.amount_packing_slope  # n = x (phi - k x), x grain volumes
-    x = grains / phi if k == 0 else (phi - math.sqrt(phi * phi - 4 * k * grains)) / (2 * k)
-    return x * (4 / 3 * math.pi * config.amount_grain_radius_m ** 3) / area
+    lo, hi = 0.0, 1e-3  # m³: the volume the watch reads as ``grains`` (its map rises), by bisection
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if grains_under(mid, config) < grains else (lo, mid)
+    return lo / area
 
 
 def test_requests_are_read_and_checked():
@@ -128,6 +130,16 @@ def test_the_watch_slows_the_stream_as_the_cup_nears_the_request():
     assert verdict(1.0, 1.0, grains=47.0) == "pour" and FINISH_MIN_FLOW_SHARE * 100.0 > 2.0 / 1.0
 
 
+def test_the_watch_reads_the_calibration_and_the_packing_form_where_it_is_empty():
+    v = 4 / 3 * math.pi * 0.005 ** 3
+    calibrated = AmountLoopConfig(amount_calibration_grain_volumes=(50.0, 100.0), amount_calibration_grains=(25.0, 75.0))
+    assert grains_under(75 * v, calibrated) == pytest.approx(50.0)
+    packed = AmountLoopConfig(amount_calibration_grain_volumes=(), amount_calibration_grains=(), amount_packing=0.5,
+                              amount_packing_slope=0.0)
+    packed.check_amount_loop()
+    assert grains_under(75 * v, packed) == pytest.approx(37.5)
+
+
 def test_bad_amount_settings_are_refused():
     with pytest.raises(ParticlePolicyError, match="amount_after_stop_share"):
         AmountLoopConfig(amount_after_stop_share=-0.1).check_amount_loop()
@@ -135,6 +147,8 @@ def test_bad_amount_settings_are_refused():
         AmountLoopConfig(amount_after_stop_remaining_share=1.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_packing"):
         AmountLoopConfig(amount_packing=0.0).check_amount_loop()
+    with pytest.raises(ParticlePolicyError, match="amount_calibration_grain_volumes / amount_calibration_grains: .*as many"):
+        AmountLoopConfig(amount_calibration_grains=(1.0,)).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_finish_s"):
         AmountLoopConfig(amount_finish_s=-1.0).check_amount_loop()
     with pytest.raises(ParticlePolicyError, match="amount_cut_deg"):
