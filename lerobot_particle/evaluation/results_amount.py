@@ -119,9 +119,15 @@ def amount_section(runs_dir: Path, read_report) -> str:
     estimator = ""
     if (p := runs_dir / AMOUNT_BENCHMARK).is_file():
         e = json.loads(p.read_text())
+        if e.get("calibration_grains"):
+            fitted = ("the calibration " + ", ".join(f"{x:g} → {n:.1f}" for x, n in zip(e["calibration_grain_volumes"],
+                                                                                   e["calibration_grains"]))
+                      + " (grain volumes under the surface seen → grains)")
+        else:
+            fitted = f"φ = {e['packing']:.3f}, k = {e['packing_slope']:.2e}"
         estimator = (f"\nThe cup-content estimator against the simulator's count, on {e['test_episodes']} human pours "
-                     f"of seed {e['test_seed']} (φ = {e['packing']:.3f}, k = {e['packing_slope']:.2e} fitted on seed "
-                     f"{e['fit_seed']}): median error {e['median_abs_error_grains_every_frame']:.2f} grains over every "
+                     f"of seed {e['test_seed']} ({fitted} fitted on seed {e['fit_seed']}): median error "
+                     f"{e['median_abs_error_grains_every_frame']:.2f} grains over every "
                      f"frame ({e['frames']}; 90th percentile {e['p90_abs_error_grains_every_frame']:.1f}), "
                      f"{e['median_abs_error_grains_settled']:.2f} once settled (largest "
                      f"{e['max_abs_error_grains_settled']:.1f}); commit `{e.get('commit', '–')}`, "

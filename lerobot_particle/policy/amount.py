@@ -100,7 +100,7 @@ class AmountLoopConfig:
     amount_packing_slope: float = -1.44e-3
     amount_grain_radius_m: float = 0.005
     amount_anticipation_s: float = 0.0
-    amount_after_stop_remaining_share: float = 0.2
+    amount_after_stop_remaining_share: float = 0.1
     amount_after_stop_share: float = 0.0
     amount_steady_flow_share: float = 0.3
     amount_strong_flow_share: float = 1.0

@@ -35,6 +35,7 @@ def test_the_results_page_sets_the_closed_loop_beside_the_open_loop_per_cell(tmp
                  runs / "amount_f50_a50" / "open", meta)
     (runs / "cup_content.json").write_text(json.dumps({
         "test_episodes": 48, "test_seed": 1, "fit_seed": 0, "packing": 0.77, "packing_slope": 4.7e-4,
+        "calibration_grain_volumes": [40.0, 80.0], "calibration_grains": [27.6, 54.2],
         "median_abs_error_grains_every_frame": 1.2, "frames": 5000, "p90_abs_error_grains_every_frame": 4.0,
         "median_abs_error_grains_settled": 0.8, "max_abs_error_grains_settled": 3.0, "commit": "abc123"}))
     page = build_results_page(runs)
@@ -44,6 +45,7 @@ def test_the_results_page_sets_the_closed_loop_beside_the_open_loop_per_cell(tmp
     assert "- closed loop, every cell: 1/2 = 50.0 % [9.5–90.5], median |error| 11.0 grains" in page
     assert "- open loop, every cell: 0/2 = 0.0 %" in page
     assert "median error 1.20 grains over every frame" in page
+    assert "(the calibration 40 → 27.6, 80 → 54.2 (grain volumes under the surface seen → grains) fitted on seed 0)" in page
     assert "`lerobot-particle amount-eval`: f25_a25" in page  # the cells not measured
     assert "The amount job's checkpoint" not in page
     # the checkpoint conditioned on the request gets a table of its own beside the main one
