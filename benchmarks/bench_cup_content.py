@@ -27,7 +27,6 @@ CONFIGURATIONS = ("A1->C1", "C2->B1", "B1->A2")
 CALIBRATION_GRAIN_VOLUMES = (40.0, 80.0, 120.0, 160.0, 200.0, 280.0)
 
 
-
 def watch_pours(fill: float, requests, configurations, seed: int) -> list[dict]:
     """One human pour per request and configuration at this fill level: per control step the volume
     the estimator reads (m³, NaN: the cup hidden) and the grains really in the cup."""

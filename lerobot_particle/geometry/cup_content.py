@@ -3,14 +3,15 @@
 Beyond the thesis (its 6.2 names the amount poured as what its model ignores). A person pouring
 "half a cup" watches the cup fill; so does the closed loop (``policy/amount.py``). The grains in
 the cup raise the surface the camera sees inside the rim. The estimate is the volume under that
-surface, above the empty cup's floor, times a packing fraction, over one grain's volume:
+surface, above the empty cup's floor, in grain volumes, read off a measured calibration n(x):
 
-    n ≈ x (φ − k x),   x = V / v_grain,   V = Σ_rings A_ring · mean(h over the ring's pixels),
+    n ≈ n(x),   x = V / v_grain,   V = Σ_rings A_ring · mean(h over the ring's pixels),
 
 with ``h`` the height above the floor of each floor pixel's depth point now (the pixels that saw
-the empty floor, :func:`cup_floor`; those hidden by the bottle above the rim do not count), φ
-grains per grain volume under the surface of a thin layer and −k its change as the pile grows
-(both measured on gym_pour's human pours: ``benchmarks/bench_cup_content.py``). The rim comes from the cup's cloud, the floor from the
+the empty floor, :func:`cup_floor`; those hidden by the bottle above the rim do not count) and n(x)
+a line through (0, 0) and knots measured on gym_pour's human pours (:func:`grains_from_calibration`,
+:func:`fit_grains_calibration`, ``benchmarks/bench_cup_content.py``); the older packing form
+n = x (φ − k x) is :func:`grains_from_volume`. The rim comes from the cup's cloud, the floor from the
 first frame, before anything is poured. Pure numpy.
 """
 
@@ -126,9 +127,8 @@ def grains_from_volume(volume_m3: float, grain_radius_m: float, packing: float, 
 def grains_from_calibration(volume_m3: float, grain_radius_m: float, grain_volumes, grains) -> float:
     """Grains under a seen surface enclosing ``volume_m3``, read off a measured calibration: the line
     through (0, 0) and the knots (``grain_volumes`` x = V / v_grain, strictly increasing, ``grains``
-    n, non-decreasing), straight on past the last knot along its last piece. The share of the grains
-    the surface stands for changes as the pile grows (the first grains gather along the wall the
-    camera cannot see past the rim, a deeper pile shows them): measured, not modelled
+    n, non-decreasing), straight on past the last knot along its last piece. The grains per grain volume
+    under the surface change as the heap grows and changes shape: measured, not modelled
     (``benchmarks/bench_cup_content.py``)."""
     if not (math.isfinite(grain_radius_m) and grain_radius_m > 0):
         raise GeometryError(f"grain_radius_m: expected a positive radius in metres, got {grain_radius_m!r}")
